@@ -1,0 +1,184 @@
+"""Correspondence-free modal features (paper Sections 4.2-4.4, METHOD.md 2-5).
+
+All points are (l, 3) metres in the graph frame {g}. The point-cloud frame {p}(t) has the axes of
+{g} and its origin at the cloud centroid offset by a_z along -z (the measured, camera-facing
+surface lies on the graph's upper surface; graph +z points toward the camera).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .graph import ModalGraph
+from .superquadric import wrapped_parametric_sqdist
+
+NORMALIZATIONS = ("points", "none")
+
+
+class FeatureError(ValueError):
+    """A cloud from which no valid features can be computed; the message says why."""
+
+
+@dataclass(frozen=True)
+class PropagationParams:
+    c: float = 2.0  # weight-function shape constant, rad
+    r_s_initial: float = 2.0  # support size parameter at t0
+    r_s_running: float = float("inf")  # support size parameter while running (inf allowed)
+    normalize: str = "points"  # 'points': divide by l(t); 'none': the paper's raw sum
+    camera_facing: bool = True  # map visible points to the camera-facing hemisphere
+    outlier_radius: float = 10.0  # drop points farther than this many graph max-semi-axes from {p}
+
+    def __post_init__(self):
+        if not (np.isfinite(self.c) and self.c > 0):
+            raise ValueError(f"propagation.c must be positive and finite, got {self.c}")
+        for name in ("r_s_initial", "r_s_running"):
+            value = getattr(self, name)
+            if np.isnan(value) or value <= 0:
+                raise ValueError(f"propagation.{name} must be > 0 (.inf allowed), got {value}")
+        if not np.isfinite(self.r_s_initial):
+            raise ValueError("propagation.r_s_initial must be finite: it defines the t0 support set")
+        if self.normalize not in NORMALIZATIONS:
+            raise ValueError(f"features.normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
+        if not (self.outlier_radius > 0):
+            raise ValueError(f"features.outlier_radius must be > 0, got {self.outlier_radius}")
+
+
+def propagation_weights(sqdist: np.ndarray, support_sqdist: float, c: float) -> np.ndarray:
+    """Eq. (weight): (l, n) squared parametric distances -> (l, n) weights in [0, 1], w(0) = 1."""
+    if np.isinf(support_sqdist):
+        return np.exp(-sqdist / c**2)
+    floor = np.exp(-support_sqdist / c**2)
+    w = (np.exp(-sqdist / c**2) - floor) / (1.0 - floor)
+    return np.where(sqdist <= support_sqdist, w, 0.0)
+
+
+def shepard(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows normalised to sum 1; returns (weights (l', n), kept-row mask (l,)); empty rows dropped."""
+    total = weights.sum(axis=1)
+    keep = total > 0
+    return weights[keep] / total[keep, None], keep
+
+
+@dataclass
+class FeatureResult:
+    s: np.ndarray  # (m,) features
+    points_used: int  # l(t) after drops
+    dropped_nonfinite: int
+    dropped_outliers: int
+    dropped_no_support: int
+    supports: np.ndarray  # (n,) node indices with non-zero weight
+
+
+class FeatureExtractor:
+    """s(t) = A^-1 Phi(n_p)^T Psi^T u_gamma(p) for raw clouds; H for manipulation points."""
+
+    def __init__(self, graph: ModalGraph, params: PropagationParams = PropagationParams(),
+                 stiffness_scale: str = "normalized"):
+        self.graph = graph
+        self.params = params
+        self.stiffness_scale = stiffness_scale
+        self.A = graph.modal_stiffness_plus_rigid(stiffness_scale)  # (m,)
+        mesh = graph.mesh
+        self._b_nodes = mesh.boundary  # (nb,) node indices
+        self._b_coords = mesh.boundary_coords  # (nb, 2)
+        self._b_modes = graph.modes[mesh.boundary]  # (nb, 3, m)
+        self._b_rot = graph.rotation_modes[mesh.boundary]  # (nb, 3, m)
+        self._offset = np.array([0.0, 0.0, graph.shape.size[2]])
+        self._max_axis = max(graph.shape.size)
+        self.support_set: np.ndarray | None = None  # N0, indices into the boundary list
+
+    # ---- geometry -------------------------------------------------------------------------
+    def local_frame_origin(self, points: np.ndarray) -> np.ndarray:
+        """Origin of {p}(t) in {g}: centroid minus a_z along z, (3,)."""
+        return points.mean(axis=0) - self._offset
+
+    def _clean(self, points) -> tuple[np.ndarray, int, int]:
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise FeatureError(f"cloud must have shape (l, 3), got {pts.shape}")
+        finite = np.isfinite(pts).all(axis=1)
+        pts = pts[finite]
+        if len(pts) == 0:
+            raise FeatureError("cloud is empty" if len(finite) == 0 else "cloud has no finite points")
+        origin = self.local_frame_origin(pts)
+        radius = np.linalg.norm(pts - origin, axis=1)
+        inlier = radius <= self.params.outlier_radius * self._max_axis
+        if inlier.sum() < inlier.size and inlier.any():
+            pts = pts[inlier]
+        elif not inlier.any():
+            raise FeatureError(
+                f"all {len(pts)} points lie beyond features.outlier_radius "
+                f"({self.params.outlier_radius} x {self._max_axis:.3f} m) of their centroid"
+            )
+        return pts, int((~finite).sum()), int((~inlier).sum())
+
+    def _coords_and_projection(self, points: np.ndarray, origin: np.ndarray):
+        coords = self.graph.shape.parametric_coords(points - origin, camera_facing=self.params.camera_facing)
+        gamma = self.graph.shape.surface(coords[:, 0], coords[:, 1])
+        return coords, points - gamma  # (l, 2), u_gamma (l, 3)
+
+    def _weights(self, coords: np.ndarray, r_s: float, columns: np.ndarray | None):
+        cols = np.arange(len(self._b_nodes)) if columns is None else columns
+        d = wrapped_parametric_sqdist(coords, self._b_coords[cols])
+        w = propagation_weights(d, r_s * self.graph.mean_edge_sqdist, self.params.c)
+        return w, cols
+
+    # ---- t0 ------------------------------------------------------------------------------
+    def initialize(self, points0) -> np.ndarray:
+        """Fix the support set N0 = S(p(t0)) with r_s_initial; returns N0 as graph node indices."""
+        pts, _, _ = self._clean(points0)
+        coords, _ = self._coords_and_projection(pts, self.local_frame_origin(pts))
+        w, _ = self._weights(coords, self.params.r_s_initial, None)
+        support = np.flatnonzero(w.max(axis=0) > 0)
+        if len(support) == 0:
+            raise FeatureError("no graph node supports the initial cloud")
+        self.support_set = support
+        return self._b_nodes[support]
+
+    # ---- features ------------------------------------------------------------------------
+    def features(self, points, r_s: float | None = None) -> FeatureResult:
+        """Features of a raw cloud (any size and order). r_s defaults to r_s_running over N0."""
+        if self.support_set is None:
+            self.initialize(points)
+        pts, n_nonfinite, n_outliers = self._clean(points)
+        r_s = self.params.r_s_running if r_s is None else r_s
+        coords, u_gamma = self._coords_and_projection(pts, self.local_frame_origin(pts))
+        w, cols = self._weights(coords, r_s, self.support_set)
+        wn, keep = shepard(w)
+        l = int(keep.sum())
+        m = self.graph.num_modes
+        used_nodes = cols[np.flatnonzero(wn.max(axis=0) > 0)] if l else cols[:0]
+        if l == 0:
+            raise FeatureError(f"none of {len(pts)} points has a supporting node (r_s={r_s})")
+        if m > 3 * l or m > 3 * len(used_nodes):
+            raise FeatureError(
+                f"rank condition m <= min(3l, 3n) fails: m={m}, l={l} points, n={len(used_nodes)} nodes; "
+                f"need at least {int(np.ceil(m / 3))} points"
+            )
+        nodal_force = wn.T @ u_gamma[keep]  # (n0, 3)
+        s = np.einsum("njm,nj->m", self._b_modes[cols], nodal_force) / self.A
+        if self.params.normalize == "points":
+            s = s / l
+        return FeatureResult(s, l, n_nonfinite, n_outliers, int((~keep).sum()), self._b_nodes[used_nodes])
+
+    # ---- inversion -----------------------------------------------------------------------
+    def inversion(self, grasp_points0, points0, rotation: bool = False) -> np.ndarray:
+        """H = Psi(r, n_r) Phi(n_r): (3k, m), or Hbar = [Psi Phi; Psi Phi_w] (6k, m) with rotation.
+
+        grasp_points0: (k, 3) manipulation points at t0 (graph frame); points0: the cloud at t0.
+        Rows are ordered point by point: [x1 y1 z1 (wx1 wy1 wz1) x2 ...].
+        """
+        pts, _, _ = self._clean(points0)
+        r = np.atleast_2d(np.asarray(grasp_points0, dtype=float))
+        coords = self.graph.shape.parametric_coords(r - self.local_frame_origin(pts),
+                                                     camera_facing=self.params.camera_facing)
+        w, cols = self._weights(coords, self.params.r_s_initial, None)
+        if (w.sum(axis=1) <= 0).any():  # a grasp point beyond every support: fall back to r_s = inf
+            w, cols = self._weights(coords, float("inf"), None)
+        wn, _ = shepard(w)
+        H = np.einsum("kn,njm->kjm", wn, self._b_modes[cols])  # (k, 3, m)
+        if rotation:
+            Hw = np.einsum("kn,njm->kjm", wn, self._b_rot[cols])
+            H = np.concatenate([H, Hw], axis=1)  # (k, 6, m)
+        return H.reshape(-1, H.shape[2])

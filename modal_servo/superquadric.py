@@ -1,0 +1,96 @@
+"""Superquadric primitive (paper Eq. global_elip, METHOD.md 1-2).
+
+gamma(zeta, sigma) = [a_x C(zeta)^a1 C(sigma)^a2, a_y C(zeta)^a1 S(sigma)^a2, a_z S(zeta)^a1]
+with signed powers. Latitude zeta in [-pi/2, pi/2], longitude sigma in [-pi, pi).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def spow(x, p):
+    """Signed power sign(x) |x|^p, elementwise."""
+    x = np.asarray(x, dtype=float)
+    return np.sign(x) * np.abs(x) ** p
+
+
+@dataclass(frozen=True)
+class Superquadric:
+    """Size (m) and squareness of a superquadric centred at its own origin."""
+
+    size: tuple  # (a_x, a_y, a_z), metres
+    squareness: tuple = (1.0, 1.0)  # (a1 latitude, a2 longitude)
+
+    def __post_init__(self):
+        size = tuple(float(v) for v in self.size)
+        sq = tuple(float(v) for v in self.squareness)
+        if len(size) != 3 or not all(np.isfinite(size)) or min(size) <= 0.0:
+            raise ValueError(f"graph.size must be three positive finite semi-axes in metres, got {self.size}")
+        if len(sq) != 2 or not all(np.isfinite(sq)) or min(sq) <= 0.0 or max(sq) > 2.0:
+            raise ValueError(
+                f"graph.squareness must be two values in (0, 2] (convex superquadric), got {self.squareness}"
+            )
+        object.__setattr__(self, "size", size)
+        object.__setattr__(self, "squareness", sq)
+
+    @property
+    def a(self) -> np.ndarray:
+        return np.asarray(self.size)
+
+    def surface(self, zeta, sigma) -> np.ndarray:
+        """Points gamma(zeta, sigma): (...) angles -> (..., 3) m."""
+        a1, a2 = self.squareness
+        zeta = np.asarray(zeta, dtype=float)
+        sigma = np.asarray(sigma, dtype=float)
+        cz = spow(np.cos(zeta), a1)
+        return np.stack(
+            [
+                self.size[0] * cz * spow(np.cos(sigma), a2),
+                self.size[1] * cz * spow(np.sin(sigma), a2),
+                self.size[2] * spow(np.sin(zeta), a1) * np.ones_like(sigma),
+            ],
+            axis=-1,
+        )
+
+    def parametric_coords(self, local_points, camera_facing: bool = False) -> np.ndarray:
+        """Inverse parametrisation (METHOD.md 2): (l, 3) m in the object frame -> (l, 2) (zeta, sigma).
+
+        With camera_facing, every point maps to the +z (camera-facing) hemisphere.
+        """
+        a1, a2 = self.squareness
+        p = np.asarray(local_points, dtype=float) / self.a
+        sigma = np.arctan2(spow(p[:, 1], 1.0 / a2), spow(p[:, 0], 1.0 / a2))
+        rho = (np.abs(p[:, 0]) ** (2.0 / a2) + np.abs(p[:, 1]) ** (2.0 / a2)) ** (a2 / 2.0)
+        zeta = np.arctan2(spow(p[:, 2], 1.0 / a1), rho ** (1.0 / a1))
+        if camera_facing:
+            zeta = np.abs(zeta)
+        sigma = np.where(sigma >= np.pi, sigma - 2 * np.pi, sigma)
+        return np.stack([zeta, sigma], axis=-1)
+
+    def inside_outside(self, local_points) -> np.ndarray:
+        """Solina-Bajcsy inside-outside function F: (l, 3) -> (l,); F < 1 inside, 1 on, > 1 outside."""
+        a1, a2 = self.squareness
+        p = np.abs(np.asarray(local_points, dtype=float) / self.a)
+        xy = (p[:, 0] ** (2.0 / a2) + p[:, 1] ** (2.0 / a2)) ** (a2 / a1)
+        return xy + p[:, 2] ** (2.0 / a1)
+
+    def volume(self) -> float:
+        """Closed-form superquadric volume, m^3 (Jaklic et al. 2000)."""
+        from scipy.special import beta
+
+        a1, a2 = self.squareness
+        ax, ay, az = self.size
+        return 2.0 * ax * ay * az * a1 * a2 * beta(a1 / 2 + 1, a1) * beta(a2 / 2, a2 / 2)
+
+
+def wrapped_parametric_sqdist(coords_a, coords_b) -> np.ndarray:
+    """Squared parametric distance with the longitude difference wrapped to [-pi, pi).
+
+    coords_a: (l, 2), coords_b: (n, 2) -> (l, n).
+    """
+    dz = coords_a[:, None, 0] - coords_b[None, :, 0]
+    ds = coords_a[:, None, 1] - coords_b[None, :, 1]
+    ds = (ds + np.pi) % (2 * np.pi) - np.pi
+    return dz * dz + ds * ds

@@ -1,0 +1,212 @@
+"""servo_node parameters: one table (name, default, range, description) used by the ROS node, the
+YAML files and the core loop, and the typed configuration built from it.
+
+Names are the dotted ROS parameter names (`graph.node_count`, `controller.rate_hz`, ...). A bad
+value raises ConfigError naming the parameter.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .controller import ControllerGains
+from .features import NORMALIZATIONS, PropagationParams
+from .frames import POSE_MODES
+from .graph import STIFFNESS_SCALES, GraphSpec
+
+INF = float("inf")
+
+
+class ConfigError(ValueError):
+    pass
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    default: object
+    description: str
+    low: float | None = None  # numeric range (inclusive); for lists, of each element
+    high: float | None = None
+    choices: tuple | None = None
+    runtime: bool = True  # may be changed while running (False: refused once started)
+
+
+PARAMETERS = [
+    # graph (Section 4.1); defaults: the paper's experiment graph
+    Param("graph.size", [0.03, 0.045, 0.0025], "superquadric semi-axes a_x, a_y, a_z (m)", 1e-4, 10.0, runtime=False),
+    Param("graph.squareness", [1.0, 1.0], "superquadric squareness a1 (latitude), a2 (longitude)", 0.01, 2.0,
+          runtime=False),
+    Param("graph.node_count", 418, "number of graph nodes", 30, 20000, runtime=False),
+    Param("graph.young_modulus", 1e9, "graph Young's modulus (Pa), arbitrary", 1e-6, 1e15, runtime=False),
+    Param("graph.poisson_ratio", 0.4, "graph Poisson ratio", 0.0, 0.499, runtime=False),
+    Param("graph.mass", 0.05, "graph total mass (kg), arbitrary", 1e-9, 1e6, runtime=False),
+    Param("graph.num_modes", 20, "number of lowest modes used as features (m)", 1, 500, runtime=False),
+    Param("graph.mode_indices", [0], "1-based mode numbers to use instead of 1..num_modes; [0] = unset", 0, 500,
+          runtime=False),
+    Param("graph.stiffness_scale", "normalized", "modal stiffness: 'normalized' (lambda_7 = 1) or 'paper' (raw)",
+          choices=STIFFNESS_SCALES, runtime=False),
+    Param("graph.pose_mode", "moments", "graph pose at t0: 'moments' (centroid + principal axes) or "
+          "'end_effector' (the experiments' rule)", choices=POSE_MODES, runtime=False),
+    # propagation (Section 4.2.1)
+    Param("propagation.c", 2.0, "weight-function shape constant c", 1e-3, 100.0, runtime=False),
+    Param("propagation.r_s_initial", 2.0, "support size parameter at t0 (defines the support set N0)", 0.1, 1e3,
+          runtime=False),
+    Param("propagation.r_s_running", INF, "support size parameter while running (.inf allowed)", 0.1, INF,
+          runtime=False),
+    Param("features.normalize", "points", "'points': divide features by l(t); 'none': the paper's raw sum",
+          choices=NORMALIZATIONS, runtime=False),
+    Param("features.camera_facing", True, "map visible points to the camera-facing hemisphere", runtime=False),
+    Param("features.outlier_radius", 10.0, "drop points beyond this many graph max-semi-axes", 1.0, 1e3,
+          runtime=False),
+    Param("features.min_points", 10, "hold still when fewer points than this remain", 1, 100000),
+    # controller (Section 5)
+    Param("controller.rate_hz", 15.0, "control rate (Hz)", 0.5, 1000.0, runtime=False),
+    Param("controller.k_s", 0.6, "nominal feedback gain k_s", 1e-6, 1e4),
+    Param("controller.k", 0.65, "dynamic-extension constant k = (1 - q) / q", 0.0, 100.0),
+    Param("controller.k_d", 0.1, "robust feedback gain k_d", 0.0, 1e4),
+    Param("controller.gamma", 800.0, "adaptation gain Gamma", 1e-6, 1e9),
+    Param("controller.theta_min", 0.05, "lower projection bound of theta_hat", 1e-6, 1.0),
+    Param("controller.theta_max", 20.0, "upper projection bound of theta_hat", 1.0, 1e6),
+    Param("controller.rotation", False, "also command end-effector rotation (Section 7.3.7)", runtime=False),
+    Param("controller.converge_rel_tol", 0.05, "converged when ||e_s|| < this x ||e_s(t0)|| ...", 0.0, 1.0),
+    Param("controller.converge_speed", 5e-4, "... and the raw command speed < this (m/s) ...", 0.0, 1.0),
+    Param("controller.converge_ticks", 15, "... for this many consecutive ticks", 1, 100000),
+    Param("controller.stop_on_convergence", True, "hold still once converged", runtime=True),
+    # frames
+    Param("frames.base_frame", "base_link", "frame of ee_pose and of the commanded twist"),
+    Param("frames.camera_frame", "", "expected frame_id of points; empty accepts any"),
+    Param("frames.camera_to_base", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+          "pose of the camera frame in the base frame [x, y, z, qx, qy, qz, qw]", -1e3, 1e3, runtime=False),
+    Param("frames.grasp_offset", [0.0, 0.0, 0.0], "manipulation point in the end-effector frame (m)", -10.0, 10.0,
+          runtime=False),
+    # safety
+    Param("safety.max_linear_speed", 0.02, "hard cap on commanded linear speed (m/s)", 0.0, 1.0),
+    Param("safety.max_angular_speed", 0.2, "hard cap on commanded angular speed (rad/s)", 0.0, 3.2),
+    Param("safety.cloud_timeout", 0.5, "seconds without a fresh cloud before holding still", 0.01, 60.0),
+    Param("safety.pose_timeout", 0.2, "seconds without a fresh pose before holding still", 0.01, 60.0),
+    Param("safety.workspace_min", [-10.0, -10.0, -10.0], "lower corner of the allowed manipulation-point box "
+          "(base frame, m)", -1e3, 1e3),
+    Param("safety.workspace_max", [10.0, 10.0, 10.0], "upper corner of the allowed box (m)", -1e3, 1e3),
+    Param("twist_stamped", False, "publish TwistStamped (MoveIt Servo) instead of Twist", runtime=False),
+    Param("goal_cloud_path", "", "PLY/PCD/.npy goal cloud (base frame) loaded at start; empty: none"),
+]
+PARAMETER_TABLE = {p.name: p for p in PARAMETERS}
+
+
+def _check(p: Param, value):
+    d = p.default
+    if isinstance(d, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"parameter '{p.name}' must be true or false, got {value!r}")
+        return value
+    if isinstance(d, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"parameter '{p.name}' must be a string, got {value!r}")
+        if p.choices and value not in p.choices:
+            raise ConfigError(f"parameter '{p.name}' must be one of {list(p.choices)}, got {value!r}")
+        return value
+    if isinstance(d, list):
+        if not isinstance(value, (list, tuple)) or any(isinstance(v, bool) for v in value):
+            raise ConfigError(f"parameter '{p.name}' must be a list of numbers, got {value!r}")
+        if p.name not in ("graph.mode_indices",) and len(value) != len(d):
+            raise ConfigError(f"parameter '{p.name}' must have {len(d)} values, got {len(value)}")
+        out = []
+        for v in value:
+            out.append(_check_number(p, v, int if isinstance(d[0], int) and not isinstance(d[0], bool) else float))
+        return out
+    return _check_number(p, value, int if isinstance(d, int) else float)
+
+
+def _check_number(p: Param, value, kind):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"parameter '{p.name}' must be a number, got {value!r}")
+    if kind is int and float(value) != int(value):
+        raise ConfigError(f"parameter '{p.name}' must be an integer, got {value!r}")
+    value = kind(value)
+    if math.isnan(value):
+        raise ConfigError(f"parameter '{p.name}' is NaN")
+    if (p.low is not None and value < p.low) or (p.high is not None and value > p.high):
+        raise ConfigError(f"parameter '{p.name}' = {value} is outside [{p.low}, {p.high}]")
+    return value
+
+
+def flatten(tree: dict, prefix: str = "") -> dict:
+    """Nested YAML maps -> dotted names."""
+    out = {}
+    for key, value in tree.items():
+        name = f"{prefix}.{key}" if prefix else str(key)
+        if isinstance(value, dict):
+            out.update(flatten(value, name))
+        else:
+            out[name] = value
+    return out
+
+
+def validate(values: dict) -> dict:
+    """Defaults overlaid with `values` (flat), every value checked; unknown names refused."""
+    unknown = sorted(set(values) - set(PARAMETER_TABLE))
+    if unknown:
+        raise ConfigError(f"unknown parameter(s): {', '.join(unknown)}")
+    merged = {p.name: p.default for p in PARAMETERS}
+    for name, value in values.items():
+        merged[name] = _check(PARAMETER_TABLE[name], value)
+    lo, hi = merged["safety.workspace_min"], merged["safety.workspace_max"]
+    if any(a >= b for a, b in zip(lo, hi)):
+        raise ConfigError("parameter 'safety.workspace_min' must be below 'safety.workspace_max' on every axis")
+    if merged["controller.theta_min"] > 1.0 or merged["controller.theta_max"] < 1.0:
+        raise ConfigError("parameters 'controller.theta_min' <= 1 <= 'controller.theta_max' required")
+    return merged
+
+
+@dataclass
+class ServoConfig:
+    graph: GraphSpec = field(default_factory=GraphSpec)
+    stiffness_scale: str = "normalized"
+    pose_mode: str = "moments"
+    propagation: PropagationParams = field(default_factory=PropagationParams)
+    gains: ControllerGains = field(default_factory=ControllerGains)
+    values: dict = field(default_factory=lambda: validate({}))
+
+    @property
+    def rate_hz(self) -> float:
+        return self.values["controller.rate_hz"]
+
+    @classmethod
+    def from_values(cls, values: dict | None = None) -> "ServoConfig":
+        v = validate(flatten(values or {}))
+        mode_indices = [i for i in v["graph.mode_indices"] if i > 0] or None
+        try:
+            graph = GraphSpec(size=tuple(v["graph.size"]), squareness=tuple(v["graph.squareness"]),
+                              node_count=v["graph.node_count"], young_modulus=v["graph.young_modulus"],
+                              poisson_ratio=v["graph.poisson_ratio"], mass=v["graph.mass"],
+                              num_modes=v["graph.num_modes"],
+                              mode_indices=tuple(mode_indices) if mode_indices else None)
+            prop = PropagationParams(c=v["propagation.c"], r_s_initial=v["propagation.r_s_initial"],
+                                     r_s_running=v["propagation.r_s_running"], normalize=v["features.normalize"],
+                                     camera_facing=v["features.camera_facing"],
+                                     outlier_radius=v["features.outlier_radius"])
+            gains = ControllerGains(k_s=v["controller.k_s"], k=v["controller.k"], k_d=v["controller.k_d"],
+                                    gamma=v["controller.gamma"], theta_min=v["controller.theta_min"],
+                                    theta_max=v["controller.theta_max"])
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from exc
+        return cls(graph, v["graph.stiffness_scale"], v["graph.pose_mode"], prop, gains, v)
+
+
+def load_yaml(path, node_name: str = "servo_node") -> dict:
+    """Flat parameter values from a ROS params file (`node: ros__parameters: ...`) or a plain map."""
+    import yaml
+
+    try:
+        with open(path) as fh:
+            doc = yaml.safe_load(fh) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+    if not isinstance(doc, dict):
+        raise ConfigError(f"{path}: expected a map at the top level")
+    for key in (node_name, f"/{node_name}", "/**"):
+        if isinstance(doc.get(key), dict) and "ros__parameters" in doc[key]:
+            doc = doc[key]["ros__parameters"]
+            break
+    return flatten(doc)

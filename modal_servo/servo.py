@@ -1,0 +1,135 @@
+"""ShapeServo: the whole servo computation (Algorithm 1) on numpy data, no ROS.
+
+Inputs per tick: the segmented cloud (l, 3) and the k end-effector poses (4x4), both in the base
+frame. Output: k end-effector twists [v, w] in the base frame, or zeros with the reason for holding.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import ServoConfig
+from .controller import AdaptiveRobustController, ControllerState, ConvergenceRule
+from .features import FeatureError, FeatureExtractor
+from .frames import graph_pose_end_effector, graph_pose_moments, invert, transform_points
+from .graph import ModalGraph, build_graph
+
+
+@dataclass
+class ServoOutput:
+    twists: np.ndarray  # (k, 6) base frame [vx vy vz wx wy wz]
+    holding: str  # '' when moving, else why the command is zero
+    state: ControllerState | None = None
+    points_used: int = 0
+
+
+class ShapeServo:
+    def __init__(self, config: ServoConfig, graph: ModalGraph | None = None):
+        self.config = config
+        self.graph = graph or build_graph(config.graph)
+        self.extractor: FeatureExtractor | None = None
+        self.controller: AdaptiveRobustController | None = None
+        self.goal_points: np.ndarray | None = None  # (l*, 3) base frame
+        self.base_to_graph: np.ndarray | None = None
+        self.graph_to_base: np.ndarray | None = None
+        self.grasp_offsets: np.ndarray | None = None  # (k, 3) in each end-effector frame
+        self.converged = False
+
+    @property
+    def started(self) -> bool:
+        return self.controller is not None
+
+    def set_goal(self, goal_points_base: np.ndarray):
+        pts = np.asarray(goal_points_base, dtype=float)
+        pts = pts[np.isfinite(pts).all(axis=1)] if pts.ndim == 2 and pts.shape[1] == 3 else None
+        if pts is None or len(pts) == 0:
+            raise FeatureError("goal cloud is empty or has no finite (l, 3) points")
+        self.goal_points = pts
+        if self.started:  # new goal while running: re-target without re-initialising the graph
+            s_star = self.extractor.features(transform_points(self.base_to_graph, pts)).s
+            self.controller.set_goal(s_star)
+            self.converged = False
+
+    def manipulation_points(self, ee_poses: np.ndarray) -> np.ndarray:
+        """(k, 3) base frame: each end-effector pose applied to its grasp offset."""
+        offset = np.asarray(self.config.values["frames.grasp_offset"], float)
+        return np.einsum("kij,j->ki", ee_poses[:, :3, :3], offset) + ee_poses[:, :3, 3]
+
+    def start(self, points_base: np.ndarray, ee_poses: np.ndarray, camera_position_base: np.ndarray):
+        """t0 of Algorithm 1: graph pose, support set N0, H, s*; raises FeatureError when impossible."""
+        if self.goal_points is None:
+            raise FeatureError("no goal: capture or load a goal cloud before starting")
+        ee_poses = np.asarray(ee_poses, float).reshape(-1, 4, 4)
+        pts = np.asarray(points_base, float)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        if len(pts) < self.config.values["features.min_points"]:
+            raise FeatureError(f"only {len(pts)} valid points at start (features.min_points = "
+                               f"{self.config.values['features.min_points']})")
+        size = self.graph.shape.size
+        if self.config.pose_mode == "end_effector":
+            T = graph_pose_end_effector(ee_poses[0, :3, :3], pts, size[2], camera_position_base)
+        else:
+            T = graph_pose_moments(pts, size, camera_position_base)
+        self.graph_to_base, self.base_to_graph = T, invert(T)
+        ex = FeatureExtractor(self.graph, self.config.propagation, self.config.stiffness_scale)
+        pts_g = transform_points(self.base_to_graph, pts)
+        ex.initialize(pts_g)
+        s_star = ex.features(transform_points(self.base_to_graph, self.goal_points)).s
+        grasp_g = transform_points(self.base_to_graph, self.manipulation_points(ee_poses))
+        rotation = bool(self.config.values["controller.rotation"])
+        H = ex.inversion(grasp_g, pts_g, rotation=rotation)
+        v = self.config.values
+        rule = ConvergenceRule(rel_tol=v["controller.converge_rel_tol"], speed_tol=v["controller.converge_speed"],
+                               hold_ticks=v["controller.converge_ticks"])
+        self.extractor = ex
+        self.controller = AdaptiveRobustController(
+            H, ex.A, s_star, self.config.gains, v["controller.rate_hz"], v["safety.max_linear_speed"],
+            v["safety.max_angular_speed"], rule, rotation=rotation)
+        self.converged = False
+
+    def stop(self):
+        self.controller = None
+        self.extractor = None
+        self.converged = False
+
+    def features(self, points_base: np.ndarray) -> np.ndarray:
+        return self.extractor.features(transform_points(self.base_to_graph, points_base)).s
+
+    def hold(self, k: int, why: str, state=None) -> ServoOutput:
+        return ServoOutput(np.zeros((k, 6)), why, state)
+
+    def step(self, points_base: np.ndarray, ee_poses: np.ndarray, adapt: bool = True) -> ServoOutput:
+        """One control tick. Never raises on bad data: holds still and says why."""
+        ee_poses = np.asarray(ee_poses, float).reshape(-1, 4, 4)
+        k = len(ee_poses)
+        if not self.started:
+            return self.hold(k, "not started")
+        v = self.config.values
+        try:
+            pts_g = transform_points(self.base_to_graph, np.asarray(points_base, float))
+            if np.isfinite(pts_g).all(axis=1).sum() < v["features.min_points"]:
+                raise FeatureError(f"fewer than features.min_points = {v['features.min_points']} valid points")
+            result = self.extractor.features(pts_g)
+        except FeatureError as exc:
+            return self.hold(k, f"cloud rejected: {exc}")
+        state = self.controller.step(result.s, adapt=adapt)
+        r = self.manipulation_points(ee_poses)
+        lo, hi = np.asarray(v["safety.workspace_min"]), np.asarray(v["safety.workspace_max"])
+        if ((r < lo) | (r > hi)).any():
+            return self.hold(k, "manipulation point outside safety.workspace bounds", state)
+        if state.converged and v["controller.stop_on_convergence"]:
+            self.converged = True
+        if self.converged and v["controller.stop_on_convergence"]:
+            return ServoOutput(np.zeros((k, 6)), "converged", state, result.points_used)
+        rows = 6 if v["controller.rotation"] else 3
+        per_point = state.v.reshape(k, rows)
+        R = self.graph_to_base[:3, :3]
+        lin = per_point[:, :3] @ R.T
+        ang = per_point[:, 3:] @ R.T if rows == 6 else np.zeros((k, 3))
+        # the command is the velocity of the manipulation point: move it to the end-effector origin
+        lever = r - ee_poses[:, :3, 3]
+        twists = np.concatenate([lin - np.cross(ang, lever), ang], axis=1)
+        if not np.isfinite(twists).all():
+            return self.hold(k, "non-finite command suppressed", state)
+        return ServoOutput(twists, "", state, result.points_used)

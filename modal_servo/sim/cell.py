@@ -1,0 +1,154 @@
+"""Simulated robot-camera cell: object FEM + velocity-controlled grippers + depth camera + events."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..frames import transform_points
+from ..tetmesh import boundary_faces
+from .camera import CameraSpec, DepthCamera, card
+from .fem import QuasiStaticSolver
+from .objects import DeformableObject
+
+
+@dataclass
+class Event:
+    """Scripted disturbance active on [start, end) s. kind: 'occluder', 'push' or 'leak'."""
+
+    kind: str
+    start: float
+    end: float
+    center: tuple = (0.0, 0.0, 0.0)  # occluder centre / push contact point / leak centre (base frame, m)
+    size: tuple = (0.06, 0.06)  # occluder card size (m)
+    displacement: tuple = (0.0, 0.0, 0.0)  # push: probe displacement at full depth (m)
+    radius: float = 0.015  # push: contact radius (m); leak: spread of background points (m)
+    count: int = 40  # leak: number of background points
+
+    def __post_init__(self):
+        if self.kind not in ("occluder", "push", "leak"):
+            raise ValueError(f"event.kind must be occluder, push or leak, got {self.kind!r}")
+        if not self.end > self.start:
+            raise ValueError(f"event {self.kind}: end ({self.end}) must be after start ({self.start})")
+
+
+@dataclass
+class Gripper:
+    position: np.ndarray  # (3,) m, base frame (the manipulation point)
+    rotation: np.ndarray  # (3, 3)
+    command: np.ndarray = field(default_factory=lambda: np.zeros(6))  # [vx vy vz wx wy wz]
+    command_age: float = np.inf  # s since the command arrived
+
+
+class SimulatedCell:
+    """Quasi-static object, k velocity-controlled grippers, one depth camera; base frame = world."""
+
+    def __init__(self, obj: DeformableObject, camera: CameraSpec = CameraSpec(), formulation="corotational",
+                 max_linear_speed=0.05, max_angular_speed=0.5, command_timeout=0.5, seed=0,
+                 events: list | None = None):
+        self.object = obj
+        self.solver = QuasiStaticSolver(obj.nodes, obj.tets, obj.young_modulus, obj.poisson_ratio, formulation)
+        self.camera = DepthCamera(camera, seed=seed)
+        self.faces = boundary_faces(obj.tets)
+        self.max_linear_speed = max_linear_speed
+        self.max_angular_speed = max_angular_speed
+        self.command_timeout = command_timeout
+        self.events = list(events or [])
+        self.rng = np.random.default_rng(seed + 1)
+        self._grasp_rel = [obj.nodes[g] - p for g, p in zip(obj.grasp_groups, obj.grasp_points)]
+        self.reset()
+
+    # ---- state ---------------------------------------------------------------------------
+    def reset(self):
+        self.time = 0.0
+        self.x = self.object.nodes.copy()
+        self.grippers = [Gripper(p.copy(), np.eye(3)) for p in self.object.grasp_points]
+        self._push_origin = {}
+
+    @property
+    def camera_to_base(self) -> np.ndarray:
+        return self.camera.camera_to_base
+
+    def gripper_pose(self, i=0) -> np.ndarray:
+        T = np.eye(4)
+        T[:3, :3] = self.grippers[i].rotation
+        T[:3, 3] = self.grippers[i].position
+        return T
+
+    def _active(self, kind):
+        return [e for e in self.events if e.kind == kind and e.start <= self.time < e.end]
+
+    def _constraints(self):
+        constrained = self.object.fixed.copy()
+        prescribed = self.object.nodes.copy()
+        for g, rel, grip in zip(self.object.grasp_groups, self._grasp_rel, self.grippers):
+            constrained[g] = True
+            prescribed[g] = grip.position + rel @ grip.rotation.T
+        for e in self._active("push"):
+            # the probe presses in over the first half of the window and holds until it ends,
+            # moving the contact nodes from where they were when the push began
+            depth = min(1.0, 2.0 * (self.time - e.start) / (e.end - e.start))
+            if id(e) not in self._push_origin:
+                near = np.linalg.norm(self.x - np.asarray(e.center), axis=1) <= e.radius
+                self._push_origin[id(e)] = (near & ~constrained, self.x.copy())
+            near, origin = self._push_origin[id(e)]
+            constrained[near] = True
+            prescribed[near] = origin[near] + depth * np.asarray(e.displacement)
+        return constrained, prescribed
+
+    # ---- motion --------------------------------------------------------------------------
+    def command(self, twists):
+        """Velocity commands, (k, 6) [v (m/s), w (rad/s)] per gripper in the base frame."""
+        twists = np.atleast_2d(np.asarray(twists, dtype=float))
+        for grip, tw in zip(self.grippers, twists):
+            grip.command = np.where(np.isfinite(tw), tw, 0.0)
+            grip.command_age = 0.0
+
+    def step(self, dt: float):
+        """Advance dt seconds: integrate gripper velocities (speed-limited, timed out), re-solve."""
+        for grip in self.grippers:
+            v, w = grip.command[:3].copy(), grip.command[3:].copy()
+            if grip.command_age > self.command_timeout:
+                v[:], w[:] = 0.0, 0.0
+            sv, sw = np.linalg.norm(v), np.linalg.norm(w)
+            if sv > self.max_linear_speed:
+                v *= self.max_linear_speed / sv
+            if sw > self.max_angular_speed:
+                w *= self.max_angular_speed / sw
+            grip.position = grip.position + v * dt
+            grip.rotation = Rotation.from_rotvec(w * dt).as_matrix() @ grip.rotation
+            grip.command_age += dt
+        self.time += dt
+        constrained, prescribed = self._constraints()
+        self.x = self.solver.solve(self.x, constrained, prescribed)
+
+    def move_grippers_to(self, positions, rotations=None, steps=20):
+        """Quasi-static move of the grippers to target poses in `steps` increments (goal making)."""
+        start = [(g.position.copy(), g.rotation.copy()) for g in self.grippers]
+        positions = np.atleast_2d(positions)
+        for s in range(1, steps + 1):
+            a = s / steps
+            for i, grip in enumerate(self.grippers):
+                grip.position = (1 - a) * start[i][0] + a * positions[i]
+                if rotations is not None:
+                    rv = Rotation.from_matrix(rotations[i] @ start[i][1].T).as_rotvec()
+                    grip.rotation = Rotation.from_rotvec(a * rv).as_matrix() @ start[i][1]
+            constrained, prescribed = self._constraints()
+            self.x = self.solver.solve(self.x, constrained, prescribed)
+
+    # ---- sensing -------------------------------------------------------------------------
+    def observe(self, noise: bool = True):
+        """The segmented cloud (l, 3) in the camera frame and each point's lattice pixel (-1: leaked)."""
+        occluders = [card(e.center, self.camera.spec.position - np.asarray(e.center), e.size)
+                     for e in self._active("occluder")]
+        pts, pixels = self.camera.capture(self.x, self.faces, occluders, noise=noise)
+        for e in self._active("leak"):
+            leak = np.asarray(e.center) + self.rng.normal(0.0, e.radius, (e.count, 3))
+            pts = np.concatenate([pts, transform_points(np.linalg.inv(self.camera_to_base), leak)])
+            pixels = np.concatenate([pixels, np.full(e.count, -1)])
+        return pts, pixels
+
+    def surface_points(self) -> np.ndarray:
+        """Noise-free dense surface samples (vertices of the boundary faces), base frame."""
+        return self.x[np.unique(self.faces)]

@@ -1,0 +1,154 @@
+"""Closed loop in the core (no DDS): simulated cell -> ShapeServo (or a baseline) -> cell."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..config import ServoConfig
+from ..frames import transform_points
+from ..graph import ModalGraph, build_graph
+from ..metrics import chamfer_distance, mesh_error, oscillation_amplitude
+from ..servo import ShapeServo
+from .scenario import Scenario
+
+
+@dataclass
+class Goal:
+    cloud_base: np.ndarray  # (l*, 3) goal cloud as the camera saw it (per-pixel mean), base frame
+    pixels: np.ndarray  # (l*,) lattice index of each goal point
+    mesh_nodes: np.ndarray  # (N, 3) object nodes at the goal (simulation ground truth)
+    grasp_positions: np.ndarray  # (k, 3)
+
+
+def make_goal(cell, scenario: Scenario) -> Goal:
+    """The paper's way: move the grasp to the target, record the cloud, return to rest."""
+    positions, rotations = scenario.goal_poses(cell)
+    cell.move_grippers_to(positions, rotations)
+    depth_sum, hits = {}, {}
+    T = cell.camera_to_base
+    for _ in range(max(1, scenario.goal_frames)):
+        pts, pix = cell.camera.capture(cell.x, cell.faces, noise=True)
+        for p, i in zip(np.linalg.norm(pts, axis=1), pix):
+            depth_sum[i] = depth_sum.get(i, 0.0) + p
+            hits[i] = hits.get(i, 0) + 1
+    pixels = np.array(sorted(depth_sum), dtype=int)
+    depth = np.array([depth_sum[i] / hits[i] for i in pixels])
+    cloud = transform_points(T, cell.camera.ray_dirs_cam[pixels] * depth[:, None])
+    goal = Goal(cloud, pixels, cell.x.copy(), np.array([g.position for g in cell.grippers]))
+    cell.reset()
+    return goal
+
+
+@dataclass
+class RunResult:
+    scenario: str
+    controller: str
+    converged: bool
+    converge_time: float  # s, nan if never
+    history: dict = field(default_factory=dict)  # name -> list per tick
+    wall_seconds: float = 0.0
+
+    def final(self, key: str, tail_ticks: int = 15) -> float:
+        v = np.asarray(self.history[key], dtype=float)[-tail_ticks:]
+        v = v[np.isfinite(v)]
+        return float(v.mean()) if len(v) else float("nan")
+
+    def summary(self) -> dict:
+        h = self.history
+        return {
+            "scenario": self.scenario,
+            "controller": self.controller,
+            "converged": self.converged,
+            "converge_time_s": self.converge_time,
+            "initial_cd_mm": float(h["cd_mm"][0]) if h["cd_mm"] else float("nan"),
+            "final_cd_mm": self.final("cd_mm"),
+            "final_true_cd_mm": self.final("true_cd_mm"),
+            "final_mesh_error": self.final("e_x"),
+            "final_mesh_rms_mm": self.final("mesh_rms_mm"),
+            "final_grasp_error_mm": self.final("e_d_mm"),
+            "final_feature_error": self.final("e_s"),
+            "oscillation_mesh_rms_mm": oscillation_amplitude(h["mesh_rms_mm"]),
+            "max_speed": float(np.nanmax(h["speed"])) if h["speed"] else 0.0,
+            "sim_time_s": float(h["t"][-1]) if h["t"] else 0.0,
+            "steps": len(h["t"]),
+            "wall_seconds": self.wall_seconds,
+        }
+
+
+def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: ModalGraph | None = None,
+                 controller: str = "modal", progress=None, stop_on_convergence: bool = False) -> RunResult:
+    """Run one scenario to its duration. controller: 'modal' | 'modal_plain' | 'cartesian'.
+
+    progress: optional callable(fraction, history) called every tick.
+    """
+    t_wall = time.perf_counter()
+    values = dict(scenario.servo)
+    values.update(servo_values or {})
+    values.setdefault("controller.stop_on_convergence", False)
+    config = ServoConfig.from_values(values)
+    if controller == "modal_plain":
+        from dataclasses import replace
+
+        config.gains = replace(config.gains, adaptive=False, robust=False)
+    cell = scenario.make_cell()
+    goal = make_goal(cell, scenario)
+    rate = config.rate_hz
+    dt = 1.0 / rate
+    T_cb = cell.camera_to_base
+    k = len(cell.grippers)
+
+    if controller == "cartesian":
+        from ..baselines.cartesian import CartesianDiminishingRigidity
+
+        law = CartesianDiminishingRigidity(goal.cloud_base, goal.pixels, config.values)
+    else:
+        law = ShapeServo(config, graph or build_graph(config.graph))
+        law.set_goal(goal.cloud_base)
+
+    history = {key: [] for key in ("t", "e_s", "z", "cd_mm", "true_cd_mm", "e_x", "mesh_rms_mm", "e_d_mm", "speed",
+                                   "points", "holding", "theta_min", "theta_max", "grasp")}
+    goal_surface = goal.mesh_nodes[np.unique(cell.faces)]
+    converge_time = float("nan")
+    n_steps = int(round(scenario.duration * rate))
+    for step in range(n_steps):
+        pts_cam, pix = cell.observe()
+        pts = transform_points(T_cb, pts_cam)
+        ee = np.stack([cell.gripper_pose(i) for i in range(k)])
+        if controller == "cartesian":
+            twists, e_norm, z_norm, holding = law.step(pts, pix, ee)
+        else:
+            if not law.started:
+                law.start(pts, ee, cell.camera.spec.position)
+            out = law.step(pts, ee)
+            twists, holding = out.twists, out.holding
+            st = out.state
+            e_norm = float(np.linalg.norm(st.e_s)) if st is not None else float("nan")
+            z_norm = float(np.linalg.norm(st.z)) if st is not None else float("nan")
+            history["theta_min"].append(float(st.theta.min()) if st is not None else float("nan"))
+            history["theta_max"].append(float(st.theta.max()) if st is not None else float("nan"))
+            if st is not None and st.converged and np.isnan(converge_time):
+                converge_time = step * dt
+        cell.command(twists)
+        history["t"].append(step * dt)
+        history["e_s"].append(e_norm)
+        history["z"].append(z_norm)
+        history["cd_mm"].append(1e3 * chamfer_distance(pts, goal.cloud_base))
+        history["true_cd_mm"].append(1e3 * chamfer_distance(cell.surface_points(), goal_surface))
+        ex = mesh_error(cell.x, goal.mesh_nodes)
+        history["e_x"].append(ex)
+        history["mesh_rms_mm"].append(1e3 * np.sqrt(ex / len(cell.x)))
+        grasp = np.array([g.position for g in cell.grippers])
+        history["e_d_mm"].append(1e3 * float(np.linalg.norm(grasp - goal.grasp_positions)))
+        history["speed"].append(float(np.linalg.norm(twists[:, :3], axis=1).max()))
+        history["points"].append(len(pts))
+        history["holding"].append(holding)
+        history["grasp"].append(grasp.ravel().tolist())
+        cell.step(dt)
+        if progress is not None:
+            progress((step + 1) / n_steps, history)
+        if stop_on_convergence and not np.isnan(converge_time):
+            break
+    return RunResult(scenario.name, controller, not np.isnan(converge_time), converge_time, history,
+                     time.perf_counter() - t_wall)

@@ -1,0 +1,100 @@
+"""Scenarios: config/scenarios/*.yaml describe an object, a camera, a goal made the paper's way
+(move the grasp to a target, record the cloud, return to rest), disturbances and servo overrides."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .camera import CameraSpec
+from .cell import Event, SimulatedCell
+from .objects import make_object
+
+def scenario_dir() -> Path:
+    """config/scenarios of a source checkout, else the installed share/modal_servo/config/scenarios."""
+    import os
+    import sys
+
+    candidates = [os.environ.get("MODAL_SERVO_SCENARIOS", ""),
+                  Path(__file__).resolve().parents[2] / "config" / "scenarios",
+                  Path(sys.prefix) / "share" / "modal_servo" / "config" / "scenarios"]
+    for c in candidates:
+        if c and Path(c).is_dir():
+            return Path(c)
+    raise FileNotFoundError("config/scenarios not found; set MODAL_SERVO_SCENARIOS")
+
+
+@dataclass
+class Scenario:
+    name: str
+    description: str = ""
+    object: dict = field(default_factory=lambda: {"kind": "sheet"})
+    camera: dict = field(default_factory=dict)
+    goal_translation: list = field(default_factory=lambda: [[0.0, 0.03, 0.0]])  # per grasp point, m, base
+    goal_rotation_rpy: list | None = None  # per grasp point, rad
+    goal_frames: int = 10  # goal cloud = per-pixel mean depth over this many frames
+    duration: float = 30.0  # s of simulated time
+    servo: dict = field(default_factory=dict)  # servo parameter overrides (dotted names)
+    events: list = field(default_factory=list)
+    reachable: bool = True
+    formulation: str = "corotational"
+    seed: int = 0
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Scenario":
+        goal = d.get("goal", {})
+        known = {"name", "description", "object", "camera", "goal", "goal_frames", "duration", "servo", "events",
+                 "reachable", "formulation", "seed"}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"scenario {d.get('name', '?')}: unknown keys {sorted(unknown)}")
+        return cls(
+            name=d["name"], description=d.get("description", ""), object=dict(d.get("object", {"kind": "sheet"})),
+            camera=dict(d.get("camera", {})),
+            goal_translation=goal.get("translation", [[0.0, 0.03, 0.0]]),
+            goal_rotation_rpy=goal.get("rotation_rpy"), goal_frames=int(d.get("goal_frames", 10)),
+            duration=float(d.get("duration", 30.0)), servo=dict(d.get("servo", {})),
+            events=list(d.get("events", [])), reachable=bool(d.get("reachable", True)),
+            formulation=d.get("formulation", "corotational"), seed=int(d.get("seed", 0)),
+        )
+
+    def make_cell(self, seed: int | None = None) -> SimulatedCell:
+        obj_kw = dict(self.object)
+        kind = obj_kw.pop("kind")
+        obj = make_object(kind, **obj_kw)
+        cam_kw = {k: tuple(v) if isinstance(v, list) else v for k, v in self.camera.items()}
+        events = [Event(**{k: tuple(v) if isinstance(v, list) else v for k, v in e.items()}) for e in self.events]
+        return SimulatedCell(obj, CameraSpec(**cam_kw), formulation=self.formulation,
+                             seed=self.seed if seed is None else seed, events=events)
+
+    def goal_poses(self, cell: SimulatedCell):
+        """Target gripper positions (k, 3) and rotations (k, 3, 3) or None."""
+        from scipy.spatial.transform import Rotation
+
+        start = np.array([g.position for g in cell.grippers])
+        trans = np.asarray(self.goal_translation, float).reshape(-1, 3)
+        if len(trans) != len(start):
+            raise ValueError(f"scenario {self.name}: goal.translation has {len(trans)} rows for "
+                             f"{len(start)} grasp points")
+        rots = None
+        if self.goal_rotation_rpy is not None:
+            rpy = np.asarray(self.goal_rotation_rpy, float).reshape(-1, 3)
+            rots = [Rotation.from_euler("xyz", r).as_matrix() for r in rpy]
+        return start + trans, rots
+
+
+def scenario_names() -> list[str]:
+    return sorted(p.stem for p in scenario_dir().glob("*.yaml"))
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    import yaml
+
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = scenario_dir() / f"{name_or_path}.yaml"
+    if not path.exists():
+        raise ValueError(f"unknown scenario {name_or_path!r}; available: {', '.join(scenario_names())}")
+    with open(path) as fh:
+        return Scenario.from_dict(yaml.safe_load(fh))

@@ -59,12 +59,12 @@ class ControllerState:
 
 @dataclass
 class ConvergenceRule:
-    """Converged when ||e_s|| / ||e_s(t0)|| < rel_tol (or ||e_s|| < abs_tol) and the raw command
-    speed is below speed_tol, for `hold_ticks` consecutive ticks."""
+    """Converged when the filtered error ||z|| < rel_tol ||e_s(t0)|| (or < abs_tol) and the raw
+    command speed is below speed_tol, for `hold_ticks` consecutive ticks."""
 
-    rel_tol: float = 0.02
+    rel_tol: float = 0.1
     abs_tol: float = 0.0
-    speed_tol: float = 5e-4  # m/s
+    speed_tol: float = 2e-3  # m/s
     hold_ticks: int = 15
     _count: int = field(default=0, repr=False)
 
@@ -151,6 +151,6 @@ class AdaptiveRobustController:
             Y = (self.H.T @ (-v)) / self.A  # diagonal of the regressor
             self.theta = np.clip(self.theta - self.dt / g.gamma * Y * e, g.theta_min, g.theta_max)
         speed = float(np.linalg.norm(v_raw.reshape(-1, self.rows_per_point)[:, :3], axis=1).max())
-        converged = self.convergence.update(float(np.linalg.norm(e)), self.e0_norm, speed)
+        converged = self.convergence.update(float(np.linalg.norm(self.z)), self.e0_norm, speed)
         self.state = ControllerState(s, self.s_star, e, self.z.copy(), self.theta.copy(), v, factor, converged)
         return self.state

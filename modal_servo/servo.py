@@ -118,8 +118,13 @@ class ShapeServo:
         lo, hi = np.asarray(v["safety.workspace_min"]), np.asarray(v["safety.workspace_max"])
         if ((r < lo) | (r > hi)).any():
             return self.hold(k, "manipulation point outside safety.workspace bounds", state)
-        if state.converged and v["controller.stop_on_convergence"]:
-            self.converged = True
+        if v["controller.stop_on_convergence"]:
+            threshold = v["controller.converge_rel_tol"] * self.controller.e0_norm
+            if state.converged:
+                self.converged = True
+            elif self.converged and np.linalg.norm(state.z) > v["controller.resume_factor"] * threshold:
+                self.converged = False  # disturbed after convergence: servo again
+                self.controller.convergence.reset()
         if self.converged and v["controller.stop_on_convergence"]:
             return ServoOutput(np.zeros((k, 6)), "converged", state, result.points_used)
         rows = 6 if v["controller.rotation"] else 3

@@ -44,7 +44,7 @@ class Gripper:
 class SimulatedCell:
     """Quasi-static object, k velocity-controlled grippers, one depth camera; base frame = world."""
 
-    def __init__(self, obj: DeformableObject, camera: CameraSpec = CameraSpec(), formulation="corotational",
+    def __init__(self, obj: DeformableObject, camera: CameraSpec = CameraSpec(), formulation="neohookean",
                  max_linear_speed=0.05, max_angular_speed=0.5, command_timeout=0.5, seed=0,
                  events: list | None = None):
         self.object = obj
@@ -65,6 +65,7 @@ class SimulatedCell:
         self.x = self.object.nodes.copy()
         self.grippers = [Gripper(p.copy(), np.eye(3)) for p in self.object.grasp_points]
         self._push_origin = {}
+        self._last_motion = np.zeros_like(self.x)
 
     @property
     def camera_to_base(self) -> np.ndarray:
@@ -121,7 +122,10 @@ class SimulatedCell:
             grip.command_age += dt
         self.time += dt
         constrained, prescribed = self._constraints()
-        self.x = self.solver.solve(self.x, constrained, prescribed)
+        guess = self.x + self._last_motion  # predictor: the object keeps moving as it just did
+        x_new = self.solver.solve(guess, constrained, prescribed)
+        self._last_motion = x_new - self.x
+        self.x = x_new
 
     def move_grippers_to(self, positions, rotations=None, steps=20):
         """Quasi-static move of the grippers to target poses in `steps` increments (goal making)."""

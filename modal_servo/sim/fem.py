@@ -1,142 +1,160 @@
-"""Quasi-static FEM of the simulated object: corotational linear tets (default) or plain linear.
+"""Quasi-static FEM of the simulated object: compressible neo-Hookean (default) or linear elasticity.
 
-Equilibrium with Dirichlet nodes (vise, gripper, probe) and no body force. The corotational form
-extracts each element's rotation by polar decomposition of its deformation gradient and solves the
-warped-stiffness system, so large rotations do not inflate the object.
+Equilibrium with Dirichlet nodes (vise, gripper, probe) and no body force, found by projected
+Newton (element Hessians clamped to positive semi-definite) with a backtracking line search that
+keeps every tet un-inverted. The neo-Hookean energy is rotation invariant, so large rotations do
+not inflate the object; 'linear' is the small-strain model (one factorisation, fast, inflates
+under rotation). A warped-stiffness corotational fixed point was tried first and measured to
+drift uphill in energy on a lifted sheet, so it is not offered.
 """
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import LinearOperator, cg, splu
+from scipy.sparse.linalg import splu
 
 from ..tetmesh import shape_function_gradients, tet_volumes
 
-FORMULATIONS = ("corotational", "linear")
+FORMULATIONS = ("neohookean", "linear")
+
+
+def lame(young_modulus, poisson_ratio):
+    lam = young_modulus * poisson_ratio / ((1 + poisson_ratio) * (1 - 2 * poisson_ratio))
+    return lam, young_modulus / (2 * (1 + poisson_ratio))
 
 
 def element_stiffness(nodes, tets, young_modulus, poisson_ratio) -> np.ndarray:
     """(E, 12, 12) linear-elastic P1 element stiffness, dof order (node a, component i) -> 3a+i."""
     grads = shape_function_gradients(nodes, tets)  # (E, 4, 3)
     vol = tet_volumes(nodes, tets)
-    lam = young_modulus * poisson_ratio / ((1 + poisson_ratio) * (1 - 2 * poisson_ratio))
-    mu = young_modulus / (2 * (1 + poisson_ratio))
-    # K[a,i,b,j] = V (lam g_a,i g_b,j + mu g_a,j g_b,i + mu delta_ij g_a . g_b)
+    lam, mu = lame(young_modulus, poisson_ratio)
     gg = np.einsum("eai,ebj->eaibj", grads, grads)
     dot = np.einsum("eak,ebk->eab", grads, grads)
-    eye = np.eye(3)
-    K = lam * gg + mu * gg.transpose(0, 1, 4, 3, 2) + mu * np.einsum("eab,ij->eaibj", dot, eye)
+    K = lam * gg + mu * gg.transpose(0, 1, 4, 3, 2) + mu * np.einsum("eab,ij->eaibj", dot, np.eye(3))
     return (K * vol[:, None, None, None, None]).reshape(len(tets), 12, 12)
-
-
-def polar_rotations(F: np.ndarray) -> np.ndarray:
-    """(E, 3, 3) rotation factors of deformation gradients F (E, 3, 3)."""
-    U, _, Vt = np.linalg.svd(F)
-    R = U @ Vt
-    flip = np.linalg.det(R) < 0
-    if flip.any():
-        U[flip, :, 2] *= -1
-        R[flip] = U[flip] @ Vt[flip]
-    return R
 
 
 class QuasiStaticSolver:
     """x = argmin elastic energy subject to x[constrained] = prescribed. Positions in metres."""
 
-    def __init__(self, nodes, tets, young_modulus, poisson_ratio, formulation="corotational", iterations=1):
+    def __init__(self, nodes, tets, young_modulus, poisson_ratio, formulation="neohookean", iterations=8,
+                 tolerance=5e-5):
         if formulation not in FORMULATIONS:
             raise ValueError(f"sim.formulation must be one of {FORMULATIONS}, got {formulation!r}")
         self.rest = np.asarray(nodes, dtype=float)
-        self.tets = tets
+        self.tets = np.asarray(tets)
         self.formulation = formulation
-        self.iterations = iterations
-        self.Ke = element_stiffness(self.rest, tets, young_modulus, poisson_ratio)
-        self._grads = shape_function_gradients(self.rest, tets)  # (E, 4, 3)
-        dofs = (3 * tets[:, :, None] + np.arange(3)).reshape(len(tets), 12)
-        self._rows = np.repeat(dofs, 12, axis=1).ravel()
-        self._cols = np.tile(dofs, (1, 12)).ravel()
-        self._dofs = dofs
+        self.iterations = iterations  # at most this many Newton iterations per solve
+        self.tolerance = tolerance  # m: converged when the Newton step moves no node more than this
+        self.lam, self.mu = lame(young_modulus, poisson_ratio)
+        self._grads = shape_function_gradients(self.rest, self.tets)  # (E, 4, 3)
+        self._vol = tet_volumes(self.rest, self.tets)
         self.n_dof = 3 * len(self.rest)
-        self._KeX = np.einsum("eij,ej->ei", self.Ke, self.rest[tets].reshape(len(tets), 12))
-        self._linear_cache = None  # (constrained mask bytes, factorisation, K, f)
-        # sparsity pattern fixed once: data of every step lands in the same CSC slots
-        pattern = sp.csc_matrix((np.arange(len(self._rows), dtype=float) + 1, (self._rows, self._cols)),
-                                shape=(self.n_dof, self.n_dof))
-        pattern.sum_duplicates()
-        self._pattern = pattern
-        coo_to_slot = np.empty(len(self._rows), dtype=np.int64)
-        order = np.lexsort((self._rows, self._cols))
-        slot_starts = np.flatnonzero(np.r_[True, np.diff(self._cols[order] * self.n_dof + self._rows[order]) != 0])
-        slot_of_sorted = np.cumsum(np.r_[False, np.diff(self._cols[order] * self.n_dof + self._rows[order]) != 0])
-        coo_to_slot[order] = slot_of_sorted
-        assert len(slot_starts) == pattern.nnz
-        self._coo_to_slot = coo_to_slot
-        self._precond = None  # (constrained mask bytes, LU of a recent warped stiffness, age)
-        self.refactor_every = 10
+        dofs = (3 * self.tets[:, :, None] + np.arange(3)).reshape(len(self.tets), 12)
+        self._dofs = dofs
+        rows = np.repeat(dofs, 12, axis=1).ravel()
+        cols = np.tile(dofs, (1, 12)).ravel()
+        # sparsity pattern fixed once: each assembly scatters element data into the same CSC slots
+        key = cols * self.n_dof + rows
+        uniq, slot = np.unique(key, return_inverse=True)
+        self._slot = slot.ravel()
+        self._csc_indices = (uniq % self.n_dof).astype(np.int32)
+        self._csc_indptr = np.searchsorted(uniq // self.n_dof, np.arange(self.n_dof + 1)).astype(np.int32)
+        self._linear = None  # (constrained mask bytes, LU, K)
+        if formulation == "linear":
+            self._K_linear = self._assemble(element_stiffness(self.rest, self.tets, young_modulus, poisson_ratio))
 
-    def _assemble(self, R):
-        if R is None:
-            Ke, fe = self.Ke, self._KeX
-        else:
-            Rb = np.zeros((len(R), 12, 12))
-            for a in range(4):
-                Rb[:, 3 * a:3 * a + 3, 3 * a:3 * a + 3] = R
-            Ke = Rb @ self.Ke @ Rb.transpose(0, 2, 1)
-            fe = np.einsum("eij,ej->ei", Rb, self._KeX)
-        data = np.bincount(self._coo_to_slot, weights=Ke.ravel(), minlength=self._pattern.nnz)
-        K = sp.csc_matrix((data, self._pattern.indices, self._pattern.indptr), shape=(self.n_dof, self.n_dof))
-        f = np.bincount(self._dofs.ravel(), weights=fe.ravel(), minlength=self.n_dof)
-        return K, f
+    def _assemble(self, element_matrices) -> sp.csc_matrix:
+        data = np.bincount(self._slot, weights=element_matrices.ravel(), minlength=len(self._csc_indices))
+        return sp.csc_matrix((data, self._csc_indices, self._csc_indptr), shape=(self.n_dof, self.n_dof))
 
-    def rotations(self, x: np.ndarray) -> np.ndarray:
-        F = np.einsum("eai,eaj->eij", x[self.tets], self._grads)
-        return polar_rotations(F)
+    # ---- neo-Hookean energy, gradient, Hessian ------------------------------------------------
+    def deformation_gradients(self, x) -> np.ndarray:
+        return np.einsum("eai,eaj->eij", x[self.tets], self._grads)
+
+    def energy(self, x) -> float:
+        """Total elastic energy (J); inf when any tet is inverted."""
+        F = self.deformation_gradients(x)
+        J = np.linalg.det(F)
+        if (J <= 0).any():
+            return np.inf
+        logJ = np.log(J)
+        psi = 0.5 * self.mu * (np.einsum("eij,eij->e", F, F) - 3) - self.mu * logJ + 0.5 * self.lam * logJ**2
+        return float(np.dot(self._vol, psi))
+
+    def _gradient_hessian(self, x):
+        """Element gradients (E, 12) and PSD-projected element Hessians (E, 12, 12).
+
+        With B_a = F^-T grad N_a and c = mu - lam log J:
+        H[(b,j),(a,i)] = V (mu d_ij G_b.G_a + c B_bi B_aj + lam B_bj B_ai).
+        """
+        F = self.deformation_gradients(x)
+        FinvT = np.linalg.inv(F).transpose(0, 2, 1)
+        logJ = np.log(np.linalg.det(F))
+        P = self.mu * (F - FinvT) + (self.lam * logJ)[:, None, None] * FinvT
+        G, V = self._grads, self._vol
+        g_e = (V[:, None, None] * np.einsum("eik,eak->eai", P, G)).reshape(-1, 12)
+        B = np.einsum("eik,eak->eai", FinvT, G)  # (E, 4, 3)
+        GG = np.einsum("ebk,eak->eba", G, G)
+        c = self.mu - self.lam * logJ
+        H = (self.mu * np.einsum("eba,ij->ebjai", GG, np.eye(3))
+             + c[:, None, None, None, None] * np.einsum("ebi,eaj->ebjai", B, B)
+             + self.lam * np.einsum("ebj,eai->ebjai", B, B))
+        H = (V[:, None, None, None, None] * H).reshape(-1, 12, 12)
+        w, Q = np.linalg.eigh(0.5 * (H + H.transpose(0, 2, 1)))
+        return g_e, np.einsum("eij,ej,ekj->eik", Q, np.clip(w, 0.0, None), Q)
 
     def solve(self, x_guess: np.ndarray, constrained: np.ndarray, prescribed: np.ndarray) -> np.ndarray:
         """Equilibrium positions (N, 3). constrained: (N,) bool; prescribed: (N, 3) used where constrained."""
         c = np.repeat(constrained, 3)
         free = ~c
         x = np.array(x_guess, dtype=float)
-        x[constrained] = prescribed[constrained]
-        xc = x.ravel()[c]
-        iterations = 1 if self.formulation == "linear" else self.iterations
-        for _ in range(iterations):
-            if self.formulation == "linear":
-                lu = self._linear_factor(c)
-                K, f = self._linear_cache[2], self._linear_cache[3]
-                xf = lu.solve(f[free] - K[free][:, c] @ xc)
-            else:
-                K, f = self._assemble(self.rotations(x))
-                xf = self._solve_warped(K, f, c, xc, x.ravel()[free])
-            flat = x.ravel()
-            flat[free] = xf
-            x = flat.reshape(-1, 3)
+        if self.formulation == "linear":
+            return self._solve_linear(x, c, constrained, prescribed)
+        # move the constrained nodes in increments that keep every tet un-inverted
+        x = self._apply_constraints(x, constrained, prescribed)
+        for _ in range(self.iterations):
+            g_e, H_e = self._gradient_hessian(x)
+            g = np.bincount(self._dofs.ravel(), weights=g_e.ravel(), minlength=self.n_dof)
+            H = self._assemble(H_e)
+            Hff = H[free][:, free] + sp.identity(int(free.sum()), format="csc") * (1e-9 * self.mu)
+            d = np.zeros(self.n_dof)
+            d[free] = -splu(Hff.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(g[free])
+            step = self._line_search(x, d.reshape(-1, 3), g @ d)
+            x = x + step * d.reshape(-1, 3)
+            if step * np.abs(d).max(initial=0.0) < self.tolerance:
+                break
         return x
 
-    def _solve_warped(self, K, f, c, xc, x0):
-        """K_ff x_f = f_f - K_fc x_c by CG preconditioned with the LU of a recent K_ff."""
-        free = ~c
-        Kff = K[free][:, free]
-        rhs = f[free] - K[free][:, c] @ xc
-        key = c.tobytes()
-        if self._precond is None or self._precond[0] != key or self._precond[2] >= self.refactor_every:
-            lu = splu(Kff.tocsc(), permc_spec="MMD_AT_PLUS_A", options=dict(SymmetricMode=True))
-            self._precond = [key, lu, 0]
-            return lu.solve(rhs)
-        self._precond[2] += 1
-        lu = self._precond[1]
-        M = LinearOperator(Kff.shape, matvec=lu.solve)
-        xf, info = cg(Kff, rhs, x0=x0, rtol=1e-10, atol=0.0, M=M, maxiter=50)
-        if info != 0:  # preconditioner too old: refactor now
-            lu = splu(Kff.tocsc(), permc_spec="MMD_AT_PLUS_A", options=dict(SymmetricMode=True))
-            self._precond = [key, lu, 0]
-            xf = lu.solve(rhs)
-        return xf
+    def _apply_constraints(self, x, constrained, prescribed, depth=0):
+        """x with the constrained nodes at `prescribed`; a move that would invert a tet is split in
+        halves, each half followed by an equilibrium solve."""
+        target = x.copy()
+        target[constrained] = prescribed[constrained]
+        if np.isfinite(self.energy(target)) or depth >= 6:
+            return target
+        half = x.copy()
+        half[constrained] = 0.5 * (x[constrained] + prescribed[constrained])
+        x_half = self.solve(self._apply_constraints(x, constrained, half, depth + 1), constrained, half)
+        return self._apply_constraints(x_half, constrained, prescribed, depth + 1)
 
-    def _linear_factor(self, c):
+    def _line_search(self, x, d, slope) -> float:
+        e0 = self.energy(x)
+        step = 1.0
+        for _ in range(30):
+            e1 = self.energy(x + step * d)
+            if e1 <= e0 + 1e-4 * step * slope or (np.isfinite(e1) and abs(e1 - e0) <= 1e-14 * max(abs(e0), 1e-30)):
+                return step
+            step *= 0.5
+        return 0.0
+
+    def _solve_linear(self, x, c, constrained, prescribed):
         key = c.tobytes()
-        if self._linear_cache is None or self._linear_cache[0] != key:
-            K, f = self._assemble(None)
+        if self._linear is None or self._linear[0] != key:
             free = ~c
-            self._linear_cache = (key, splu(K[free][:, free].tocsc()), K.tocsr(), f)
-        return self._linear_cache[1]
+            self._linear = (key, splu(self._K_linear[free][:, free].tocsc(), permc_spec="MMD_AT_PLUS_A"))
+        free = ~c
+        u = np.zeros(self.n_dof)
+        u[c] = (prescribed - self.rest).ravel()[c]
+        u[free] = self._linear[1].solve(-(self._K_linear[free][:, c] @ u[c]))
+        return self.rest + u.reshape(-1, 3)

@@ -26,19 +26,24 @@ def make_goal(cell, scenario: Scenario) -> Goal:
     """The paper's way: move the grasp to the target, record the cloud, return to rest."""
     positions, rotations = scenario.goal_poses(cell)
     cell.move_grippers_to(positions, rotations)
-    depth_sum, hits = {}, {}
-    T = cell.camera_to_base
-    for _ in range(max(1, scenario.goal_frames)):
-        pts, pix = cell.camera.capture(cell.x, cell.faces, noise=True)
-        for p, i in zip(np.linalg.norm(pts, axis=1), pix):
-            depth_sum[i] = depth_sum.get(i, 0.0) + p
-            hits[i] = hits.get(i, 0) + 1
-    pixels = np.array(sorted(depth_sum), dtype=int)
-    depth = np.array([depth_sum[i] / hits[i] for i in pixels])
-    cloud = transform_points(T, cell.camera.ray_dirs_cam[pixels] * depth[:, None])
+    frames = [cell.observe(noise=True) for _ in range(max(1, scenario.goal_frames))]
+    cloud, pixels = pixel_mean_cloud(cell, frames)
     goal = Goal(cloud, pixels, cell.x.copy(), np.array([g.position for g in cell.grippers]))
     cell.reset()
     return goal
+
+
+def pixel_mean_cloud(cell, frames):
+    """Per-pixel mean over frames of (points (l, 3) camera frame, pixels (l,)) -> base-frame cloud, pixels.
+
+    Averaging a static scene over frames is what a user does when capturing a goal; leaked points
+    (pixel -1) are dropped."""
+    pix = np.concatenate([f[1] for f in frames])
+    rng = np.concatenate([np.linalg.norm(f[0], axis=1) for f in frames])
+    ok = pix >= 0
+    pixels, inverse = np.unique(pix[ok], return_inverse=True)
+    depth = np.bincount(inverse, weights=rng[ok]) / np.bincount(inverse)
+    return transform_points(cell.camera_to_base, cell.camera.ray_dirs_cam[pixels] * depth[:, None]), pixels
 
 
 @dataclass
@@ -49,6 +54,9 @@ class RunResult:
     converge_time: float  # s, nan if never
     history: dict = field(default_factory=dict)  # name -> list per tick
     wall_seconds: float = 0.0
+    final_mean_cd_mm: float = float("nan")  # CD of the per-pixel mean of the last frames vs the goal
+    goal_cloud: np.ndarray | None = None
+    final_cloud: np.ndarray | None = None
 
     def final(self, key: str, tail_ticks: int = 15) -> float:
         v = np.asarray(self.history[key], dtype=float)[-tail_ticks:]
@@ -63,7 +71,8 @@ class RunResult:
             "converged": self.converged,
             "converge_time_s": self.converge_time,
             "initial_cd_mm": float(h["cd_mm"][0]) if h["cd_mm"] else float("nan"),
-            "final_cd_mm": self.final("cd_mm"),
+            "final_cd_mm": self.final_mean_cd_mm,
+            "final_frame_cd_mm": self.final("cd_mm"),
             "final_true_cd_mm": self.final("true_cd_mm"),
             "final_mesh_error": self.final("e_x"),
             "final_mesh_rms_mm": self.final("mesh_rms_mm"),
@@ -111,6 +120,7 @@ def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: Mo
                                    "points", "holding", "theta_min", "theta_max", "grasp")}
     goal_surface = goal.mesh_nodes[np.unique(cell.faces)]
     converge_time = float("nan")
+    recent = []  # the last goal_frames observations, for the final per-pixel mean cloud
     n_steps = int(round(scenario.duration * rate))
     for step in range(n_steps):
         pts_cam, pix = cell.observe()
@@ -145,10 +155,14 @@ def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: Mo
         history["points"].append(len(pts))
         history["holding"].append(holding)
         history["grasp"].append(grasp.ravel().tolist())
+        recent.append((pts_cam, pix))
+        del recent[:-scenario.goal_frames]
         cell.step(dt)
         if progress is not None:
             progress((step + 1) / n_steps, history)
         if stop_on_convergence and not np.isnan(converge_time):
             break
+    final_cloud, _ = pixel_mean_cloud(cell, recent)
     return RunResult(scenario.name, controller, not np.isnan(converge_time), converge_time, history,
-                     time.perf_counter() - t_wall)
+                     time.perf_counter() - t_wall, 1e3 * chamfer_distance(final_cloud, goal.cloud_base),
+                     goal.cloud_base, final_cloud)

@@ -51,7 +51,7 @@ def _near(nodes, point, radius):
 
 def sheet(center=(0.0, 0.0, 0.0), size=(0.16, 0.12, 0.01), young_modulus=2e5, poisson_ratio=0.45):
     """Silicone sheet: vise on the -x edge, gripper on the middle of the +x edge."""
-    nodes, tets = _box_mesh(size, (16, 12, 2), center)
+    nodes, tets = _box_mesh(size, (12, 9, 2), center)
     c = np.asarray(center)
     fixed = nodes[:, 0] <= c[0] - size[0] / 2 + 1e-6
     grasp_point = c + [size[0] / 2, 0.0, 0.0]

@@ -38,7 +38,7 @@ class Scenario:
     servo: dict = field(default_factory=dict)  # servo parameter overrides (dotted names)
     events: list = field(default_factory=list)
     reachable: bool = True
-    formulation: str = "corotational"
+    formulation: str = "neohookean"
     seed: int = 0
 
     @classmethod
@@ -56,7 +56,7 @@ class Scenario:
             goal_rotation_rpy=goal.get("rotation_rpy"), goal_frames=int(d.get("goal_frames", 10)),
             duration=float(d.get("duration", 30.0)), servo=dict(d.get("servo", {})),
             events=list(d.get("events", [])), reachable=bool(d.get("reachable", True)),
-            formulation=d.get("formulation", "corotational"), seed=int(d.get("seed", 0)),
+            formulation=d.get("formulation", "neohookean"), seed=int(d.get("seed", 0)),
         )
 
     def make_cell(self, seed: int | None = None) -> SimulatedCell:

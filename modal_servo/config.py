@@ -62,7 +62,7 @@ PARAMETERS = [
     Param("features.min_points", 10, "hold still when fewer points than this remain", 1, 100000),
     # controller (Section 5)
     Param("controller.rate_hz", 15.0, "control rate (Hz)", 0.5, 1000.0, runtime=False),
-    Param("controller.k_s", 0.6, "nominal feedback gain k_s", 1e-6, 1e4),
+    Param("controller.k_s", 1.0, "nominal feedback gain k_s", 1e-6, 1e4),
     Param("controller.k", 0.65, "dynamic-extension constant k = (1 - q) / q", 0.0, 100.0),
     Param("controller.k_d", 0.1, "robust feedback gain k_d", 0.0, 1e4),
     Param("controller.gamma", 800.0, "adaptation gain Gamma", 1e-6, 1e9),

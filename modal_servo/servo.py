@@ -106,6 +106,10 @@ class ShapeServo:
         if not self.started:
             return self.hold(k, "not started")
         v = self.config.values
+        rows = 6 if v["controller.rotation"] else 3
+        if k * rows != self.controller.H.shape[0]:
+            return self.hold(k, f"got {k} end-effector poses for {self.controller.H.shape[0] // rows} "
+                                f"manipulation points")
         try:
             pts_g = transform_points(self.base_to_graph, np.asarray(points_base, float))
             if np.isfinite(pts_g).all(axis=1).sum() < v["features.min_points"]:
@@ -113,21 +117,23 @@ class ShapeServo:
             result = self.extractor.features(pts_g)
         except FeatureError as exc:
             return self.hold(k, f"cloud rejected: {exc}")
-        state = self.controller.step(result.s, adapt=adapt)
         r = self.manipulation_points(ee_poses)
         lo, hi = np.asarray(v["safety.workspace_min"]), np.asarray(v["safety.workspace_max"])
-        if ((r < lo) | (r > hi)).any():
+        outside = bool(((r < lo) | (r > hi)).any())
+        stop_when_done = v["controller.stop_on_convergence"]
+        # theta adapts only from motion that is really applied
+        state = self.controller.step(result.s, adapt=adapt and not outside and not (self.converged and stop_when_done))
+        if outside:
             return self.hold(k, "manipulation point outside safety.workspace bounds", state)
-        if v["controller.stop_on_convergence"]:
+        if stop_when_done:
             threshold = v["controller.converge_rel_tol"] * self.controller.e0_norm
             if state.converged:
                 self.converged = True
             elif self.converged and np.linalg.norm(state.z) > v["controller.resume_factor"] * threshold:
                 self.converged = False  # disturbed after convergence: servo again
                 self.controller.convergence.reset()
-        if self.converged and v["controller.stop_on_convergence"]:
-            return ServoOutput(np.zeros((k, 6)), "converged", state, result.points_used)
-        rows = 6 if v["controller.rotation"] else 3
+            if self.converged:
+                return ServoOutput(np.zeros((k, 6)), "converged", state, result.points_used)
         per_point = state.v.reshape(k, rows)
         R = self.graph_to_base[:3, :3]
         lin = per_point[:, :3] @ R.T
@@ -137,4 +143,13 @@ class ShapeServo:
         twists = np.concatenate([lin - np.cross(ang, lever), ang], axis=1)
         if not np.isfinite(twists).all():
             return self.hold(k, "non-finite command suppressed", state)
-        return ServoOutput(twists, "", state, result.points_used)
+        return ServoOutput(clamp_twists(twists, v["safety.max_linear_speed"], v["safety.max_angular_speed"]),
+                           "", state, result.points_used)
+
+
+def clamp_twists(twists: np.ndarray, max_linear: float, max_angular: float) -> np.ndarray:
+    """Scale each (6,) twist so that |v| <= max_linear and |w| <= max_angular, direction kept."""
+    lin = np.linalg.norm(twists[:, :3], axis=1)
+    ang = np.linalg.norm(twists[:, 3:], axis=1)
+    factor = np.minimum(1.0, np.minimum(max_linear / np.maximum(lin, 1e-300), max_angular / np.maximum(ang, 1e-300)))
+    return twists * factor[:, None]

@@ -26,6 +26,7 @@ class CameraSpec:
     stride: int = 14  # pixel lattice spacing
     depth_noise: float = 0.001  # m, std of the depth error along the ray
     dropout: float = 0.1  # probability that a selected pixel gives no point
+    sample_count: int = 0  # > 0: keep a random subset of this many points per frame (paper Section 6)
     min_range: float = 0.05
     max_range: float = 3.0
 
@@ -72,6 +73,9 @@ class DepthCamera:
             keep = self.rng.random(len(index)) >= self.spec.dropout
             index, rng_depth = index[keep], rng_depth[keep]
             rng_depth = rng_depth + self.rng.normal(0.0, self.spec.depth_noise, len(index))
+            if 0 < self.spec.sample_count < len(index):
+                pick = np.sort(self.rng.choice(len(index), self.spec.sample_count, replace=False))
+                index, rng_depth = index[pick], rng_depth[pick]
         points_cam = dirs[index] * rng_depth[:, None]
         return points_cam, index
 

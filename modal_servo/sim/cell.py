@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 from ..frames import transform_points
 from ..tetmesh import boundary_faces
 from .camera import CameraSpec, DepthCamera, card
-from .fem import QuasiStaticSolver
+from .fem import InversionError, QuasiStaticSolver
 from .objects import DeformableObject
 
 
@@ -66,6 +66,7 @@ class SimulatedCell:
         self.grippers = [Gripper(p.copy(), np.eye(3)) for p in self.object.grasp_points]
         self._push_origin = {}
         self._last_motion = np.zeros_like(self.x)
+        self.stalls = 0  # steps in which the grippers could not move without tearing the object
 
     @property
     def camera_to_base(self) -> np.ndarray:
@@ -108,6 +109,7 @@ class SimulatedCell:
 
     def step(self, dt: float):
         """Advance dt seconds: integrate gripper velocities (speed-limited, timed out), re-solve."""
+        previous = [(g.position.copy(), g.rotation.copy()) for g in self.grippers]
         for grip in self.grippers:
             v, w = grip.command[:3].copy(), grip.command[3:].copy()
             if grip.command_age > self.command_timeout:
@@ -123,7 +125,14 @@ class SimulatedCell:
         self.time += dt
         constrained, prescribed = self._constraints()
         guess = self.x + self._last_motion  # predictor: the object keeps moving as it just did
-        x_new = self.solver.solve(guess, constrained, prescribed)
+        try:
+            x_new = self.solver.solve(guess, constrained, prescribed)
+        except InversionError:  # the object resists: the grippers stall where they were
+            for grip, (p, R) in zip(self.grippers, previous):
+                grip.position, grip.rotation = p, R
+            self.stalls += 1
+            self._last_motion = np.zeros_like(self.x)
+            return
         self._last_motion = x_new - self.x
         self.x = x_new
 

@@ -34,6 +34,10 @@ def element_stiffness(nodes, tets, young_modulus, poisson_ratio) -> np.ndarray:
     return (K * vol[:, None, None, None, None]).reshape(len(tets), 12, 12)
 
 
+class InversionError(RuntimeError):
+    """The prescribed motion cannot be reached without inverting a tet (the object would tear)."""
+
+
 class QuasiStaticSolver:
     """x = argmin elastic energy subject to x[constrained] = prescribed. Positions in metres."""
 
@@ -104,15 +108,17 @@ class QuasiStaticSolver:
         w, Q = np.linalg.eigh(0.5 * (H + H.transpose(0, 2, 1)))
         return g_e, np.einsum("eij,ej,ekj->eik", Q, np.clip(w, 0.0, None), Q)
 
-    def solve(self, x_guess: np.ndarray, constrained: np.ndarray, prescribed: np.ndarray) -> np.ndarray:
-        """Equilibrium positions (N, 3). constrained: (N,) bool; prescribed: (N, 3) used where constrained."""
+    def solve(self, x_guess: np.ndarray, constrained: np.ndarray, prescribed: np.ndarray, _depth: int = 0):
+        """Equilibrium positions (N, 3). constrained: (N,) bool; prescribed: (N, 3) used where constrained.
+
+        Raises InversionError when the constrained nodes cannot get there without inverting a tet."""
         c = np.repeat(constrained, 3)
         free = ~c
         x = np.array(x_guess, dtype=float)
         if self.formulation == "linear":
             return self._solve_linear(x, c, constrained, prescribed)
         # move the constrained nodes in increments that keep every tet un-inverted
-        x = self._apply_constraints(x, constrained, prescribed)
+        x = self._apply_constraints(x, constrained, prescribed, _depth)
         for _ in range(self.iterations):
             g_e, H_e = self._gradient_hessian(x)
             g = np.bincount(self._dofs.ravel(), weights=g_e.ravel(), minlength=self.n_dof)
@@ -126,16 +132,18 @@ class QuasiStaticSolver:
                 break
         return x
 
-    def _apply_constraints(self, x, constrained, prescribed, depth=0):
+    def _apply_constraints(self, x, constrained, prescribed, depth):
         """x with the constrained nodes at `prescribed`; a move that would invert a tet is split in
-        halves, each half followed by an equilibrium solve."""
+        halves (at most 4 levels), each half followed by an equilibrium solve."""
         target = x.copy()
         target[constrained] = prescribed[constrained]
-        if np.isfinite(self.energy(target)) or depth >= 6:
+        if np.isfinite(self.energy(target)):
             return target
+        if depth >= 4:
+            raise InversionError("prescribed motion inverts the mesh")
         half = x.copy()
         half[constrained] = 0.5 * (x[constrained] + prescribed[constrained])
-        x_half = self.solve(self._apply_constraints(x, constrained, half, depth + 1), constrained, half)
+        x_half = self.solve(x, constrained, half, depth + 1)
         return self._apply_constraints(x_half, constrained, prescribed, depth + 1)
 
     def _line_search(self, x, d, slope) -> float:

@@ -11,7 +11,7 @@ from ..frames import transform_points
 from ..graph import ModalGraph, build_graph
 from ..metrics import chamfer_distance, mesh_error, oscillation_amplitude
 from ..servo import ShapeServo
-from .scenario import Scenario
+from .scenario import Scenario, make_events
 
 
 @dataclass
@@ -26,10 +26,18 @@ def make_goal(cell, scenario: Scenario) -> Goal:
     """The paper's way: move the grasp to the target, record the cloud, return to rest."""
     positions, rotations = scenario.goal_poses(cell)
     cell.move_grippers_to(positions, rotations)
+    if scenario.goal_events:  # e.g. a probe that shapes the goal but is absent while servoing
+        run_events = cell.events
+        cell.events = make_events(scenario.goal_events)
+        for e in cell.events:
+            cell.time = 0.5 * (e.start + e.end)  # full push depth
+            cell.step(0.0)
+        cell.events = run_events
     frames = [cell.observe(noise=True) for _ in range(max(1, scenario.goal_frames))]
     cloud, pixels = pixel_mean_cloud(cell, frames)
     goal = Goal(cloud, pixels, cell.x.copy(), np.array([g.position for g in cell.grippers]))
     cell.reset()
+    cell.camera.rng = np.random.default_rng(scenario.seed + 7)  # servo-time noise independent of the goal's
     return goal
 
 

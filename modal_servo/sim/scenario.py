@@ -37,6 +37,7 @@ class Scenario:
     duration: float = 30.0  # s of simulated time
     servo: dict = field(default_factory=dict)  # servo parameter overrides (dotted names)
     events: list = field(default_factory=list)
+    goal_events: list = field(default_factory=list)  # pushes held while the goal is recorded (unreachable goals)
     reachable: bool = True
     formulation: str = "neohookean"
     seed: int = 0
@@ -44,7 +45,7 @@ class Scenario:
     @classmethod
     def from_dict(cls, d: dict) -> "Scenario":
         goal = d.get("goal", {})
-        known = {"name", "description", "object", "camera", "goal", "goal_frames", "duration", "servo", "events",
+        known = {"name", "description", "object", "camera", "goal", "goal_frames", "duration", "servo", "events", "goal_events",
                  "reachable", "formulation", "seed"}
         unknown = set(d) - known
         if unknown:
@@ -55,7 +56,7 @@ class Scenario:
             goal_translation=goal.get("translation", [[0.0, 0.03, 0.0]]),
             goal_rotation_rpy=goal.get("rotation_rpy"), goal_frames=int(d.get("goal_frames", 10)),
             duration=float(d.get("duration", 30.0)), servo=dict(d.get("servo", {})),
-            events=list(d.get("events", [])), reachable=bool(d.get("reachable", True)),
+            events=list(d.get("events", [])), goal_events=list(d.get("goal_events", [])), reachable=bool(d.get("reachable", True)),
             formulation=d.get("formulation", "neohookean"), seed=int(d.get("seed", 0)),
         )
 
@@ -64,9 +65,8 @@ class Scenario:
         kind = obj_kw.pop("kind")
         obj = make_object(kind, **obj_kw)
         cam_kw = {k: tuple(v) if isinstance(v, list) else v for k, v in self.camera.items()}
-        events = [Event(**{k: tuple(v) if isinstance(v, list) else v for k, v in e.items()}) for e in self.events]
         return SimulatedCell(obj, CameraSpec(**cam_kw), formulation=self.formulation,
-                             seed=self.seed if seed is None else seed, events=events)
+                             seed=self.seed if seed is None else seed, events=make_events(self.events))
 
     def goal_poses(self, cell: SimulatedCell):
         """Target gripper positions (k, 3) and rotations (k, 3, 3) or None."""
@@ -82,6 +82,10 @@ class Scenario:
             rpy = np.asarray(self.goal_rotation_rpy, float).reshape(-1, 3)
             rots = [Rotation.from_euler("xyz", r).as_matrix() for r in rpy]
         return start + trans, rots
+
+
+def make_events(specs: list) -> list:
+    return [Event(**{k: tuple(v) if isinstance(v, list) else v for k, v in e.items()}) for e in specs]
 
 
 def scenario_names() -> list[str]:

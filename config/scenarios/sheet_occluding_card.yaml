@@ -1,0 +1,7 @@
+name: sheet_occluding_card
+description: sheet_pull_right with a card covering about half of the sheet (the vise side) from 4 s to 8 s.
+object: {kind: sheet}
+camera: {stride: 14}
+goal: {translation: [[0.0, -0.03, 0.02]]}
+events: [{kind: occluder, start: 4.0, end: 8.0, center: [-0.045, 0.0, 0.12], size: [0.07, 0.16]}]
+duration: 30.0

@@ -1,0 +1,36 @@
+"""modal_servo: ament_python package; also a plain pip package (console_scripts)."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "modal_servo"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
+        (f"share/{PACKAGE}/bags", glob("bags/*.md")),
+    ],
+    install_requires=["numpy", "scipy", "pyyaml", "scikit-fem", "mcap", "rosbags", "matplotlib"],
+    extras_require={"test": ["pytest", "hypothesis"]},
+    zip_safe=True,
+    maintainer="modal_servo developers",
+    maintainer_email="modal-servo@example.com",
+    description="Modal-graph 3D shape servoing of deformable objects from raw point clouds",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            f"servo_node = {PACKAGE}.nodes.servo_node:main",
+            f"sim_cell = {PACKAGE}.nodes.sim_cell_node:main",
+            f"bag_recorder = {PACKAGE}.nodes.bag_recorder:main",
+            f"bag_player = {PACKAGE}.nodes.bag_player:main",
+            f"modal-servo = {PACKAGE}.cli:main",
+        ],
+    },
+)

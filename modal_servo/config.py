@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from .controller import ControllerGains
 from .features import NORMALIZATIONS, PropagationParams
@@ -91,6 +92,7 @@ PARAMETERS = [
     Param("safety.workspace_max", [10.0, 10.0, 10.0], "upper corner of the allowed box (m)", -1e3, 1e3),
     Param("twist_stamped", False, "publish TwistStamped (MoveIt Servo) instead of Twist", runtime=False),
     Param("goal_cloud_path", "", "PLY/PCD/.npy goal cloud (base frame) loaded at start; empty: none"),
+    Param("autostart", False, "start servoing as soon as a goal, a cloud and a pose are there"),
 ]
 PARAMETER_TABLE = {p.name: p for p in PARAMETERS}
 
@@ -193,6 +195,30 @@ class ServoConfig:
         except ValueError as exc:
             raise ConfigError(str(exc)) from exc
         return cls(graph, v["graph.stiffness_scale"], v["graph.pose_mode"], prop, gains, v)
+
+
+def config_dir() -> Path:
+    """config/ of a source checkout, else the installed share/modal_servo/config."""
+    import sys
+
+    for c in (Path(__file__).resolve().parents[1] / "config", Path(sys.prefix) / "share" / "modal_servo" / "config"):
+        if c.is_dir():
+            return c
+    raise FileNotFoundError("modal_servo config/ not found (neither a source checkout nor an install)")
+
+
+def dump_yaml(values: dict, node_name: str = "servo_node") -> str:
+    """A ROS params file (nested maps) for flat values."""
+    import yaml
+
+    tree: dict = {}
+    for name, value in values.items():
+        *groups, leaf = name.split(".")
+        d = tree
+        for g in groups:
+            d = d.setdefault(g, {})
+        d[leaf] = value
+    return yaml.safe_dump({node_name: {"ros__parameters": tree}}, sort_keys=False, default_flow_style=None)
 
 
 def load_yaml(path, node_name: str = "servo_node") -> dict:

@@ -54,6 +54,36 @@ def pixel_mean_cloud(cell, frames):
     return transform_points(cell.camera_to_base, cell.camera.ray_dirs_cam[pixels] * depth[:, None]), pixels
 
 
+class GroundTruth:
+    """Metrics the simulation knows and a real cell does not: per-frame and per-pixel-mean Chamfer
+    distance to the goal cloud, noise-free surface CD, mesh error e_x, grasp error e_d."""
+
+    def __init__(self, cell, goal: Goal, mean_frames: int = 10):
+        self.cell, self.goal, self.mean_frames = cell, goal, mean_frames
+        self.goal_surface = goal.mesh_nodes[np.unique(cell.faces)]
+        self.recent = []  # last observations (points camera frame, pixels)
+
+    def frame(self, pts_cam: np.ndarray, pixels: np.ndarray) -> dict:
+        cell, goal = self.cell, self.goal
+        self.recent = (self.recent + [(pts_cam, pixels)])[-self.mean_frames:]
+        e_x = mesh_error(cell.x, goal.mesh_nodes)
+        grasp = np.array([g.position for g in cell.grippers])
+        return {
+            "cd_mm": 1e3 * chamfer_distance(transform_points(cell.camera_to_base, pts_cam), goal.cloud_base),
+            "true_cd_mm": 1e3 * chamfer_distance(cell.surface_points(), self.goal_surface),
+            "e_x": e_x,
+            "mesh_rms_mm": 1e3 * np.sqrt(e_x / len(cell.x)),
+            "e_d_mm": 1e3 * float(np.linalg.norm(grasp - goal.grasp_positions)),
+        }
+
+    def mean_cloud(self) -> np.ndarray:
+        return pixel_mean_cloud(self.cell, self.recent)[0]
+
+    def mean_cd_mm(self) -> float:
+        """CD (mm) of the per-pixel mean of the last frames vs the goal (captured the same way)."""
+        return 1e3 * chamfer_distance(self.mean_cloud(), self.goal.cloud_base) if self.recent else float("nan")
+
+
 @dataclass
 class RunResult:
     scenario: str
@@ -126,51 +156,43 @@ def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: Mo
 
     history = {key: [] for key in ("t", "e_s", "z", "cd_mm", "true_cd_mm", "e_x", "mesh_rms_mm", "e_d_mm", "speed",
                                    "points", "holding", "theta_min", "theta_max", "grasp")}
-    goal_surface = goal.mesh_nodes[np.unique(cell.faces)]
+    truth = GroundTruth(cell, goal, scenario.goal_frames)
     converge_time = float("nan")
-    recent = []  # the last goal_frames observations, for the final per-pixel mean cloud
     n_steps = int(round(scenario.duration * rate))
     for step in range(n_steps):
         pts_cam, pix = cell.observe()
         pts = transform_points(T_cb, pts_cam)
         ee = np.stack([cell.gripper_pose(i) for i in range(k)])
+        theta = (float("nan"), float("nan"))
         if controller == "cartesian":
             twists, e_norm, z_norm, holding = law.step(pts, pix, ee)
         else:
             if not law.started:
                 law.start(pts, ee, cell.camera.spec.position)
             out = law.step(pts, ee)
-            twists, holding = out.twists, out.holding
-            st = out.state
-            e_norm = float(np.linalg.norm(st.e_s)) if st is not None else float("nan")
-            z_norm = float(np.linalg.norm(st.z)) if st is not None else float("nan")
-            history["theta_min"].append(float(st.theta.min()) if st is not None else float("nan"))
-            history["theta_max"].append(float(st.theta.max()) if st is not None else float("nan"))
-            if st is not None and st.converged and np.isnan(converge_time):
-                converge_time = step * dt
+            twists, holding, st = out.twists, out.holding, out.state
+            e_norm = z_norm = float("nan")
+            if st is not None:
+                e_norm, z_norm = float(np.linalg.norm(st.e_s)), float(np.linalg.norm(st.z))
+                theta = (float(st.theta.min()), float(st.theta.max()))
+                if st.converged and np.isnan(converge_time):
+                    converge_time = step * dt
         cell.command(twists)
+        for key, value in truth.frame(pts_cam, pix).items():
+            history[key].append(value)
         history["t"].append(step * dt)
         history["e_s"].append(e_norm)
         history["z"].append(z_norm)
-        history["cd_mm"].append(1e3 * chamfer_distance(pts, goal.cloud_base))
-        history["true_cd_mm"].append(1e3 * chamfer_distance(cell.surface_points(), goal_surface))
-        ex = mesh_error(cell.x, goal.mesh_nodes)
-        history["e_x"].append(ex)
-        history["mesh_rms_mm"].append(1e3 * np.sqrt(ex / len(cell.x)))
-        grasp = np.array([g.position for g in cell.grippers])
-        history["e_d_mm"].append(1e3 * float(np.linalg.norm(grasp - goal.grasp_positions)))
+        history["theta_min"].append(theta[0])
+        history["theta_max"].append(theta[1])
         history["speed"].append(float(np.linalg.norm(twists[:, :3], axis=1).max()))
         history["points"].append(len(pts))
         history["holding"].append(holding)
-        history["grasp"].append(grasp.ravel().tolist())
-        recent.append((pts_cam, pix))
-        del recent[:-scenario.goal_frames]
+        history["grasp"].append(np.array([g.position for g in cell.grippers]).ravel().tolist())
         cell.step(dt)
         if progress is not None:
             progress((step + 1) / n_steps, history)
         if stop_on_convergence and not np.isnan(converge_time):
             break
-    final_cloud, _ = pixel_mean_cloud(cell, recent)
     return RunResult(scenario.name, controller, not np.isnan(converge_time), converge_time, history,
-                     time.perf_counter() - t_wall, 1e3 * chamfer_distance(final_cloud, goal.cloud_base),
-                     goal.cloud_base, final_cloud)
+                     time.perf_counter() - t_wall, truth.mean_cd_mm(), goal.cloud_base, truth.mean_cloud())

@@ -1,0 +1,35 @@
+# servo_node parameters: ros2 run modal_servo servo_node --ros-args --params-file config/servo.yaml
+# Defaults of every parameter; ranges and meanings: README (Parameters) or modal_servo/config.py.
+servo_node:
+  ros__parameters:
+    graph:
+      size: [0.03, 0.045, 0.0025]
+      squareness: [1.0, 1.0]
+      node_count: 418
+      young_modulus: 1000000000.0
+      poisson_ratio: 0.4
+      mass: 0.05
+      num_modes: 20
+      mode_indices: [0]
+      stiffness_scale: normalized
+      pose_mode: moments
+    propagation: {c: 2.0, r_s_initial: 2.0, r_s_running: .inf}
+    features: {normalize: points, camera_facing: true, outlier_radius: 10.0, min_points: 10}
+    controller: {rate_hz: 15.0, k_s: 1.0, k: 0.65, k_d: 0.1, gamma: 800.0, theta_min: 0.05,
+      theta_max: 20.0, rotation: false, converge_rel_tol: 0.1, converge_speed: 0.002,
+      converge_ticks: 15, stop_on_convergence: true, resume_factor: 2.0}
+    frames:
+      base_frame: base_link
+      camera_frame: ''
+      camera_to_base: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+      grasp_offset: [0.0, 0.0, 0.0]
+    safety:
+      max_linear_speed: 0.02
+      max_angular_speed: 0.2
+      cloud_timeout: 0.5
+      pose_timeout: 0.2
+      workspace_min: [-10.0, -10.0, -10.0]
+      workspace_max: [10.0, 10.0, 10.0]
+    twist_stamped: false
+    goal_cloud_path: ''
+    autostart: false

@@ -1,0 +1,39 @@
+"""Baseline of the paper's 6.2.2: Cartesian point features with a diminishing-rigidity Jacobian
+(Berenson 2013). It needs point correspondences, which the simulated camera's fixed pixel lattice
+provides (points at the same pixel in the goal and the current frame); the modal controller needs none.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..servo import clamp_twists
+
+
+class CartesianDiminishingRigidity:
+    """v = -k_b J^+ (x(p) - x*(p)), J_j = exp(-k_r |x_j - r|) I_3 for every corresponding point j."""
+
+    def __init__(self, goal_points: np.ndarray, goal_pixels: np.ndarray, values: dict, gain: float = 1.0,
+                 rigidity: float = 20.0):
+        self.goal = {int(p): x for p, x in zip(goal_pixels, goal_points)}
+        self.gain = gain  # k_b, 1/s
+        self.rigidity = rigidity  # k_r, 1/m
+        self.max_linear = values["safety.max_linear_speed"]
+        self.max_angular = values["safety.max_angular_speed"]
+        self.e0 = None
+
+    def step(self, points: np.ndarray, pixels: np.ndarray, ee_poses: np.ndarray):
+        """-> (twists (k, 6), ||x - x*||, same (no filter), holding reason)."""
+        k = len(ee_poses)
+        pairs = [(x, self.goal[int(p)]) for x, p in zip(points, pixels) if int(p) in self.goal]
+        if len(pairs) < 3:
+            return np.zeros((k, 6)), float("nan"), float("nan"), "too few corresponding points"
+        x = np.array([a for a, _ in pairs])
+        x_star = np.array([b for _, b in pairs])
+        r = ee_poses[:, :3, 3]
+        w = np.exp(-self.rigidity * np.linalg.norm(x[:, None, :] - r[None], axis=2))  # (n, k)
+        J = np.einsum("nk,ij->nikj", w, np.eye(3)).reshape(3 * len(x), 3 * k)
+        err = (x - x_star).ravel()
+        v = -self.gain * np.linalg.pinv(J) @ err
+        twists = np.concatenate([v.reshape(k, 3), np.zeros((k, 3))], axis=1)
+        norm = float(np.linalg.norm(err) / np.sqrt(len(x)))
+        return clamp_twists(twists, self.max_linear, self.max_angular), norm, norm, ""

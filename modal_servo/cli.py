@@ -1,0 +1,229 @@
+"""`modal-servo`: demo, run, study, graph, bench, replay, report."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+DEFAULT_SCENARIO = "sheet_pull_right"
+
+
+class Progress:
+    """A one-line progress bar on stderr (quiet when stderr is not a terminal, except every 10 %)."""
+
+    def __init__(self, label: str, width: int = 30):
+        self.label, self.width = label, width
+        self.tty = sys.stderr.isatty()
+        self._last_decile = -1
+        self._start = time.perf_counter()
+
+    def __call__(self, fraction: float, text: str = ""):
+        fraction = min(max(fraction, 0.0), 1.0)
+        decile = int(fraction * 10)
+        if not self.tty and decile == self._last_decile:
+            return
+        self._last_decile = decile
+        bar = "#" * int(fraction * self.width)
+        line = f"{self.label} [{bar:<{self.width}}] {100 * fraction:5.1f}% {text}"
+        sys.stderr.write(("\r" + line) if self.tty else (line + "\n"))
+        sys.stderr.flush()
+
+    def done(self):
+        if self.tty:
+            sys.stderr.write("\n")
+
+
+def _write_json(path, data):
+    if path:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(json.dumps(data, indent=2, default=float) + "\n")
+
+
+def _servo_overrides(args) -> dict:
+    values = {}
+    if getattr(args, "params", None):
+        from .config import load_yaml
+
+        values.update(load_yaml(args.params))
+    for item in getattr(args, "set", None) or []:
+        import yaml
+
+        name, _, text = item.partition("=")
+        values[name.strip()] = yaml.safe_load(text)
+    return values
+
+
+# ---- graph ------------------------------------------------------------------------------------
+def cmd_graph(args) -> int:
+    from .config import ServoConfig, load_yaml
+    from .graph import build_graph
+
+    values = load_yaml(args.params) if args.params else {}
+    config = ServoConfig.from_values(values)
+    t0 = time.perf_counter()
+    graph = build_graph(config.graph, use_cache=not args.no_cache)
+    summary = graph.summary()
+    summary["build_seconds"] = time.perf_counter() - t0
+    ev = graph.eigenvalues
+    print(f"modal graph: {summary['nodes']} nodes ({summary['boundary_nodes']} boundary), {summary['tets']} tets, "
+          f"{graph.num_modes} modes {list(graph.mode_numbers)[:8]}{' ...' if graph.num_modes > 8 else ''}")
+    print(f"  size {graph.shape.size} m, squareness {graph.shape.squareness}")
+    print(f"  eigenvalues: rigid {ev[:min(6, len(ev))].max():.2e} (max), first elastic "
+          f"{graph.first_elastic_eigenvalue:.4e}, last {ev[-1]:.4e}")
+    print(f"  mean squared boundary edge length dbar = {graph.mean_edge_sqdist:.4f} rad^2")
+    print(f"  built in {summary['build_seconds'] * 1e3:.1f} ms ({'cache' if graph.from_cache else 'cold solve'})")
+    _write_json(args.json, summary)
+    if args.png:
+        from .plots import plot_graph
+
+        plot_graph(graph, args.png)
+        print(f"  figure: {args.png}")
+    return 0
+
+
+# ---- run (core loop, no DDS) -------------------------------------------------------------------
+def cmd_run(args) -> int:
+    from .sim.loop import run_scenario
+    from .sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if args.duration:
+        scenario.duration = args.duration
+    bar = Progress(f"{scenario.name} ({args.controller})")
+
+    def progress(fraction, history):
+        bar(fraction, f"t={history['t'][-1]:5.1f}s CD={history['cd_mm'][-1]:6.2f}mm")
+
+    result = run_scenario(scenario, _servo_overrides(args), controller=args.controller, progress=progress)
+    bar.done()
+    summary = result.summary()
+    _print_summary(summary)
+    _write_json(args.json, summary)
+    if args.png:
+        from .plots import plot_run
+
+        plot_run(result.history, args.png, f"{scenario.name} ({args.controller})", result.goal_cloud,
+                 result.final_cloud)
+        print(f"report figure: {args.png}")
+    return 0
+
+
+def _print_summary(s: dict):
+    print(f"{s['scenario']}: {'converged' if s['converged'] else 'not converged'}"
+          + (f" at {s['converge_time_s']:.1f} s" if s['converged'] else ""))
+    print(f"  Chamfer distance {s['initial_cd_mm']:.2f} -> {s['final_cd_mm']:.2f} mm "
+          f"(per frame {s['final_frame_cd_mm']:.2f} mm, noise-free {s['final_true_cd_mm']:.2f} mm)")
+    print(f"  grasp error {s['final_grasp_error_mm']:.2f} mm, mesh rms {s['final_mesh_rms_mm']:.2f} mm, "
+          f"max speed {1e3 * s['max_speed']:.1f} mm/s, {s['steps']} steps in {s['wall_seconds']:.1f} s")
+
+
+# ---- study ------------------------------------------------------------------------------------
+def cmd_study(args) -> int:
+    from .study import run_studies
+
+    return run_studies(args)
+
+
+# ---- demo, bench, replay, report: in their own modules ------------------------------------------
+def cmd_demo(args) -> int:
+    from .demo import run_demo
+
+    return run_demo(args)
+
+
+def cmd_bench(args) -> int:
+    from .bench import run_bench
+
+    return run_bench(args)
+
+
+def cmd_replay(args) -> int:
+    from .bag.replay import run_replay
+
+    return run_replay(args)
+
+
+def cmd_report(args) -> int:
+    from .bag.report import run_report
+
+    return run_report(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="modal-servo", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def servo_args(sp):
+        sp.add_argument("--params", help="servo parameters YAML (servo_node: ros__parameters: ...)")
+        sp.add_argument("--set", action="append", metavar="NAME=VALUE", help="override one servo parameter")
+
+    sp = sub.add_parser("demo", help="closed-loop demo over DDS: sim_cell + servo_node + bag_recorder")
+    sp.add_argument("--scenario", default=DEFAULT_SCENARIO)
+    sp.add_argument("--json", help="write the result JSON here")
+    sp.add_argument("--png", default=None, help="report figure (default: next to the bag)")
+    sp.add_argument("--bag", default=None, help="bag folder to record (default: ./demo_<scenario>_bag)")
+    sp.add_argument("--timeout", type=float, default=None, help="wall-clock limit in seconds")
+    sp.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random 100-199)")
+    servo_args(sp)
+    sp.set_defaults(func=cmd_demo)
+
+    sp = sub.add_parser("run", help="closed loop in the core (no DDS) on a simulated scenario")
+    sp.add_argument("--scenario", default=DEFAULT_SCENARIO)
+    sp.add_argument("--controller", default="modal", choices=["modal", "modal_plain", "cartesian"])
+    sp.add_argument("--duration", type=float, default=None, help="simulated seconds (default: scenario's)")
+    sp.add_argument("--json")
+    sp.add_argument("--png")
+    servo_args(sp)
+    sp.set_defaults(func=cmd_run)
+
+    sp = sub.add_parser("study", help="the paper's simulation studies (Section 6) as a table")
+    sp.add_argument("--json")
+    sp.add_argument("--png", default="study.png")
+    sp.add_argument("--quick", action="store_true", help="shorter runs (CI)")
+    sp.add_argument("--only", nargs="*", help="study ids to run (1-6)")
+    sp.set_defaults(func=cmd_study)
+
+    sp = sub.add_parser("graph", help="build (or load) a modal graph and print its summary")
+    sp.add_argument("--params", help="servo parameters YAML")
+    sp.add_argument("--json")
+    sp.add_argument("--png")
+    sp.add_argument("--no-cache", action="store_true")
+    sp.set_defaults(func=cmd_graph)
+
+    sp = sub.add_parser("bench", help="per-stage latency benchmark")
+    sp.add_argument("--json")
+    sp.add_argument("--quick", action="store_true")
+    sp.add_argument("--dds", action="store_true", help="also measure end-to-end latency over DDS")
+    sp.set_defaults(func=cmd_bench)
+
+    sp = sub.add_parser("replay", help="run the servo core offline over a bag")
+    sp.add_argument("bag")
+    sp.add_argument("--json")
+    sp.add_argument("--compare", action="store_true", help="compare with the twists recorded in the bag")
+    servo_args(sp)
+    sp.set_defaults(func=cmd_replay)
+
+    sp = sub.add_parser("report", help="the paper's figures for a recorded run")
+    sp.add_argument("bag")
+    sp.add_argument("--png", required=True)
+    servo_args(sp)
+    sp.set_defaults(func=cmd_report)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"modal-servo {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

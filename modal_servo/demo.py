@@ -1,0 +1,224 @@
+"""`modal-servo demo`: sim_cell, servo_node and bag_recorder as separate processes over
+localhost-only DDS; makes the goal, starts the servo, follows it to convergence, writes the result."""
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .config import config_dir, dump_yaml, load_yaml, validate
+from .frames import quaternion_xyzw
+
+RECORDED = ["points", "ee_pose", "twist_cmd", "goal_points", "/servo_node/status", "/sim_cell/metrics"]
+
+
+def dds_env(domain_id: int | None = None) -> dict:
+    """Environment that keeps DDS on this host, with its own domain id."""
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else random.randint(100, 199))
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+def servo_params_file(scenario, overrides: dict, directory: Path) -> Path:
+    """servo.yaml + the scenario's servo overrides + the simulated camera extrinsic, as a params file."""
+    values = load_yaml(config_dir() / "servo.yaml")
+    values.update(scenario.servo)
+    values.update(overrides)
+    T = scenario.make_cell().camera_to_base
+    values["frames.camera_to_base"] = [float(v) for v in list(T[:3, 3]) + list(quaternion_xyzw(T))]
+    values["frames.camera_frame"] = "camera_optical_frame"
+    validate(values)  # a bad override fails here, naming the parameter
+    path = directory / "servo_demo.yaml"
+    path.write_text(dump_yaml(values))
+    return path
+
+
+class Processes:
+    """Child processes that are stopped (SIGINT, then SIGKILL) on exit."""
+
+    def __init__(self, env, log_dir: Path):
+        self.env, self.log_dir, self.procs = env, log_dir, []
+
+    def start(self, name: str, module: str, *args: str):
+        log = open(self.log_dir / f"{name}.log", "w")
+        proc = subprocess.Popen([sys.executable, "-m", module, *args], env=self.env, stdout=log,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+        self.procs.append((name, proc, log))
+        return proc
+
+    def check(self):
+        for name, proc, _ in self.procs:
+            if proc.poll() is not None:
+                tail = (self.log_dir / f"{name}.log").read_text()[-2000:]
+                raise RuntimeError(f"{name} exited with code {proc.returncode}:\n{tail}")
+
+    def stop(self, timeout: float = 10.0):
+        for _, proc, _ in reversed(self.procs):
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + timeout
+        for _, proc, log in reversed(self.procs):
+            try:
+                proc.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            log.close()
+
+
+def run_demo(args) -> int:
+    from .cli import Progress, _servo_overrides, _write_json
+    from .sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    bag = Path(args.bag or f"demo_{scenario.name}_bag").resolve()
+    if bag.exists():
+        import shutil
+
+        shutil.rmtree(bag)
+    work = Path(tempfile.mkdtemp(prefix="modal_servo_demo_"))
+    env = dds_env(args.domain_id)
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")})
+    params = servo_params_file(scenario, _servo_overrides(args), work)
+    print(f"demo: {scenario.name} - {scenario.description}")
+    print(f"  DDS localhost only, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}; logs in {work}")
+    procs = Processes(env, work)
+    procs.start("sim_cell", "modal_servo.nodes.sim_cell_node", "--ros-args", "-p", f"scenario:={args.scenario}")
+    procs.start("servo_node", "modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
+    procs.start("bag_recorder", "modal_servo.nodes.bag_recorder", "-o", str(bag), *RECORDED)
+    try:
+        result, history = _drive(scenario, procs, args.timeout or 3.0 * scenario.duration + 60.0, Progress)
+    finally:
+        procs.stop()
+    result["bag"] = str(bag)
+    print(f"{scenario.name}: {'converged' if result['converged'] else 'not converged'} after "
+          f"{result['sim_time_s']:.1f} s simulated ({result['steps']} control steps)")
+    print(f"  Chamfer distance {result['initial_cd_mm']:.2f} -> {result['final_cd_mm']:.2f} mm "
+          f"(per-pixel mean of the last frames; per frame {result['final_frame_cd_mm']:.2f} mm), "
+          f"grasp error {result['final_grasp_error_mm']:.2f} mm")
+    print(f"  bag: {bag}")
+    png = args.png or str(bag) + "_report.png"
+    if history["t"]:
+        from .plots import plot_run
+
+        plot_run(history, png, f"{scenario.name} over DDS")
+        print(f"  report: {png}")
+    _write_json(args.json, result)
+    return 0
+
+
+def _drive(scenario, procs, timeout: float, Progress):
+    """The demo's own node: make the goal, start the servo, watch status and metrics."""
+    import rclpy
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    rclpy.init()
+    node = rclpy.create_node("modal_servo_demo")
+    status, metrics = {}, []
+    history = {k: [] for k in ("t", "e_s", "z", "cd_mm", "true_cd_mm", "mesh_rms_mm", "e_d_mm", "speed", "points")}
+    last_status = {}
+
+    def on_status(msg):
+        last_status.clear()
+        last_status.update(json.loads(msg.data))
+
+    def on_metrics(msg):
+        m = json.loads(msg.data)
+        metrics.append(m)
+        for key in ("t", "cd_mm", "true_cd_mm", "mesh_rms_mm", "e_d_mm", "speed", "points"):
+            history[key].append(m[key])
+        history["e_s"].append(last_status.get("e_s_norm", float("nan")))
+        history["z"].append(last_status.get("z_norm", float("nan")))
+
+    node.create_subscription(String, "/servo_node/status", on_status, 10)
+    node.create_subscription(String, "/sim_cell/metrics", on_metrics, 50)
+    deadline = time.monotonic() + timeout
+
+    def call(name, ready_timeout=60.0):
+        client = node.create_client(Trigger, name)
+        t_end = time.monotonic() + ready_timeout
+        while not client.wait_for_service(timeout_sec=0.5):
+            procs.check()
+            if time.monotonic() > t_end:
+                raise RuntimeError(f"service {name} did not appear within {ready_timeout:.0f} s")
+        future = client.call_async(Trigger.Request())
+        while not future.done():
+            rclpy.spin_once(node, timeout_sec=0.1)
+            procs.check()
+        return future.result()
+
+    try:
+        res = call("/sim_cell/make_goal")
+        print(f"  sim_cell: {res.message}")
+        t_end = time.monotonic() + 30.0
+        while not last_status.get("goal"):
+            rclpy.spin_once(node, timeout_sec=0.1)
+            procs.check()
+            if time.monotonic() > t_end:
+                raise RuntimeError("servo_node did not receive the goal within 30 s")
+        while True:
+            res = call("/servo_node/start")
+            if res.success:
+                break
+            if time.monotonic() > t_end:
+                raise RuntimeError(f"servo_node refused to start: {res.message}")
+            time.sleep(0.2)
+        print("  servo_node: servoing")
+        metrics.clear()
+        for v in history.values():
+            v.clear()
+        t_start = None
+        bar = Progress("  servo", 30)
+        converged_since = None
+        while time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+            procs.check()
+            if not metrics:
+                continue
+            m = metrics[-1]
+            t_start = metrics[0]["t"] if t_start is None else t_start
+            elapsed = m["t"] - t_start
+            bar(min(1.0, elapsed / scenario.duration),
+                f"t={elapsed:5.1f}s CD={m['cd_mm']:5.2f}mm e_d={m['e_d_mm']:5.1f}mm "
+                f"{last_status.get('mode', '')} {last_status.get('holding', '')[:40]}")
+            if last_status.get("mode") == "converged":
+                converged_since = converged_since or time.monotonic()
+                if time.monotonic() - converged_since > 1.0:
+                    break
+            else:
+                converged_since = None
+            if elapsed >= scenario.duration:
+                break
+        bar.done()
+        call("/servo_node/stop")
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    if not metrics:
+        raise RuntimeError("no metrics received from sim_cell")
+    last = metrics[-1]
+    tail = [x["cd_mm"] for x in metrics[-15:]]
+    result = {
+        "scenario": scenario.name,
+        "converged": last_status.get("mode") == "converged",
+        "final_cd_mm": float(last["mean_cd_mm"]),
+        "final_frame_cd_mm": float(np.mean(tail)),
+        "initial_cd_mm": float(metrics[0]["cd_mm"]),
+        "final_true_cd_mm": float(last["true_cd_mm"]),
+        "final_grasp_error_mm": float(last["e_d_mm"]),
+        "final_feature_error": float(last_status.get("e_s_norm", float("nan"))),
+        "sim_time_s": float(last["t"] - metrics[0]["t"]),
+        "steps": len(metrics),
+    }
+    return result, history

@@ -1,0 +1,107 @@
+"""bag_recorder: record topics from the live graph into a rosbag2 bag with MCAP storage.
+
+    bag_recorder -o BAG_DIR [TOPIC ...]        (no topics: everything that appears)
+
+Keeps each topic's type and offered QoS, receive timestamps, and the serialized bytes as they
+arrived. Chunks are flushed to disk every second; SIGINT/SIGTERM finalise the bag cleanly.
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from ..bag.io import TYPESTORE, BagError, flush, message_class, open_writer, rosbags_qos
+
+SKIP = {"/rosout", "/parameter_events"}
+
+
+class BagRecorder(Node):
+    def __init__(self, output: str, topics: list[str]):
+        super().__init__("bag_recorder")
+        self.wanted = {t if t.startswith("/") else "/" + t for t in topics}
+        self.writer = open_writer(output)
+        self.output = output
+        self.connections = {}  # topic -> rosbags connection
+        self.counts = {}
+        self.create_timer(0.2, self._discover)
+        self.create_timer(1.0, self._flush)
+        self._discover()
+
+    def _discover(self):
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self.connections or topic in SKIP or (self.wanted and topic not in self.wanted):
+                continue
+            type_name = types[0]
+            if type_name not in TYPESTORE.types:
+                self.get_logger().warning(f"not recording {topic}: unknown type {type_name}")
+                self.connections[topic] = None
+                continue
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue
+            offered = [i.qos_profile for i in infos]
+            qos = QoSProfile(depth=1000)
+            qos.reliability = ReliabilityPolicy.RELIABLE if all(
+                q.reliability == ReliabilityPolicy.RELIABLE for q in offered) else ReliabilityPolicy.BEST_EFFORT
+            qos.durability = DurabilityPolicy.TRANSIENT_LOCAL if all(
+                q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered) else DurabilityPolicy.VOLATILE
+            conn = self.writer.add_connection(topic, type_name, typestore=TYPESTORE,
+                                              offered_qos_profiles=[rosbags_qos(q) for q in offered])
+            self.connections[topic] = conn
+            self.counts[topic] = 0
+            self.create_subscription(message_class(type_name), topic,
+                                     lambda raw, c=conn, t=topic: self._on_message(c, t, raw), qos, raw=True)
+            self.get_logger().info(f"recording {topic} [{type_name}]")
+
+    def _on_message(self, conn, topic, raw: bytes):
+        self.writer.write(conn, time.time_ns(), raw)
+        self.counts[topic] += 1
+
+    def _flush(self):
+        flush(self.writer)
+
+    def close(self):
+        self.writer.close()
+        total = sum(self.counts.values())
+        self.get_logger().info(f"bag {self.output}: {total} messages on {len(self.counts)} topics")
+
+
+def main(args=None):
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    argv = rclpy.utilities.remove_ros_args(args if args is not None else sys.argv)[1:]
+    parser = argparse.ArgumentParser(prog="bag_recorder", description=__doc__.split("\n")[0])
+    parser.add_argument("-o", "--output", required=True, help="bag folder to create")
+    parser.add_argument("topics", nargs="*", help="topics to record (default: all)")
+    opts = parser.parse_args(argv)
+    try:
+        node = BagRecorder(opts.output, opts.topics)
+    except BagError as exc:
+        print(f"bag_recorder: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    stop = {"now": False}
+
+    def on_signal(signum, frame):
+        stop["now"] = True
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    try:
+        while rclpy.ok() and not stop["now"]:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

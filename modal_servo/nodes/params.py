@@ -1,0 +1,69 @@
+"""Declare the parameter table on an rclpy node and validate changes (start-up and runtime)."""
+from __future__ import annotations
+
+import math
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+
+from ..config import PARAMETERS, PARAMETER_TABLE, ConfigError, validate
+
+
+def _descriptor(p) -> ParameterDescriptor:
+    text = p.description
+    if p.choices:
+        text += f" (one of: {', '.join(p.choices)})"
+    if not p.runtime:
+        text += " [fixed while running]"
+    d = ParameterDescriptor(description=text)
+    scalar = not isinstance(p.default, (list, str, bool))
+    if scalar and p.low is not None and p.high is not None and math.isfinite(p.low) and math.isfinite(p.high):
+        if isinstance(p.default, int):
+            d.integer_range = [IntegerRange(from_value=int(p.low), to_value=int(p.high), step=0)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(p.low), to_value=float(p.high), step=0.0)]
+    elif p.low is not None:
+        d.additional_constraints = f"range [{p.low}, {p.high}]"
+    return d
+
+
+def declare_all(node) -> dict:
+    """Declare every parameter (values from --params-file / -p override the defaults); returns the
+    validated flat values. Raises ConfigError naming the first bad parameter."""
+    values = {}
+    for p in PARAMETERS:
+        try:
+            param = node.declare_parameter(p.name, p.default, _descriptor(p))
+        except Exception as exc:  # rclpy raises type and range errors of its own
+            raise ConfigError(f"parameter '{p.name}': {exc}") from exc
+        values[p.name] = _from_ros(param.value, p.default)
+    return validate(values)
+
+
+def _from_ros(value, default):
+    if isinstance(default, list):
+        return list(value) if value is not None else []
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
+def make_change_validator(node, get_values, is_running):
+    """A set-parameters callback: the whole change is validated together and refused whole."""
+
+    def on_set(params):
+        proposed = dict(get_values())
+        for prm in params:
+            spec = PARAMETER_TABLE.get(prm.name)
+            if spec is None:
+                return SetParametersResult(successful=False, reason=f"unknown parameter '{prm.name}'")
+            if is_running() and not spec.runtime and _from_ros(prm.value, spec.default) != proposed[prm.name]:
+                return SetParametersResult(successful=False,
+                                           reason=f"parameter '{prm.name}' cannot change while the servo runs")
+            proposed[prm.name] = _from_ros(prm.value, spec.default)
+        try:
+            validate(proposed)
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    return on_set

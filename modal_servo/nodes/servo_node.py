@@ -1,0 +1,317 @@
+"""servo_node: PointCloud2 + PoseStamped in, Twist / TwistStamped out at controller.rate_hz.
+
+A thin shell around modal_servo.servo.ShapeServo: it decodes and transforms messages, keeps the
+freshest data with their arrival times, holds still (zero twist) whenever anything is missing,
+stale or invalid, and says why in ~/status, /diagnostics and throttled log lines.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from ..config import ConfigError, ServoConfig
+from ..features import FeatureError
+from ..frames import pose_from_xyzquat, pose_matrix, transform_points
+from ..pointcloud import decode_xyz, encode_xyz
+from ..servo import ShapeServo
+from .params import declare_all, make_change_validator
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def load_goal_file(path: str) -> np.ndarray:
+    """(l, 3) goal points from .npy, or PLY/PCD through Open3D."""
+    if path.endswith(".npy"):
+        pts = np.load(path)
+    else:
+        import open3d as o3d
+
+        pts = np.asarray(o3d.io.read_point_cloud(path).points)
+    pts = np.asarray(pts, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0:
+        raise ValueError(f"goal_cloud_path {path}: expected a non-empty (l, 3) cloud, got shape {pts.shape}")
+    return pts
+
+
+class ServoNode(Node):
+    def __init__(self):
+        super().__init__("servo_node")
+        self.values = declare_all(self)  # raises ConfigError naming the parameter
+        self.config = ServoConfig.from_values(self.values)
+        t0 = time.perf_counter()
+        self.servo = ShapeServo(self.config)
+        g = self.servo.graph
+        self.get_logger().info(
+            f"modal graph: {g.num_nodes} nodes, {g.num_modes} modes, "
+            f"{'cache' if g.from_cache else 'solved'} in {1e3 * (time.perf_counter() - t0):.0f} ms")
+        self.camera_to_base = pose_from_xyzquat(self.values["frames.camera_to_base"])
+        self.cloud = None  # (points base frame, receive time s)
+        self.pose = None  # (4x4, receive time s)
+        self.holding = "waiting for goal, cloud and pose"
+        self._last_log = {}
+        self.add_on_set_parameters_callback(
+            make_change_validator(self, lambda: self.values, lambda: self.servo.started))
+        self.add_post_set_parameters_callback(self._on_params_set)
+
+        self.create_subscription(PointCloud2, "points", self._on_points, qos_profile_sensor_data)
+        self.create_subscription(PoseStamped, "ee_pose", self._on_pose, qos_profile_sensor_data)
+        self.create_subscription(PointCloud2, "goal_points", self._on_goal, LATCHED)
+        twist_type = TwistStamped if self.values["twist_stamped"] else Twist
+        self.twist_pub = self.create_publisher(twist_type, "twist_cmd", 10)
+        self.status_pub = self.create_publisher(String, "~/status", 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.graph_pub = self.create_publisher(PointCloud2, "~/graph_points", 1)
+        self.create_service(Trigger, "~/capture_goal", self._srv_capture_goal)
+        self.create_service(Trigger, "~/start", self._srv_start)
+        self.create_service(Trigger, "~/stop", self._srv_stop)
+        self.create_service(Trigger, "~/reset", self._srv_reset)
+        self.timer = self.create_timer(1.0 / self.values["controller.rate_hz"], self._tick)
+        self._tick_count = 0
+        if self.values["goal_cloud_path"]:
+            self.servo.set_goal(load_goal_file(self.values["goal_cloud_path"]))
+            self.get_logger().info(f"goal loaded from {self.values['goal_cloud_path']}")
+
+    # ---- helpers --------------------------------------------------------------------------
+    def _now(self) -> float:
+        return time.monotonic()
+
+    def _warn_throttled(self, key: str, text: str, period: float = 2.0):
+        now = self._now()
+        if now - self._last_log.get(key, -1e9) >= period:
+            self._last_log[key] = now
+            self.get_logger().warning(text)
+
+    def _on_params_set(self, params):
+        for p in params:
+            self.values[p.name] = p.value if not isinstance(self.values.get(p.name), list) else list(p.value)
+        self.config.values.update(self.values)
+        if self.servo.controller is not None:
+            self.servo.controller.max_linear_speed = self.values["safety.max_linear_speed"]
+            self.servo.controller.max_angular_speed = self.values["safety.max_angular_speed"]
+
+    # ---- inputs ---------------------------------------------------------------------------
+    def _on_points(self, msg: PointCloud2):
+        expected = self.values["frames.camera_frame"]
+        if expected and msg.header.frame_id != expected:
+            self._warn_throttled("frame", f"cloud rejected: frame_id '{msg.header.frame_id}' is not "
+                                          f"frames.camera_frame '{expected}'")
+            return
+        points, problem = decode_xyz(msg)
+        if problem:
+            self._warn_throttled("cloud", f"cloud rejected: {problem}")
+            return
+        self.cloud = (transform_points(self.camera_to_base, points), self._now())
+
+    def _on_pose(self, msg: PoseStamped):
+        base = self.values["frames.base_frame"]
+        if msg.header.frame_id and msg.header.frame_id != base:
+            self._warn_throttled("pose_frame", f"pose rejected: frame_id '{msg.header.frame_id}' is not "
+                                               f"frames.base_frame '{base}'")
+            return
+        p, q = msg.pose.position, msg.pose.orientation
+        try:
+            T = pose_matrix([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])
+        except ValueError as exc:
+            self._warn_throttled("pose", f"pose rejected: {exc}")
+            return
+        if not np.isfinite(T).all():
+            self._warn_throttled("pose", "pose rejected: non-finite position")
+            return
+        self.pose = (T, self._now())
+
+    def _on_goal(self, msg: PointCloud2):
+        points, problem = decode_xyz(msg)
+        if problem:
+            self._warn_throttled("goal", f"goal rejected: {problem}")
+            return
+        goal = points if msg.header.frame_id in ("", self.values["frames.base_frame"]) else \
+            transform_points(self.camera_to_base, points)
+        self.servo.set_goal(goal)
+        self.get_logger().info(f"goal received: {len(goal)} points")
+
+    # ---- services -------------------------------------------------------------------------
+    def _fresh(self):
+        """(points, pose, problem): problem is '' when both inputs are present and fresh."""
+        now = self._now()
+        if self.cloud is None:
+            return None, None, "no cloud received"
+        if self.pose is None:
+            return None, None, "no end-effector pose received"
+        if now - self.cloud[1] > self.values["safety.cloud_timeout"]:
+            return None, None, f"cloud stale ({now - self.cloud[1]:.2f} s > safety.cloud_timeout)"
+        if now - self.pose[1] > self.values["safety.pose_timeout"]:
+            return None, None, f"pose stale ({now - self.pose[1]:.2f} s > safety.pose_timeout)"
+        return self.cloud[0], self.pose[0][None], ""
+
+    def _srv_capture_goal(self, request, response):
+        if self.cloud is None or self._now() - self.cloud[1] > self.values["safety.cloud_timeout"]:
+            response.success, response.message = False, "no fresh cloud to capture"
+            return response
+        try:
+            self.servo.set_goal(self.cloud[0])
+        except FeatureError as exc:
+            response.success, response.message = False, str(exc)
+            return response
+        response.success, response.message = True, f"goal captured: {len(self.cloud[0])} points"
+        return response
+
+    def _start(self) -> str:
+        points, pose, problem = self._fresh()
+        if problem:
+            return problem
+        try:
+            self.servo.start(points, pose, self.camera_to_base[:3, 3])
+        except FeatureError as exc:
+            return str(exc)
+        return ""
+
+    def _srv_start(self, request, response):
+        if self.servo.started:
+            response.success, response.message = True, "already running"
+            return response
+        problem = self._start()
+        response.success = not problem
+        response.message = problem or "servoing"
+        if problem:
+            self.get_logger().warning(f"start refused: {problem}")
+        else:
+            self.get_logger().info("servo started")
+        return response
+
+    def _srv_stop(self, request, response):
+        self.servo.stop()
+        self._publish_twist(np.zeros(6))
+        response.success, response.message = True, "stopped"
+        return response
+
+    def _srv_reset(self, request, response):
+        was_running = self.servo.started
+        self.servo.stop()
+        self._publish_twist(np.zeros(6))
+        if was_running:
+            problem = self._start()
+            response.success, response.message = not problem, problem or "re-initialised at the current shape"
+        else:
+            response.success, response.message = True, "reset (not running)"
+        return response
+
+    # ---- control tick ---------------------------------------------------------------------
+    def _tick(self):
+        self._tick_count += 1
+        state = None
+        twist = np.zeros(6)
+        points, pose, problem = self._fresh()
+        if not self.servo.started:
+            if self.values["autostart"] and self.servo.goal_points is not None and not problem:
+                problem = self._start()
+                if not problem:
+                    self.get_logger().info("servo autostarted")
+            if not self.servo.started:
+                if self.servo.goal_points is None:
+                    problem = "no goal (call ~/capture_goal, publish goal_points or set goal_cloud_path)"
+                self._hold(problem or "not started (call ~/start)")
+                self._publish_twist(twist)
+                self._publish_status(None)
+                return
+        if problem:
+            self._hold(problem)
+        else:
+            out = self.servo.step(points, pose)
+            state = out.state
+            if out.holding:
+                self._hold(out.holding)
+            else:
+                self.holding = ""
+                twist = out.twists[0]
+        self._publish_twist(twist)
+        self._publish_status(state)
+        if self._tick_count % max(1, int(self.values["controller.rate_hz"] // 2)) == 0:
+            self._publish_graph()
+
+    def _hold(self, why: str):
+        """Record (and log, throttled per kind of reason) why this tick's twist is zero."""
+        if why != "converged":
+            self._warn_throttled("hold:" + why.split(":")[0].split(" (")[0], f"holding still: {why}")
+        self.holding = why
+
+    def _publish_twist(self, v):
+        t = Twist()
+        t.linear.x, t.linear.y, t.linear.z = (float(a) for a in v[:3])
+        t.angular.x, t.angular.y, t.angular.z = (float(a) for a in v[3:])
+        if self.values["twist_stamped"]:
+            msg = TwistStamped()
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.header.frame_id = self.values["frames.base_frame"]
+            msg.twist = t
+            self.twist_pub.publish(msg)
+        else:
+            self.twist_pub.publish(t)
+
+    def _publish_status(self, state):
+        mode = "running" if self.servo.started else "idle"
+        if self.servo.converged:
+            mode = "converged"
+        status = {"mode": mode, "holding": self.holding, "goal": self.servo.goal_points is not None}
+        if state is not None:
+            status.update({
+                "e_s_norm": float(np.linalg.norm(state.e_s)), "z_norm": float(np.linalg.norm(state.z)),
+                "theta_min": float(state.theta.min()), "theta_max": float(state.theta.max()),
+                "saturation": float(state.saturation), "s": state.s.tolist(), "s_star": state.s_star.tolist(),
+                "v": state.v.tolist()})
+        self.status_pub.publish(String(data=json.dumps(status)))
+        if self._tick_count % max(1, int(self.values["controller.rate_hz"])) == 0:
+            d = DiagnosticStatus(name="modal_servo: servo_node", hardware_id="shape_servo")
+            d.level = DiagnosticStatus.OK if not self.holding or mode == "converged" else DiagnosticStatus.WARN
+            d.message = self.holding or mode
+            d.values = [KeyValue(key=k, value=str(v)) for k, v in status.items() if not isinstance(v, list)]
+            arr = DiagnosticArray(status=[d])
+            arr.header.stamp = self.get_clock().now().to_msg()
+            self.diag_pub.publish(arr)
+
+    def _publish_graph(self):
+        """The graph's boundary nodes displaced by Phi s (the current features), base frame (RViz)."""
+        s = self.servo
+        if not s.started or s.controller.state is None:
+            return
+        g = s.graph
+        b = g.mesh.boundary
+        nodes = g.mesh.nodes[b] + np.einsum("njm,m->nj", g.modes[b], s.controller.state.s)
+        self.graph_pub.publish(encode_xyz(transform_points(s.graph_to_base, nodes),
+                                          self.values["frames.base_frame"], self.get_clock().now().to_msg()))
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    try:
+        node = ServoNode()
+    except (ConfigError, ValueError) as exc:
+        print(f"servo_node: configuration error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        try:
+            node._publish_twist(np.zeros(6))
+        except Exception:  # context may already be shut down
+            pass
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

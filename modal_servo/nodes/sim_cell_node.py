@@ -1,0 +1,130 @@
+"""sim_cell: the simulated robot-camera cell behind real ROS interfaces.
+
+Subscribes twist_cmd (Twist or TwistStamped, base frame, velocity of the end effector); publishes
+points (camera frame) at camera_rate_hz, ee_pose (base frame) at pose_rate_hz, the goal on
+goal_points (latched) after ~/make_goal, and simulation ground truth on ~/metrics (JSON).
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from ..frames import quaternion_xyzw
+from ..pointcloud import encode_xyz
+from ..sim.loop import GroundTruth, make_goal
+from ..sim.scenario import load_scenario
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class SimCellNode(Node):
+    def __init__(self):
+        super().__init__("sim_cell")
+        p = {
+            "scenario": ("sheet_pull_right", "scenario name (config/scenarios) or path to a scenario YAML"),
+            "camera_rate_hz": (15.0, "rate of points and of the simulation step (Hz)"),
+            "pose_rate_hz": (50.0, "rate of ee_pose (Hz)"),
+            "twist_stamped": (False, "subscribe TwistStamped instead of Twist"),
+            "base_frame": ("base_link", "frame of ee_pose and of twist_cmd"),
+            "camera_frame": ("camera_optical_frame", "frame_id of points"),
+            "gripper": (0, "which gripper the single-arm topics drive"),
+        }
+        self.params = {name: self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
+                       for name, (default, text) in p.items()}
+        for name in ("camera_rate_hz", "pose_rate_hz"):
+            if not self.params[name] > 0:
+                raise ValueError(f"parameter '{name}' must be > 0, got {self.params[name]}")
+        self.scenario = load_scenario(self.params["scenario"])
+        self.cell = self.scenario.make_cell()
+        self.goal = None
+        self.truth = None
+        twist_type = TwistStamped if self.params["twist_stamped"] else Twist
+        self.create_subscription(twist_type, "twist_cmd", self._on_twist, 10)
+        self.points_pub = self.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
+        self.pose_pub = self.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
+        self.goal_pub = self.create_publisher(PointCloud2, "goal_points", LATCHED)
+        self.metrics_pub = self.create_publisher(String, "~/metrics", 10)
+        self.create_service(Trigger, "~/make_goal", self._srv_make_goal)
+        self.create_service(Trigger, "~/reset", self._srv_reset)
+        self.dt = 1.0 / self.params["camera_rate_hz"]
+        self.create_timer(self.dt, self._step)
+        self.create_timer(1.0 / self.params["pose_rate_hz"], self._publish_pose)
+        self.get_logger().info(f"simulating {self.scenario.name}: {self.scenario.description}")
+
+    def _on_twist(self, msg):
+        t = msg.twist if isinstance(msg, TwistStamped) else msg
+        tw = np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z])
+        twists = np.zeros((len(self.cell.grippers), 6))
+        twists[self.params["gripper"]] = tw
+        self.cell.command(twists)
+
+    def _srv_make_goal(self, request, response):
+        t0 = time.perf_counter()
+        self.goal = make_goal(self.cell, self.scenario)
+        self.truth = GroundTruth(self.cell, self.goal, self.scenario.goal_frames)
+        self.goal_pub.publish(encode_xyz(self.goal.cloud_base, self.params["base_frame"],
+                                         self.get_clock().now().to_msg()))
+        response.success = True
+        response.message = f"goal made and published: {len(self.goal.cloud_base)} points " \
+                           f"({time.perf_counter() - t0:.1f} s)"
+        return response
+
+    def _srv_reset(self, request, response):
+        self.cell.reset()
+        response.success, response.message = True, "cell at rest"
+        return response
+
+    def _step(self):
+        pts_cam, pixels = self.cell.observe()
+        stamp = self.get_clock().now().to_msg()
+        self.points_pub.publish(encode_xyz(pts_cam, self.params["camera_frame"], stamp))
+        if self.truth is not None:
+            m = self.truth.frame(pts_cam, pixels)
+            m.update(t=self.cell.time, points=len(pts_cam), mean_cd_mm=self.truth.mean_cd_mm(),
+                     speed=float(np.linalg.norm(self.cell.grippers[0].command[:3])), stalls=self.cell.stalls)
+            self.metrics_pub.publish(String(data=json.dumps(m)))
+        self.cell.step(self.dt)
+
+    def _publish_pose(self):
+        T = self.cell.gripper_pose(self.params["gripper"])
+        msg = PoseStamped()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self.params["base_frame"]
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in T[:3, 3])
+        q = quaternion_xyzw(T)
+        msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z, msg.pose.orientation.w = \
+            (float(v) for v in q)
+        self.pose_pub.publish(msg)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    try:
+        node = SimCellNode()
+    except ValueError as exc:
+        print(f"sim_cell: configuration error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

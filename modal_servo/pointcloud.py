@@ -1,0 +1,95 @@
+"""sensor_msgs/PointCloud2 <-> numpy without rclpy (works on any object with the message's fields).
+
+decode_xyz handles what real drivers send: row_step padding, organized clouds, NaNs in clouds
+marked dense, big-endian data, fields with count > 1, xyz float32 or float64 mixed with other
+fields (packed rgb, intensity, ...). It never raises on a bad message: it returns a problem string.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+# sensor_msgs/PointField datatypes
+INT8, UINT8, INT16, UINT16, INT32, UINT32, FLOAT32, FLOAT64 = range(1, 9)
+_SIZES = {INT8: 1, UINT8: 1, INT16: 2, UINT16: 2, INT32: 4, UINT32: 4, FLOAT32: 4, FLOAT64: 8}
+_FLOATS = {FLOAT32: "f4", FLOAT64: "f8"}
+MAX_POINTS = 20_000_000  # refuse clouds declaring more points than this
+
+
+def decode_xyz(msg, organized: bool = False):
+    """-> (points, problem). points: (l, 3) float64 with non-finite points dropped, or (h, w, 3) with
+    NaNs kept when organized=True; problem: '' or a message naming the bad field."""
+    empty = np.empty((0, 3))
+    try:
+        height, width = int(msg.height), int(msg.width)
+        point_step, row_step = int(msg.point_step), int(msg.row_step)
+        data = msg.data
+        fields = {f.name: f for f in msg.fields}
+    except (AttributeError, TypeError, ValueError) as exc:
+        return empty, f"not a PointCloud2: {exc}"
+    if height < 0 or width < 0:
+        return empty, f"negative height/width ({height} x {width})"
+    n = height * width
+    if n == 0:
+        return empty, "cloud has zero points (height or width is 0)"
+    if n > MAX_POINTS:
+        return empty, f"cloud declares {n} points (height {height} x width {width}), more than {MAX_POINTS}"
+    missing = [a for a in "xyz" if a not in fields]
+    if missing:
+        return empty, f"missing field(s) {', '.join(missing)} (has: {', '.join(fields) or 'none'})"
+    if point_step <= 0:
+        return empty, f"point_step is {point_step}"
+    for a in "xyz":
+        f = fields[a]
+        if f.datatype not in _FLOATS:
+            return empty, f"field '{a}' has datatype {f.datatype}, expected FLOAT32 (7) or FLOAT64 (8)"
+        if f.offset < 0 or f.offset + _SIZES[f.datatype] > point_step:
+            return empty, f"field '{a}' (offset {f.offset}) does not fit in point_step {point_step}"
+    if row_step < width * point_step:
+        return empty, f"row_step {row_step} is less than width * point_step = {width * point_step}"
+    buf = memoryview(data).cast("B") if not isinstance(data, (bytes, bytearray)) else data
+    needed = (height - 1) * row_step + width * point_step
+    if len(buf) < needed:
+        return empty, f"data has {len(buf)} bytes, header needs {needed} (height {height}, row_step {row_step})"
+    endian = ">" if bool(msg.is_bigendian) else "<"
+    dtype = np.dtype({"names": list("xyz"),
+                      "formats": [endian + _FLOATS[fields[a].datatype] for a in "xyz"],
+                      "offsets": [int(fields[a].offset) for a in "xyz"], "itemsize": point_step})
+    raw = np.frombuffer(buf, dtype=np.uint8, count=needed)
+    if row_step == width * point_step:
+        rows = raw
+    else:  # drop the padding at the end of each row
+        padded = np.frombuffer(buf, dtype=np.uint8, count=min(len(buf), height * row_step))
+        padded = np.concatenate([padded, np.zeros(height * row_step - len(padded), np.uint8)])
+        rows = np.ascontiguousarray(padded.reshape(height, row_step)[:, :width * point_step])
+    rec = rows.view(dtype).reshape(height, width) if rows.size else np.empty((height, width), dtype)
+    pts = np.stack([rec["x"], rec["y"], rec["z"]], axis=-1).astype(np.float64)
+    if organized:
+        return pts, ""
+    pts = pts.reshape(-1, 3)
+    with np.errstate(invalid="ignore"):
+        finite = np.isfinite(pts).all(axis=1)
+    pts = pts[finite]
+    if len(pts) == 0:
+        return empty, "cloud has no finite points"
+    return pts, ""
+
+
+def encode_xyz(points, frame_id: str = "", stamp=None, msg_type=None):
+    """(l, 3) -> PointCloud2 with x, y, z FLOAT32 fields, height 1. msg_type: the message class
+    (sensor_msgs.msg.PointCloud2); imported lazily so the core stays ROS-free."""
+    if msg_type is None:
+        from sensor_msgs.msg import PointCloud2 as msg_type  # noqa: N813
+    from sensor_msgs.msg import PointField
+
+    pts = np.ascontiguousarray(np.asarray(points, dtype=np.float32).reshape(-1, 3))
+    msg = msg_type()
+    msg.header.frame_id = frame_id
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.height, msg.width = 1, len(pts)
+    msg.fields = [PointField(name=a, offset=4 * i, datatype=FLOAT32, count=1) for i, a in enumerate("xyz")]
+    msg.is_bigendian = False
+    msg.point_step, msg.row_step = 12, 12 * len(pts)
+    msg.is_dense = bool(np.isfinite(pts).all())
+    msg.data = pts.tobytes()
+    return msg

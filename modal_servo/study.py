@@ -1,0 +1,115 @@
+"""`modal-servo study`: the paper's simulation studies (Section 6, METHOD.md 8) on the liver-like
+object, with l points randomly sampled each frame from about 30 front-surface lattice points."""
+from __future__ import annotations
+
+import json
+import math
+from concurrent.futures import ProcessPoolExecutor
+from copy import deepcopy
+
+import numpy as np
+
+from .metrics import oscillation_amplitude
+from .sim.loop import run_scenario
+from .sim.scenario import load_scenario
+
+# the paper's simulation graph: 210 nodes, E = 50, nu = 0.45, M = 1, moment-based pose
+SIM_GRAPH = {"graph.node_count": 210, "graph.young_modulus": 50.0, "graph.poisson_ratio": 0.45, "graph.mass": 1.0,
+             "graph.size": [0.065, 0.045, 0.02], "graph.pose_mode": "moments", "features.camera_facing": True}
+SAMPLING_CAMERA = {"stride": 28, "dropout": 0.0, "depth_noise": 0.0005}
+
+
+def _case(study, label, scenario, controller="modal", l=20, servo=None, duration=20.0):
+    return {"study": study, "label": label, "scenario": scenario, "controller": controller, "l": l,
+            "servo": {**SIM_GRAPH, **(servo or {})}, "duration": duration}
+
+
+def study_cases() -> dict:
+    """id -> (title, finding the paper reports, cases)."""
+    return {
+        "2": ("6.2.2 modal-graph vs Cartesian features (1 grasp point, l=20, m=20)",
+              "Cartesian oscillates near the target; modal converges",
+              [_case("2", "modal graph", "liver_1point"),
+               _case("2", "Cartesian + diminishing rigidity", "liver_1point", controller="cartesian")]),
+        "3": ("6.2.3 with vs without the adaptive robust terms (1 point, l=20, m=20)",
+              "without them e_x does not reach a small bounded region",
+              [_case("3", "adaptive robust", "liver_1point"),
+               _case("3", "no adaptation, no robust term, no dynamic extension", "liver_1point",
+                     controller="modal_plain")]),
+        "4": ("6.3.1 support size r_s (2 points, l=20, m=30)",
+              "larger r_s: smaller oscillation and steady-state error",
+              [_case("4", f"r_s={rs}", "liver_2point", servo={"propagation.r_s_running": rs, "graph.num_modes": 30})
+               for rs in (1.0, 3.0, math.inf)]),
+        "5": ("6.3.2 number of sampled points l of 30 (2 points, m=30)",
+              "more points: smaller oscillation and steady-state error",
+              [_case("5", f"l={l}", "liver_2point", l=l, servo={"graph.num_modes": 30}) for l in (28, 25, 20, 10)]),
+        "6": ("6.3.3 feature dimension m (3 points, l=20)",
+              "m = 3k converges fastest and to the smallest error",
+              [_case("6", f"m={m}", "liver_3point", servo={"graph.num_modes": m}) for m in (9, 15, 30, 60)]),
+    }
+
+
+def run_case(case: dict) -> dict:
+    scenario = load_scenario(case["scenario"])
+    scenario.camera = {**scenario.camera, **SAMPLING_CAMERA, "sample_count": case["l"]}
+    scenario.duration = case["duration"]
+    result = run_scenario(scenario, deepcopy(case["servo"]), controller=case["controller"])
+    s = result.summary()
+    h = result.history
+    tail = max(3, len(h["t"]) // 5)
+    e_x = np.asarray(h["mesh_rms_mm"])
+    band = 1.2 * float(np.median(e_x[-tail:]))
+    outside = np.flatnonzero(e_x > band)
+    settle = float(h["t"][outside[-1] + 1]) if len(outside) and outside[-1] + 1 < len(h["t"]) else (
+        0.0 if not len(outside) else float("nan"))
+    return {**{k: case[k] for k in ("study", "label", "scenario", "controller", "l")},
+            "final_cd_mm": s["final_cd_mm"], "final_mesh_error": s["final_mesh_error"],
+            "final_mesh_rms_mm": s["final_mesh_rms_mm"],
+            "oscillation_mm": oscillation_amplitude(h["mesh_rms_mm"]),
+            "time_to_converge_s": settle, "wall_seconds": s["wall_seconds"],
+            "t": h["t"], "mesh_rms_mm": h["mesh_rms_mm"]}
+
+
+def run_studies(args) -> int:
+    from .cli import Progress, _write_json
+    from .plots import plot_study
+
+    studies = study_cases()
+    ids = args.only or list(studies)
+    cases = []
+    for sid in ids:
+        if sid not in studies:
+            raise ValueError(f"unknown study {sid!r}; available: {', '.join(studies)} "
+                             "(study 1, the authors' previous method, is not reproduced)")
+        for case in studies[sid][2]:
+            if args.quick:
+                case["duration"] = 12.0
+            cases.append(case)
+    bar = Progress("study", 30)
+    results = []
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        for i, res in enumerate(pool.map(run_case, cases)):
+            results.append(res)
+            bar((i + 1) / len(cases), f"{res['study']}: {res['label']}")
+    bar.done()
+    rows, figure = [], []
+    print(f"\n{'study':<6}{'case':<52}{'CD mm':>8}{'e_x m^2':>11}{'rms mm':>8}{'osc mm':>8}{'t_conv s':>9}")
+    for sid in ids:
+        title, finding, _ = studies[sid]
+        mine = [r for r in results if r["study"] == sid]
+        print(f"-- {title}\n   paper: {finding}")
+        for r in mine:
+            print(f"{sid:<6}{r['label'][:51]:<52}{r['final_cd_mm']:8.2f}{r['final_mesh_error']:11.2e}"
+                  f"{r['final_mesh_rms_mm']:8.2f}{r['oscillation_mm']:8.2f}{r['time_to_converge_s']:9.1f}")
+        figure.append({"title": title, "cases": [{"label": r["label"], "t": r["t"], "mesh_rms_mm": r["mesh_rms_mm"]}
+                                                for r in mine]})
+        rows.extend({k: v for k, v in r.items() if k not in ("t", "mesh_rms_mm")} for r in mine)
+    _write_json(args.json, {"studies": {sid: {"title": studies[sid][0], "paper_finding": studies[sid][1]}
+                                        for sid in ids}, "rows": rows,
+                            "not_reproduced": {"1": "the authors' previous method with online basis recomputation"}})
+    if args.png:
+        plot_study(figure, args.png)
+        print(f"\nfigure: {args.png}")
+    return 0
+
+

@@ -14,6 +14,8 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
@@ -59,7 +61,9 @@ class SimCellNode(Node):
         self.create_service(Trigger, "~/reset", self._srv_reset)
         self.dt = 1.0 / self.params["camera_rate_hz"]
         self.create_timer(self.dt, self._step)
-        self.create_timer(1.0 / self.params["pose_rate_hz"], self._publish_pose)
+        # poses keep flowing while a simulation step or a goal is being computed (own thread)
+        self.create_timer(1.0 / self.params["pose_rate_hz"], self._publish_pose,
+                          callback_group=MutuallyExclusiveCallbackGroup())
         self.get_logger().info(f"simulating {self.scenario.name}: {self.scenario.description}")
 
     def _on_twist(self, msg):
@@ -116,8 +120,10 @@ def main(args=None):
         print(f"sim_cell: configuration error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    executor = MultiThreadedExecutor(num_threads=2)
+    executor.add_node(node)
     try:
-        rclpy.spin(node)
+        executor.spin()
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
     finally:

@@ -1,0 +1,42 @@
+"""Helpers for tests over real DDS: localhost only, a domain id per test process."""
+import os
+import subprocess
+import sys
+import time
+
+DOMAIN_ID = str(100 + os.getpid() % 90)
+
+
+def dds_env():
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = DOMAIN_ID
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+os.environ.update({k: v for k, v in dds_env().items() if k.startswith("ROS_")})
+
+
+def start_node(module, *args, log=None):
+    return subprocess.Popen([sys.executable, "-m", module, *args], env=dds_env(), stdout=log or subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+
+
+def stop(proc, timeout=10):
+    if proc.poll() is None:
+        proc.send_signal(2)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def spin_until(executor, predicate, timeout):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.02)
+        if predicate():
+            return True
+    return False

@@ -1,0 +1,148 @@
+"""servo_node over real DDS (separate processes, localhost only, own domain id)."""
+import struct
+import time
+
+import numpy as np
+import pytest
+
+from dds import DOMAIN_ID, spin_until, start_node, stop  # noqa: F401  (sets the DDS environment)
+
+rclpy = pytest.importorskip("rclpy")
+from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
+
+from modal_servo.config import PARAMETERS, dump_yaml  # noqa: E402
+from modal_servo.pointcloud import decode_xyz  # noqa: E402
+
+RATE = 15.0
+
+
+@pytest.fixture(scope="module")
+def ros():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("modal_servo_test", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    yield node, executor
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+def padded_cloud_msg(points, big_endian=False):
+    """A real PointCloud2 with x, y, z float32 + rgb, 4 bytes of padding per point and per row."""
+    msg = PointCloud2()
+    msg.header.frame_id = "camera"
+    msg.height, msg.width = 1, len(points)
+    msg.fields = [PointField(name="x", offset=0, datatype=7, count=1), PointField(name="y", offset=4, datatype=7, count=1),
+                  PointField(name="z", offset=8, datatype=7, count=1),
+                  PointField(name="rgb", offset=12, datatype=6, count=1)]
+    msg.is_bigendian = big_endian
+    msg.point_step = 20
+    msg.row_step = 20 * len(points) + 4
+    e = ">" if big_endian else "<"
+    msg.data = b"".join(struct.pack(e + "3fI4x", *p, 255) for p in points) + b"\0" * 4
+    msg.is_dense = True
+    return msg
+
+
+def test_pointcloud_round_trip_over_dds(ros):
+    node, executor = ros
+    received = []
+    sub = node.create_subscription(PointCloud2, "rt_points", received.append, 10)
+    pub = node.create_publisher(PointCloud2, "rt_points", 10)
+    pts = np.random.default_rng(0).uniform(-1, 1, (50, 3)).astype(np.float32)
+    assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 10)
+    for big in (False, True):
+        received.clear()
+        pub.publish(padded_cloud_msg(pts, big))
+        assert spin_until(executor, lambda: received, 10)
+        out, problem = decode_xyz(received[0])
+        assert problem == ""
+        np.testing.assert_array_equal(out.astype(np.float32), pts)
+    node.destroy_subscription(sub)
+    node.destroy_publisher(pub)
+
+
+def sheet_points(shift=0.0, n=150, seed=0):
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform([-0.06, -0.05], [0.06, 0.05], (n, 2))
+    return np.c_[xy[:, 0] + shift, xy[:, 1], 0.004 * np.sin(30 * xy[:, 0])]
+
+
+def write_params(tmp_path, **overrides):
+    values = {p.name: p.default for p in PARAMETERS}
+    values.update(overrides)
+    path = tmp_path / "servo.yaml"
+    path.write_text(dump_yaml(values))
+    return path
+
+
+def test_stale_cloud_gives_zero_twist_within_two_periods(ros, tmp_path):
+    node, executor = ros
+    goal = tmp_path / "goal.npy"
+    np.save(goal, sheet_points(shift=0.02))
+    params = write_params(tmp_path, **{"goal_cloud_path": str(goal), "autostart": True,
+                                       "safety.cloud_timeout": 0.3, "safety.pose_timeout": 0.3,
+                                       "frames.camera_to_base": [0.0, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0],
+                                       "controller.stop_on_convergence": False})
+    proc = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
+    twists = []
+    sub = node.create_subscription(Twist, "twist_cmd", lambda m: twists.append(
+        (time.monotonic(), np.array([m.linear.x, m.linear.y, m.linear.z]))), 50)
+    cloud_pub = node.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
+    pose_pub = node.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
+    # camera 0.5 m above the sheet looking down: flip y and z into the camera frame
+    cam_pts = sheet_points() * [1, -1, -1] + [0, 0, 0.5]
+    from modal_servo.pointcloud import encode_xyz
+
+    def publish_inputs():
+        cloud_pub.publish(encode_xyz(cam_pts, "camera"))
+        pose = PoseStamped()
+        pose.header.frame_id = "base_link"
+        pose.pose.position.x = 0.06
+        pose.pose.orientation.w = 1.0
+        pose_pub.publish(pose)
+
+    try:
+        end = time.monotonic() + 25
+        while time.monotonic() < end and not any(np.linalg.norm(v) > 1e-6 for _, v in twists):
+            publish_inputs()
+            spin_until(executor, lambda: False, 1 / RATE)
+            assert proc.poll() is None, proc.stdout.read()
+        assert any(np.linalg.norm(v) > 1e-6 for _, v in twists), "servo never moved"
+        for _ in range(10):  # steady running
+            publish_inputs()
+            spin_until(executor, lambda: False, 1 / RATE)
+        t_last = time.monotonic()
+        spin_until(executor, lambda: False, 1.5)  # no more input
+        deadline = t_last + 0.3 + 2 / RATE + 0.05  # timeout + two control periods (+ DDS delivery)
+        late = [v for t, v in twists if t > deadline]
+        assert late, "no twist after the input stopped"
+        assert all(np.linalg.norm(v) == 0.0 for v in late)
+        assert all(np.linalg.norm(v) <= 0.02 + 1e-9 for _, v in twists)  # speed limit
+    finally:
+        stop(proc)
+        node.destroy_subscription(sub)
+        node.destroy_publisher(cloud_pub)
+        node.destroy_publisher(pose_pub)
+
+
+@pytest.mark.parametrize("bad, name", [
+    ({"controller.k_s": -1.0}, "controller.k_s"),
+    ({"graph.pose_mode": "banana"}, "graph.pose_mode"),
+    ({"safety.workspace_min": [1.0, 0.0, 0.0], "safety.workspace_max": [0.0, 1.0, 1.0]}, "safety.workspace_min"),
+    ({"graph.size": [0.03, 0.0, 0.01]}, "graph.size"),
+])
+def test_bad_parameter_file_fails_naming_the_parameter(tmp_path, bad, name):
+    params = write_params(tmp_path, **bad)
+    proc = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
+    try:
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        stop(proc)
+    assert proc.returncode == 2
+    assert name in out and "Traceback" not in out

@@ -13,11 +13,29 @@ servo_node:
       mode_indices: [0]
       stiffness_scale: normalized
       pose_mode: moments
-    propagation: {c: 2.0, r_s_initial: 2.0, r_s_running: .inf}
-    features: {normalize: points, camera_facing: true, outlier_radius: 10.0, min_points: 10}
-    controller: {rate_hz: 15.0, k_s: 1.0, k: 0.65, k_d: 0.1, gamma: 800.0, theta_min: 0.05,
-      theta_max: 20.0, rotation: false, converge_rel_tol: 0.1, converge_speed: 0.002,
-      converge_ticks: 15, stop_on_convergence: true, resume_factor: 2.0}
+    propagation:
+      c: 2.0
+      r_s_initial: 2.0
+      r_s_running: .inf
+    features:
+      normalize: points
+      camera_facing: true
+      outlier_radius: 10.0
+      min_points: 10
+    controller:
+      rate_hz: 15.0
+      k_s: 0.1
+      k: 0.65
+      k_d: 0.1
+      gamma: 800.0
+      theta_min: 0.05
+      theta_max: 20.0
+      rotation: false
+      converge_rel_tol: 0.1
+      converge_speed: 0.05
+      converge_ticks: 15
+      stop_on_convergence: true
+      resume_factor: 2.0
     frames:
       base_frame: base_link
       camera_frame: ''

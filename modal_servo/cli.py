@@ -164,6 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--json", help="write the result JSON here")
     sp.add_argument("--png", default=None, help="report figure (default: next to the bag)")
     sp.add_argument("--bag", default=None, help="bag folder to record (default: ./demo_<scenario>_bag)")
+    sp.add_argument("--duration", type=float, default=None, help="simulated seconds (default: scenario's)")
     sp.add_argument("--timeout", type=float, default=None, help="wall-clock limit in seconds")
     sp.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random 100-199)")
     servo_args(sp)

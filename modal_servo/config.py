@@ -63,7 +63,7 @@ PARAMETERS = [
     Param("features.min_points", 10, "hold still when fewer points than this remain", 1, 100000),
     # controller (Section 5)
     Param("controller.rate_hz", 15.0, "control rate (Hz)", 0.5, 1000.0, runtime=False),
-    Param("controller.k_s", 1.0, "nominal feedback gain k_s", 1e-6, 1e4),
+    Param("controller.k_s", 0.1, "nominal feedback gain k_s", 1e-6, 1e4),
     Param("controller.k", 0.65, "dynamic-extension constant k = (1 - q) / q", 0.0, 100.0),
     Param("controller.k_d", 0.1, "robust feedback gain k_d", 0.0, 1e4),
     Param("controller.gamma", 800.0, "adaptation gain Gamma", 1e-6, 1e9),
@@ -71,7 +71,7 @@ PARAMETERS = [
     Param("controller.theta_max", 20.0, "upper projection bound of theta_hat", 1.0, 1e6),
     Param("controller.rotation", False, "also command end-effector rotation (Section 7.3.7)", runtime=False),
     Param("controller.converge_rel_tol", 0.1, "converged when ||z|| < this x ||e_s(t0)|| ...", 0.0, 1.0),
-    Param("controller.converge_speed", 2e-3, "... and the raw command speed < this (m/s) ...", 0.0, 1.0),
+    Param("controller.converge_speed", 0.05, "... and the unsaturated command speed < this (m/s) ...", 0.0, 10.0),
     Param("controller.converge_ticks", 15, "... for this many consecutive ticks", 1, 100000),
     Param("controller.stop_on_convergence", True, "hold still once converged ...", runtime=True),
     Param("controller.resume_factor", 2.0, "... until ||z|| exceeds this x the convergence threshold", 1.0, 100.0),
@@ -218,7 +218,11 @@ def dump_yaml(values: dict, node_name: str = "servo_node") -> str:
         for g in groups:
             d = d.setdefault(g, {})
         d[leaf] = value
-    return yaml.safe_dump({node_name: {"ros__parameters": tree}}, sort_keys=False, default_flow_style=None)
+    class Dumper(yaml.SafeDumper):
+        pass
+
+    Dumper.add_representer(list, lambda d, v: d.represent_sequence("tag:yaml.org,2002:seq", v, flow_style=True))
+    return yaml.dump({node_name: {"ros__parameters": tree}}, Dumper=Dumper, sort_keys=False)
 
 
 def load_yaml(path, node_name: str = "servo_node") -> dict:

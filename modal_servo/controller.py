@@ -64,7 +64,7 @@ class ConvergenceRule:
 
     rel_tol: float = 0.1
     abs_tol: float = 0.0
-    speed_tol: float = 2e-3  # m/s
+    speed_tol: float = 0.05  # m/s
     hold_ticks: int = 15
     _count: int = field(default=0, repr=False)
 

@@ -81,6 +81,8 @@ def run_demo(args) -> int:
     from .sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    if args.duration:
+        scenario.duration = args.duration
     bag = Path(args.bag or f"demo_{scenario.name}_bag").resolve()
     if bag.exists():
         import shutil
@@ -100,6 +102,10 @@ def run_demo(args) -> int:
         result, history = _drive(scenario, procs, args.timeout or 3.0 * scenario.duration + 60.0, Progress)
     finally:
         procs.stop()
+    if bag.is_dir():  # the parameters the run used, for `modal-servo replay` and `report`
+        import shutil
+
+        shutil.copy(params, bag / "servo_params.yaml")
     result["bag"] = str(bag)
     print(f"{scenario.name}: {'converged' if result['converged'] else 'not converged'} after "
           f"{result['sim_time_s']:.1f} s simulated ({result['steps']} control steps)")
@@ -109,9 +115,11 @@ def run_demo(args) -> int:
     print(f"  bag: {bag}")
     png = args.png or str(bag) + "_report.png"
     if history["t"]:
+        from .bag.report import bag_history
         from .plots import plot_run
 
-        plot_run(history, png, f"{scenario.name} over DDS")
+        _, goal, last = bag_history(bag) if bag.is_dir() else (None, None, None)
+        plot_run(history, png, f"{scenario.name} over DDS", goal, last)
         print(f"  report: {png}")
     _write_json(args.json, result)
     return 0

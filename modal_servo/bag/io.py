@@ -105,3 +105,12 @@ def _recover(path: Path, topics, error):
                             yield topic, msgtype, record.log_time, record.data
         except (McapError, EOFError, OSError, ValueError) as exc:
             raise BagError(f"{file}: damaged after {count} readable messages ({exc})") from None
+
+
+def topic_qos(path) -> dict:
+    """topic -> list of rosbags Qos offered when recorded (empty list when unknown)."""
+    try:
+        with Reader(Path(path)) as reader:
+            return {c.topic: list(getattr(c.ext, "offered_qos_profiles", []) or []) for c in reader.connections}
+    except Exception:  # damaged bag: defaults; read_messages reports the damage
+        return {}

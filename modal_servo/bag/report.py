@@ -1,0 +1,80 @@
+"""`modal-servo report BAG --png PATH`: the paper's figures for a recorded run.
+
+Curves come from `/sim_cell/metrics` when the bag has them (simulation ground truth); otherwise
+the Chamfer distance of every cloud to the goal cloud and the feature error of an offline replay.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..config import ServoConfig, load_yaml
+from ..frames import pose_from_xyzquat, transform_points
+from ..metrics import chamfer_distance
+from ..pointcloud import decode_xyz
+from .io import TYPESTORE, BagError, read_messages
+from .replay import PARAMS_FILE, replay_bag
+
+
+def bag_history(bag) -> tuple[dict, np.ndarray | None, np.ndarray | None]:
+    """(history of curves, goal cloud, last cloud) in the base frame."""
+    bag = Path(bag)
+    values = load_yaml(bag / PARAMS_FILE) if (bag / PARAMS_FILE).exists() else {}
+    camera_to_base = pose_from_xyzquat(ServoConfig.from_values(values).values["frames.camera_to_base"])
+    h = {k: [] for k in ("t", "e_s", "z", "cd_mm", "true_cd_mm", "mesh_rms_mm", "e_d_mm", "speed", "points")}
+    goal = last = None
+    t0 = None
+    metrics_seen = False
+    try:
+        for topic, msgtype, stamp, raw in read_messages(bag):
+            t0 = stamp if t0 is None else t0
+            if topic.endswith("sim_cell/metrics"):
+                metrics_seen = True
+                m = json.loads(TYPESTORE.deserialize_cdr(raw, msgtype).data)
+                h["t"].append((stamp - t0) * 1e-9)
+                for key in ("cd_mm", "true_cd_mm", "mesh_rms_mm", "e_d_mm", "speed", "points"):
+                    h[key].append(m[key])
+            elif topic.endswith("goal_points"):
+                goal, _ = decode_xyz(TYPESTORE.deserialize_cdr(raw, msgtype))
+            elif topic.endswith("/points") or topic == "points":
+                pts, problem = decode_xyz(TYPESTORE.deserialize_cdr(raw, msgtype))
+                if problem:
+                    continue
+                last = transform_points(camera_to_base, pts)
+                if not metrics_seen and goal is not None:
+                    h["t"].append((stamp - t0) * 1e-9)
+                    h["cd_mm"].append(1e3 * chamfer_distance(last, goal))
+                    h["points"].append(len(pts))
+    except BagError as exc:
+        print(f"warning: {exc}; the report shows what was readable")
+    rep = replay_bag(bag)
+    # feature error on the report's time axis (nearest replay tick)
+    if rep.t and h["t"]:
+        idx = np.clip(np.searchsorted(rep.t, h["t"]), 0, len(rep.t) - 1)
+        h["e_s"] = [rep.e_s[i] for i in idx]
+        h["z"] = [float("nan")] * len(idx)
+    else:
+        h["e_s"] = h["z"] = [float("nan")] * len(h["t"])
+    for key in ("true_cd_mm", "mesh_rms_mm", "e_d_mm", "speed"):
+        if len(h[key]) != len(h["t"]):
+            h[key] = [float("nan")] * len(h["t"])
+    return h, goal, last
+
+
+def run_report(args) -> int:
+    from ..plots import plot_run
+
+    bag = Path(args.bag)
+    try:
+        history, goal, last = bag_history(bag)
+    except BagError as exc:
+        print(f"modal-servo report: {exc}")
+        return 2
+    if not history["t"]:
+        print(f"modal-servo report: {bag} has no clouds with a goal to plot")
+        return 2
+    plot_run(history, args.png, f"{bag.name}", goal, last)
+    print(f"report: {args.png} ({len(history['t'])} samples)")
+    return 0

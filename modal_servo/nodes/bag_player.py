@@ -1,0 +1,134 @@
+"""bag_player: replay a rosbag2 bag (MCAP, ours or `ros2 bag record`'s) with its recorded timing.
+
+    bag_player BAG [--rate R] [--loop] [--start-offset S] [--topics T ...] [--remap FROM:=TO ...] [--clock]
+
+Serialized messages are published as recorded, each topic with the QoS it was offered with when
+recorded (latched topics stay latched). ~/pause and ~/resume (std_srvs/Trigger) pause the clock.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
+
+from ..bag.io import BagError, message_class, read_messages, topic_qos
+
+
+def to_rclpy_qos(qos_list) -> QoSProfile:
+    """rosbags Qos list (the publishers seen while recording) -> one subscriber-friendly profile."""
+    profile = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST)
+    if qos_list:
+        q = qos_list[0]
+        profile.depth = max(1, int(q.depth))
+        profile.reliability = ReliabilityPolicy.BEST_EFFORT if q.reliability.name == "BEST_EFFORT" else \
+            ReliabilityPolicy.RELIABLE
+        profile.durability = DurabilityPolicy.TRANSIENT_LOCAL if q.durability.name == "TRANSIENT_LOCAL" else \
+            DurabilityPolicy.VOLATILE
+    return profile
+
+
+class BagPlayer(Node):
+    def __init__(self, opts):
+        super().__init__("bag_player")
+        self.opts = opts
+        self.remap = dict(r.split(":=", 1) for r in opts.remap)
+        self.topics = set(opts.topics) if opts.topics else None
+        self.qos = topic_qos(opts.bag)
+        self.publishers_ = {}
+        self.clock_pub = self.create_publisher(Clock, "/clock", 10) if opts.clock else None
+        self.paused = False
+        self.create_service(Trigger, "~/pause", self._pause)
+        self.create_service(Trigger, "~/resume", self._resume)
+
+    def _pause(self, request, response):
+        self.paused = True
+        response.success, response.message = True, "paused"
+        return response
+
+    def _resume(self, request, response):
+        self.paused = False
+        response.success, response.message = True, "resumed"
+        return response
+
+    def _publisher(self, topic, msgtype):
+        if topic not in self.publishers_:
+            out = self.remap.get(topic, topic)
+            self.publishers_[topic] = self.create_publisher(message_class(msgtype), out,
+                                                            to_rclpy_qos(self.qos.get(topic, [])))
+        return self.publishers_[topic]
+
+    def play_once(self) -> int:
+        """Publish every selected message at its recorded time (scaled by --rate); returns the count."""
+        start_wall = None
+        first_stamp = None
+        count = 0
+        for topic, msgtype, stamp, raw in read_messages(self.opts.bag, self.topics):
+            if first_stamp is None:
+                first_stamp = stamp
+            offset = (stamp - first_stamp) * 1e-9 - self.opts.start_offset
+            if offset < 0:
+                continue
+            if start_wall is None:
+                start_wall = time.monotonic()
+            while True:
+                rclpy.spin_once(self, timeout_sec=0)
+                if self.paused:
+                    start_wall += 0.01
+                    time.sleep(0.01)
+                    continue
+                wait = start_wall + offset / self.opts.rate - time.monotonic()
+                if wait <= 0:
+                    break
+                time.sleep(min(wait, 0.01))
+            if self.clock_pub is not None:
+                c = Clock()
+                c.clock.sec, c.clock.nanosec = divmod(int(stamp), 10**9)
+                self.clock_pub.publish(c)
+            self._publisher(topic, msgtype).publish(bytes(raw))
+            count += 1
+        return count
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    argv = rclpy.utilities.remove_ros_args(args if args is not None else sys.argv)[1:]
+    p = argparse.ArgumentParser(prog="bag_player", description=__doc__.split("\n")[0])
+    p.add_argument("bag")
+    p.add_argument("--rate", type=float, default=1.0)
+    p.add_argument("--loop", action="store_true")
+    p.add_argument("--start-offset", type=float, default=0.0, help="seconds into the bag to start")
+    p.add_argument("--topics", nargs="*", default=None)
+    p.add_argument("--remap", nargs="*", default=[], metavar="FROM:=TO")
+    p.add_argument("--clock", action="store_true", help="publish /clock from the recorded stamps")
+    opts = p.parse_args(argv)
+    if not opts.rate > 0:
+        p.error("--rate must be > 0")
+    code = 0
+    node = None
+    try:
+        node = BagPlayer(opts)
+        while True:
+            n = node.play_once()
+            node.get_logger().info(f"played {n} messages from {opts.bag}")
+            if not opts.loop or n == 0:
+                break
+    except BagError as exc:
+        print(f"bag_player: {exc}", file=sys.stderr)
+        code = 2
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

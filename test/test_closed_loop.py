@@ -1,0 +1,95 @@
+"""Closed loop in the core (no DDS) on the shipped scenarios: behaviour, not speed."""
+import numpy as np
+import pytest
+
+from modal_servo.sim.loop import run_scenario
+from modal_servo.sim.scenario import load_scenario, scenario_names
+
+# simulated seconds per scenario: long enough to converge, short enough for CI
+DURATIONS = {"sheet_pull_right": 14, "tube_push_left": 10, "liver_1point": 12, "liver_2point": 14,
+             "liver_3point": 14, "block_push_down_right": 10, "wire_lift_forward": 10, "sheet_unreachable": 20,
+             "sheet_push_midrun": 20, "sheet_occluding_card": 14, "sheet_translate_rotate": 14}
+KNOWN_FAILING = {
+    "wire_lift_forward": "the 4 cm lift of a 24 cm rod stalls in a local minimum 24 mm from the goal",
+    "block_push_down_right": "the top face's lateral shear is near-invisible from above: the features reach "
+                             "their noise floor 8 mm from the goal (noise-free CD 4.8 -> 3.9 mm only)",
+}
+_runs = {}
+
+
+def run(name):
+    if name not in _runs:
+        sc = load_scenario(name)
+        sc.duration = DURATIONS[name]
+        _runs[name] = run_scenario(sc)
+    return _runs[name]
+
+
+def test_every_scenario_has_a_duration():
+    assert set(scenario_names()) == set(DURATIONS)
+
+
+REACHABLE = [n for n in sorted(DURATIONS) if n != "sheet_unreachable"]
+
+
+DISTURBED = {"sheet_push_midrun", "sheet_occluding_card"}
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=KNOWN_FAILING[n]))
+                                  if n in KNOWN_FAILING else n for n in REACHABLE])
+def test_reachable_scenarios_converge_and_stay_bounded(name):
+    """Feature error and Chamfer distance fall (below 50-60 % of their start) and stay bounded."""
+    r = run(name)
+    h = r.history
+    cd = np.asarray(h["true_cd_mm"])
+    e = np.asarray(h["e_s"])
+    assert r.final_mean_cd_mm < 0.5 * h["cd_mm"][0]
+    assert cd[-5:].mean() < 0.6 * cd[0]
+    assert np.nanmean(e[-10:]) < 0.5 * e[0]
+    if name not in DISTURBED:  # during an occlusion the paper's loop chases the artifact (see issue 8)
+        assert cd[len(cd) // 2:].max() < cd[0]
+
+
+@pytest.mark.parametrize("name", sorted(DISTURBED))
+def test_back_after_push_or_occlusion(name):
+    """Final CD within 1.2x of the undisturbed run (+0.3 mm for the noise of single runs)."""
+    assert run(name).final_mean_cd_mm <= 1.2 * run("sheet_pull_right").final_mean_cd_mm + 0.3
+
+
+def test_sheet_reaches_the_goal_within_2mm_with_1mm_depth_noise():
+    r = run("sheet_pull_right")
+    assert r.final_mean_cd_mm < 2.0
+    assert r.summary()["final_true_cd_mm"] < 2.5
+
+
+def test_unreachable_goal_stays_bounded_and_comes_to_rest():
+    h = run("sheet_unreachable").history
+    grasp = np.asarray(h["grasp"])
+    tail = grasp[len(grasp) // 2:]
+    assert np.linalg.norm(tail - tail[0], axis=1).max() < 0.01  # bounded: within 1 cm over the last 10 s
+    net_speed = np.linalg.norm(tail[-1] - tail[0]) / (len(tail) / 15.0)
+    assert net_speed < 1e-3  # mean velocity goes to zero (m/s)
+    assert np.isfinite(h["cd_mm"]).all()
+
+
+@pytest.mark.parametrize("name", sorted(DURATIONS))
+def test_commands_are_finite_and_within_the_speed_limit(name):
+    h = run(name).history
+    speed = np.asarray(h["speed"])
+    assert np.isfinite(speed).all() and speed.max() <= 0.02 + 1e-12
+    theta_lo, theta_hi = np.asarray(h["theta_min"]), np.asarray(h["theta_max"])
+    ok = np.isfinite(theta_lo)
+    assert (theta_lo[ok] >= 0.05).all() and (theta_hi[ok] <= 20.0).all()  # projection holds under noise
+
+
+def test_modal_beats_cartesian_under_random_resampling():
+    """Paper 6.2.2 on the liver with l = 20 of about 30 points re-sampled every frame."""
+    from modal_servo.study import SAMPLING_CAMERA, SIM_GRAPH
+
+    finals = {}
+    for controller in ("modal", "cartesian"):
+        sc = load_scenario("liver_1point")
+        sc.camera = {**sc.camera, **SAMPLING_CAMERA, "sample_count": 20}
+        sc.duration = 12
+        finals[controller] = run_scenario(sc, dict(SIM_GRAPH), controller=controller).summary()["final_true_cd_mm"]
+    assert finals["modal"] < finals["cartesian"]

@@ -146,3 +146,41 @@ def test_bad_parameter_file_fails_naming_the_parameter(tmp_path, bad, name):
         stop(proc)
     assert proc.returncode == 2
     assert name in out and "Traceback" not in out
+
+
+def test_demo_over_dds_matches_the_core_loop(tmp_path):
+    """sim_cell + servo_node + bag_recorder as processes reach the core loop's Chamfer distance
+    within 1.0 mm (both: per-pixel mean of the last 10 frames vs the goal cloud)."""
+    import json
+    import subprocess
+    import sys
+
+    from dds import dds_env
+    from modal_servo.sim.loop import run_scenario
+    from modal_servo.sim.scenario import load_scenario
+
+    out = tmp_path / "demo.json"
+    bag = tmp_path / "bag"
+    proc = subprocess.run([sys.executable, "-m", "modal_servo", "demo", "--duration", "12", "--json", str(out),
+                           "--bag", str(bag), "--domain-id", DOMAIN_ID], env=dds_env(), capture_output=True,
+                          text=True, timeout=400)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    demo = json.loads(out.read_text())
+    assert set(demo) >= {"scenario", "converged", "final_cd_mm", "initial_cd_mm", "final_feature_error",
+                         "sim_time_s", "steps", "bag"}
+    sc = load_scenario("sheet_pull_right")
+    sc.duration = 12
+    core = run_scenario(sc, {"controller.stop_on_convergence": True})
+    assert demo["final_cd_mm"] < 0.5 * demo["initial_cd_mm"]
+    assert abs(demo["final_cd_mm"] - core.final_mean_cd_mm) < 1.0
+    # the bag is readable with both rosbags and the mcap library, with the recorded topics
+    from mcap.reader import make_reader
+    from rosbags.rosbag2 import Reader
+
+    with Reader(bag) as reader:
+        topics = {c.topic for c in reader.connections}
+        assert {"/points", "/ee_pose", "/twist_cmd", "/goal_points"} <= topics
+        n_rosbags = reader.message_count
+    with open(next(bag.glob("*.mcap")), "rb") as fh:
+        n_mcap = sum(1 for _ in make_reader(fh).iter_messages())
+    assert n_rosbags == n_mcap > 100

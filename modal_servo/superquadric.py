@@ -76,14 +76,6 @@ class Superquadric:
         xy = (p[:, 0] ** (2.0 / a2) + p[:, 1] ** (2.0 / a2)) ** (a2 / a1)
         return xy + p[:, 2] ** (2.0 / a1)
 
-    def volume(self) -> float:
-        """Closed-form superquadric volume, m^3 (Jaklic et al. 2000)."""
-        from scipy.special import beta
-
-        a1, a2 = self.squareness
-        ax, ay, az = self.size
-        return 2.0 * ax * ay * az * a1 * a2 * beta(a1 / 2 + 1, a1) * beta(a2 / 2, a2 / 2)
-
 
 def wrapped_parametric_sqdist(coords_a, coords_b) -> np.ndarray:
     """Squared parametric distance with the longitude difference wrapped to [-pi, pi).

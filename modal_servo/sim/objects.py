@@ -113,9 +113,13 @@ def liver(center=(0.0, 0.0, 0.0), size=(0.14, 0.09, 0.05), grasp_count=1, young_
     pts = ball * np.asarray(size) / 2 + center
     c = np.asarray(center)
     fixed = (pts[:, 2] <= c[2] - 0.2 * size[2] / 2) & (pts[:, 1] >= c[1] - 0.1 * size[1])
-    surface_top = lambda u, v: pts[np.argmin(np.linalg.norm(pts[:, :2] - (c[:2] + [u, v]), axis=1)
-                                               - 10 * (pts[:, 2] - c[2]))]
-    candidates = [surface_top(0.045, -0.02), surface_top(-0.045, -0.015), surface_top(0.0, -0.035)]
+
+    def top_node(du, dv):
+        """The highest node within 12 mm (horizontally) of (du, dv) from the centre."""
+        near = np.flatnonzero(np.linalg.norm(pts[:, :2] - (c[:2] + [du, dv]), axis=1) <= 0.012)
+        return pts[near[np.argmax(pts[near, 2])]]
+
+    candidates = [top_node(0.045, -0.02), top_node(-0.045, -0.015), top_node(0.0, -0.035)]
     grasp_points = np.array(candidates[:grasp_count])
     groups = [_near(pts, p, 0.012) for p in grasp_points]
     return DeformableObject(f"liver{grasp_count}", pts, tets, young_modulus, poisson_ratio, fixed & ~np.isin(

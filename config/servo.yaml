@@ -36,6 +36,14 @@ servo_node:
       converge_ticks: 15
       stop_on_convergence: true
       resume_factor: 2.0
+    gate:
+      enabled: true
+      count_jump: 0.3
+      innovation: 6.0
+      extent_margin: 0.3
+      extent_fraction: 0.05
+      settle_ticks: 5
+      max_hold: 5.0
     frames:
       base_frame: base_link
       camera_frame: ''

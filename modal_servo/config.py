@@ -13,6 +13,7 @@ from pathlib import Path
 from .controller import ControllerGains
 from .features import NORMALIZATIONS, PropagationParams
 from .frames import POSE_MODES
+from .gate import GateParams
 from .graph import STIFFNESS_SCALES, GraphSpec
 
 INF = float("inf")
@@ -75,6 +76,16 @@ PARAMETERS = [
     Param("controller.converge_ticks", 15, "... for this many consecutive ticks", 1, 100000),
     Param("controller.stop_on_convergence", True, "hold still once converged ...", runtime=True),
     Param("controller.resume_factor", 2.0, "... until ||z|| exceeds this x the convergence threshold", 1.0, 100.0),
+    # measurement gate (not in the paper: hold still on artifacts; gate.enabled false reproduces the paper)
+    Param("gate.enabled", True, "hold still while a cloud looks like an artifact, not a shape change"),
+    Param("gate.count_jump", 0.3, "relative jump of the point count that flags an artifact", 0.01, 10.0),
+    Param("gate.innovation", 6.0, "feature change beyond this x its running mean (after the predicted one) "
+          "flags an artifact", 1.0, 1000.0),
+    Param("gate.extent_margin", 0.3, "points beyond the recent extent grown by this fraction of its size ...",
+          0.0, 10.0),
+    Param("gate.extent_fraction", 0.05, "... flag an artifact when more than this share of the cloud", 0.0, 1.0),
+    Param("gate.settle_ticks", 5, "clean ticks before servoing resumes", 1, 1000),
+    Param("gate.max_hold", 5.0, "s of self-consistent gated measurements before they are accepted", 0.1, 600.0),
     # frames
     Param("frames.base_frame", "base_link", "frame of ee_pose and of the commanded twist"),
     Param("frames.camera_frame", "", "expected frame_id of points; empty accepts any"),
@@ -170,6 +181,7 @@ class ServoConfig:
     propagation: PropagationParams = field(default_factory=PropagationParams)
     gains: ControllerGains = field(default_factory=ControllerGains)
     values: dict = field(default_factory=lambda: validate({}))
+    gate: GateParams = field(default_factory=GateParams)
 
     @property
     def rate_hz(self) -> float:
@@ -194,7 +206,11 @@ class ServoConfig:
                                     theta_max=v["controller.theta_max"])
         except ValueError as exc:
             raise ConfigError(str(exc)) from exc
-        return cls(graph, v["graph.stiffness_scale"], v["graph.pose_mode"], prop, gains, v)
+        gate = GateParams(enabled=v["gate.enabled"], count_jump=v["gate.count_jump"],
+                          innovation=v["gate.innovation"], extent_margin=v["gate.extent_margin"],
+                          extent_fraction=v["gate.extent_fraction"], settle_ticks=v["gate.settle_ticks"],
+                          max_hold=v["gate.max_hold"])
+        return cls(graph, v["graph.stiffness_scale"], v["graph.pose_mode"], prop, gains, v, gate)
 
 
 def config_dir() -> Path:

@@ -13,6 +13,7 @@ from .config import ServoConfig
 from .controller import AdaptiveRobustController, ControllerState, ConvergenceRule
 from .features import FeatureError, FeatureExtractor
 from .frames import graph_pose_end_effector, graph_pose_moments, invert, transform_points
+from .gate import MeasurementGate
 from .graph import ModalGraph, build_graph
 
 
@@ -35,6 +36,8 @@ class ShapeServo:
         self.graph_to_base: np.ndarray | None = None
         self.grasp_offsets: np.ndarray | None = None  # (k, 3) in each end-effector frame
         self.converged = False
+        self.gate = MeasurementGate(config.gate, config.rate_hz)
+        self._last_v = None  # (3k,) or (6k,) graph-frame command actually sent last tick
 
     @property
     def started(self) -> bool:
@@ -87,6 +90,8 @@ class ShapeServo:
             H, ex.A, s_star, self.config.gains, v["controller.rate_hz"], v["safety.max_linear_speed"],
             v["safety.max_angular_speed"], rule, rotation=rotation)
         self.converged = False
+        self.gate.reset()
+        self._last_v = np.zeros(H.shape[0])
 
     def stop(self):
         self.controller = None
@@ -96,19 +101,22 @@ class ShapeServo:
     def features(self, points_base: np.ndarray) -> np.ndarray:
         return self.extractor.features(transform_points(self.base_to_graph, points_base)).s
 
-    def hold(self, k: int, why: str, state=None) -> ServoOutput:
-        return ServoOutput(np.zeros((k, 6)), why, state)
+    def hold_still(self, k: int, why: str, state=None, points_used: int = 0) -> ServoOutput:
+        """Zero twist for k end effectors, with the reason."""
+        if self._last_v is not None:
+            self._last_v = np.zeros_like(self._last_v)
+        return ServoOutput(np.zeros((k, 6)), why, state, points_used)
 
     def step(self, points_base: np.ndarray, ee_poses: np.ndarray, adapt: bool = True) -> ServoOutput:
         """One control tick. Never raises on bad data: holds still and says why."""
         ee_poses = np.asarray(ee_poses, float).reshape(-1, 4, 4)
         k = len(ee_poses)
         if not self.started:
-            return self.hold(k, "not started")
+            return self.hold_still(k, "not started")
         v = self.config.values
         rows = 6 if v["controller.rotation"] else 3
         if k * rows != self.controller.H.shape[0]:
-            return self.hold(k, f"got {k} end-effector poses for {self.controller.H.shape[0] // rows} "
+            return self.hold_still(k, f"got {k} end-effector poses for {self.controller.H.shape[0] // rows} "
                                 f"manipulation points")
         try:
             pts_g = transform_points(self.base_to_graph, np.asarray(points_base, float))
@@ -116,7 +124,12 @@ class ShapeServo:
                 raise FeatureError(f"fewer than features.min_points = {v['features.min_points']} valid points")
             result = self.extractor.features(pts_g)
         except FeatureError as exc:
-            return self.hold(k, f"cloud rejected: {exc}")
+            return self.hold_still(k, f"cloud rejected: {exc}")
+        ctl = self.controller
+        predicted = ctl.theta / ctl.A * (ctl.H.T @ self._last_v) * ctl.dt  # s_dot = W H^T v
+        artifact = self.gate.check(pts_g[np.isfinite(pts_g).all(axis=1)], result.s, predicted)
+        if artifact:
+            return self.hold_still(k, f"gated: {artifact}", ctl.state)
         r = self.manipulation_points(ee_poses)
         lo, hi = np.asarray(v["safety.workspace_min"]), np.asarray(v["safety.workspace_max"])
         outside = bool(((r < lo) | (r > hi)).any())
@@ -124,7 +137,7 @@ class ShapeServo:
         # theta adapts only from motion that is really applied
         state = self.controller.step(result.s, adapt=adapt and not outside and not (self.converged and stop_when_done))
         if outside:
-            return self.hold(k, "manipulation point outside safety.workspace bounds", state)
+            return self.hold_still(k, "manipulation point outside safety.workspace bounds", state)
         if stop_when_done:
             threshold = v["controller.converge_rel_tol"] * self.controller.e0_norm
             if state.converged:
@@ -133,7 +146,7 @@ class ShapeServo:
                 self.converged = False  # disturbed after convergence: servo again
                 self.controller.convergence.reset()
             if self.converged:
-                return ServoOutput(np.zeros((k, 6)), "converged", state, result.points_used)
+                return self.hold_still(k, "converged", state, result.points_used)
         per_point = state.v.reshape(k, rows)
         R = self.graph_to_base[:3, :3]
         lin = per_point[:, :3] @ R.T
@@ -142,7 +155,8 @@ class ShapeServo:
         lever = r - ee_poses[:, :3, 3]
         twists = np.concatenate([lin - np.cross(ang, lever), ang], axis=1)
         if not np.isfinite(twists).all():
-            return self.hold(k, "non-finite command suppressed", state)
+            return self.hold_still(k, "non-finite command suppressed", state)
+        self._last_v = state.v.copy()
         return ServoOutput(clamp_twists(twists, v["safety.max_linear_speed"], v["safety.max_angular_speed"]),
                            "", state, result.points_used)
 

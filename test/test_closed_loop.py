@@ -8,7 +8,8 @@ from modal_servo.sim.scenario import load_scenario, scenario_names
 # simulated seconds per scenario: long enough to converge, short enough for CI
 DURATIONS = {"sheet_pull_right": 14, "tube_push_left": 10, "liver_1point": 12, "liver_2point": 14,
              "liver_3point": 14, "block_push_down_right": 10, "wire_lift_forward": 10, "sheet_unreachable": 20,
-             "sheet_push_midrun": 20, "sheet_occluding_card": 14, "sheet_translate_rotate": 14}
+             "sheet_push_midrun": 20, "sheet_occluding_card": 14, "sheet_translate_rotate": 14,
+             "sheet_background_leak": 12}
 KNOWN_FAILING = {
     "wire_lift_forward": "the 4 cm lift of a 24 cm rod stalls in a local minimum 24 mm from the goal",
     "block_push_down_right": "the top face's lateral shear is near-invisible from above: the features reach "
@@ -32,7 +33,7 @@ def test_every_scenario_has_a_duration():
 REACHABLE = [n for n in sorted(DURATIONS) if n != "sheet_unreachable"]
 
 
-DISTURBED = {"sheet_push_midrun", "sheet_occluding_card"}
+DISTURBED = {"sheet_push_midrun", "sheet_occluding_card", "sheet_background_leak"}
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=KNOWN_FAILING[n]))
@@ -46,7 +47,7 @@ def test_reachable_scenarios_converge_and_stay_bounded(name):
     assert r.final_mean_cd_mm < 0.5 * h["cd_mm"][0]
     assert cd[-5:].mean() < 0.6 * cd[0]
     assert np.nanmean(e[-10:]) < 0.5 * e[0]
-    if name not in DISTURBED:  # during an occlusion the paper's loop chases the artifact (see issue 8)
+    if name != "sheet_push_midrun":  # a push really deforms the object for 3 s
         assert cd[len(cd) // 2:].max() < cd[0]
 
 
@@ -93,3 +94,22 @@ def test_modal_beats_cartesian_under_random_resampling():
         sc.duration = 12
         finals[controller] = run_scenario(sc, dict(SIM_GRAPH), controller=controller).summary()["final_true_cd_mm"]
     assert finals["modal"] < finals["cartesian"]
+
+
+@pytest.mark.parametrize("name, start, end", [("sheet_occluding_card", 4.0, 8.0), ("sheet_background_leak", 5.0, 8.0)])
+def test_gate_holds_still_through_artifacts(name, start, end):
+    """With the gate (default) the grasp moves at most 3 mm while the card covers half of the sheet
+    or background points leak in; the paper's loop (gate off) follows the artifact."""
+    h = run(name).history
+    t = np.asarray(h["t"])
+    grasp = np.asarray(h["grasp"])
+    during = (t >= start) & (t <= end)
+    i0 = np.flatnonzero(during)[0]
+    assert np.linalg.norm(grasp[during] - grasp[i0], axis=1).max() <= 0.003
+    assert any(why.startswith("gated") for why in np.asarray(h["holding"])[during])
+    sc = load_scenario(name)
+    sc.duration = end + 0.5
+    off = run_scenario(sc, {"gate.enabled": False}).history
+    g_off = np.asarray(off["grasp"])
+    moved_off = np.linalg.norm(g_off[during[:len(g_off)]] - g_off[i0], axis=1).max()
+    assert moved_off > 0.003  # the artifact does drive the ungated loop

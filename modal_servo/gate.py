@@ -1,0 +1,123 @@
+"""Measurement gate: hold still instead of chasing an artifact (occlusion, leak, dropped frame).
+
+Not in the paper (its error curves show bumps at occlusions). Three tests on every cloud:
+- point count: l(t) jumps by more than `count_jump` (relative) from its running estimate;
+- innovation: the feature change is not what the commanded motion predicts (s_dot = W H^T v):
+  ||s - s_good - W H^T v dt|| above `innovation` x its running mean + half the predicted change;
+- extent: more than `extent_fraction` of the points lie beyond the recent extent of the object
+  (its bounding box grown by `extent_margin` of its size).
+While gated the servo holds still and the controller (z, theta) is frozen at the last good state.
+It resumes after `settle_ticks` consecutive clean ticks; after `max_hold` s of self-consistent
+measurements it accepts them as the new truth (e.g. a permanent change of the object).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class GateParams:
+    enabled: bool = True
+    count_jump: float = 0.3
+    innovation: float = 6.0
+    extent_margin: float = 0.3
+    extent_fraction: float = 0.05
+    settle_ticks: int = 5
+    max_hold: float = 5.0  # s
+    learn_ticks: int = 10  # ticks to learn the innovation scale before the innovation test is used
+    smoothing: float = 0.1  # running-estimate weight of a new clean tick
+
+
+class MeasurementGate:
+    def __init__(self, params: GateParams, rate_hz: float):
+        self.p = params
+        self.dt = 1.0 / rate_hz
+        self.reset()
+
+    def reset(self):
+        self.count_estimate = None  # running estimate of l(t)
+        self.innovation_scale = None  # running mean of the innovation norm on clean ticks
+        self.s_good = None  # (m,) features of the last clean tick
+        self.box = None  # (2, 3) bounding box of the last clean cloud
+        self.clean_ticks = 0
+        self.gated_ticks = 0
+        self.stable_ticks = 0  # consecutive gated ticks whose features agree with each other
+        self.clean_streak = 0  # consecutive clean ticks while gated (settling)
+        self.s_previous = None
+        self.reason = ""
+
+    @property
+    def gated(self) -> bool:
+        return bool(self.reason)
+
+    def _problems(self, points, s, predicted_ds) -> list[str]:
+        p = self.p
+        out = []
+        l = len(points)
+        if abs(l - self.count_estimate) > p.count_jump * self.count_estimate:
+            out.append(f"point count jumped from ~{self.count_estimate:.0f} to {l}")
+        lo, hi = self.box
+        grow = p.extent_margin * (hi - lo) + 0.005
+        outside = np.any((points < lo - grow) | (points > hi + grow), axis=1).mean()
+        if outside > p.extent_fraction:
+            out.append(f"{100 * outside:.0f}% of the points lie outside the object's recent extent")
+        if self.innovation_scale is not None and self.clean_ticks >= p.learn_ticks:
+            expected = self.s_good + (predicted_ds if not self.gated else 0.0)
+            innovation = float(np.linalg.norm(s - expected))
+            limit = p.innovation * self.innovation_scale + 0.5 * float(np.linalg.norm(predicted_ds))
+            if innovation > limit:
+                out.append(f"feature change {innovation:.2g} not explained by the commanded motion (limit {limit:.2g})")
+        return out
+
+    def check(self, points: np.ndarray, s: np.ndarray, predicted_ds: np.ndarray) -> str:
+        """points: (l, 3) graph frame; s: (m,); predicted_ds: (m,) W H^T v dt of the last command.
+        Returns '' when the measurement may drive the robot, else why it may not."""
+        if not self.p.enabled:
+            return ""
+        if self.s_good is None:
+            self._accept(points, s, predicted_ds, first=True)
+            return ""
+        problems = self._problems(points, s, predicted_ds)
+        stable = self.s_previous is not None and self.innovation_scale is not None and \
+            np.linalg.norm(s - self.s_previous) <= self.p.innovation * self.innovation_scale
+        self.s_previous = s.copy()
+        if not problems:
+            if self.gated:
+                self.clean_streak += 1
+                if self.clean_streak < self.p.settle_ticks:
+                    return f"{self.reason} (settling {self.clean_streak}/{self.p.settle_ticks})"
+                self.reason = ""
+            self._accept(points, s, predicted_ds)
+            return ""
+        if self.gated:
+            self.clean_streak = 0
+            self.gated_ticks += 1
+            self.stable_ticks = self.stable_ticks + 1 if stable else 0
+            if self.gated_ticks * self.dt >= self.p.max_hold and self.stable_ticks >= self.p.settle_ticks:
+                self.reason = ""
+                self._accept(points, s, predicted_ds, first=True)  # a lasting change: the new truth
+                return ""
+            return self.reason
+        self.reason = "; ".join(problems)
+        self.gated_ticks = 0
+        self.stable_ticks = 0
+        self.clean_streak = 0
+        return self.reason
+
+    def _accept(self, points, s, predicted_ds, first=False):
+        a = self.p.smoothing
+        l = float(len(points))
+        if first or self.count_estimate is None:
+            self.count_estimate = l
+        else:
+            self.count_estimate = (1 - a) * self.count_estimate + a * l
+            innovation = float(np.linalg.norm(s - self.s_good - predicted_ds))
+            self.innovation_scale = innovation if self.innovation_scale is None else \
+                (1 - a) * self.innovation_scale + a * innovation
+            self.clean_ticks += 1
+        if first:
+            self.clean_ticks = 0 if self.innovation_scale is None else self.clean_ticks
+        self.s_good = s.copy()
+        self.box = np.stack([points.min(axis=0), points.max(axis=0)])

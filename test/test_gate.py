@@ -1,0 +1,64 @@
+import numpy as np
+
+from modal_servo.gate import GateParams, MeasurementGate
+
+
+def clouds(rng, n=150):
+    xy = rng.uniform([-0.06, -0.05], [0.06, 0.05], (n, 2))
+    return np.c_[xy, np.zeros(n)]
+
+
+def warmed_gate(rng, **kw):
+    gate = MeasurementGate(GateParams(**kw), 15.0)
+    s = np.zeros(6)
+    for _ in range(20):  # clean ticks with small noise to learn the innovation scale
+        assert gate.check(clouds(rng), s + rng.normal(0, 1e-3, 6), np.zeros(6)) == ""
+    return gate
+
+
+def test_clean_noisy_measurements_never_gate():
+    rng = np.random.default_rng(0)
+    gate = warmed_gate(rng)
+    for _ in range(300):
+        assert gate.check(clouds(rng, rng.integers(130, 170)), rng.normal(0, 1e-3, 6), np.zeros(6)) == ""
+
+
+def test_point_loss_gates_and_resumes_after_settling():
+    rng = np.random.default_rng(1)
+    gate = warmed_gate(rng)
+    why = gate.check(clouds(rng, 60), rng.normal(0, 1e-3, 6), np.zeros(6))
+    assert "point count" in why
+    assert gate.check(clouds(rng, 62), rng.normal(0, 1e-3, 6), np.zeros(6))  # still occluded
+    answers = [gate.check(clouds(rng), rng.normal(0, 1e-3, 6), np.zeros(6)) for _ in range(6)]
+    assert all("settling" in a for a in answers[:4]) and answers[-1] == ""
+
+
+def test_unexplained_feature_jump_gates_but_commanded_change_does_not():
+    rng = np.random.default_rng(2)
+    gate = warmed_gate(rng)
+    jump = np.array([0.05, 0, 0, 0, 0, 0])
+    assert gate.check(clouds(rng), jump, np.zeros(6)) != ""  # nothing commanded explains it
+    gate = warmed_gate(rng)
+    assert gate.check(clouds(rng), jump, jump) == ""  # the commanded motion predicted it
+
+
+def test_far_points_gate():
+    rng = np.random.default_rng(3)
+    gate = warmed_gate(rng)
+    leak = np.vstack([clouds(rng, 140), rng.normal([0.0, 0.15, 0.0], 0.01, (20, 3))])
+    assert "outside" in gate.check(leak, rng.normal(0, 1e-3, 6), np.zeros(6))
+
+
+def test_lasting_change_is_accepted_after_max_hold():
+    rng = np.random.default_rng(4)
+    gate = warmed_gate(rng, max_hold=1.0)
+    shifted = np.array([0.05, 0, 0, 0, 0, 0])
+    answers = [gate.check(clouds(rng), shifted + rng.normal(0, 1e-4, 6), np.zeros(6)) for _ in range(40)]
+    assert answers[0] != "" and answers[-1] == ""
+    assert sum(a != "" for a in answers) >= 15  # held at least max_hold = 1 s at 15 Hz
+
+
+def test_disabled_gate_never_holds():
+    rng = np.random.default_rng(5)
+    gate = warmed_gate(rng, enabled=False)
+    assert gate.check(clouds(rng, 10), np.ones(6), np.zeros(6)) == ""

@@ -114,3 +114,12 @@ def topic_qos(path) -> dict:
             return {c.topic: list(getattr(c.ext, "offered_qos_profiles", []) or []) for c in reader.connections}
     except Exception:  # damaged bag: defaults; read_messages reports the damage
         return {}
+
+
+def topic_types(path) -> dict:
+    """topic -> message type name of a readable bag (empty when metadata cannot be read)."""
+    try:
+        with Reader(Path(path)) as reader:
+            return {c.topic: c.msgtype for c in reader.connections}
+    except Exception:  # damaged bag: publishers are made as messages arrive
+        return {}

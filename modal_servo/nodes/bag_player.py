@@ -1,6 +1,7 @@
 """bag_player: replay a rosbag2 bag (MCAP, ours or `ros2 bag record`'s) with its recorded timing.
 
     bag_player BAG [--rate R] [--loop] [--start-offset S] [--topics T ...] [--remap FROM:=TO ...] [--clock]
+               [--delay S]
 
 Serialized messages are published as recorded, each topic with the QoS it was offered with when
 recorded (latched topics stay latched). ~/pause and ~/resume (std_srvs/Trigger) pause the clock.
@@ -63,6 +64,14 @@ class BagPlayer(Node):
                                                             to_rclpy_qos(self.qos.get(topic, [])))
         return self.publishers_[topic]
 
+    def create_all_publishers(self):
+        """One publisher per recorded topic (selected ones), before the first message is sent."""
+        from ..bag.io import topic_types
+
+        for topic, msgtype in topic_types(self.opts.bag).items():
+            if self.topics is None or topic in self.topics:
+                self._publisher(topic, msgtype)
+
     def play_once(self) -> int:
         """Publish every selected message at its recorded time (scaled by --rate); returns the count."""
         start_wall = None
@@ -106,6 +115,7 @@ def main(args=None):
     p.add_argument("--topics", nargs="*", default=None)
     p.add_argument("--remap", nargs="*", default=[], metavar="FROM:=TO")
     p.add_argument("--clock", action="store_true", help="publish /clock from the recorded stamps")
+    p.add_argument("--delay", type=float, default=1.0, help="seconds to wait for subscribers before playing")
     opts = p.parse_args(argv)
     if not opts.rate > 0:
         p.error("--rate must be > 0")
@@ -113,6 +123,10 @@ def main(args=None):
     node = None
     try:
         node = BagPlayer(opts)
+        node.create_all_publishers()
+        end = time.monotonic() + opts.delay  # let subscribers discover the publishers first
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
         while True:
             n = node.play_once()
             node.get_logger().info(f"played {n} messages from {opts.bag}")

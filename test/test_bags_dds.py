@@ -1,0 +1,122 @@
+"""bag_recorder and bag_player over real DDS; bag readers; damaged bags."""
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from dds import spin_until, start_node, stop  # noqa: F401  (sets the DDS environment)
+
+rclpy = pytest.importorskip("rclpy")
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+
+from modal_servo.pointcloud import encode_xyz  # noqa: E402
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+@pytest.fixture(scope="module")
+def ros():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("modal_servo_bag_test", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    yield node, executor
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+def record(ros, tmp_path, n=40):
+    node, executor = ros
+    bag = tmp_path / "bag"
+    cloud_pub = node.create_publisher(type(encode_xyz(np.zeros((1, 3)))), "rec_points", 10)
+    pose_pub = node.create_publisher(PoseStamped, "rec_pose", 10)
+    goal_pub = node.create_publisher(type(encode_xyz(np.zeros((1, 3)))), "rec_goal", LATCHED)
+    goal_pub.publish(encode_xyz(np.ones((5, 3)), "base_link"))
+    proc = start_node("modal_servo.nodes.bag_recorder", "-o", str(bag), "rec_points", "rec_pose", "rec_goal")
+    sent = []
+    try:
+        assert spin_until(executor, lambda: cloud_pub.get_subscription_count() > 0 and
+                          pose_pub.get_subscription_count() > 0, 30), proc.stdout.read() if proc.poll() else ""
+        spin_until(executor, lambda: False, 0.5)
+        rng = np.random.default_rng(0)
+        for i in range(n):
+            msg = encode_xyz(rng.uniform(-1, 1, (300, 3)), "camera")
+            pose = PoseStamped()
+            pose.header.frame_id = "base_link"
+            pose.pose.position.x = float(i)
+            cloud_pub.publish(msg)
+            pose_pub.publish(pose)
+            sent.append((msg, pose))
+            spin_until(executor, lambda: False, 0.02)
+        spin_until(executor, lambda: False, 1.0)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=20)
+        for pub in (cloud_pub, pose_pub, goal_pub):
+            node.destroy_publisher(pub)
+    assert proc.returncode == 0, out
+    return bag, sent
+
+
+def test_record_round_trip_with_rosbags_and_mcap(ros, tmp_path):
+    from mcap.reader import make_reader
+    from rosbags.rosbag2 import Reader
+
+    bag, sent = record(ros, tmp_path)
+    with Reader(bag) as reader:
+        by_topic = {}
+        for conn, stamp, raw in reader.messages():
+            by_topic.setdefault(conn.topic, []).append((stamp, bytes(raw)))
+        types = {c.topic: c.msgtype for c in reader.connections}
+        qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+    assert types == {"/rec_points": "sensor_msgs/msg/PointCloud2", "/rec_pose": "geometry_msgs/msg/PoseStamped",
+                     "/rec_goal": "sensor_msgs/msg/PointCloud2"}
+    # the bytes DDS delivered, stored as they came: they decode to exactly the messages sent
+    # (byte-wise they differ only in CDR alignment padding, which the standard leaves unspecified)
+    assert all(deserialize_message(raw, type(c)) == c for (_, raw), (c, _) in zip(by_topic["/rec_points"], sent))
+    assert all(deserialize_message(raw, type(p)) == p for (_, raw), (_, p) in zip(by_topic["/rec_pose"], sent))
+    assert len(by_topic["/rec_points"]) == len(by_topic["/rec_pose"]) == len(sent)
+    assert len(by_topic["/rec_goal"]) == 1  # latched message recorded
+    assert qos["/rec_goal"][0].durability.name == "TRANSIENT_LOCAL"  # offered QoS kept
+    stamps = [s for s, _ in by_topic["/rec_points"]]
+    assert stamps == sorted(stamps)
+    with open(next(bag.glob("*.mcap")), "rb") as fh:
+        mc = [(ch.topic, msg.log_time, msg.data) for _, ch, msg in make_reader(fh).iter_messages()]
+    assert sorted((t, s) for t, s, _ in mc) == sorted((t, s) for t, v in by_topic.items() for s, _ in v)
+
+
+def test_player_replays_every_message_with_latched_goal(ros, tmp_path):
+    node, executor = ros
+    bag, sent = record(ros, tmp_path / "rec")
+    got_points, got_goal = [], []
+    node.create_subscription(type(encode_xyz(np.zeros((1, 3)))), "replayed_points", got_points.append, 100)
+    proc = start_node("modal_servo.nodes.bag_player", str(bag), "--rate", "2.0",
+                      "--remap", "/rec_points:=/replayed_points")
+    try:
+        assert spin_until(executor, lambda: len(got_points) == len(sent), 60)
+        node.create_subscription(type(encode_xyz(np.zeros((1, 3)))), "rec_goal", got_goal.append, LATCHED)
+        assert spin_until(executor, lambda: got_goal, 20)  # late joiner still gets the latched goal
+    finally:
+        stop(proc)
+    assert got_points == [c for c, _ in sent]  # same messages, same order
+
+
+def test_truncated_bag_is_reported_with_what_was_recovered(ros, tmp_path):
+    from modal_servo.bag.io import BagError, read_messages
+
+    bag, sent = record(ros, tmp_path / "rec")
+    mcap_file = next(bag.glob("*.mcap"))
+    data = mcap_file.read_bytes()
+    mcap_file.write_bytes(data[: len(data) // 2])
+    (bag / "metadata.yaml").unlink()  # as if the recorder had been killed
+    recovered = 0
+    with pytest.raises(BagError, match=mcap_file.name):
+        for _ in read_messages(bag):
+            recovered += 1
+    assert 0 < recovered < 2 * len(sent) + 1

@@ -120,4 +120,11 @@ class MeasurementGate:
         if first:
             self.clean_ticks = 0 if self.innovation_scale is None else self.clean_ticks
         self.s_good = s.copy()
-        self.box = np.stack([points.min(axis=0), points.max(axis=0)])
+        # the object's recent extent: grows at once to every clean cloud, shrinks slowly (so random
+        # subsets of the points and a moving object both stay inside)
+        box = np.stack([points.min(axis=0), points.max(axis=0)])
+        if first or self.box is None:
+            self.box = box
+        else:
+            shrunk = (1 - a) * self.box + a * box
+            self.box = np.stack([np.minimum(shrunk[0], box[0]), np.maximum(shrunk[1], box[1])])

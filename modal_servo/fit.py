@@ -59,3 +59,14 @@ def fit_superquadric(points, squareness_bounds=(0.1, 1.9)) -> SuperquadricFit:
     shape = Superquadric(tuple(np.exp(x[:3])), tuple(np.clip(x[3:5], 0.01, 2.0)))
     rms = float(np.sqrt(np.mean((sol.fun / np.sqrt(np.prod(np.exp(x[:3])))) ** 2)))
     return SuperquadricFit(shape, T, rms, len(pts))
+
+
+def graph_spec_from_cloud(points, **graph_kwargs):
+    """Graph from rest-shape measurements (Section 4.1): fit a superquadric to the rest cloud and
+    size the graph from it. Returns (GraphSpec, pose (4, 4) of the fitted frame, SuperquadricFit).
+    graph_kwargs: the other GraphSpec fields (node_count, material, modes)."""
+    from .graph import GraphSpec
+
+    fit = fit_superquadric(points)
+    spec = GraphSpec(size=fit.shape.size, squareness=fit.shape.squareness, **graph_kwargs)
+    return spec, fit.pose, fit

@@ -172,7 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("run", help="closed loop in the core (no DDS) on a simulated scenario")
     sp.add_argument("--scenario", default=DEFAULT_SCENARIO)
-    sp.add_argument("--controller", default="modal", choices=["modal", "modal_plain", "cartesian"])
+    sp.add_argument("--controller", default="modal", choices=["modal", "modal_plain", "cartesian", "online_basis"])
     sp.add_argument("--duration", type=float, default=None, help="simulated seconds (default: scenario's)")
     sp.add_argument("--json")
     sp.add_argument("--png")

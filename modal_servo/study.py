@@ -28,6 +28,11 @@ def _case(study, label, scenario, controller="modal", l=20, servo=None, duration
 def study_cases() -> dict:
     """id -> (title, finding the paper reports, cases)."""
     return {
+        "1": ("6.2.1 modal graph vs the previous method with online basis recomputation (1 point, l=20, m=20)",
+              "the previous method fails to minimise e_x; its features change more drastically",
+              [_case("1", "modal graph", "liver_1point"),
+               _case("1", "previous method, basis re-projected each frame", "liver_1point",
+                     controller="online_basis")]),
         "2": ("6.2.2 modal-graph vs Cartesian features (1 grasp point, l=20, m=20)",
               "Cartesian oscillates near the target; modal converges",
               [_case("2", "modal graph", "liver_1point"),
@@ -80,8 +85,7 @@ def run_studies(args) -> int:
     cases = []
     for sid in ids:
         if sid not in studies:
-            raise ValueError(f"unknown study {sid!r}; available: {', '.join(studies)} "
-                             "(study 1, the authors' previous method, is not reproduced)")
+            raise ValueError(f"unknown study {sid!r}; available: {', '.join(studies)}")
         for case in studies[sid][2]:
             if args.quick:
                 case["duration"] = 12.0
@@ -106,8 +110,7 @@ def run_studies(args) -> int:
                                                 for r in mine]})
         rows.extend({k: v for k, v in r.items() if k not in ("t", "mesh_rms_mm")} for r in mine)
     _write_json(args.json, {"studies": {sid: {"title": studies[sid][0], "paper_finding": studies[sid][1]}
-                                        for sid in ids}, "rows": rows,
-                            "not_reproduced": {"1": "the authors' previous method with online basis recomputation"}})
+                                        for sid in ids}, "rows": rows})
     if args.png:
         plot_study(figure, args.png)
         print(f"\nfigure: {args.png}")

@@ -9,7 +9,8 @@ from modal_servo.sim.scenario import load_scenario, scenario_names
 DURATIONS = {"sheet_pull_right": 14, "tube_push_left": 10, "liver_1point": 12, "liver_2point": 14,
              "liver_3point": 14, "block_push_down_right": 10, "wire_lift_forward": 10, "sheet_unreachable": 20,
              "sheet_push_midrun": 20, "sheet_occluding_card": 14, "sheet_translate_rotate": 14,
-             "sheet_background_leak": 12}
+             "sheet_background_leak": 12, **{f"sheet_card_{f}_{side}": 14 for f in (30, 50, 70)
+                                             for side in ("far", "grasp")}}
 KNOWN_FAILING = {
     "wire_lift_forward": "the 4 cm lift of a 24 cm rod stalls in a local minimum 24 mm from the goal",
     "block_push_down_right": "the top face's lateral shear is near-invisible from above: the features reach "
@@ -33,7 +34,8 @@ def test_every_scenario_has_a_duration():
 REACHABLE = [n for n in sorted(DURATIONS) if n != "sheet_unreachable"]
 
 
-DISTURBED = {"sheet_push_midrun", "sheet_occluding_card", "sheet_background_leak"}
+CARDS = [f"sheet_card_{f}_{side}" for f in (30, 50, 70) for side in ("far", "grasp")]
+DISTURBED = {"sheet_push_midrun", "sheet_occluding_card", "sheet_background_leak", *CARDS}
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=KNOWN_FAILING[n]))
@@ -113,3 +115,16 @@ def test_gate_holds_still_through_artifacts(name, start, end):
     g_off = np.asarray(off["grasp"])
     moved_off = np.linalg.norm(g_off[during[:len(g_off)]] - g_off[i0], axis=1).max()
     assert moved_off > 0.003  # the artifact does drive the ungated loop
+
+
+@pytest.mark.parametrize("name", CARDS)
+def test_cards_over_30_to_70_percent_hold_still_and_end_where_undisturbed(name):
+    """Issue 8: grasp within 3 mm of where it was when the card came (4 s to 8 s); final CD
+    within 1.1x of the undisturbed run (+0.3 mm for single-run noise)."""
+    h = run(name).history
+    t = np.asarray(h["t"])
+    grasp = np.asarray(h["grasp"])
+    during = (t >= 4.0) & (t <= 8.0)
+    i0 = np.flatnonzero(during)[0]
+    assert np.linalg.norm(grasp[during] - grasp[i0], axis=1).max() <= 0.003
+    assert run(name).final_mean_cd_mm <= 1.1 * run("sheet_pull_right").final_mean_cd_mm + 0.3

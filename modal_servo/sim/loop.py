@@ -126,7 +126,7 @@ class RunResult:
 
 def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: ModalGraph | None = None,
                  controller: str = "modal", progress=None, stop_on_convergence: bool = False) -> RunResult:
-    """Run one scenario to its duration. controller: 'modal' | 'modal_plain' | 'cartesian'.
+    """Run one scenario to its duration. controller: 'modal' | 'modal_plain' | 'cartesian' | 'online_basis'.
 
     progress: optional callable(fraction, history) called every tick.
     """
@@ -150,6 +150,10 @@ def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: Mo
         from ..baselines.cartesian import CartesianDiminishingRigidity
 
         law = CartesianDiminishingRigidity(goal.cloud_base, goal.pixels, config.values)
+    elif controller == "online_basis":
+        from ..baselines.online_basis import OnlineBasisModal
+
+        law = OnlineBasisModal(cell.object, cell.faces, goal.cloud_base, config.values)
     else:
         law = ShapeServo(config, graph or build_graph(config.graph))
         law.set_goal(goal.cloud_base)
@@ -164,7 +168,7 @@ def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: Mo
         pts = transform_points(T_cb, pts_cam)
         ee = np.stack([cell.gripper_pose(i) for i in range(k)])
         theta = (float("nan"), float("nan"))
-        if controller == "cartesian":
+        if controller in ("cartesian", "online_basis"):
             twists, e_norm, z_norm, holding = law.step(pts, pix, ee)
         else:
             if not law.started:

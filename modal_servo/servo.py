@@ -34,7 +34,6 @@ class ShapeServo:
         self.goal_points: np.ndarray | None = None  # (l*, 3) base frame
         self.base_to_graph: np.ndarray | None = None
         self.graph_to_base: np.ndarray | None = None
-        self.grasp_offsets: np.ndarray | None = None  # (k, 3) in each end-effector frame
         self.converged = False
         self.gate = MeasurementGate(config.gate, config.rate_hz)
         self._last_v = None  # (3k,) or (6k,) graph-frame command actually sent last tick
@@ -92,6 +91,15 @@ class ShapeServo:
         self.converged = False
         self.gate.reset()
         self._last_v = np.zeros(H.shape[0])
+
+    def apply_runtime_config(self, config: ServoConfig):
+        """New gains, limits and gate settings while running (the graph and features stay)."""
+        self.config = config
+        self.gate.p = config.gate
+        if self.controller is not None:
+            self.controller.gains = config.gains
+            self.controller.max_linear_speed = config.values["safety.max_linear_speed"]
+            self.controller.max_angular_speed = config.values["safety.max_angular_speed"]
 
     def stop(self):
         self.controller = None

@@ -184,3 +184,35 @@ def test_demo_over_dds_matches_the_core_loop(tmp_path):
     with open(next(bag.glob("*.mcap")), "rb") as fh:
         n_mcap = sum(1 for _ in make_reader(fh).iter_messages())
     assert n_rosbags == n_mcap > 100
+
+
+def test_runtime_parameter_changes_are_validated_and_refused_whole(ros, tmp_path):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParametersAtomically
+
+    node, executor = ros
+    proc = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(write_params(tmp_path)))
+    set_cli = node.create_client(SetParametersAtomically, "/servo_node/set_parameters_atomically")
+    get_cli = node.create_client(GetParameters, "/servo_node/get_parameters")
+
+    def double(name, value):
+        return Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+
+    def call(client, request):
+        future = client.call_async(request)
+        assert spin_until(executor, future.done, 20)
+        return future.result()
+
+    def get(name):
+        return call(get_cli, GetParameters.Request(names=[name])).values[0].double_value
+
+    try:
+        assert spin_until(executor, lambda: set_cli.service_is_ready() and get_cli.service_is_ready(), 30)
+        ok = call(set_cli, SetParametersAtomically.Request(parameters=[double("controller.k_s", 0.2)])).result
+        assert ok.successful and get("controller.k_s") == 0.2
+        bad = call(set_cli, SetParametersAtomically.Request(parameters=[double("controller.k_s", 0.3),
+                                                                       double("safety.max_linear_speed", 5.0)])).result
+        assert not bad.successful and "safety.max_linear_speed" in bad.reason
+        assert get("controller.k_s") == 0.2  # refused whole: the valid half was not applied
+    finally:
+        stop(proc)

@@ -35,11 +35,12 @@ def declare_all(node) -> dict:
             param = node.declare_parameter(p.name, p.default, _descriptor(p))
         except Exception as exc:  # rclpy raises type and range errors of its own
             raise ConfigError(f"parameter '{p.name}': {exc}") from exc
-        values[p.name] = _from_ros(param.value, p.default)
+        values[p.name] = from_ros(param.value, p.default)
     return validate(values)
 
 
-def _from_ros(value, default):
+def from_ros(value, default):
+    """A parameter value from rclpy in the table's Python type (lists, floats given as ints)."""
     if isinstance(default, list):
         return list(value) if value is not None else []
     if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
@@ -56,10 +57,10 @@ def make_change_validator(node, get_values, is_running):
             spec = PARAMETER_TABLE.get(prm.name)
             if spec is None:
                 return SetParametersResult(successful=False, reason=f"unknown parameter '{prm.name}'")
-            if is_running() and not spec.runtime and _from_ros(prm.value, spec.default) != proposed[prm.name]:
+            if is_running() and not spec.runtime and from_ros(prm.value, spec.default) != proposed[prm.name]:
                 return SetParametersResult(successful=False,
                                            reason=f"parameter '{prm.name}' cannot change while the servo runs")
-            proposed[prm.name] = _from_ros(prm.value, spec.default)
+            proposed[prm.name] = from_ros(prm.value, spec.default)
         try:
             validate(proposed)
         except ConfigError as exc:

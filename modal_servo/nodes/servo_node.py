@@ -20,12 +20,12 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from ..config import ConfigError, ServoConfig
+from ..config import PARAMETER_TABLE, ConfigError, ServoConfig
 from ..features import FeatureError
 from ..frames import pose_from_xyzquat, pose_matrix, transform_points
 from ..pointcloud import decode_xyz, encode_xyz
 from ..servo import ShapeServo
-from .params import declare_all, make_change_validator
+from .params import declare_all, from_ros, make_change_validator
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -93,12 +93,12 @@ class ServoNode(Node):
             self.get_logger().warning(text)
 
     def _on_params_set(self, params):
+        """Apply an accepted change (already validated whole by the set-parameters callback)."""
         for p in params:
-            self.values[p.name] = p.value if not isinstance(self.values.get(p.name), list) else list(p.value)
-        self.config.values.update(self.values)
-        if self.servo.controller is not None:
-            self.servo.controller.max_linear_speed = self.values["safety.max_linear_speed"]
-            self.servo.controller.max_angular_speed = self.values["safety.max_angular_speed"]
+            self.values[p.name] = from_ros(p.value, PARAMETER_TABLE[p.name].default)
+        self.config = ServoConfig.from_values(self.values)
+        self.servo.apply_runtime_config(self.config)
+        self.get_logger().info("parameters changed: " + ", ".join(f"{p.name}={p.value}" for p in params))
 
     # ---- inputs ---------------------------------------------------------------------------
     def _on_points(self, msg: PointCloud2):

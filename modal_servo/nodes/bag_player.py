@@ -72,6 +72,18 @@ class BagPlayer(Node):
             if self.topics is None or topic in self.topics:
                 self._publisher(topic, msgtype)
 
+    def wait_for_subscribers(self, timeout: float):
+        """Wait (at most `timeout` s) until some subscriber has matched, then 0.5 s for the rest, so
+        the first messages are not sent before anyone listens."""
+        end = time.monotonic() + timeout
+        matched_at = None
+        while time.monotonic() < end:
+            rclpy.spin_once(self, timeout_sec=0.05)
+            if matched_at is None and any(p.get_subscription_count() for p in self.publishers_.values()):
+                matched_at = time.monotonic()
+            if matched_at is not None and time.monotonic() - matched_at > 0.5:
+                return
+
     def play_once(self) -> int:
         """Publish every selected message at its recorded time (scaled by --rate); returns the count."""
         start_wall = None
@@ -115,7 +127,8 @@ def main(args=None):
     p.add_argument("--topics", nargs="*", default=None)
     p.add_argument("--remap", nargs="*", default=[], metavar="FROM:=TO")
     p.add_argument("--clock", action="store_true", help="publish /clock from the recorded stamps")
-    p.add_argument("--delay", type=float, default=1.0, help="seconds to wait for subscribers before playing")
+    p.add_argument("--delay", type=float, default=2.0,
+                   help="wait up to this many seconds for subscribers before playing")
     opts = p.parse_args(argv)
     if not opts.rate > 0:
         p.error("--rate must be > 0")
@@ -124,9 +137,7 @@ def main(args=None):
     try:
         node = BagPlayer(opts)
         node.create_all_publishers()
-        end = time.monotonic() + opts.delay  # let subscribers discover the publishers first
-        while time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.05)
+        node.wait_for_subscribers(opts.delay)
         while True:
             n = node.play_once()
             node.get_logger().info(f"played {n} messages from {opts.bag}")

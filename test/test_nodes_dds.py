@@ -216,3 +216,32 @@ def test_runtime_parameter_changes_are_validated_and_refused_whole(ros, tmp_path
         assert get("controller.k_s") == 0.2  # refused whole: the valid half was not applied
     finally:
         stop(proc)
+
+
+def test_gate_holds_the_arm_still_under_a_card_over_dds(tmp_path):
+    """Issue 8 through the nodes: while servo_node reports 'gated' (card over half the sheet), the
+    recorded end-effector poses stay within 3 mm."""
+    import json
+    import subprocess
+    import sys
+
+    from dds import dds_env
+    from modal_servo.bag.io import TYPESTORE, read_messages
+
+    bag = tmp_path / "bag"
+    proc = subprocess.run([sys.executable, "-m", "modal_servo", "demo", "--scenario", "sheet_card_50_far",
+                           "--duration", "10", "--bag", str(bag), "--domain-id", DOMAIN_ID,
+                           "--set", "controller.stop_on_convergence=false"], env=dds_env(), capture_output=True,
+                          text=True, timeout=400)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    gated_times, poses = [], []
+    for topic, msgtype, stamp, raw in read_messages(bag, {"/servo_node/status", "/ee_pose"}):
+        msg = TYPESTORE.deserialize_cdr(raw, msgtype)
+        if topic == "/ee_pose":
+            p = msg.pose.position
+            poses.append((stamp, np.array([p.x, p.y, p.z])))
+        elif json.loads(msg.data).get("holding", "").startswith("gated"):
+            gated_times.append(stamp)
+    assert len(gated_times) > 15  # about 4 s of card at 15 Hz, minus the settling
+    inside = [x for t, x in poses if gated_times[0] <= t <= gated_times[-1]]
+    assert inside and max(np.linalg.norm(x - inside[0]) for x in inside) <= 0.003

@@ -234,14 +234,21 @@ def test_gate_holds_the_arm_still_under_a_card_over_dds(tmp_path):
                            "--set", "controller.stop_on_convergence=false"], env=dds_env(), capture_output=True,
                           text=True, timeout=400)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    gated_times, poses = [], []
+    statuses, poses = [], []
     for topic, msgtype, stamp, raw in read_messages(bag, {"/servo_node/status", "/ee_pose"}):
         msg = TYPESTORE.deserialize_cdr(raw, msgtype)
         if topic == "/ee_pose":
             p = msg.pose.position
             poses.append((stamp, np.array([p.x, p.y, p.z])))
-        elif json.loads(msg.data).get("holding", "").startswith("gated"):
-            gated_times.append(stamp)
-    assert len(gated_times) > 15  # about 4 s of card at 15 Hz, minus the settling
-    inside = [x for t, x in poses if gated_times[0] <= t <= gated_times[-1]]
+        else:
+            statuses.append((stamp, json.loads(msg.data).get("holding", "").startswith("gated")))
+    # the card's window: the longest run of consecutive 'gated' status messages
+    best, run = (0, 0), None
+    for i, (_, gated) in enumerate(statuses):
+        run = (run if run is not None else i) if gated else None
+        if run is not None and i + 1 - run > best[1] - best[0]:
+            best = (run, i + 1)
+    assert best[1] - best[0] > 15, f"gated for only {best[1] - best[0]} ticks"  # ~4 s of card at 15 Hz
+    t0, t1 = statuses[best[0]][0], statuses[best[1] - 1][0]
+    inside = [x for t, x in poses if t0 <= t <= t1]
     assert inside and max(np.linalg.norm(x - inside[0]) for x in inside) <= 0.003

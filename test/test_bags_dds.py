@@ -96,15 +96,16 @@ def test_player_replays_every_message_with_latched_goal(ros, tmp_path):
     bag, sent = record(ros, tmp_path / "rec")
     got_points, got_goal = [], []
     node.create_subscription(type(encode_xyz(np.zeros((1, 3)))), "replayed_points", got_points.append, 100)
-    proc = start_node("modal_servo.nodes.bag_player", str(bag), "--rate", "2.0", "--delay", "30",
+    # --loop keeps the player (and so its latched goal) alive for the late joiner below
+    proc = start_node("modal_servo.nodes.bag_player", str(bag), "--rate", "2.0", "--delay", "30", "--loop",
                       "--remap", "/rec_points:=/replayed_points")
     try:
-        assert spin_until(executor, lambda: len(got_points) == len(sent), 90), f"{len(got_points)} of {len(sent)}"
+        assert spin_until(executor, lambda: len(got_points) >= len(sent), 90), f"{len(got_points)} of {len(sent)}"
         node.create_subscription(type(encode_xyz(np.zeros((1, 3)))), "rec_goal", got_goal.append, LATCHED)
         assert spin_until(executor, lambda: got_goal, 20)  # late joiner still gets the latched goal
     finally:
         stop(proc)
-    assert got_points == [c for c, _ in sent]  # same messages, same order
+    assert got_points[:len(sent)] == [c for c, _ in sent]  # same messages, same order
 
 
 def test_truncated_bag_is_reported_with_what_was_recovered(ros, tmp_path):

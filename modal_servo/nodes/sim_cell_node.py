@@ -52,7 +52,9 @@ class SimCellNode(Node):
         self.goal = None
         self.truth = None
         twist_type = TwistStamped if self.params["twist_stamped"] else Twist
-        self.create_subscription(twist_type, "twist_cmd", self._on_twist, 10)
+        # commands run beside the simulation step (own group) and never queue up: only the newest counts
+        self.create_subscription(twist_type, "twist_cmd", self._on_twist, 1,
+                                 callback_group=MutuallyExclusiveCallbackGroup())
         self.points_pub = self.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
         self.pose_pub = self.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
         self.goal_pub = self.create_publisher(PointCloud2, "goal_points", LATCHED)
@@ -120,7 +122,7 @@ def main(args=None):
         print(f"sim_cell: configuration error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = MultiThreadedExecutor(num_threads=2)
+    executor = MultiThreadedExecutor(num_threads=3)
     executor.add_node(node)
     try:
         executor.spin()

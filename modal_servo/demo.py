@@ -2,7 +2,6 @@
 localhost-only DDS; makes the goal, starts the servo, follows it to convergence, writes the result."""
 from __future__ import annotations
 
-import json
 import os
 import random
 import signal
@@ -12,7 +11,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 from .config import config_dir, dump_yaml, load_yaml, validate
 from .frames import quaternion_xyzw
@@ -99,7 +97,9 @@ def run_demo(args) -> int:
     procs.start("servo_node", "modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
     procs.start("bag_recorder", "modal_servo.nodes.bag_recorder", "-o", str(bag), *RECORDED)
     try:
-        result, history = _drive(scenario, procs, args.timeout or 3.0 * scenario.duration + 60.0, Progress)
+        from .nodes.demo_driver import drive
+
+        result, history = drive(scenario, procs, args.timeout or 3.0 * scenario.duration + 60.0, Progress)
     finally:
         procs.stop()
     if bag.is_dir():  # the parameters the run used, for `modal-servo replay` and `report`
@@ -123,110 +123,3 @@ def run_demo(args) -> int:
         print(f"  report: {png}")
     _write_json(args.json, result)
     return 0
-
-
-def _drive(scenario, procs, timeout: float, Progress):
-    """The demo's own node: make the goal, start the servo, watch status and metrics."""
-    import rclpy
-    from std_msgs.msg import String
-    from std_srvs.srv import Trigger
-
-    rclpy.init()
-    node = rclpy.create_node("modal_servo_demo")
-    status, metrics = {}, []
-    history = {k: [] for k in ("t", "e_s", "z", "cd_mm", "true_cd_mm", "mesh_rms_mm", "e_d_mm", "speed", "points")}
-    last_status = {}
-
-    def on_status(msg):
-        last_status.clear()
-        last_status.update(json.loads(msg.data))
-
-    def on_metrics(msg):
-        m = json.loads(msg.data)
-        metrics.append(m)
-        for key in ("t", "cd_mm", "true_cd_mm", "mesh_rms_mm", "e_d_mm", "speed", "points"):
-            history[key].append(m[key])
-        history["e_s"].append(last_status.get("e_s_norm", float("nan")))
-        history["z"].append(last_status.get("z_norm", float("nan")))
-
-    node.create_subscription(String, "/servo_node/status", on_status, 10)
-    node.create_subscription(String, "/sim_cell/metrics", on_metrics, 50)
-    deadline = time.monotonic() + timeout
-
-    def call(name, ready_timeout=60.0):
-        client = node.create_client(Trigger, name)
-        t_end = time.monotonic() + ready_timeout
-        while not client.wait_for_service(timeout_sec=0.5):
-            procs.check()
-            if time.monotonic() > t_end:
-                raise RuntimeError(f"service {name} did not appear within {ready_timeout:.0f} s")
-        future = client.call_async(Trigger.Request())
-        while not future.done():
-            rclpy.spin_once(node, timeout_sec=0.1)
-            procs.check()
-        return future.result()
-
-    try:
-        res = call("/sim_cell/make_goal")
-        print(f"  sim_cell: {res.message}")
-        t_end = time.monotonic() + 30.0
-        while not last_status.get("goal"):
-            rclpy.spin_once(node, timeout_sec=0.1)
-            procs.check()
-            if time.monotonic() > t_end:
-                raise RuntimeError("servo_node did not receive the goal within 30 s")
-        while True:
-            res = call("/servo_node/start")
-            if res.success:
-                break
-            if time.monotonic() > t_end:
-                raise RuntimeError(f"servo_node refused to start: {res.message}")
-            time.sleep(0.2)
-        print("  servo_node: servoing")
-        metrics.clear()
-        for v in history.values():
-            v.clear()
-        t_start = None
-        bar = Progress("  servo", 30)
-        converged_since = None
-        while time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.05)
-            procs.check()
-            if not metrics:
-                continue
-            m = metrics[-1]
-            t_start = metrics[0]["t"] if t_start is None else t_start
-            elapsed = m["t"] - t_start
-            bar(min(1.0, elapsed / scenario.duration),
-                f"t={elapsed:5.1f}s CD={m['cd_mm']:5.2f}mm e_d={m['e_d_mm']:5.1f}mm "
-                f"{last_status.get('mode', '')} {last_status.get('holding', '')[:40]}")
-            if last_status.get("mode") == "converged":
-                converged_since = converged_since or time.monotonic()
-                if time.monotonic() - converged_since > 1.0:
-                    break
-            else:
-                converged_since = None
-            if elapsed >= scenario.duration:
-                break
-        bar.done()
-        call("/servo_node/stop")
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    if not metrics:
-        raise RuntimeError("no metrics received from sim_cell")
-    last = metrics[-1]
-    tail = [x["cd_mm"] for x in metrics[-15:]]
-    result = {
-        "scenario": scenario.name,
-        "converged": last_status.get("mode") == "converged",
-        "final_cd_mm": float(last["mean_cd_mm"]),
-        "final_frame_cd_mm": float(np.mean(tail)),
-        "initial_cd_mm": float(metrics[0]["cd_mm"]),
-        "final_true_cd_mm": float(last["true_cd_mm"]),
-        "final_grasp_error_mm": float(last["e_d_mm"]),
-        "final_feature_error": float(last_status.get("e_s_norm", float("nan"))),
-        "sim_time_s": float(last["t"] - metrics[0]["t"]),
-        "steps": len(metrics),
-    }
-    return result, history

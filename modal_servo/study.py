@@ -2,7 +2,6 @@
 object, with l points randomly sampled each frame from about 30 front-surface lattice points."""
 from __future__ import annotations
 
-import json
 import math
 from concurrent.futures import ProcessPoolExecutor
 from copy import deepcopy

@@ -4,6 +4,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 DOMAIN_ID = str(100 + os.getpid() % 90)
 
 
@@ -40,3 +42,20 @@ def spin_until(executor, predicate, timeout):
         if predicate():
             return True
     return False
+
+
+@pytest.fixture(scope="module")
+def ros():
+    """(node, executor) of an rclpy test node in its own context, for one test module."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("modal_servo_test", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    yield node, executor
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.shutdown(context=context)

@@ -1,34 +1,19 @@
 """bag_recorder and bag_player over real DDS; bag readers; damaged bags."""
 import signal
-import time
 
 import numpy as np
 import pytest
 
-from dds import spin_until, start_node, stop  # noqa: F401  (sets the DDS environment)
+from dds import ros, spin_until, start_node, stop  # noqa: F401  (sets the DDS environment)
 
 rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import PoseStamped  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 
 from modal_servo.pointcloud import encode_xyz  # noqa: E402
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-@pytest.fixture(scope="module")
-def ros():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("modal_servo_bag_test", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    yield node, executor
-    executor.shutdown()
-    node.destroy_node()
-    rclpy.shutdown(context=context)
 
 
 def record(ros, tmp_path, n=40):

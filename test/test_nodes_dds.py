@@ -5,11 +5,10 @@ import time
 import numpy as np
 import pytest
 
-from dds import DOMAIN_ID, spin_until, start_node, stop  # noqa: F401  (sets the DDS environment)
+from dds import DOMAIN_ID, ros, spin_until, start_node, stop  # noqa: F401  (sets the DDS environment)
 
 rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 
@@ -17,19 +16,6 @@ from modal_servo.config import PARAMETERS, dump_yaml  # noqa: E402
 from modal_servo.pointcloud import decode_xyz  # noqa: E402
 
 RATE = 15.0
-
-
-@pytest.fixture(scope="module")
-def ros():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("modal_servo_test", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    yield node, executor
-    executor.shutdown()
-    node.destroy_node()
-    rclpy.shutdown(context=context)
 
 
 def padded_cloud_msg(points, big_endian=False):

@@ -91,13 +91,20 @@ def run_studies(args) -> int:
             if args.quick:
                 case["duration"] = 12.0
             cases.append(case)
+    # studies 1-3 share their modal-graph run: simulate each distinct setting once
+    def setting(case):
+        return repr((case["scenario"], case["controller"], case["l"], sorted(case["servo"].items()),
+                     case["duration"]))
+
+    unique = list({setting(c): c for c in cases}.values())
     bar = Progress("study", 30)
-    results = []
+    runs = {}
     with ProcessPoolExecutor(max_workers=2) as pool:
-        for i, res in enumerate(pool.map(run_case, cases)):
-            results.append(res)
-            bar((i + 1) / len(cases), f"{res['study']}: {res['label']}")
+        for i, (case, res) in enumerate(zip(unique, pool.map(run_case, unique))):
+            runs[setting(case)] = res
+            bar((i + 1) / len(unique), f"{res['study']}: {res['label']}")
     bar.done()
+    results = [{**runs[setting(c)], "study": c["study"], "label": c["label"]} for c in cases]
     rows, figure = [], []
     print(f"\n{'study':<6}{'case':<52}{'CD mm':>8}{'e_x m^2':>11}{'rms mm':>8}{'osc mm':>8}{'t_conv s':>9}")
     for sid in ids:

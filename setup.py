@@ -15,7 +15,7 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
         (f"share/{PACKAGE}/bags", glob("bags/*.md")),
-    ],
+    ] + [(f"share/{PACKAGE}/{folder}", glob(f"{folder}/*")) for folder in sorted(p.rstrip("/") for p in glob("bags/*/"))],
     install_requires=["numpy", "scipy", "pyyaml", "scikit-fem", "mcap", "rosbags", "matplotlib"],
     extras_require={"test": ["pytest", "hypothesis"]},
     zip_safe=True,

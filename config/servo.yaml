@@ -22,6 +22,7 @@ servo_node:
       camera_facing: true
       outlier_radius: 10.0
       min_points: 10
+      max_points: 3000
     controller:
       rate_hz: 15.0
       k_s: 0.1
@@ -31,6 +32,7 @@ servo_node:
       theta_min: 0.05
       theta_max: 20.0
       rotation: false
+      tick_on_cloud: false
       converge_rel_tol: 0.1
       converge_speed: 0.05
       converge_ticks: 15

@@ -1,49 +1,70 @@
-"""`modal-servo bench`: per-stage latency of the servo step (p50 / p99 / max, ms), with the dense
-Kronecker-product reference and the Cartesian baseline side by side. Speed lives here, never in tests."""
+"""`modal-servo bench`: per-stage latency of servo_node's step (p50 / p99 / max, ms) by cloud size and
+graph size, with the dense Kronecker-product reference, the Cartesian baseline and a plain memory
+copy side by side; `--dds` adds end-to-end latency over DDS. Speed lives here, never in tests."""
 from __future__ import annotations
 
 import time
 
 import numpy as np
 
+from .baselines.cartesian import CartesianDiminishingRigidity
 from .config import ServoConfig
 from .features import FeatureExtractor
+from .frames import pose_from_xyzquat, transform_points
 from .graph import GraphSpec, build_graph
 from .pointcloud import decode_xyz
+from .servo import ShapeServo
+from .twist import twist_message
+
+SIZES = (100, 300, 3000, 307200)  # 307200 = 640 x 480 organized, with NaN holes
+CAMERA_TO_BASE = [0.0, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0]  # looking down at the object, 0.3 m above
+VARIANTS = 4  # noisy clouds cycled through, so that no stage sees the same input twice in a row
 
 
-def _stats(samples) -> dict:
-    a = 1e3 * np.asarray(samples)
+def _stats(samples_s) -> dict:
+    a = 1e3 * np.asarray(samples_s)
     return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
 
 
-def _time(fn, repeats):
+def _time(fn, repeats, inputs=(None,)):
+    """Wall time (s) of fn(x) for x cycling through inputs."""
     out = []
-    for _ in range(repeats):
+    for i in range(repeats):
+        x = inputs[i % len(inputs)]
         t = time.perf_counter()
-        fn()
+        fn(x)
         out.append(time.perf_counter() - t)
     return out
 
 
 def dense_reference_features(ex: FeatureExtractor, points: np.ndarray) -> np.ndarray:
-    """The same equations with explicit matrices: Psi = Wn kron I3 (3l x 3n), Phi(n_p) (3n x m)."""
-    from .features import shepard
+    """METHOD.md 3-4 written out plainly with explicit matrices, for the speed ratio and as an
+    independent check: Psi = Wn kron I3 (3l x 3n0), Phi(n_p) (3n0 x m), s = (K~ + I6)^-1 Phi^T Psi^T u."""
+    g, p = ex.graph, ex.params
+    origin = points.mean(axis=0) - np.array([0.0, 0.0, g.shape.size[2]])
+    coords = g.shape.parametric_coords(points - origin, camera_facing=p.camera_facing)  # (l, 2)
+    u = points - g.shape.surface(coords[:, 0], coords[:, 1])  # (l, 3)
+    nodes = g.mesh.boundary_coords[ex.support_set]  # (n0, 2)
+    dz = coords[:, None, 0] - nodes[None, :, 0]
+    ds = (coords[:, None, 1] - nodes[None, :, 1] + np.pi) % (2 * np.pi) - np.pi
+    r2 = p.r_s_running * g.mean_edge_sqdist
+    w = np.exp(-(dz**2 + ds**2) / p.c**2)
+    if np.isfinite(r2):
+        floor = np.exp(-r2 / p.c**2)
+        w = np.where(dz**2 + ds**2 <= r2, (w - floor) / (1 - floor), 0.0)
+    keep = w.sum(axis=1) > 0
+    wn = w[keep] / w[keep].sum(axis=1, keepdims=True)
+    Psi = np.kron(wn, np.eye(3))  # (3l, 3n0)
+    Phi = g.modes[g.mesh.boundary[ex.support_set]].reshape(-1, g.num_modes)  # (3n0, m)
+    s = np.linalg.inv(np.diag(ex.A)) @ (Phi.T @ (Psi.T @ u[keep].ravel()))
+    return s / keep.sum() if p.normalize == "points" else s
 
-    origin = ex.local_frame_origin(points)
-    coords, u = ex._coords_and_projection(points, origin)
-    w, cols = ex._weights(coords, ex.params.r_s_running, ex.support_set)
-    wn, keep = shepard(w)
-    Psi = np.kron(wn, np.eye(3))
-    Phi = ex._b_modes[cols].reshape(-1, ex.graph.num_modes)
-    s = np.linalg.solve(np.diag(ex.A), Phi.T @ (Psi.T @ u[keep].ravel()))
-    return s / keep.sum() if ex.params.normalize == "points" else s
 
-
-def _cloud_msg(points, organized_shape=None):
+def cloud_message(points_cam: np.ndarray, organized_shape=None):
+    """A PointCloud2-shaped object (x y z + pad float32, 16-byte points) without rclpy."""
     from types import SimpleNamespace
 
-    pts = points.astype(np.float32)
+    pts = points_cam.astype(np.float32)
     h, w = organized_shape or (1, len(pts))
     fields = [SimpleNamespace(name=a, offset=4 * i, datatype=7, count=1) for i, a in enumerate("xyz")]
     return SimpleNamespace(height=h, width=w, fields=fields, is_bigendian=False, point_step=16, row_step=16 * w,
@@ -51,17 +72,98 @@ def _cloud_msg(points, organized_shape=None):
                            is_dense=False)
 
 
+def synthetic_sheet(count: int, rng, noise: float = 0.001, deform: float = 0.0) -> np.ndarray:
+    """(count, 3) points in the base frame on a 0.12 x 0.09 m gently curved sheet at z = 0."""
+    xy = rng.uniform([-0.06, -0.045], [0.06, 0.045], (count, 2))
+    z = 0.003 * np.sin(40 * xy[:, 0]) + deform * (xy[:, 0] + 0.06) ** 2 / 0.0144
+    return np.c_[xy, z + rng.normal(0, noise, count)]
+
+
+def _frames(count: int, rng, camera_to_base):
+    """VARIANTS (camera-frame points, message, pixel ids) of the current shape and the goal cloud."""
+    base_to_camera = np.linalg.inv(camera_to_base)
+    organized = (480, 640) if count == 307200 else None
+    frames = []
+    for _ in range(VARIANTS):
+        pts = transform_points(base_to_camera, synthetic_sheet(count, rng))
+        if organized:
+            pts[rng.random(count) < 0.2] = np.nan  # holes like a real depth image
+        frames.append((pts, cloud_message(pts, organized), np.arange(count)))
+    goal = synthetic_sheet(min(count, 3000), rng, deform=0.01)
+    return frames, goal
+
+
+def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dict:
+    """Every stage of servo_node's step on `count`-point clouds."""
+    camera_to_base = pose_from_xyzquat(CAMERA_TO_BASE)
+    frames, goal = _frames(count, rng, camera_to_base)
+    msgs = [m for _, m, _ in frames]
+    pose = np.eye(4)[None]
+    pose[0, :3, 3] = [0.06, 0.0, 0.0]  # grasp at the free edge
+    servo = ShapeServo(config, graph)
+    servo.set_goal(goal)
+    first = transform_points(camera_to_base, decode_xyz(msgs[0])[0])
+    servo.start(first, pose, camera_to_base[:3, 3])
+    decoded = [decode_xyz(m)[0] for m in msgs]
+    based = [transform_points(camera_to_base, p) for p in decoded]
+    thinned = [transform_points(servo.base_to_graph, p[::servo.stride]) for p in based]
+    ex, ctl = servo.extractor, servo.controller
+    s_values = [ex.features(p).s for p in thinned]
+    raw = bytes(msgs[0].data)
+
+    def coords_and_supports(p):
+        coords, _ = ex._coords_and_projection(p, ex.local_frame_origin(p))
+        ex._weights(coords, ex.params.r_s_running, ex.support_set)
+
+    def whole_step(msg):
+        points, _ = decode_xyz(msg)
+        out = servo.step(transform_points(camera_to_base, points), pose)
+        twist_message(out.twists[0], True, "base_link")
+
+    row = {
+        "points_used": int(len(thinned[0])),
+        "memcpy": _stats(_time(lambda _: bytearray(raw), repeats)),
+        "decode": _stats(_time(decode_xyz, repeats, msgs)),
+        "transform": _stats(_time(lambda p: transform_points(camera_to_base, p), repeats, decoded)),
+        "downsample": _stats(_time(lambda p: np.ascontiguousarray(p[::servo.stride]), repeats, based)),
+        "coords_supports": _stats(_time(coords_and_supports, repeats, thinned)),
+        "features": _stats(_time(ex.features, repeats, thinned)),
+        "controller": _stats(_time(ctl.step, repeats, s_values)),
+        "encode_twist": _stats(_time(lambda v: twist_message(v, True, "base_link"), repeats,
+                                     [np.full(6, 0.01)])),
+        "whole_step": _stats(_time(whole_step, repeats, msgs)),
+    }
+    row["decode_vs_memcpy_p50"] = row["decode"]["p50"] / row["memcpy"]["p50"]
+    if count <= 3000:
+        rep = max(3, repeats // 10)
+        row["dense_reference"] = _stats(_time(lambda p: dense_reference_features(ex, p), rep, thinned))
+        row["speedup_vs_dense_p50"] = row["dense_reference"]["p50"] / row["features"]["p50"]
+        cart = CartesianDiminishingRigidity(transform_points(camera_to_base, frames[0][0]), frames[0][2],
+                                            config.values)
+        row["cartesian_step"] = _stats(_time(lambda f: cart.step(transform_points(camera_to_base, f[0]), f[2], pose),
+                                             rep, frames))
+        row["whole_step_vs_cartesian_p50"] = row["whole_step"]["p50"] / row["cartesian_step"]["p50"]
+    return row
+
+
+def rss_mb() -> float:
+    """Resident set size of this process (MB), from /proc."""
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * 4096 / 1e6
+    except OSError:
+        return float("nan")
+
+
 def run_bench(args) -> int:
     from .cli import Progress, _write_json
 
-    repeats = 30 if args.quick else 200
-    sizes = [100, 300, 3000, 307200]
-    graphs = [210, 418] if args.quick else [210, 418, 2000]
+    repeats = 30 if args.quick else 300
+    graphs = (210, 418) if args.quick else (210, 418, 2000)
     rng = np.random.default_rng(0)
-    results = {"repeats": repeats, "graphs": {}}
+    results = {"repeats": repeats, "rss_mb_start": rss_mb(), "graphs": {}}
     bar = Progress("bench", 30)
-    total = len(graphs) * len(sizes)
-    done = 0
+    done, total = 0, len(graphs) * len(SIZES)
     for n_nodes in graphs:
         t = time.perf_counter()
         graph = build_graph(GraphSpec(node_count=n_nodes), use_cache=False)
@@ -70,41 +172,40 @@ def run_bench(args) -> int:
         build_graph(GraphSpec(node_count=n_nodes))
         cached = time.perf_counter() - t
         entry = {"cold_build_s": cold, "cached_load_ms": 1e3 * cached, "clouds": {}}
-        config = ServoConfig.from_values({"graph.node_count": n_nodes})
-        for l in sizes:
-            xy = rng.uniform([-0.06, -0.05], [0.06, 0.05], (l, 2))
-            pts = np.c_[xy, 0.003 * np.sin(40 * xy[:, 0])]
-            organized = (480, 640) if l == 307200 else None
-            if organized:
-                pts[rng.random(l) < 0.2] = np.nan  # holes like a real depth image
-            msg = _cloud_msg(pts, organized)
-            raw = bytes(msg.data)
-            row = {"memcpy": _stats(_time(lambda: bytearray(raw), repeats)),
-                   "decode": _stats(_time(lambda: decode_xyz(msg), repeats))}
-            cloud, _ = decode_xyz(msg)
-            if len(cloud) > 5000:
-                stride = max(1, len(cloud) // 3000)
-                row["downsample"] = _stats(_time(lambda: cloud[::stride], repeats))
-                cloud = cloud[::stride]
-            ex = FeatureExtractor(graph, config.propagation, config.stiffness_scale)
-            ex.initialize(cloud)
-            row["features"] = _stats(_time(lambda: ex.features(cloud), repeats))
-            if len(cloud) <= 3000:
-                rep = max(3, repeats // 10)
-                row["dense_reference"] = _stats(_time(lambda: dense_reference_features(ex, cloud), rep))
-                row["speedup_vs_dense_p50"] = row["dense_reference"]["p50"] / row["features"]["p50"]
-            entry["clouds"][str(l)] = row
+        config = ServoConfig.from_values({"graph.node_count": n_nodes, "frames.camera_to_base": CAMERA_TO_BASE,
+                                          "gate.enabled": False})
+        for count in SIZES:
+            bar(done / total, f"{n_nodes} nodes, {count} points")
+            entry["clouds"][str(count)] = bench_size(graph, config, count, repeats if count < 307200 else
+                                                     max(10, repeats // 5), rng)
             done += 1
-            bar(done / total, f"{n_nodes} nodes, {l} points")
         results["graphs"][str(n_nodes)] = entry
+    bar(1.0, "done")
     bar.done()
-    print(f"\n{'nodes':>6}{'points':>8}{'decode p50/p99':>18}{'features p50/p99':>20}{'dense p50':>11}{'speedup':>9}")
-    for n, entry in results["graphs"].items():
-        for l, row in entry["clouds"].items():
-            d, f = row["decode"], row["features"]
-            dense = row.get("dense_reference", {}).get("p50", float("nan"))
-            print(f"{n:>6}{l:>8}{d['p50']:>9.3f}/{d['p99']:<8.3f}{f['p50']:>10.3f}/{f['p99']:<9.3f}{dense:>11.2f}"
-                  f"{row.get('speedup_vs_dense_p50', float('nan')):>9.1f}")
-        print(f"       graph {n}: cold build {entry['cold_build_s']:.2f} s, cached {entry['cached_load_ms']:.1f} ms")
+    if args.dds:
+        from .nodes.latency_probe import measure_latency
+
+        results["dds"] = {str(n): measure_latency(n, seconds=10 if args.quick else 30) for n in (300, 3000)}
+    results["rss_mb_end"] = rss_mb()
+    print_table(results)
     _write_json(args.json, results)
     return 0
+
+
+def print_table(results: dict):
+    stages = ("decode", "transform", "downsample", "coords_supports", "features", "controller", "encode_twist",
+              "whole_step")
+    print(f"\nlatency p50 / p99 (ms), {results['repeats']} frames per size")
+    print(f"{'nodes':>5} {'points':>7} " + " ".join(f"{s[:11]:>13}" for s in stages) +
+          f" {'dense x':>8} {'cart x':>7} {'decode/memcpy':>13}")
+    for n, entry in results["graphs"].items():
+        for count, row in entry["clouds"].items():
+            cells = " ".join(f"{row[s]['p50']:>6.3f}/{row[s]['p99']:<6.3f}" for s in stages)
+            print(f"{n:>5} {count:>7} {cells} {row.get('speedup_vs_dense_p50', float('nan')):>8.1f} "
+                  f"{row.get('whole_step_vs_cartesian_p50', float('nan')):>7.2f} {row['decode_vs_memcpy_p50']:>13.1f}")
+        print(f"      graph {n}: cold build {entry['cold_build_s']:.2f} s, from cache {entry['cached_load_ms']:.1f} ms")
+    for count, d in results.get("dds", {}).items():
+        print(f"DDS cloud -> twist, {count} points: p50 {d['p50']:.2f} ms, p99 {d['p99']:.2f} ms, max {d['max']:.2f} ms "
+              f"({d['samples']} clouds, {d['unanswered']} unanswered)")
+    print(f"RSS {results['rss_mb_start']:.0f} MB at start, {results['rss_mb_end']:.0f} MB at end")
+    print("(dense x: shipped features vs the dense Kronecker reference; cart x: whole step / Cartesian baseline step)")

@@ -166,6 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--bag", default=None, help="bag folder to record (default: ./demo_<scenario>_bag)")
     sp.add_argument("--duration", type=float, default=None, help="simulated seconds (default: scenario's)")
     sp.add_argument("--timeout", type=float, default=None, help="wall-clock limit in seconds")
+    sp.add_argument("--full-duration", action="store_true",
+                    help="run the whole scenario (default: end 1 s after convergence)")
     sp.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random 100-199)")
     servo_args(sp)
     sp.set_defaults(func=cmd_demo)
@@ -203,6 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("bag")
     sp.add_argument("--json")
     sp.add_argument("--compare", action="store_true", help="compare with the twists recorded in the bag")
+    sp.add_argument("--tick", choices=("auto", "status", "cloud"), default="auto",
+                    help="tick on servo_node's recorded inputs (status), once per cloud (cloud), or status "
+                         "when the bag has them (auto)")
     servo_args(sp)
     sp.set_defaults(func=cmd_replay)
 

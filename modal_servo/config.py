@@ -62,6 +62,9 @@ PARAMETERS = [
     Param("features.outlier_radius", 10.0, "drop points beyond this many graph max-semi-axes", 1.0, 1e3,
           runtime=False),
     Param("features.min_points", 10, "hold still when fewer points than this remain", 1, 100000),
+    Param("features.max_points", 3000, "larger clouds are thinned by a fixed index stride set at start "
+          "(pixel stride: keeps the camera's sampling, so the features stay those of the full cloud)", 10, 10_000_000,
+          runtime=False),
     # controller (Section 5)
     Param("controller.rate_hz", 15.0, "control rate (Hz)", 0.5, 1000.0, runtime=False),
     Param("controller.k_s", 0.1, "nominal feedback gain k_s", 1e-6, 1e4),
@@ -71,6 +74,8 @@ PARAMETERS = [
     Param("controller.theta_min", 0.05, "lower projection bound of theta_hat", 1e-6, 1.0),
     Param("controller.theta_max", 20.0, "upper projection bound of theta_hat", 1.0, 1e6),
     Param("controller.rotation", False, "also command end-effector rotation (Section 7.3.7)", runtime=False),
+    Param("controller.tick_on_cloud", False, "tick when a cloud arrives (at most controller.rate_hz; the "
+          "timer then only holds still on stale input) instead of on the rate_hz timer", runtime=False),
     Param("controller.converge_rel_tol", 0.1, "converged when ||z|| < this x ||e_s(t0)|| ...", 0.0, 1.0),
     Param("controller.converge_speed", 0.05, "... and the unsaturated command speed < this (m/s) ...", 0.0, 10.0),
     Param("controller.converge_ticks", 15, "... for this many consecutive ticks", 1, 100000),

@@ -99,7 +99,8 @@ def run_demo(args) -> int:
     try:
         from .nodes.demo_driver import drive
 
-        result, history = drive(scenario, procs, args.timeout or 3.0 * scenario.duration + 60.0, Progress)
+        result, history = drive(scenario, procs, args.timeout or 3.0 * scenario.duration + 60.0, Progress,
+                                stop_when_converged=not args.full_duration)
     finally:
         procs.stop()
     if bag.is_dir():  # the parameters the run used, for `modal-servo replay` and `report`

@@ -44,13 +44,19 @@ class PropagationParams:
             raise ValueError(f"features.outlier_radius must be > 0, got {self.outlier_radius}")
 
 
-def propagation_weights(sqdist: np.ndarray, support_sqdist: float, c: float) -> np.ndarray:
-    """Eq. (weight): (l, n) squared parametric distances -> (l, n) weights in [0, 1], w(0) = 1."""
-    if np.isinf(support_sqdist):
-        return np.exp(-sqdist / c**2)
-    floor = np.exp(-support_sqdist / c**2)
-    w = (np.exp(-sqdist / c**2) - floor) / (1.0 - floor)
-    return np.where(sqdist <= support_sqdist, w, 0.0)
+def propagation_weights(sqdist: np.ndarray, support_sqdist: float, c: float, overwrite: bool = False) -> np.ndarray:
+    """Eq. (weight): (l, n) squared parametric distances -> (l, n) weights in [0, 1], w(0) = 1.
+    overwrite: compute in sqdist's buffer (no (l, n) temporaries)."""
+    w = sqdist if overwrite else sqdist.copy()
+    outside = None if np.isinf(support_sqdist) else sqdist > support_sqdist
+    w *= -1.0 / c**2
+    np.exp(w, out=w)
+    if outside is not None:
+        floor = np.exp(-support_sqdist / c**2)
+        w -= floor
+        w *= 1.0 / (1.0 - floor)
+        w[outside] = 0.0
+    return w
 
 
 def shepard(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -121,7 +127,7 @@ class FeatureExtractor:
     def _weights(self, coords: np.ndarray, r_s: float, columns: np.ndarray | None):
         cols = np.arange(len(self._b_nodes)) if columns is None else columns
         d = wrapped_parametric_sqdist(coords, self._b_coords[cols])
-        w = propagation_weights(d, r_s * self.graph.mean_edge_sqdist, self.params.c)
+        w = propagation_weights(d, r_s * self.graph.mean_edge_sqdist, self.params.c, overwrite=True)
         return w, cols
 
     # ---- t0 ------------------------------------------------------------------------------
@@ -145,10 +151,11 @@ class FeatureExtractor:
         r_s = self.params.r_s_running if r_s is None else r_s
         coords, u_gamma = self._coords_and_projection(pts, self.local_frame_origin(pts))
         w, cols = self._weights(coords, r_s, self.support_set)
-        wn, keep = shepard(w)
+        total = w.sum(axis=1)  # Shepard normalisation folded into the point side: W^T (u / total)
+        keep = total > 0
         l = int(keep.sum())
         m = self.graph.num_modes
-        used_nodes = cols[np.flatnonzero(wn.max(axis=0) > 0)] if l else cols[:0]
+        used_nodes = cols[np.flatnonzero(w.max(axis=0) > 0)] if l else cols[:0]
         if l == 0:
             raise FeatureError(f"none of {len(pts)} points has a supporting node (r_s={r_s})")
         if m > 3 * l or m > 3 * len(used_nodes):
@@ -156,7 +163,8 @@ class FeatureExtractor:
                 f"rank condition m <= min(3l, 3n) fails: m={m}, l={l} points, n={len(used_nodes)} nodes; "
                 f"need at least {int(np.ceil(m / 3))} points"
             )
-        nodal_force = wn.T @ u_gamma[keep]  # (n0, 3)
+        inv_total = np.divide(1.0, total, out=np.zeros_like(total), where=keep)
+        nodal_force = w.T @ (u_gamma * inv_total[:, None])  # (n0, 3) = Psi^T u with Shepard rows
         s = np.einsum("njm,nj->m", self._b_modes[cols], nodal_force) / self.A
         if self.params.normalize == "points":
             s = s / l

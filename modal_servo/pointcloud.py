@@ -51,9 +51,22 @@ def decode_xyz(msg, organized: bool = False):
     if len(buf) < needed:
         return empty, f"data has {len(buf)} bytes, header needs {needed} (height {height}, row_step {row_step})"
     endian = ">" if bool(msg.is_bigendian) else "<"
+    offsets = [int(fields[a].offset) for a in "xyz"]
+    if (not organized and row_step == width * point_step and point_step % 4 == 0 and endian == "<"
+            and all(fields[a].datatype == FLOAT32 and int(fields[a].offset) % 4 == 0 for a in "xyz")):
+        # the common case (little-endian float32 xyz, no row padding): one strided gather of the 3 columns
+        table = np.frombuffer(buf, dtype="<f4", count=n * point_step // 4).reshape(n, point_step // 4)
+        cols = [o // 4 for o in offsets]
+        with np.errstate(invalid="ignore", over="ignore"):
+            total = table[:, cols[0]] + table[:, cols[1]]
+            total += table[:, cols[2]]
+        rows = np.flatnonzero(np.isfinite(total))  # NaN and inf propagate into the sum
+        if len(rows) == 0:
+            return empty, "cloud has no finite points"
+        return table[rows[:, None], cols].astype(np.float64), ""
     dtype = np.dtype({"names": list("xyz"),
                       "formats": [endian + _FLOATS[fields[a].datatype] for a in "xyz"],
-                      "offsets": [int(fields[a].offset) for a in "xyz"], "itemsize": point_step})
+                      "offsets": offsets, "itemsize": point_step})
     raw = np.frombuffer(buf, dtype=np.uint8, count=needed)
     if row_step == width * point_step:
         rows = raw

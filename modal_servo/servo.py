@@ -37,6 +37,10 @@ class ShapeServo:
         self.converged = False
         self.gate = MeasurementGate(config.gate, config.rate_hz)
         self._last_v = None  # (3k,) or (6k,) graph-frame command actually sent last tick
+        self.stride = 1  # index stride thinning clouds to about features.max_points, fixed at start
+
+    def _stride_for(self, count: int) -> int:
+        return max(1, -(-count // self.config.values["features.max_points"]))
 
     @property
     def started(self) -> bool:
@@ -47,9 +51,9 @@ class ShapeServo:
         pts = pts[np.isfinite(pts).all(axis=1)] if pts.ndim == 2 and pts.shape[1] == 3 else None
         if pts is None or len(pts) == 0:
             raise FeatureError("goal cloud is empty or has no finite (l, 3) points")
-        self.goal_points = pts
+        self.goal_points = pts[::self._stride_for(len(pts))]
         if self.started:  # new goal while running: re-target without re-initialising the graph
-            s_star = self.extractor.features(transform_points(self.base_to_graph, pts)).s
+            s_star = self.extractor.features(transform_points(self.base_to_graph, self.goal_points)).s
             self.controller.set_goal(s_star)
             self.converged = False
 
@@ -68,6 +72,8 @@ class ShapeServo:
         if len(pts) < self.config.values["features.min_points"]:
             raise FeatureError(f"only {len(pts)} valid points at start (features.min_points = "
                                f"{self.config.values['features.min_points']})")
+        self.stride = self._stride_for(len(pts))
+        pts = pts[::self.stride]
         size = self.graph.shape.size
         if self.config.pose_mode == "end_effector":
             T = graph_pose_end_effector(ee_poses[0, :3, :3], pts, size[2], camera_position_base)
@@ -107,7 +113,8 @@ class ShapeServo:
         self.converged = False
 
     def features(self, points_base: np.ndarray) -> np.ndarray:
-        return self.extractor.features(transform_points(self.base_to_graph, points_base)).s
+        """(m,) features of a base-frame cloud, thinned by the stride fixed at start."""
+        return self.extractor.features(transform_points(self.base_to_graph, points_base[::self.stride])).s
 
     def hold_still(self, k: int, why: str, state=None, points_used: int = 0) -> ServoOutput:
         """Zero twist for k end effectors, with the reason."""
@@ -127,7 +134,7 @@ class ShapeServo:
             return self.hold_still(k, f"got {k} end-effector poses for {self.controller.H.shape[0] // rows} "
                                 f"manipulation points")
         try:
-            pts_g = transform_points(self.base_to_graph, np.asarray(points_base, float))
+            pts_g = transform_points(self.base_to_graph, np.asarray(points_base, float)[::self.stride])
             if np.isfinite(pts_g).all(axis=1).sum() < v["features.min_points"]:
                 raise FeatureError(f"fewer than features.min_points = {v['features.min_points']} valid points")
             result = self.extractor.features(pts_g)

@@ -80,9 +80,16 @@ class Superquadric:
 def wrapped_parametric_sqdist(coords_a, coords_b) -> np.ndarray:
     """Squared parametric distance with the longitude difference wrapped to [-pi, pi).
 
-    coords_a: (l, 2), coords_b: (n, 2) -> (l, n).
+    coords_a: (l, 2), coords_b: (n, 2), longitudes in [-pi, pi) -> (l, n). One (l, n) buffer,
+    updated in place (this is the hot loop of the feature extraction).
     """
-    dz = coords_a[:, None, 0] - coords_b[None, :, 0]
-    ds = coords_a[:, None, 1] - coords_b[None, :, 1]
-    ds = (ds + np.pi) % (2 * np.pi) - np.pi
-    return dz * dz + ds * ds
+    ds = np.subtract.outer(coords_a[:, 1], coords_b[:, 1])  # in (-2 pi, 2 pi)
+    np.abs(ds, out=ds)
+    np.subtract(ds, np.pi, out=ds)
+    np.abs(ds, out=ds)
+    np.subtract(np.pi, ds, out=ds)  # min(|d|, 2 pi - |d|)
+    np.square(ds, out=ds)
+    dz = np.subtract.outer(coords_a[:, 0], coords_b[:, 0])
+    np.square(dz, out=dz)
+    ds += dz
+    return ds

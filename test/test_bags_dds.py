@@ -106,3 +106,46 @@ def test_truncated_bag_is_reported_with_what_was_recovered(ros, tmp_path):
         for _ in read_messages(bag):
             recovered += 1
     assert 0 < recovered < 2 * len(sent) + 1
+
+
+def test_bag_played_into_servo_node_gives_the_twists_of_offline_replay(ros, tmp_path):
+    """bag_player -> servo_node (tick_on_cloud) over DDS against `modal-servo replay --tick cloud`."""
+    import json
+    from pathlib import Path
+
+    from std_msgs.msg import String
+
+    from modal_servo.bag.replay import PARAMS_FILE, replay_bag
+    from modal_servo.config import dump_yaml, load_yaml
+
+    node, executor = ros
+    bag = Path(__file__).resolve().parents[1] / "bags" / "sheet_pull_right"
+    values = load_yaml(bag / PARAMS_FILE)
+    values.update({"controller.tick_on_cloud": True, "autostart": True})
+    params = tmp_path / "servo.yaml"
+    params.write_text(dump_yaml(values))
+    ticks = []
+    node.create_subscription(String, "/servo_node/status",
+                             lambda m: ticks.append(json.loads(m.data)) if '"inputs"' in m.data else None, 100)
+    servo = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
+    player = None
+    try:
+        assert spin_until(executor, lambda: node.count_publishers("/servo_node/status") > 0, 60)
+        player = start_node("modal_servo.nodes.bag_player", str(bag), "--topics", "/points", "/ee_pose",
+                            "/goal_points", "--delay", "30")
+        assert spin_until(executor, lambda: player.poll() is not None, 120), "player did not finish"
+        spin_until(executor, lambda: False, 1.0)
+    finally:
+        stop(servo)
+        if player is not None:
+            stop(player)
+    offline = replay_bag(bag, values, mode="cloud")
+    by_cloud = {c: (p, t) for (c, p), t in zip(offline.inputs, offline.twists)}
+    assert len(ticks) >= 0.9 * len(offline.t) >= 40
+    assert ticks[0]["start_inputs"] == offline.start_inputs  # started on the same cloud and pose
+    matched = [(np.array(s["twist"]), by_cloud[s["inputs"][0]][1]) for s in ticks if s["inputs"][0] in by_cloud]
+    assert len(matched) >= 0.9 * len(ticks)
+    moving = sum(np.linalg.norm(t[:3]) > 1e-3 for t, _ in matched)
+    assert moving >= 10
+    diff = max(np.abs(a - b).max() for a, b in matched)
+    assert diff < 1e-9, f"largest twist difference {diff:.3e} m/s over {len(matched)} ticks"

@@ -124,3 +124,14 @@ def test_inversion_shapes_and_rotation_rows(paper_graph, rng):
     # rotation rows of the rigid rotation modes equal their uniform axis
     w = paper_graph.rotation_modes[0, :, 3:6]
     np.testing.assert_allclose(Hbar[3:6, 3:6], w, atol=1e-3 * np.abs(w).max())
+
+
+@pytest.mark.parametrize("r_s_running", [np.inf, 3.0])
+def test_features_equal_the_dense_kronecker_reference(paper_graph, rng, r_s_running):
+    from modal_servo.bench import dense_reference_features
+
+    cloud = top_surface_cloud(paper_graph, 300, rng, bump=0.002)
+    ex = extractor(paper_graph, cloud, r_s_running=r_s_running)
+    moved = cloud + [0.001, -0.0005, 0.002]
+    reference = dense_reference_features(ex, moved)
+    np.testing.assert_allclose(ex.features(moved).s, reference, rtol=0, atol=1e-12 * np.abs(reference).max())

@@ -81,7 +81,6 @@ def read_messages(path, topics=None):
 def _recover(path: Path, topics, error):
     """Stream a bag whose metadata.yaml or MCAP summary is missing (recorder killed): read the MCAP
     records in order up to the first damaged byte."""
-    from mcap.exceptions import McapError
     from mcap.stream_reader import StreamReader
     from mcap.records import Channel, Message, Schema
 
@@ -103,7 +102,7 @@ def _recover(path: Path, topics, error):
                         if topics is None or topic in topics:
                             count += 1
                             yield topic, msgtype, record.log_time, record.data
-        except (McapError, EOFError, OSError, ValueError) as exc:
+        except Exception as exc:  # McapError, EOFError, struct.error, ...: whatever the damage raises
             raise BagError(f"{file}: damaged after {count} readable messages ({exc})") from None
 
 

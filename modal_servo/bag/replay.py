@@ -1,12 +1,17 @@
 """`modal-servo replay BAG`: the servo core offline over a bag's clouds and poses (no DDS).
 
-Messages are deserialised with rosbags (pure Python). The servo ticks at the recorded twist_cmd
-times when the bag has them (so `--compare` is like for like with what servo_node did), else at
-every cloud; it starts at the first `/servo_node/status` that says running (else the first tick).
+Messages are deserialised with rosbags (pure Python). Two ways to tick:
+- the bag has servo_node's `~/status` with `inputs` (our nodes record it): one tick per status, on
+  exactly the cloud and pose (by header stamp) servo_node stepped on, from the inputs it started
+  from, so the computed twists reproduce servo_node's run;
+- otherwise (any other bag): one tick per cloud, at most controller.rate_hz, on the latest pose,
+  starting at the first cloud once goal and pose are there (servo_node's tick_on_cloud + autostart).
+Each tick is paired with the recorded twist_cmd nearest in time (within half a period), if any.
 """
 from __future__ import annotations
 
 import json
+from collections import OrderedDict, deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,17 +25,21 @@ from ..servo import ShapeServo
 from .io import TYPESTORE, BagError, read_messages
 
 PARAMS_FILE = "servo_params.yaml"  # written next to metadata.yaml by `modal-servo demo`
+KEEP = 64  # recent clouds and poses kept for status-driven ticks
 
 
 @dataclass
 class Replay:
     t: list = field(default_factory=list)  # s since the first message
+    inputs: list = field(default_factory=list)  # [cloud, pose] header stamps (ns) stepped on
     features: list = field(default_factory=list)  # (m,) per tick
     e_s: list = field(default_factory=list)
     twists: list = field(default_factory=list)  # (6,) computed
     recorded: list = field(default_factory=list)  # (6,) recorded twist at the same tick, or None
     holding: list = field(default_factory=list)
     clouds: int = 0
+    start_inputs: list | None = None  # [cloud, pose] header stamps (ns) the servo (last) started from
+    mode: str = ""  # 'status' or 'cloud'
     problem: str = ""  # damage found in the bag (what was read before it is still replayed)
 
 
@@ -39,15 +48,21 @@ def _twist_vector(msg) -> np.ndarray:
     return np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z])
 
 
-def replay_bag(bag, values: dict | None = None) -> Replay:
-    bag = Path(bag)
-    if values is None:
-        values = load_yaml(bag / PARAMS_FILE) if (bag / PARAMS_FILE).exists() else {}
-    config = ServoConfig.from_values(values)
-    camera_to_base = pose_from_xyzquat(config.values["frames.camera_to_base"])
-    servo = ShapeServo(config)
+def _stamp_ns(msg) -> int:
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+class _Recent(OrderedDict):
+    """The last KEEP values by header stamp."""
+
+    def put(self, key, value):
+        self[key] = value
+        while len(self) > KEEP:
+            self.popitem(last=False)
+
+
+def _read(bag: Path, out: "Replay") -> list:
     messages = []
-    out = Replay()
     try:
         for topic, msgtype, stamp, raw in read_messages(bag):
             messages.append((stamp, topic, msgtype, raw))
@@ -55,55 +70,103 @@ def replay_bag(bag, values: dict | None = None) -> Replay:
         out.problem = str(exc)
     if not messages:
         raise BagError(f"{bag}: no readable messages" + (f" ({out.problem})" if out.problem else ""))
-    has_twists = any(m[1].endswith("twist_cmd") for m in messages)
+    return messages
+
+
+def replay_bag(bag, values: dict | None = None, mode: str = "auto") -> Replay:
+    """mode: 'status', 'cloud' or 'auto' ('status' when the bag has servo_node's inputs)."""
+    bag = Path(bag)
+    if values is None:
+        values = load_yaml(bag / PARAMS_FILE) if (bag / PARAMS_FILE).exists() else {}
+    config = ServoConfig.from_values(values)
+    camera_to_base = pose_from_xyzquat(config.values["frames.camera_to_base"])
+    base_frame = config.values["frames.base_frame"]
+    period_ns = 1e9 / config.rate_hz
+    servo = ShapeServo(config)
+    out = Replay()
+    messages = _read(bag, out)
+    statuses = [json.loads(TYPESTORE.deserialize_cdr(raw, msgtype).data)
+                for _, topic, msgtype, raw in messages if topic.endswith("servo_node/status")]
+    out.mode = mode if mode != "auto" else "status" if any("inputs" in s for s in statuses) else "cloud"
+    twists = [(stamp, raw, msgtype) for stamp, topic, msgtype, raw in messages if topic.endswith("twist_cmd")]
+    twist_times = np.array([t[0] for t in twists], dtype=np.int64)
     t0 = messages[0][0]
-    cloud = pose = None
-    running = not any(m[1].endswith("servo_node/status") for m in messages)
+    clouds, poses = _Recent(), _Recent()
+    started_from = None
+    pending = deque()  # (stamp, status) not yet ticked
+    last_tick = -np.inf
+
+    def tick(stamp, cloud_stamp, pose_stamp):
+        res = servo.step(clouds[cloud_stamp], poses[pose_stamp])
+        out.t.append((stamp - t0) * 1e-9)
+        out.inputs.append([cloud_stamp, pose_stamp])
+        out.twists.append(res.twists[0])
+        out.recorded.append(_nearest_twist(twists, twist_times, stamp, period_ns / 2))
+        out.holding.append(res.holding)
+        st = res.state
+        out.features.append(st.s if st is not None else np.full(servo.graph.num_modes, np.nan))
+        out.e_s.append(float(np.linalg.norm(st.e_s)) if st is not None else float("nan"))
+
+    def start(cloud_stamp, pose_stamp) -> bool:
+        try:
+            servo.start(clouds[cloud_stamp], poses[pose_stamp], camera_to_base[:3, 3])
+        except FeatureError:
+            return False
+        out.start_inputs = [cloud_stamp, pose_stamp]
+        return True
+
     for stamp, topic, msgtype, raw in messages:
+        if not (topic == "points" or topic.endswith(("/points", "goal_points", "ee_pose", "servo_node/status"))):
+            continue
         msg = TYPESTORE.deserialize_cdr(raw, msgtype)
         if topic.endswith("goal_points"):
             pts, problem = decode_xyz(msg)
             if not problem:
-                frame = msg.header.frame_id
-                servo.set_goal(pts if frame in ("", config.values["frames.base_frame"])
-                               else transform_points(camera_to_base, pts))
+                servo.set_goal(pts if msg.header.frame_id in ("", base_frame) else transform_points(camera_to_base, pts))
         elif topic.endswith("/points") or topic == "points":
             pts, problem = decode_xyz(msg)
-            if not problem:
-                cloud = transform_points(camera_to_base, pts)
-                out.clouds += 1
-                if not has_twists:
-                    _tick(servo, cloud, pose, stamp, t0, None, out, running)
+            if problem:
+                continue
+            out.clouds += 1
+            key = _stamp_ns(msg)
+            clouds.put(key, transform_points(camera_to_base, pts))
+            if out.mode == "cloud" and poses and servo.goal_points is not None and \
+                    stamp - last_tick >= 0.75 * period_ns:
+                pose_key = next(reversed(poses))
+                if servo.started or start(key, pose_key):
+                    last_tick = stamp
+                    tick(stamp, key, pose_key)
         elif topic.endswith("ee_pose"):
             p, q = msg.pose.position, msg.pose.orientation
-            pose = pose_matrix([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])[None]
-        elif topic.endswith("servo_node/status"):
-            running = running or json.loads(msg.data).get("mode") in ("running", "converged")
-        elif topic.endswith("twist_cmd") and has_twists:
-            _tick(servo, cloud, pose, stamp, t0, _twist_vector(msg), out, running)
+            poses.put(_stamp_ns(msg), pose_matrix([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])[None])
+        elif out.mode == "status":
+            status = json.loads(msg.data)
+            if "inputs" in status:
+                pending.append((stamp, status))
+        while pending:  # statuses in order, each once its inputs have been read (topics may arrive out of order)
+            when, status = pending[0]
+            needed = [status["inputs"]] + ([status["start_inputs"]] if status["start_inputs"] != started_from else [])
+            if not all(c in clouds and p in poses for c, p in needed):
+                if stamp - when < 1e9:
+                    break  # wait for the inputs
+            elif status["start_inputs"] == started_from or start(*status["start_inputs"]):
+                started_from = status["start_inputs"]  # servo_node (re)started from these inputs
+                tick(when, *status["inputs"])
+            pending.popleft()
     return out
 
 
-def _tick(servo, cloud, pose, stamp, t0, recorded, out: Replay, running: bool):
-    if cloud is None or pose is None or not running or servo.goal_points is None:
-        return
-    if not servo.started:
-        try:
-            servo.start(cloud, pose, servo_camera_position(servo))
-        except FeatureError:
-            return
-    res = servo.step(cloud, pose)
-    out.t.append((stamp - t0) * 1e-9)
-    out.twists.append(res.twists[0])
-    out.recorded.append(recorded)
-    out.holding.append(res.holding)
-    st = res.state
-    out.features.append(st.s if st is not None else np.full(servo.graph.num_modes, np.nan))
-    out.e_s.append(float(np.linalg.norm(st.e_s)) if st is not None else float("nan"))
-
-
-def servo_camera_position(servo) -> np.ndarray:
-    return np.asarray(servo.config.values["frames.camera_to_base"][:3], dtype=float)
+def _nearest_twist(twists, times, stamp, window_ns):
+    """The recorded twist_cmd nearest to stamp (ns) within window_ns, or None."""
+    i = int(np.searchsorted(times, stamp))
+    near = [n for n in (i - 1, i) if 0 <= n < len(times)]
+    if not near:
+        return None
+    j = min(near, key=lambda n: abs(times[n] - stamp))
+    if abs(times[j] - stamp) > window_ns:
+        return None
+    _, raw, msgtype = twists[j]
+    return _twist_vector(TYPESTORE.deserialize_cdr(raw, msgtype))
 
 
 def run_replay(args) -> int:
@@ -116,15 +179,17 @@ def run_replay(args) -> int:
         values = load_yaml(bag / PARAMS_FILE) if (bag / PARAMS_FILE).exists() else {}
         values.update(overrides)
     try:
-        rep = replay_bag(bag, values)
+        rep = replay_bag(bag, values, args.tick)
     except BagError as exc:
         print(f"modal-servo replay: {exc}")
         return 2
     if rep.problem:
         print(f"warning: {rep.problem}; replayed what was readable")
     computed = np.array(rep.twists) if rep.twists else np.zeros((0, 6))
-    print(f"{bag}: {rep.clouds} clouds, {len(rep.t)} servo ticks")
-    result = {"bag": str(bag), "ticks": len(rep.t), "clouds": rep.clouds, "t": rep.t,
+    how = "on servo_node's recorded inputs" if rep.mode == "status" else "one per cloud"
+    print(f"{bag}: {rep.clouds} clouds, {len(rep.t)} servo ticks ({how})")
+    result = {"bag": str(bag), "mode": rep.mode, "ticks": len(rep.t), "clouds": rep.clouds, "t": rep.t,
+              "inputs": rep.inputs,
               "e_s": rep.e_s, "twists": computed.tolist(), "features": [list(map(float, f)) for f in rep.features],
               "problem": rep.problem}
     if args.compare:

@@ -14,21 +14,22 @@ class CartesianDiminishingRigidity:
 
     def __init__(self, goal_points: np.ndarray, goal_pixels: np.ndarray, values: dict, gain: float = 1.0,
                  rigidity: float = 20.0):
-        self.goal = {int(p): x for p, x in zip(goal_pixels, goal_points)}
+        order = np.argsort(goal_pixels)
+        self.goal_pixels = np.asarray(goal_pixels)[order]  # (l*,) sorted pixel ids
+        self.goal_points = np.asarray(goal_points, float)[order]  # (l*, 3)
         self.gain = gain  # k_b, 1/s
         self.rigidity = rigidity  # k_r, 1/m
         self.max_linear = values["safety.max_linear_speed"]
         self.max_angular = values["safety.max_angular_speed"]
-        self.e0 = None
 
     def step(self, points: np.ndarray, pixels: np.ndarray, ee_poses: np.ndarray):
         """-> (twists (k, 6), ||x - x*||, same (no filter), holding reason)."""
         k = len(ee_poses)
-        pairs = [(x, self.goal[int(p)]) for x, p in zip(points, pixels) if int(p) in self.goal]
-        if len(pairs) < 3:
+        idx = np.clip(np.searchsorted(self.goal_pixels, pixels), 0, len(self.goal_pixels) - 1)
+        paired = self.goal_pixels[idx] == pixels  # points whose pixel the goal also saw
+        if paired.sum() < 3:
             return np.zeros((k, 6)), float("nan"), float("nan"), "too few corresponding points"
-        x = np.array([a for a, _ in pairs])
-        x_star = np.array([b for _, b in pairs])
+        x, x_star = points[paired], self.goal_points[idx[paired]]
         r = ee_poses[:, :3, 3]
         w = np.exp(-self.rigidity * np.linalg.norm(x[:, None, :] - r[None], axis=2))  # (n, k)
         J = np.einsum("nk,ij->nikj", w, np.eye(3)).reshape(3 * len(x), 3 * k)

@@ -7,8 +7,9 @@ import time
 import numpy as np
 
 
-def drive(scenario, procs, timeout: float, Progress):
-    """The demo's own node: make the goal, start the servo, watch status and metrics."""
+def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool = True):
+    """The demo's own node: make the goal, start the servo, watch status and metrics until the
+    scenario's duration has passed (or 1 s after convergence when stop_when_converged)."""
     import rclpy
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
@@ -84,7 +85,7 @@ def drive(scenario, procs, timeout: float, Progress):
                 f"{last_status.get('mode', '')} {last_status.get('holding', '')[:40]}")
             if last_status.get("mode") == "converged":
                 converged_since = converged_since or time.monotonic()
-                if time.monotonic() - converged_since > 1.0:
+                if stop_when_converged and time.monotonic() - converged_since > 1.0:
                     break
             else:
                 converged_since = None

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import rclpy
@@ -25,7 +26,20 @@ from ..features import FeatureError
 from ..frames import pose_from_xyzquat, pose_matrix, transform_points
 from ..pointcloud import decode_xyz, encode_xyz
 from ..servo import ShapeServo
+from ..twist import twist_message
 from .params import declare_all, from_ros, make_change_validator
+
+@dataclass
+class Stamped:
+    """The freshest input: its value, when it arrived (monotonic s) and its header stamp (ns)."""
+    value: np.ndarray
+    received: float
+    stamp_ns: int
+
+
+def stamp_ns(header) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -56,8 +70,10 @@ class ServoNode(Node):
             f"modal graph: {g.num_nodes} nodes, {g.num_modes} modes, "
             f"{'cache' if g.from_cache else 'solved'} in {1e3 * (time.perf_counter() - t0):.0f} ms")
         self.camera_to_base = pose_from_xyzquat(self.values["frames.camera_to_base"])
-        self.cloud = None  # (points base frame, receive time s)
-        self.pose = None  # (4x4, receive time s)
+        self.cloud: Stamped | None = None  # (l, 3) points, base frame
+        self.pose: Stamped | None = None  # (1, 4, 4) end-effector pose, base frame
+        self.start_inputs = None  # (cloud, pose) header stamps (ns) the servo started from
+        self._last_tick = -1e9  # monotonic s of the last control tick
         self.holding = "waiting for goal, cloud and pose"
         self._last_log = {}
         self.add_on_set_parameters_callback(
@@ -76,7 +92,7 @@ class ServoNode(Node):
         self.create_service(Trigger, "~/start", self._srv_start)
         self.create_service(Trigger, "~/stop", self._srv_stop)
         self.create_service(Trigger, "~/reset", self._srv_reset)
-        self.timer = self.create_timer(1.0 / self.values["controller.rate_hz"], self._tick)
+        self.timer = self.create_timer(1.0 / self.values["controller.rate_hz"], self._on_timer)
         self._tick_count = 0
         if self.values["goal_cloud_path"]:
             self.servo.set_goal(load_goal_file(self.values["goal_cloud_path"]))
@@ -111,7 +127,10 @@ class ServoNode(Node):
         if problem:
             self._warn_throttled("cloud", f"cloud rejected: {problem}")
             return
-        self.cloud = (transform_points(self.camera_to_base, points), self._now())
+        self.cloud = Stamped(transform_points(self.camera_to_base, points), self._now(), stamp_ns(msg.header))
+        if self.values["controller.tick_on_cloud"] and \
+                self._now() - self._last_tick >= 0.75 / self.values["controller.rate_hz"]:
+            self._control()
 
     def _on_pose(self, msg: PoseStamped):
         base = self.values["frames.base_frame"]
@@ -128,7 +147,7 @@ class ServoNode(Node):
         if not np.isfinite(T).all():
             self._warn_throttled("pose", "pose rejected: non-finite position")
             return
-        self.pose = (T, self._now())
+        self.pose = Stamped(T[None], self._now(), stamp_ns(msg.header))
 
     def _on_goal(self, msg: PointCloud2):
         points, problem = decode_xyz(msg)
@@ -141,39 +160,40 @@ class ServoNode(Node):
         self.get_logger().info(f"goal received: {len(goal)} points")
 
     # ---- services -------------------------------------------------------------------------
-    def _fresh(self):
-        """(points, pose, problem): problem is '' when both inputs are present and fresh."""
+    def _fresh(self) -> str:
+        """'' when both inputs are present and fresh, else why not."""
         now = self._now()
         if self.cloud is None:
-            return None, None, "no cloud received"
+            return "no cloud received"
         if self.pose is None:
-            return None, None, "no end-effector pose received"
-        if now - self.cloud[1] > self.values["safety.cloud_timeout"]:
-            return None, None, f"cloud stale ({now - self.cloud[1]:.2f} s > safety.cloud_timeout)"
-        if now - self.pose[1] > self.values["safety.pose_timeout"]:
-            return None, None, f"pose stale ({now - self.pose[1]:.2f} s > safety.pose_timeout)"
-        return self.cloud[0], self.pose[0][None], ""
+            return "no end-effector pose received"
+        if now - self.cloud.received > self.values["safety.cloud_timeout"]:
+            return f"cloud stale ({now - self.cloud.received:.2f} s > safety.cloud_timeout)"
+        if now - self.pose.received > self.values["safety.pose_timeout"]:
+            return f"pose stale ({now - self.pose.received:.2f} s > safety.pose_timeout)"
+        return ""
 
     def _srv_capture_goal(self, request, response):
-        if self.cloud is None or self._now() - self.cloud[1] > self.values["safety.cloud_timeout"]:
+        if self.cloud is None or self._now() - self.cloud.received > self.values["safety.cloud_timeout"]:
             response.success, response.message = False, "no fresh cloud to capture"
             return response
         try:
-            self.servo.set_goal(self.cloud[0])
+            self.servo.set_goal(self.cloud.value)
         except FeatureError as exc:
             response.success, response.message = False, str(exc)
             return response
-        response.success, response.message = True, f"goal captured: {len(self.cloud[0])} points"
+        response.success, response.message = True, f"goal captured: {len(self.cloud.value)} points"
         return response
 
     def _start(self) -> str:
-        points, pose, problem = self._fresh()
+        problem = self._fresh()
         if problem:
             return problem
         try:
-            self.servo.start(points, pose, self.camera_to_base[:3, 3])
+            self.servo.start(self.cloud.value, self.pose.value, self.camera_to_base[:3, 3])
         except FeatureError as exc:
             return str(exc)
+        self.start_inputs = [self.cloud.stamp_ns, self.pose.stamp_ns]
         return ""
 
     def _srv_start(self, request, response):
@@ -207,11 +227,26 @@ class ServoNode(Node):
         return response
 
     # ---- control tick ---------------------------------------------------------------------
-    def _tick(self):
+    def _on_timer(self):
+        """The rate_hz tick. With controller.tick_on_cloud the clouds drive the ticks and the timer
+        only sends a zero twist (without stepping the servo) when none came for 1.5 periods."""
+        if not self.values["controller.tick_on_cloud"]:
+            self._control()
+            return
+        late = 1.5 / self.values["controller.rate_hz"]
+        if self._now() - self._last_tick < late:
+            return
+        self._hold(self._fresh() or f"no cloud for {late:.2f} s (controller.tick_on_cloud)")
+        self._publish_twist(np.zeros(6))
+        self._publish_status(None)
+
+    def _control(self):
+        """One control tick: step the servo on the freshest inputs, publish twist and status."""
         self._tick_count += 1
-        state = None
+        self._last_tick = self._now()
+        state = inputs = None
         twist = np.zeros(6)
-        points, pose, problem = self._fresh()
+        problem = self._fresh()
         if not self.servo.started:
             if self.values["autostart"] and self.servo.goal_points is not None and not problem:
                 problem = self._start()
@@ -227,7 +262,8 @@ class ServoNode(Node):
         if problem:
             self._hold(problem)
         else:
-            out = self.servo.step(points, pose)
+            out = self.servo.step(self.cloud.value, self.pose.value)
+            inputs = [self.cloud.stamp_ns, self.pose.stamp_ns]
             state = out.state
             if out.holding:
                 self._hold(out.holding)
@@ -235,7 +271,7 @@ class ServoNode(Node):
                 self.holding = ""
                 twist = out.twists[0]
         self._publish_twist(twist)
-        self._publish_status(state)
+        self._publish_status(state, inputs, twist)
         if self._tick_count % max(1, int(self.values["controller.rate_hz"] // 2)) == 0:
             self._publish_graph()
 
@@ -246,23 +282,19 @@ class ServoNode(Node):
         self.holding = why
 
     def _publish_twist(self, v):
-        t = Twist()
-        t.linear.x, t.linear.y, t.linear.z = (float(a) for a in v[:3])
-        t.angular.x, t.angular.y, t.angular.z = (float(a) for a in v[3:])
-        if self.values["twist_stamped"]:
-            msg = TwistStamped()
-            msg.header.stamp = self.get_clock().now().to_msg()
-            msg.header.frame_id = self.values["frames.base_frame"]
-            msg.twist = t
-            self.twist_pub.publish(msg)
-        else:
-            self.twist_pub.publish(t)
+        stamped = self.values["twist_stamped"]
+        self.twist_pub.publish(twist_message(v, stamped, self.values["frames.base_frame"],
+                                             self.get_clock().now().to_msg() if stamped else None))
 
-    def _publish_status(self, state):
+    def _publish_status(self, state, inputs=None, twist=None):
+        """inputs: header stamps (ns) [cloud, pose] this tick stepped on (for `modal-servo replay`);
+        twist: the (6,) command it published."""
         mode = "running" if self.servo.started else "idle"
         if self.servo.converged:
             mode = "converged"
         status = {"mode": mode, "holding": self.holding, "goal": self.servo.goal_points is not None}
+        if inputs is not None:
+            status.update(inputs=inputs, start_inputs=self.start_inputs, twist=[float(a) for a in twist])
         if state is not None:
             status.update({
                 "e_s_norm": float(np.linalg.norm(state.e_s)), "z_norm": float(np.linalg.norm(state.z)),

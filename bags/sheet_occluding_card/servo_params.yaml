@@ -1,0 +1,61 @@
+servo_node:
+  ros__parameters:
+    graph:
+      size: [0.03, 0.045, 0.0025]
+      squareness: [1.0, 1.0]
+      node_count: 418
+      young_modulus: 1000000000.0
+      poisson_ratio: 0.4
+      mass: 0.05
+      num_modes: 20
+      mode_indices: [0]
+      stiffness_scale: normalized
+      pose_mode: moments
+    propagation:
+      c: 2.0
+      r_s_initial: 2.0
+      r_s_running: .inf
+    features:
+      normalize: points
+      camera_facing: true
+      outlier_radius: 10.0
+      min_points: 10
+      max_points: 3000
+    controller:
+      rate_hz: 15.0
+      k_s: 0.1
+      k: 0.65
+      k_d: 0.1
+      gamma: 800.0
+      theta_min: 0.05
+      theta_max: 20.0
+      rotation: false
+      tick_on_cloud: false
+      converge_rel_tol: 0.1
+      converge_speed: 0.05
+      converge_ticks: 15
+      stop_on_convergence: true
+      resume_factor: 2.0
+    gate:
+      enabled: true
+      count_jump: 0.3
+      innovation: 6.0
+      extent_margin: 0.3
+      extent_fraction: 0.05
+      settle_ticks: 5
+      max_hold: 5.0
+    frames:
+      base_frame: base_link
+      camera_frame: camera_optical_frame
+      camera_to_base: [0.0, -0.05, 0.45, 0.9984697628555457, 0.0, 0.0, -0.055300385741788013]
+      grasp_offset: [0.0, 0.0, 0.0]
+    safety:
+      max_linear_speed: 0.02
+      max_angular_speed: 0.2
+      cloud_timeout: 0.5
+      pose_timeout: 0.2
+      workspace_min: [-10.0, -10.0, -10.0]
+      workspace_max: [10.0, 10.0, 10.0]
+    twist_stamped: false
+    goal_cloud_path: ''
+    autostart: false

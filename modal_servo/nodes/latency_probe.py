@@ -1,0 +1,101 @@
+"""End-to-end latency over DDS for `modal-servo bench --dds`: cloud published -> twist received.
+
+servo_node runs as its own process with controller.tick_on_cloud (so a cloud is answered at once,
+not at the next timer tick); this probe publishes poses at 100 Hz and clouds at 15 Hz and times,
+on one monotonic clock, each cloud's publish to the first twist_cmd received after it.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..bench import CAMERA_TO_BASE, _stats, synthetic_sheet
+from ..config import dump_yaml
+from ..frames import pose_from_xyzquat, transform_points
+from ..pointcloud import encode_xyz
+
+
+def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 15.0) -> dict:
+    """-> {'p50', 'p99', 'max'} ms, 'samples', 'unanswered'. Starts a fresh servo_node; DDS stays on this
+    host (the caller's ROS_DOMAIN_ID, else a random one)."""
+    import rclpy
+    from geometry_msgs.msg import PoseStamped, Twist
+    from rclpy.qos import qos_profile_sensor_data
+
+    from ..demo import Processes, dds_env
+
+    rng = np.random.default_rng(1)
+    work = Path(tempfile.mkdtemp(prefix="modal_servo_latency_"))
+    np.save(work / "goal.npy", synthetic_sheet(points, rng, deform=0.01))
+    params = work / "servo.yaml"
+    params.write_text(dump_yaml({"controller.tick_on_cloud": True, "autostart": True, "gate.enabled": False,
+                                 "frames.camera_to_base": CAMERA_TO_BASE, "controller.rate_hz": rate_hz,
+                                 "goal_cloud_path": str(work / "goal.npy")}))
+    env = dds_env(int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID") else None)
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")})
+    procs = Processes(env, work)
+    procs.start("servo_node", "modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("modal_servo_latency_probe", context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    cloud_pub = node.create_publisher(type(encode_xyz(np.zeros((1, 3)))), "points", qos_profile_sensor_data)
+    pose_pub = node.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
+    sent, latencies = [], []  # publish times (monotonic s); latencies (s)
+    answered = set()
+
+    def on_twist(_msg):
+        now = time.monotonic()
+        if sent and len(sent) - 1 not in answered:
+            answered.add(len(sent) - 1)
+            latencies.append(now - sent[-1])
+
+    node.create_subscription(Twist, "twist_cmd", on_twist, 10)
+    base_to_camera = np.linalg.inv(pose_from_xyzquat(CAMERA_TO_BASE))
+    clouds = [encode_xyz(transform_points(base_to_camera, synthetic_sheet(points, rng)), "camera")
+              for _ in range(8)]
+    pose = PoseStamped()
+    pose.header.frame_id = "base_link"
+    pose.pose.position.x, pose.pose.orientation.w = 0.06, 1.0
+    try:
+        deadline = time.monotonic() + 60
+        while cloud_pub.get_subscription_count() == 0 or node.count_subscribers("ee_pose") == 0:
+            executor.spin_once(timeout_sec=0.1)
+            procs.check()
+            if time.monotonic() > deadline:
+                raise RuntimeError("servo_node did not subscribe within 60 s")
+        t_next_pose = t_next_cloud = time.monotonic() + 1.0
+        warmup_until = t_next_cloud + 2.0  # the servo starts and the DDS paths warm up
+        end = t_next_cloud + seconds + 2.0
+        while time.monotonic() < end:
+            now = time.monotonic()
+            if now >= t_next_pose:
+                pose.header.stamp = node.get_clock().now().to_msg()
+                pose_pub.publish(pose)
+                t_next_pose += 0.01
+            if now >= t_next_cloud:
+                msg = clouds[len(sent) % len(clouds)]
+                msg.header.stamp = node.get_clock().now().to_msg()
+                if now < warmup_until:
+                    sent.append(float("nan"))  # not timed
+                    answered.add(len(sent) - 1)
+                else:
+                    sent.append(time.monotonic())
+                cloud_pub.publish(msg)
+                t_next_cloud += 1.0 / rate_hz
+            executor.spin_once(timeout_sec=max(0.0, min(t_next_pose, t_next_cloud) - time.monotonic()))
+        executor.spin_once(timeout_sec=0.2)
+    finally:
+        procs.stop()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    timed = sum(1 for t in sent if t == t)
+    result = _stats(latencies) if latencies else {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}
+    result.update(samples=len(latencies), unanswered=timed - len(latencies), points=points)
+    return result

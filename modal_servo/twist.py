@@ -1,0 +1,22 @@
+"""geometry_msgs/Twist or TwistStamped from a (6,) [vx vy vz wx wy wz] command, without rclpy
+(the message classes are imported lazily so the core stays ROS-free)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def twist_message(v: np.ndarray, stamped: bool = False, frame_id: str = "", stamp=None):
+    """(6,) m/s and rad/s -> Twist, or TwistStamped with header (frame_id, stamp) when stamped."""
+    from geometry_msgs.msg import Twist, TwistStamped
+
+    t = Twist()
+    t.linear.x, t.linear.y, t.linear.z = (float(a) for a in v[:3])
+    t.angular.x, t.angular.y, t.angular.z = (float(a) for a in v[3:6])
+    if not stamped:
+        return t
+    msg = TwistStamped()
+    msg.header.frame_id = frame_id
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.twist = t
+    return msg

@@ -182,6 +182,12 @@ def run_bench(args) -> int:
         results["graphs"][str(n_nodes)] = entry
     bar(1.0, "done")
     bar.done()
+    if args.record:
+        from .nodes.record_probe import measure_recording
+
+        minutes = args.record_minutes
+        results["record"] = [measure_recording(300, 60 * minutes, progress=Progress("record 300", 30)),
+                             measure_recording(307200, 30.0, progress=Progress("record 640x480", 30))]
     if args.dds:
         from .nodes.latency_probe import measure_latency
 
@@ -207,5 +213,9 @@ def print_table(results: dict):
     for count, d in results.get("dds", {}).items():
         print(f"DDS cloud -> twist, {count} points: p50 {d['p50']:.2f} ms, p99 {d['p99']:.2f} ms, max {d['max']:.2f} ms "
               f"({d['samples']} clouds, {d['unanswered']} unanswered)")
+    for r in results.get("record", []):
+        print(f"recording {r['points']}-point clouds at 15 Hz + poses at 100 Hz for {r['seconds']:.0f} s: "
+              f"sent {r['sent']}, recorded {r['recorded']}, dropped {r['dropped']} "
+              f"({r['bag_mb']:.0f} MB, {r['mb_per_s']:.1f} MB/s)")
     print(f"RSS {results['rss_mb_start']:.0f} MB at start, {results['rss_mb_end']:.0f} MB at end")
     print("(dense x: shipped features vs the dense Kronecker reference; cart x: whole step / Cartesian baseline step)")

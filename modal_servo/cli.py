@@ -199,6 +199,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--json")
     sp.add_argument("--quick", action="store_true")
     sp.add_argument("--dds", action="store_true", help="also measure end-to-end latency over DDS")
+    sp.add_argument("--record", action="store_true",
+                    help="also count bag_recorder's drops: 300-point clouds for --record-minutes, 640x480 for 30 s")
+    sp.add_argument("--record-minutes", type=float, default=10.0)
     sp.set_defaults(func=cmd_bench)
 
     sp = sub.add_parser("replay", help="run the servo core offline over a bag")

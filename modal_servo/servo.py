@@ -135,8 +135,14 @@ class ShapeServo:
                                 f"manipulation points")
         try:
             pts_g = transform_points(self.base_to_graph, np.asarray(points_base, float)[::self.stride])
-            if np.isfinite(pts_g).all(axis=1).sum() < v["features.min_points"]:
+            finite = pts_g[np.isfinite(pts_g).all(axis=1)]
+            if len(finite) < v["features.min_points"]:
                 raise FeatureError(f"fewer than features.min_points = {v['features.min_points']} valid points")
+            reach = v["features.outlier_radius"] * max(self.graph.shape.size)
+            offset = float(np.linalg.norm(finite.mean(axis=0)))
+            if not offset <= reach:  # also catches inf from absurd coordinates
+                raise FeatureError(f"cloud centroid is {offset:.3g} m from the graph, beyond features.outlier_radius "
+                                   f"({reach:.3f} m)")
             result = self.extractor.features(pts_g)
         except FeatureError as exc:
             return self.hold_still(k, f"cloud rejected: {exc}")

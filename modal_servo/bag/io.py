@@ -103,7 +103,8 @@ def _recover(path: Path, topics, error):
                             count += 1
                             yield topic, msgtype, record.log_time, record.data
         except Exception as exc:  # McapError, EOFError, struct.error, ...: whatever the damage raises
-            raise BagError(f"{file}: damaged after {count} readable messages ({exc})") from None
+            raise BagError(f"{file}: damaged after {count} readable messages "
+                           f"({str(exc) or type(exc).__name__})") from None
 
 
 def topic_qos(path) -> dict:

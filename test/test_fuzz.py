@@ -1,0 +1,156 @@
+"""Hostile PointCloud2 messages and random servo states, property-based (hypothesis).
+
+servo_node's own callbacks run in this process on real sensor_msgs/PointCloud2 messages (no DDS
+spin needed): whatever arrives, nothing raises, a rejected cloud never reaches the servo, a warning
+names the problem, and every command stays finite and inside the speed limits.
+"""
+import numpy as np
+import pytest
+
+hypothesis = pytest.importorskip("hypothesis")
+rclpy = pytest.importorskip("rclpy")
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
+
+from modal_servo.config import ServoConfig  # noqa: E402
+from modal_servo.pointcloud import decode_xyz, encode_xyz  # noqa: E402
+from modal_servo.servo import ShapeServo  # noqa: E402
+
+MAX_LINEAR, MAX_ANGULAR = 0.02, 0.2
+FUZZ = settings(max_examples=10_000, deadline=None, suppress_health_check=list(HealthCheck))
+
+
+def sheet(rng, n=300, bump=0.0):
+    """(n, 3) points on the default graph's 0.06 x 0.09 m sheet, base = camera frame."""
+    xy = rng.uniform([-0.03, -0.045], [0.03, 0.045], (n, 2))
+    return np.c_[xy, 0.0025 + bump * (xy[:, 0] + 0.03) ** 2 / 0.0036 + rng.normal(0, 0.0005, n)]
+
+
+@pytest.fixture(scope="module")
+def node():
+    """A started ServoNode (gate off, so that only decoding and the servo's own checks stand)."""
+    from modal_servo.nodes.servo_node import ServoNode
+
+    rclpy.init(args=["--ros-args", "-p", "frames.camera_frame:=camera", "-p", "gate.enabled:=false",
+                     "-p", "safety.pose_timeout:=60.0", "-p", "safety.cloud_timeout:=60.0"])
+    n = ServoNode()
+    rng = np.random.default_rng(0)
+    n.servo.set_goal(sheet(rng, bump=0.01))
+    from geometry_msgs.msg import PoseStamped
+
+    p = PoseStamped()
+    p.header.frame_id, p.pose.position.x, p.pose.orientation.w = "base_link", 0.03, 1.0
+    n._on_pose(p)
+    n._on_points(encode_xyz(sheet(rng), "camera"))
+    assert n._start() == ""
+    n.published, n.warnings = [], []
+    n._publish_twist = lambda v: n.published.append(np.array(v, float))
+    warn = n._warn_throttled
+    n._warn_throttled = lambda key, text, period=2.0: (n.warnings.append(text), warn(key, text, period))
+    yield n
+    n.destroy_node()
+    rclpy.try_shutdown()
+
+
+DATATYPES = st.integers(0, 9)  # 1..8 are valid PointField types; 0 and 9 are not
+NAMES = st.sampled_from(["x", "y", "z", "rgb", "intensity", "X", ""])
+
+
+@st.composite
+def hostile_clouds(draw):
+    names = draw(st.lists(NAMES, min_size=0, max_size=5))
+    if draw(st.booleans()):
+        names = ["x", "y", "z"] + names
+    fields = [PointField(name=n, offset=draw(st.integers(0, 40)), datatype=draw(DATATYPES), count=draw(st.integers(0, 3)))
+              for n in names]
+    msg = PointCloud2()
+    msg.header.frame_id = draw(st.sampled_from(["camera", "camera", "camera", "base_link", ""]))
+    msg.height = draw(st.sampled_from([0, 1, 1, 2, 3, 480, 10_000_000]))
+    msg.width = draw(st.sampled_from([0, 1, 3, 7, 50, 640, 10_000_000]))
+    msg.fields = fields
+    msg.is_bigendian = draw(st.booleans())
+    msg.point_step = draw(st.sampled_from([0, 1, 4, 12, 13, 16, 32]))
+    msg.row_step = draw(st.sampled_from([0, msg.point_step * min(msg.width, 2**20), msg.point_step * min(msg.width, 2**20) + 3,
+                                         2**31]))
+    values = draw(st.lists(st.floats(width=32, allow_nan=True, allow_infinity=True), max_size=600))
+    raw = np.asarray(values, np.float32).tobytes()
+    msg.data = raw[:draw(st.integers(0, len(raw)))] if draw(st.booleans()) else raw
+    msg.is_dense = draw(st.booleans())
+    return msg
+
+
+@FUZZ
+@given(msg=hostile_clouds())
+def test_hostile_clouds_never_raise_and_never_reach_the_servo_when_rejected(node, msg):
+    before, n_warn = node.cloud, len(node.warnings)
+    node._on_points(msg)  # must not raise
+    points, problem = decode_xyz(msg)
+    if problem or msg.header.frame_id != "camera":
+        assert node.cloud is before  # the rejected cloud never reaches the servo
+        assert len(node.warnings) == n_warn + 1 and node.warnings[-1].startswith("cloud rejected: ")
+        said = node.warnings[-1]
+        assert (problem and problem in said) or "frame_id" in said
+    node.published.clear()
+    node._control()  # a tick on whatever is stored: never raises, command bounded
+    (v,) = node.published
+    assert np.isfinite(v).all()
+    assert np.linalg.norm(v[:3]) <= MAX_LINEAR * (1 + 1e-9) and np.linalg.norm(v[3:]) <= MAX_ANGULAR * (1 + 1e-9)
+
+
+@FUZZ
+@given(scale=st.floats(1e3, 1e30), n=st.integers(1, 400), seed=st.integers(0, 2**16), mix=st.booleans())
+def test_absurd_coordinates_give_a_zero_twist_and_say_why(node, scale, n, seed, mix):
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(-1, 1, (n, 3)) * scale
+    if mix:  # a few absurd points among a good cloud
+        pts = np.vstack([sheet(rng), pts[: max(1, n // 10)]])
+    node._on_points(encode_xyz(pts, "camera"))
+    node.published.clear()
+    node._control()
+    (v,) = node.published
+    assert not v.any()
+    assert node.holding.startswith("cloud rejected: ")
+
+
+@st.composite
+def servo_states(draw):
+    values = {"controller.k_s": draw(st.floats(1e-3, 1e3)), "controller.k_d": draw(st.floats(0, 1e3)),
+              "controller.gamma": draw(st.floats(1e-3, 1e6)), "controller.k": draw(st.floats(0, 10)),
+              "controller.rotation": draw(st.booleans()), "gate.enabled": draw(st.booleans()),
+              "safety.max_linear_speed": draw(st.floats(0, 0.5)), "safety.max_angular_speed": draw(st.floats(0, 3)),
+              "frames.grasp_offset": draw(st.lists(st.floats(-0.1, 0.1), min_size=3, max_size=3))}
+    return values, draw(st.integers(0, 2**16)), draw(st.floats(0, 0.03)), draw(st.integers(1, 8))
+
+
+@pytest.fixture(scope="module")
+def graph():
+    from modal_servo.graph import build_graph
+
+    return build_graph(ServoConfig().graph)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck))
+@given(state=servo_states())
+def test_commands_are_finite_and_within_the_limits_in_any_state(graph, state):
+    values, seed, bump, ticks = state
+    rng = np.random.default_rng(seed)
+    servo = ShapeServo(ServoConfig.from_values(values), graph)
+    pose = np.eye(4)[None]
+    pose[0, :3, 3] = [0.03, 0.0, 0.003]
+    assert not servo.step(sheet(rng), pose).twists.any()  # not started
+    servo.set_goal(sheet(rng, bump=bump))
+    servo.start(sheet(rng), pose, np.array([0.0, 0.0, 0.3]))
+    for _ in range(ticks):
+        out = servo.step(sheet(rng, bump=rng.uniform(0, 0.03)), pose)
+        assert np.isfinite(out.twists).all()
+        assert np.linalg.norm(out.twists[:, :3], axis=1).max() <= values["safety.max_linear_speed"] * (1 + 1e-9)
+        assert np.linalg.norm(out.twists[:, 3:], axis=1).max() <= values["safety.max_angular_speed"] * (1 + 1e-9)
+        assert out.holding or values["controller.rotation"] or not out.twists[:, 3:].any()
+    grasp = servo.manipulation_points(pose)[0]
+    outside = ServoConfig.from_values({**values, "safety.workspace_max": [grasp[0] - 0.01, 1.0, 1.0]})
+    servo.apply_runtime_config(outside)
+    out = servo.step(sheet(rng), pose)  # the manipulation point is now outside the box
+    assert not out.twists.any() and ("workspace" in out.holding or out.holding.startswith("gated"))
+    servo.stop()
+    assert not servo.step(sheet(rng), pose).twists.any()

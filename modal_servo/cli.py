@@ -1,4 +1,4 @@
-"""`modal-servo`: demo, run, study, graph, bench, replay, report."""
+"""`modal-servo`: demo, run, study, graph, bench, soak, replay, report."""
 from __future__ import annotations
 
 import argparse
@@ -139,6 +139,12 @@ def cmd_bench(args) -> int:
     return run_bench(args)
 
 
+def cmd_soak(args) -> int:
+    from .soak import run_soak
+
+    return run_soak(args)
+
+
 def cmd_replay(args) -> int:
     from .bag.replay import run_replay
 
@@ -203,6 +209,14 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also count bag_recorder's drops: 300-point clouds for --record-minutes, 640x480 for 30 s")
     sp.add_argument("--record-minutes", type=float, default=10.0)
     sp.set_defaults(func=cmd_bench)
+
+    sp = sub.add_parser("soak", help="the demo stack for many minutes, the scenario looping (benchmark)")
+    sp.add_argument("--scenario", default=DEFAULT_SCENARIO)
+    sp.add_argument("--minutes", type=float, default=20.0)
+    sp.add_argument("--bag", default=None, help="bag folder (default: ./soak_<scenario>_bag)")
+    sp.add_argument("--json")
+    sp.add_argument("--domain-id", type=int, default=None)
+    sp.set_defaults(func=cmd_soak)
 
     sp = sub.add_parser("replay", help="run the servo core offline over a bag")
     sp.add_argument("bag")

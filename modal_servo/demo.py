@@ -74,6 +74,20 @@ class Processes:
             log.close()
 
 
+def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_id=None):
+    """sim_cell, servo_node and bag_recorder as processes on localhost DDS -> (Processes, params file)."""
+    work = Path(tempfile.mkdtemp(prefix="modal_servo_demo_"))
+    env = dds_env(domain_id)
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")})
+    params = servo_params_file(scenario, overrides, work)
+    print(f"  DDS localhost only, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}; logs in {work}")
+    procs = Processes(env, work)
+    procs.start("sim_cell", "modal_servo.nodes.sim_cell_node", "--ros-args", "-p", f"scenario:={scenario_arg}")
+    procs.start("servo_node", "modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
+    procs.start("bag_recorder", "modal_servo.nodes.bag_recorder", "-o", str(bag), *RECORDED)
+    return procs, params
+
+
 def run_demo(args) -> int:
     from .cli import Progress, _servo_overrides, _write_json
     from .sim.scenario import load_scenario
@@ -86,16 +100,8 @@ def run_demo(args) -> int:
         import shutil
 
         shutil.rmtree(bag)
-    work = Path(tempfile.mkdtemp(prefix="modal_servo_demo_"))
-    env = dds_env(args.domain_id)
-    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")})
-    params = servo_params_file(scenario, _servo_overrides(args), work)
     print(f"demo: {scenario.name} - {scenario.description}")
-    print(f"  DDS localhost only, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}; logs in {work}")
-    procs = Processes(env, work)
-    procs.start("sim_cell", "modal_servo.nodes.sim_cell_node", "--ros-args", "-p", f"scenario:={args.scenario}")
-    procs.start("servo_node", "modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
-    procs.start("bag_recorder", "modal_servo.nodes.bag_recorder", "-o", str(bag), *RECORDED)
+    procs, params = start_stack(scenario, args.scenario, _servo_overrides(args), bag, args.domain_id)
     try:
         from .nodes.demo_driver import drive
 

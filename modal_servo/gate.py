@@ -46,6 +46,7 @@ class MeasurementGate:
         self.stable_ticks = 0  # consecutive gated ticks whose features agree with each other
         self.clean_streak = 0  # consecutive clean ticks while gated (settling)
         self.s_previous = None
+        self.gated_change = None  # running mean of the feature change between ticks
         self.reason = ""
 
     @property
@@ -80,8 +81,15 @@ class MeasurementGate:
             self._accept(points, s, predicted_ds, first=True)
             return ""
         problems = self._problems(points, s, predicted_ds)
-        stable = self.s_previous is not None and self.innovation_scale is not None and \
-            np.linalg.norm(s - self.s_previous) <= self.p.innovation * self.innovation_scale
+        stable = False
+        if self.s_previous is not None:
+            change = float(np.linalg.norm(s - self.s_previous))
+            # before any clean innovation was learnt (gated from the second tick on), the gated
+            # ticks' own mean change is the scale: still self-consistent, never stuck
+            a = self.p.smoothing
+            self.gated_change = change if self.gated_change is None else (1 - a) * self.gated_change + a * change
+            scale = self.innovation_scale if self.innovation_scale is not None else self.gated_change
+            stable = change <= self.p.innovation * scale
         self.s_previous = s.copy()
         if not problems:
             if self.gated:

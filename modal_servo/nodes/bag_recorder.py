@@ -3,13 +3,16 @@
     bag_recorder -o BAG_DIR [TOPIC ...]        (no topics: everything that appears)
 
 Keeps each topic's type and offered QoS, receive timestamps, and the serialized bytes as they
-arrived. Chunks are flushed to disk every second; SIGINT/SIGTERM finalise the bag cleanly.
+arrived. Callbacks only queue; a writer thread writes, so large clouds never hold up other topics.
+Chunks are flushed to disk every second; SIGINT/SIGTERM finalise the bag cleanly.
 """
 from __future__ import annotations
 
 import argparse
+import queue
 import signal
 import sys
+import threading
 import time
 
 import rclpy
@@ -30,8 +33,10 @@ class BagRecorder(Node):
         self.output = output
         self.connections = {}  # topic -> rosbags connection
         self.counts = {}
+        self.pending = queue.SimpleQueue()  # (connection, receive stamp ns, bytes), or None to finish
+        self.writer_thread = threading.Thread(target=self._write_loop, name="bag_writer", daemon=True)
+        self.writer_thread.start()
         self.create_timer(0.2, self._discover)
-        self.create_timer(1.0, self._flush)
         self._discover()
 
     def _discover(self):
@@ -61,13 +66,28 @@ class BagRecorder(Node):
             self.get_logger().info(f"recording {topic} [{type_name}]")
 
     def _on_message(self, conn, topic, raw: bytes):
-        self.writer.write(conn, time.time_ns(), raw)
+        self.pending.put((conn, time.time_ns(), raw))
         self.counts[topic] += 1
 
-    def _flush(self):
-        flush(self.writer)
+    def _write_loop(self):
+        """The only user of the writer: writes in arrival order, flushes a chunk every second."""
+        next_flush = time.monotonic() + 1.0
+        while True:
+            try:
+                item = self.pending.get(timeout=max(0.0, next_flush - time.monotonic()))
+            except queue.Empty:
+                item = ()
+            if item is None:
+                return
+            if item:
+                self.writer.write(*item)
+            if time.monotonic() >= next_flush:
+                flush(self.writer)
+                next_flush = time.monotonic() + 1.0
 
     def close(self):
+        self.pending.put(None)
+        self.writer_thread.join()
         self.writer.close()
         total = sum(self.counts.values())
         self.get_logger().info(f"bag {self.output}: {total} messages on {len(self.counts)} topics")

@@ -7,12 +7,30 @@ import time
 import numpy as np
 
 
+def call_trigger(node, name: str, procs, ready_timeout: float = 60.0):
+    """Call a std_srvs/Trigger service, spinning node meanwhile; raises if a stack process died."""
+    import rclpy
+    from std_srvs.srv import Trigger
+
+    client = node.create_client(Trigger, name)
+    t_end = time.monotonic() + ready_timeout
+    while not client.wait_for_service(timeout_sec=0.5):
+        procs.check()
+        if time.monotonic() > t_end:
+            raise RuntimeError(f"service {name} did not appear within {ready_timeout:.0f} s")
+    future = client.call_async(Trigger.Request())
+    while not future.done():
+        rclpy.spin_once(node, timeout_sec=0.1)
+        procs.check()
+    node.destroy_client(client)
+    return future.result()
+
+
 def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool = True):
     """The demo's own node: make the goal, start the servo, watch status and metrics until the
     scenario's duration has passed (or 1 s after convergence when stop_when_converged)."""
     import rclpy
     from std_msgs.msg import String
-    from std_srvs.srv import Trigger
 
     rclpy.init()
     node = rclpy.create_node("modal_servo_demo")
@@ -36,18 +54,8 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
     node.create_subscription(String, "/sim_cell/metrics", on_metrics, 50)
     deadline = time.monotonic() + timeout
 
-    def call(name, ready_timeout=60.0):
-        client = node.create_client(Trigger, name)
-        t_end = time.monotonic() + ready_timeout
-        while not client.wait_for_service(timeout_sec=0.5):
-            procs.check()
-            if time.monotonic() > t_end:
-                raise RuntimeError(f"service {name} did not appear within {ready_timeout:.0f} s")
-        future = client.call_async(Trigger.Request())
-        while not future.done():
-            rclpy.spin_once(node, timeout_sec=0.1)
-            procs.check()
-        return future.result()
+    def call(name):
+        return call_trigger(node, name, procs)
 
     try:
         res = call("/sim_cell/make_goal")
@@ -113,3 +121,64 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
         "steps": len(metrics),
     }
     return result, history
+
+
+def rss_kb(pid: int) -> int:
+    """VmRSS of a process (kB), 0 when it is gone."""
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            return next(int(line.split()[1]) for line in fh if line.startswith("VmRSS:"))
+    except (OSError, StopIteration):
+        return 0
+
+
+def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> dict:
+    """The scenario over and over for `minutes`: servo to convergence (or the scenario's duration),
+    stop, reset the cell, start again. Watches every twist_cmd for gaps and the stack's RSS."""
+    import rclpy
+    from geometry_msgs.msg import Twist
+    from std_msgs.msg import String
+
+    rclpy.init()
+    node = rclpy.create_node("modal_servo_soak")
+    twist_times, status = [], {}
+    node.create_subscription(Twist, "/twist_cmd", lambda _: twist_times.append(time.monotonic()), 50)
+    node.create_subscription(String, "/servo_node/status", lambda m: status.update(json.loads(m.data)), 10)
+    pids = {name: proc.pid for name, proc, _ in procs.procs}
+    rss = {}
+    cycles = converged = 0
+    bar = Progress("  soak", 30)
+    try:
+        print(f"  sim_cell: {call_trigger(node, '/sim_cell/make_goal', procs).message}")
+        t0 = time.monotonic()
+        end = t0 + 60.0 * minutes
+        while time.monotonic() < end:
+            if not call_trigger(node, "/servo_node/start", procs).success:
+                rclpy.spin_once(node, timeout_sec=0.2)
+                continue
+            t_cycle, since = time.monotonic(), None
+            while time.monotonic() < min(end, t_cycle + scenario.duration):
+                rclpy.spin_once(node, timeout_sec=0.05)
+                procs.check()
+                if status.get("mode") == "converged":
+                    since = since or time.monotonic()
+                    if time.monotonic() - since > 1.0:
+                        converged += 1
+                        break
+                else:
+                    since = None
+                if "start" not in rss and time.monotonic() - t0 > warmup_s:
+                    rss["start"] = {n: rss_kb(p) for n, p in pids.items()}
+            cycles += 1
+            bar((time.monotonic() - t0) / (end - t0), f"cycle {cycles}, {converged} converged, "
+                                                      f"{len(twist_times)} twists")
+            call_trigger(node, "/servo_node/stop", procs)
+            call_trigger(node, "/sim_cell/reset", procs)
+        rss["end"] = {n: rss_kb(p) for n, p in pids.items()}
+        bar.done()
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    gaps = np.diff(twist_times) if len(twist_times) > 1 else np.zeros(0)
+    return {"minutes": minutes, "cycles": cycles, "converged_cycles": converged, "twists_received": len(twist_times),
+            "max_gap_s": float(gaps.max()) if len(gaps) else float("nan"), "gaps": gaps, "rss_kb": rss}

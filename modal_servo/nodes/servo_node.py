@@ -292,7 +292,8 @@ class ServoNode(Node):
         mode = "running" if self.servo.started else "idle"
         if self.servo.converged:
             mode = "converged"
-        status = {"mode": mode, "holding": self.holding, "goal": self.servo.goal_points is not None}
+        status = {"mode": mode, "holding": self.holding, "goal": self.servo.goal_points is not None,
+                  "tick": self._tick_count}
         if inputs is not None:
             status.update(inputs=inputs, start_inputs=self.start_inputs, twist=[float(a) for a in twist])
         if state is not None:

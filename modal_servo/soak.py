@@ -1,0 +1,60 @@
+"""`modal-servo soak`: the closed-loop demo stack for many minutes, the scenario looping; reports
+missed control ticks, RSS growth of each process and messages the recorder dropped. A benchmark,
+not a test."""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from .bag.io import BagError, TYPESTORE, read_messages
+
+
+def recorded_ticks(bag: Path) -> tuple[list, str]:
+    """servo_node's tick counters as recorded in ~/status, and any damage found."""
+    ticks, problem = [], ""
+    try:
+        for topic, msgtype, _, raw in read_messages(bag, topics=["/servo_node/status"]):
+            ticks.append(json.loads(TYPESTORE.deserialize_cdr(raw, msgtype).data).get("tick"))
+    except BagError as exc:
+        problem = str(exc)
+    return [t for t in ticks if t is not None], problem
+
+
+def run_soak(args) -> int:
+    from .cli import Progress, _write_json
+    from .demo import start_stack
+    from .nodes.demo_driver import soak
+    from .sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    bag = Path(args.bag or f"soak_{scenario.name}_bag").resolve()
+    if bag.exists():
+        shutil.rmtree(bag)
+    print(f"soak: {scenario.name} looping for {args.minutes:g} min")
+    procs, _ = start_stack(scenario, args.scenario, {}, bag, args.domain_id)
+    try:
+        result = soak(scenario, procs, args.minutes, Progress, warmup_s=min(60.0, 12.0 * args.minutes))
+    finally:
+        procs.stop()
+    period = 1.0 / 15.0
+    gaps = result.pop("gaps")
+    result["missed_ticks_over_2_periods"] = int((gaps > 2 * period).sum())
+    ticks, problem = recorded_ticks(bag)
+    steps = np.diff(ticks) if len(ticks) > 1 else np.zeros(0, int)
+    result.update(recorded_statuses=len(ticks), recorded_tick_span=int(ticks[-1] - ticks[0] + 1) if ticks else 0,
+                  dropped_recorded_statuses=int((steps - 1).clip(0).sum()), bag_problem=problem, bag=str(bag))
+    growth = {n: (result["rss_kb"]["end"][n] / result["rss_kb"]["start"][n] - 1.0) * 100
+              for n in result["rss_kb"].get("start", {}) if result["rss_kb"]["start"][n]}
+    result["rss_growth_percent"] = growth
+    print(f"{result['cycles']} cycles ({result['converged_cycles']} converged), {result['twists_received']} twists; "
+          f"largest gap {result['max_gap_s'] * 1e3:.0f} ms, {result['missed_ticks_over_2_periods']} gaps over two periods")
+    print("RSS after warm-up -> end: " + ", ".join(
+        f"{n} {result['rss_kb']['start'][n] / 1e3:.0f} -> {result['rss_kb']['end'][n] / 1e3:.0f} MB ({g:+.1f} %)"
+        for n, g in growth.items()))
+    print(f"recorder: {result['recorded_statuses']} of {result['recorded_tick_span']} status messages "
+          f"({result['dropped_recorded_statuses']} dropped){'; ' + problem if problem else ''}")
+    _write_json(args.json, result)
+    return 0

@@ -14,7 +14,7 @@ from .frames import pose_from_xyzquat, transform_points
 from .graph import GraphSpec, build_graph
 from .pointcloud import decode_xyz
 from .servo import ShapeServo
-from .twist import twist_message
+from .messages import twist_message
 
 SIZES = (100, 300, 3000, 307200)  # 307200 = 640 x 480 organized, with NaN holes
 CAMERA_TO_BASE = [0.0, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0]  # looking down at the object, 0.3 m above
@@ -172,7 +172,8 @@ def run_bench(args) -> int:
         build_graph(GraphSpec(node_count=n_nodes))
         cached = time.perf_counter() - t
         entry = {"cold_build_s": cold, "cached_load_ms": 1e3 * cached, "clouds": {}}
-        config = ServoConfig.from_values({"graph.node_count": n_nodes, "frames.camera_to_base": CAMERA_TO_BASE,
+        config = ServoConfig.from_values({"graph.node_count": n_nodes, "graph.fit": False,
+                                          "frames.camera_to_base": CAMERA_TO_BASE,
                                           "gate.enabled": False})
         for count in SIZES:
             bar(done / total, f"{n_nodes} nodes, {count} points")

@@ -48,6 +48,8 @@ PARAMETERS = [
           runtime=False),
     Param("graph.stiffness_scale", "normalized", "modal stiffness: 'normalized' (lambda_7 = 1) or 'paper' (raw)",
           choices=STIFFNESS_SCALES, runtime=False),
+    Param("graph.fit", True, "fit the graph's size and squareness to the cloud at start (Section 4.1, graph "
+          "from rest-shape measurements); false: the fixed graph.size and graph.squareness", runtime=False),
     Param("graph.pose_mode", "moments", "graph pose at t0: 'moments' (centroid + principal axes) or "
           "'end_effector' (the experiments' rule)", choices=POSE_MODES, runtime=False),
     # propagation (Section 4.2.1)

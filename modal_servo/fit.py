@@ -70,3 +70,17 @@ def graph_spec_from_cloud(points, **graph_kwargs):
     fit = fit_superquadric(points)
     spec = GraphSpec(size=fit.shape.size, squareness=fit.shape.squareness, **graph_kwargs)
     return spec, fit.pose, fit
+
+
+def fitted_graph_spec(points, base):
+    """`graph.fit`: the graph spec `base` (a GraphSpec) resized to the superquadric fitted to a rest
+    cloud. The semi-axes are put in the paper's order (middle, largest, smallest: z, the thinnest
+    axis, faces the camera) and rounded (0.1 mm, 0.01) so that refits of the same object hit the
+    graph cache. Raises ValueError when the cloud cannot be fitted."""
+    from dataclasses import replace
+
+    fit = fit_superquadric(points)
+    small, middle, large = sorted(fit.shape.size)
+    size = tuple(max(1e-4, round(float(a), 4)) for a in (middle, large, small))
+    squareness = tuple(round(float(e), 2) for e in fit.shape.squareness)
+    return replace(base, size=size, squareness=squareness)

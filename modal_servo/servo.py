@@ -12,6 +12,7 @@ import numpy as np
 from .config import ServoConfig
 from .controller import AdaptiveRobustController, ControllerState, ConvergenceRule
 from .features import FeatureError, FeatureExtractor
+from .fit import fitted_graph_spec
 from .frames import graph_pose_end_effector, graph_pose_moments, invert, transform_points
 from .gate import MeasurementGate
 from .graph import ModalGraph, build_graph
@@ -74,6 +75,11 @@ class ShapeServo:
                                f"{self.config.values['features.min_points']})")
         self.stride = self._stride_for(len(pts))
         pts = pts[::self.stride]
+        if self.config.values["graph.fit"]:
+            try:
+                self.graph = build_graph(fitted_graph_spec(pts, self.config.graph))
+            except ValueError as exc:
+                raise FeatureError(f"graph.fit: the start cloud could not be fitted ({exc})") from exc
         size = self.graph.shape.size
         if self.config.pose_mode == "end_effector":
             T = graph_pose_end_effector(ee_poses[0, :3, :3], pts, size[2], camera_position_base)
@@ -188,3 +194,10 @@ def clamp_twists(twists: np.ndarray, max_linear: float, max_angular: float) -> n
     ang = np.linalg.norm(twists[:, 3:], axis=1)
     factor = np.minimum(1.0, np.minimum(max_linear / np.maximum(lin, 1e-300), max_angular / np.maximum(ang, 1e-300)))
     return twists * factor[:, None]
+
+
+def cloud_tick_due(stamp: int, last: int | None, rate_hz: float) -> bool:
+    """controller.tick_on_cloud: does a cloud stamped `stamp` (ns) tick, after one that ticked at
+    `last`? At most rate_hz by the camera's own stamps, so a burst after a delay ticks as it would
+    have on time (and `modal-servo replay` decides the same)."""
+    return last is None or stamp - last >= 0.75e9 / rate_hz

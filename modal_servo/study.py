@@ -13,7 +13,8 @@ from .sim.loop import run_scenario
 from .sim.scenario import load_scenario
 
 # the paper's simulation graph: 210 nodes, E = 50, nu = 0.45, M = 1, moment-based pose
-SIM_GRAPH = {"graph.node_count": 210, "graph.young_modulus": 50.0, "graph.poisson_ratio": 0.45, "graph.mass": 1.0,
+SIM_GRAPH = {"graph.fit": False, "graph.node_count": 210, "graph.young_modulus": 50.0, "graph.poisson_ratio": 0.45,
+             "graph.mass": 1.0,
              "graph.size": [0.065, 0.045, 0.02], "graph.pose_mode": "moments", "features.camera_facing": True,
              "gate.enabled": False,  # the paper's loop, without this package's measurement gate
              # loop gain scales with 1/M (M-orthonormal modes): 20x the 0.05 kg default graph's gains

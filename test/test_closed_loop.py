@@ -7,14 +7,13 @@ from modal_servo.sim.scenario import load_scenario, scenario_names
 
 # simulated seconds per scenario: long enough to converge, short enough for CI
 DURATIONS = {"sheet_pull_right": 14, "tube_push_left": 10, "liver_1point": 12, "liver_2point": 14,
-             "liver_3point": 14, "block_push_down_right": 10, "wire_lift_forward": 10, "sheet_unreachable": 20,
+             "liver_3point": 14, "block_push_down_right": 10, "wire_lift_forward": 14, "sheet_unreachable": 20,
              "sheet_push_midrun": 20, "sheet_occluding_card": 14, "sheet_translate_rotate": 14,
              "sheet_background_leak": 12, **{f"sheet_card_{f}_{side}": 14 for f in (30, 50, 70)
                                              for side in ("far", "grasp")}}
 KNOWN_FAILING = {
-    "wire_lift_forward": "the 4 cm lift of a 24 cm rod stalls in a local minimum 24 mm from the goal",
     "block_push_down_right": "the top face's lateral shear is near-invisible from above: the features reach "
-                             "their noise floor 8 mm from the goal (noise-free CD 4.8 -> 3.9 mm only)",
+                             "their noise floor 8.7 mm from the goal (noise-free CD 4.8 -> 4.0 mm only)",
 }
 _runs = {}
 

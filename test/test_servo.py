@@ -16,7 +16,7 @@ def organized_sheet(rng, bump=0.0, holes=0.2, rows=480, cols=640):
 
 
 def started(max_points, rest, goal):
-    servo = ShapeServo(ServoConfig.from_values({"features.max_points": max_points,
+    servo = ShapeServo(ServoConfig.from_values({"features.max_points": max_points, "graph.fit": False,
                                                 "frames.camera_to_base": [0, 0, 0.3, 1, 0, 0, 0],
                                                 "gate.enabled": False}))
     servo.set_goal(goal)

@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 18090671101
+    nanoseconds: 26153523023
   files:
   - duration:
-      nanoseconds: 18090671101
-    message_count: 1737
+      nanoseconds: 26153523023
+    message_count: 1964
     path: sheet_occluding_card.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797157628120088474
-  message_count: 1737
+      nanoseconds_since_epoch: 1797161651428442704
+  message_count: 1964
   relative_file_paths:
   - sheet_occluding_card.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797157628120088474
+    nanoseconds_since_epoch: 1797161651428442704
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 855
+  - message_count: 838
     topic_metadata:
       name: /ee_pose
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -41,7 +41,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 184
+  - message_count: 183
     topic_metadata:
       name: /points
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -52,7 +52,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 271
+  - message_count: 393
     topic_metadata:
       name: /servo_node/status
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -63,7 +63,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 154
+  - message_count: 155
     topic_metadata:
       name: /sim_cell/metrics
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -74,7 +74,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 272
+  - message_count: 394
     topic_metadata:
       name: /twist_cmd
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:

@@ -10,6 +10,7 @@ servo_node:
       num_modes: 20
       mode_indices: [0]
       stiffness_scale: normalized
+      fit: true
       pose_mode: moments
     propagation:
       c: 2.0

@@ -3,45 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 14955809584
+    nanoseconds: 14339635486
   files:
   - duration:
-      nanoseconds: 14955809584
-    message_count: 1106
+      nanoseconds: 14339635486
+    message_count: 1075
     path: sheet_pull_right.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797157570683484165
-  message_count: 1106
+      nanoseconds_since_epoch: 1797161632948871686
+  message_count: 1075
   relative_file_paths:
   - sheet_pull_right.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797157570683484165
+    nanoseconds_since_epoch: 1797161632948871686
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 225
-    topic_metadata:
-      name: /servo_node/status
-      offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
-        {nsec: 4294967295, sec: 2147483647}\n  depth: 0\n  durability: 2\n  history:
-        3\n  lifespan: {nsec: 4294967295, sec: 2147483647}\n  liveliness: 1\n  liveliness_lease_duration:
-        {nsec: 4294967295, sec: 2147483647}\n  reliability: 1"
-      serialization_format: cdr
-      type: std_msgs/msg/String
-      type_description_hash: 
-        RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 225
-    topic_metadata:
-      name: /twist_cmd
-      offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
-        {nsec: 4294967295, sec: 2147483647}\n  depth: 0\n  durability: 2\n  history:
-        3\n  lifespan: {nsec: 4294967295, sec: 2147483647}\n  liveliness: 1\n  liveliness_lease_duration:
-        {nsec: 4294967295, sec: 2147483647}\n  reliability: 1"
-      serialization_format: cdr
-      type: geometry_msgs/msg/Twist
-      type_description_hash: 
-        RIHS01_9c45bf16fe0983d80e3cfe750d6835843d265a9a6c46bd2e609fcddde6fb8d2a
-  - message_count: 519
+  - message_count: 514
     topic_metadata:
       name: /ee_pose
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -63,7 +41,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 74
+  - message_count: 72
     topic_metadata:
       name: /points
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -74,7 +52,18 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 62
+  - message_count: 210
+    topic_metadata:
+      name: /servo_node/status
+      offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
+        {nsec: 4294967295, sec: 2147483647}\n  depth: 0\n  durability: 2\n  history:
+        3\n  lifespan: {nsec: 4294967295, sec: 2147483647}\n  liveliness: 1\n  liveliness_lease_duration:
+        {nsec: 4294967295, sec: 2147483647}\n  reliability: 1"
+      serialization_format: cdr
+      type: std_msgs/msg/String
+      type_description_hash: 
+        RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
+  - message_count: 67
     topic_metadata:
       name: /sim_cell/metrics
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -85,4 +74,15 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
+  - message_count: 211
+    topic_metadata:
+      name: /twist_cmd
+      offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
+        {nsec: 4294967295, sec: 2147483647}\n  depth: 0\n  durability: 2\n  history:
+        3\n  lifespan: {nsec: 4294967295, sec: 2147483647}\n  liveliness: 1\n  liveliness_lease_duration:
+        {nsec: 4294967295, sec: 2147483647}\n  reliability: 1"
+      serialization_format: cdr
+      type: geometry_msgs/msg/Twist
+      type_description_hash: 
+        RIHS01_9c45bf16fe0983d80e3cfe750d6835843d265a9a6c46bd2e609fcddde6fb8d2a
   version: 8

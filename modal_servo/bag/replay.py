@@ -21,7 +21,8 @@ from ..config import ServoConfig, load_yaml
 from ..features import FeatureError
 from ..frames import pose_from_xyzquat, pose_matrix, transform_points
 from ..pointcloud import decode_xyz
-from ..servo import ShapeServo
+from ..messages import stamp_ns
+from ..servo import ShapeServo, cloud_tick_due
 from .io import TYPESTORE, BagError, read_messages
 
 PARAMS_FILE = "servo_params.yaml"  # written next to metadata.yaml by `modal-servo demo`
@@ -46,10 +47,6 @@ class Replay:
 def _twist_vector(msg) -> np.ndarray:
     t = getattr(msg, "twist", msg)
     return np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z])
-
-
-def _stamp_ns(msg) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
 class _Recent(OrderedDict):
@@ -94,7 +91,7 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto") -> Replay:
     clouds, poses = _Recent(), _Recent()
     started_from = None
     pending = deque()  # (stamp, status) not yet ticked
-    last_tick = -np.inf
+    last_tick = None  # header stamp (ns) of the last cloud that ticked
 
     def tick(stamp, cloud_stamp, pose_stamp):
         res = servo.step(clouds[cloud_stamp], poses[pose_stamp])
@@ -128,17 +125,17 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto") -> Replay:
             if problem:
                 continue
             out.clouds += 1
-            key = _stamp_ns(msg)
+            key = stamp_ns(msg.header) or stamp  # unstamped clouds: receive time
             clouds.put(key, transform_points(camera_to_base, pts))
             if out.mode == "cloud" and poses and servo.goal_points is not None and \
-                    stamp - last_tick >= 0.75 * period_ns:
+                    cloud_tick_due(key, last_tick, config.rate_hz):
                 pose_key = next(reversed(poses))
                 if servo.started or start(key, pose_key):
-                    last_tick = stamp
+                    last_tick = key
                     tick(stamp, key, pose_key)
         elif topic.endswith("ee_pose"):
             p, q = msg.pose.position, msg.pose.orientation
-            poses.put(_stamp_ns(msg), pose_matrix([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])[None])
+            poses.put(stamp_ns(msg.header), pose_matrix([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])[None])
         elif out.mode == "status":
             status = json.loads(msg.data)
             if "inputs" in status:

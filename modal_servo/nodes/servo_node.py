@@ -25,9 +25,10 @@ from ..config import PARAMETER_TABLE, ConfigError, ServoConfig
 from ..features import FeatureError
 from ..frames import pose_from_xyzquat, pose_matrix, transform_points
 from ..pointcloud import decode_xyz, encode_xyz
-from ..servo import ShapeServo
-from ..twist import twist_message
+from ..servo import ShapeServo, cloud_tick_due
+from ..messages import stamp_ns, twist_message
 from .params import declare_all, from_ros, make_change_validator
+
 
 @dataclass
 class Stamped:
@@ -35,10 +36,6 @@ class Stamped:
     value: np.ndarray
     received: float
     stamp_ns: int
-
-
-def stamp_ns(header) -> int:
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -74,6 +71,7 @@ class ServoNode(Node):
         self.pose: Stamped | None = None  # (1, 4, 4) end-effector pose, base frame
         self.start_inputs = None  # (cloud, pose) header stamps (ns) the servo started from
         self._last_tick = -1e9  # monotonic s of the last control tick
+        self._last_cloud_tick = None  # header stamp (ns) of the last cloud that ticked (tick_on_cloud)
         self.holding = "waiting for goal, cloud and pose"
         self._last_log = {}
         self.add_on_set_parameters_callback(
@@ -127,9 +125,11 @@ class ServoNode(Node):
         if problem:
             self._warn_throttled("cloud", f"cloud rejected: {problem}")
             return
-        self.cloud = Stamped(transform_points(self.camera_to_base, points), self._now(), stamp_ns(msg.header))
+        stamp = stamp_ns(msg.header) or time.monotonic_ns()  # unstamped clouds: arrival time
+        self.cloud = Stamped(transform_points(self.camera_to_base, points), self._now(), stamp)
         if self.values["controller.tick_on_cloud"] and \
-                self._now() - self._last_tick >= 0.75 / self.values["controller.rate_hz"]:
+                cloud_tick_due(stamp, self._last_cloud_tick, self.values["controller.rate_hz"]):
+            self._last_cloud_tick = stamp
             self._control()
 
     def _on_pose(self, msg: PoseStamped):
@@ -194,6 +194,10 @@ class ServoNode(Node):
         except FeatureError as exc:
             return str(exc)
         self.start_inputs = [self.cloud.stamp_ns, self.pose.stamp_ns]
+        if self.values["graph.fit"]:
+            g = self.servo.graph
+            self.get_logger().info(f"graph.fit: graph of size {list(g.shape.size)} m, squareness "
+                                   f"{list(g.shape.squareness)} ({'cache' if g.from_cache else 'solved'})")
         return ""
 
     def _srv_start(self, request, response):

@@ -1,6 +1,8 @@
-"""`modal-servo bench`: per-stage latency of servo_node's step (p50 / p99 / max, ms) by cloud size and
-graph size, with the dense Kronecker-product reference, the Cartesian baseline and a plain memory
-copy side by side; `--dds` adds end-to-end latency over DDS. Speed lives here, never in tests."""
+"""`modal-servo bench`: per-stage latency of servo_node's step (p50 / p99 / max, ms) by cloud size
+and graph size (decode, thin by the stride, transform camera -> graph, parametric coordinates and
+supports, features, controller, Twist), with the dense Kronecker-product reference, the Cartesian
+baseline and a plain memory copy side by side; `--dds` adds end-to-end latency over DDS and
+`--record` bag_recorder's drop counts. Speed lives here, never in tests."""
 from __future__ import annotations
 
 import time
@@ -104,9 +106,10 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
     servo.set_goal(goal)
     first = transform_points(camera_to_base, decode_xyz(msgs[0])[0])
     servo.start(first, pose, camera_to_base[:3, 3])
-    decoded = [decode_xyz(m)[0] for m in msgs]
-    based = [transform_points(camera_to_base, p) for p in decoded]
-    thinned = [transform_points(servo.base_to_graph, p[::servo.stride]) for p in based]
+    decoded = [decode_xyz(m)[0] for m in msgs]  # camera frame
+    camera_to_graph = servo.base_to_graph @ camera_to_base
+    strided = [np.ascontiguousarray(p[::servo.stride]) for p in decoded]
+    thinned = [transform_points(camera_to_graph, p) for p in strided]  # graph frame
     ex, ctl = servo.extractor, servo.controller
     s_values = [ex.features(p).s for p in thinned]
     raw = bytes(msgs[0].data)
@@ -115,17 +118,17 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
         coords, _ = ex._coords_and_projection(p, ex.local_frame_origin(p))
         ex._weights(coords, ex.params.r_s_running, ex.support_set)
 
-    def whole_step(msg):
+    def whole_step(msg):  # as servo_node: decode, servo step (thin, to the graph frame, ...), twist
         points, _ = decode_xyz(msg)
-        out = servo.step(transform_points(camera_to_base, points), pose)
+        out = servo.step(points, pose, points_to_base=camera_to_base)
         twist_message(out.twists[0], True, "base_link")
 
     row = {
         "points_used": int(len(thinned[0])),
         "memcpy": _stats(_time(lambda _: bytearray(raw), repeats)),
         "decode": _stats(_time(decode_xyz, repeats, msgs)),
-        "transform": _stats(_time(lambda p: transform_points(camera_to_base, p), repeats, decoded)),
-        "downsample": _stats(_time(lambda p: np.ascontiguousarray(p[::servo.stride]), repeats, based)),
+        "downsample": _stats(_time(lambda p: np.ascontiguousarray(p[::servo.stride]), repeats, decoded)),
+        "transform": _stats(_time(lambda p: transform_points(camera_to_graph, p), repeats, strided)),
         "coords_supports": _stats(_time(coords_and_supports, repeats, thinned)),
         "features": _stats(_time(ex.features, repeats, thinned)),
         "controller": _stats(_time(ctl.step, repeats, s_values)),
@@ -200,7 +203,7 @@ def run_bench(args) -> int:
 
 
 def print_table(results: dict):
-    stages = ("decode", "transform", "downsample", "coords_supports", "features", "controller", "encode_twist",
+    stages = ("decode", "downsample", "transform", "coords_supports", "features", "controller", "encode_twist",
               "whole_step")
     print(f"\nlatency p50 / p99 (ms), {results['repeats']} frames per size")
     print(f"{'nodes':>5} {'points':>7} " + " ".join(f"{s[:11]:>13}" for s in stages) +

@@ -27,6 +27,16 @@ def dds_env(domain_id: int | None = None) -> dict:
     return env
 
 
+def use_localhost_dds(domain_id: int | None = None, keep_existing: bool = False) -> dict:
+    """dds_env, applied to this process too (its own rclpy node joins the same domain). With
+    keep_existing, an ROS_DOMAIN_ID already set wins over domain_id."""
+    if keep_existing and os.environ.get("ROS_DOMAIN_ID"):
+        domain_id = int(os.environ["ROS_DOMAIN_ID"])
+    env = dds_env(domain_id)
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")})
+    return env
+
+
 def servo_params_file(scenario, overrides: dict, directory: Path) -> Path:
     """servo.yaml + the scenario's servo overrides + the simulated camera extrinsic, as a params file."""
     values = load_yaml(config_dir() / "servo.yaml")
@@ -77,8 +87,7 @@ class Processes:
 def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_id=None):
     """sim_cell, servo_node and bag_recorder as processes on localhost DDS -> (Processes, params file)."""
     work = Path(tempfile.mkdtemp(prefix="modal_servo_demo_"))
-    env = dds_env(domain_id)
-    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")})
+    env = use_localhost_dds(domain_id)
     params = servo_params_file(scenario, overrides, work)
     print(f"  DDS localhost only, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}; logs in {work}")
     procs = Processes(env, work)

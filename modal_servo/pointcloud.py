@@ -56,14 +56,15 @@ def decode_xyz(msg, organized: bool = False):
             and all(fields[a].datatype == FLOAT32 and int(fields[a].offset) % 4 == 0 for a in "xyz")):
         # the common case (little-endian float32 xyz, no row padding): one strided gather of the 3 columns
         table = np.frombuffer(buf, dtype="<f4", count=n * point_step // 4).reshape(n, point_step // 4)
-        cols = [o // 4 for o in offsets]
+        c = [o // 4 for o in offsets]
+        xyz = table[:, c[0]:c[0] + 3] if c == [c[0], c[0] + 1, c[0] + 2] else table[:, c]  # view when x, y, z adjoin
         with np.errstate(invalid="ignore", over="ignore"):
-            total = table[:, cols[0]] + table[:, cols[1]]
-            total += table[:, cols[2]]
-        rows = np.flatnonzero(np.isfinite(total))  # NaN and inf propagate into the sum
-        if len(rows) == 0:
+            total = xyz[:, 0] + xyz[:, 1]
+            total += xyz[:, 2]
+        finite = np.isfinite(total)  # NaN and inf propagate into the sum
+        if not finite.any():
             return empty, "cloud has no finite points"
-        return table[rows[:, None], cols].astype(np.float64), ""
+        return np.compress(finite, xyz, axis=0).astype(np.float64), ""
     dtype = np.dtype({"names": list("xyz"),
                       "formats": [endian + _FLOATS[fields[a].datatype] for a in "xyz"],
                       "offsets": offsets, "itemsize": point_step})

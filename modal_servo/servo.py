@@ -63,18 +63,20 @@ class ShapeServo:
         offset = np.asarray(self.config.values["frames.grasp_offset"], float)
         return np.einsum("kij,j->ki", ee_poses[:, :3, :3], offset) + ee_poses[:, :3, 3]
 
-    def start(self, points_base: np.ndarray, ee_poses: np.ndarray, camera_position_base: np.ndarray):
-        """t0 of Algorithm 1: graph pose, support set N0, H, s*; raises FeatureError when impossible."""
+    def start(self, points: np.ndarray, ee_poses: np.ndarray, camera_position_base: np.ndarray,
+              points_to_base: np.ndarray | None = None):
+        """t0 of Algorithm 1: graph pose, support set N0, H, s*; raises FeatureError when impossible.
+        points: (l, 3) in the base frame, or in the frame that the 4x4 points_to_base maps to it."""
         if self.goal_points is None:
             raise FeatureError("no goal: capture or load a goal cloud before starting")
         ee_poses = np.asarray(ee_poses, float).reshape(-1, 4, 4)
-        pts = np.asarray(points_base, float)
+        pts = np.asarray(points, float)
         pts = pts[np.isfinite(pts).all(axis=1)]
         if len(pts) < self.config.values["features.min_points"]:
             raise FeatureError(f"only {len(pts)} valid points at start (features.min_points = "
                                f"{self.config.values['features.min_points']})")
         self.stride = self._stride_for(len(pts))
-        pts = pts[::self.stride]
+        pts = pts[::self.stride] if points_to_base is None else transform_points(points_to_base, pts[::self.stride])
         if self.config.values["graph.fit"]:
             try:
                 self.graph = build_graph(fitted_graph_spec(pts, self.config.graph))
@@ -128,8 +130,10 @@ class ShapeServo:
             self._last_v = np.zeros_like(self._last_v)
         return ServoOutput(np.zeros((k, 6)), why, state, points_used)
 
-    def step(self, points_base: np.ndarray, ee_poses: np.ndarray, adapt: bool = True) -> ServoOutput:
-        """One control tick. Never raises on bad data: holds still and says why."""
+    def step(self, points: np.ndarray, ee_poses: np.ndarray, adapt: bool = True,
+             points_to_base: np.ndarray | None = None) -> ServoOutput:
+        """One control tick. Never raises on bad data: holds still and says why. points: (l, 3) in
+        the base frame, or in the frame points_to_base maps to it (transformed after thinning)."""
         ee_poses = np.asarray(ee_poses, float).reshape(-1, 4, 4)
         k = len(ee_poses)
         if not self.started:
@@ -140,7 +144,8 @@ class ShapeServo:
             return self.hold_still(k, f"got {k} end-effector poses for {self.controller.H.shape[0] // rows} "
                                 f"manipulation points")
         try:
-            pts_g = transform_points(self.base_to_graph, np.asarray(points_base, float)[::self.stride])
+            to_graph = self.base_to_graph if points_to_base is None else self.base_to_graph @ points_to_base
+            pts_g = transform_points(to_graph, np.asarray(points, float)[::self.stride])
             finite = pts_g[np.isfinite(pts_g).all(axis=1)]
             if len(finite) < v["features.min_points"]:
                 raise FeatureError(f"fewer than features.min_points = {v['features.min_points']} valid points")

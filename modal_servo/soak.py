@@ -20,7 +20,7 @@ def recorded_ticks(bag: Path) -> tuple[list, str]:
             ticks.append(json.loads(TYPESTORE.deserialize_cdr(raw, msgtype).data).get("tick"))
     except BagError as exc:
         problem = str(exc)
-    return [t for t in ticks if t is not None], problem
+    return sorted({t for t in ticks if t is not None}), problem  # zero-twist beats repeat a tick
 
 
 def run_soak(args) -> int:

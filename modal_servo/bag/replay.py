@@ -94,7 +94,7 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto") -> Replay:
     last_tick = None  # header stamp (ns) of the last cloud that ticked
 
     def tick(stamp, cloud_stamp, pose_stamp):
-        res = servo.step(clouds[cloud_stamp], poses[pose_stamp])
+        res = servo.step(clouds[cloud_stamp], poses[pose_stamp], points_to_base=camera_to_base)
         out.t.append((stamp - t0) * 1e-9)
         out.inputs.append([cloud_stamp, pose_stamp])
         out.twists.append(res.twists[0])
@@ -106,7 +106,7 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto") -> Replay:
 
     def start(cloud_stamp, pose_stamp) -> bool:
         try:
-            servo.start(clouds[cloud_stamp], poses[pose_stamp], camera_to_base[:3, 3])
+            servo.start(clouds[cloud_stamp], poses[pose_stamp], camera_to_base[:3, 3], camera_to_base)
         except FeatureError:
             return False
         out.start_inputs = [cloud_stamp, pose_stamp]
@@ -126,7 +126,7 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto") -> Replay:
                 continue
             out.clouds += 1
             key = stamp_ns(msg.header) or stamp  # unstamped clouds: receive time
-            clouds.put(key, transform_points(camera_to_base, pts))
+            clouds.put(key, pts)  # camera frame, as servo_node keeps them
             if out.mode == "cloud" and poses and servo.goal_points is not None and \
                     cloud_tick_due(key, last_tick, config.rate_hz):
                 pose_key = next(reversed(poses))

@@ -6,7 +6,6 @@ on one monotonic clock, each cloud's publish to the first twist_cmd received aft
 """
 from __future__ import annotations
 
-import os
 import tempfile
 import time
 from pathlib import Path
@@ -26,7 +25,7 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
     from geometry_msgs.msg import PoseStamped, Twist
     from rclpy.qos import qos_profile_sensor_data
 
-    from ..demo import Processes, dds_env
+    from ..demo import Processes, use_localhost_dds
 
     rng = np.random.default_rng(1)
     work = Path(tempfile.mkdtemp(prefix="modal_servo_latency_"))
@@ -35,8 +34,7 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
     params.write_text(dump_yaml({"controller.tick_on_cloud": True, "autostart": True, "gate.enabled": False,
                                  "frames.camera_to_base": CAMERA_TO_BASE, "controller.rate_hz": rate_hz,
                                  "goal_cloud_path": str(work / "goal.npy")}))
-    env = dds_env(int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID") else None)
-    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")})
+    env = use_localhost_dds(keep_existing=True)
     procs = Processes(env, work)
     procs.start("servo_node", "modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
     context = rclpy.Context()

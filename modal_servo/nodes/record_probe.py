@@ -5,7 +5,6 @@ while; a bag_recorder process records them; the bag is then read back and counte
 """
 from __future__ import annotations
 
-import os
 import shutil
 import signal
 import tempfile
@@ -25,10 +24,9 @@ def measure_recording(points: int, seconds: float, cloud_hz: float = 15.0, pose_
     import rclpy
     from geometry_msgs.msg import PoseStamped
 
-    from ..demo import Processes, dds_env
+    from ..demo import Processes, use_localhost_dds
 
-    env = dds_env(int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID") else None)
-    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")})
+    env = use_localhost_dds(keep_existing=True)
     work = Path(tempfile.mkdtemp(prefix="modal_servo_record_bench_"))
     bag = work / "bag"
     rng = np.random.default_rng(2)

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import json
 import sys
+import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,7 +69,7 @@ class ServoNode(Node):
             f"modal graph: {g.num_nodes} nodes, {g.num_modes} modes, "
             f"{'cache' if g.from_cache else 'solved'} in {1e3 * (time.perf_counter() - t0):.0f} ms")
         self.camera_to_base = pose_from_xyzquat(self.values["frames.camera_to_base"])
-        self.cloud: Stamped | None = None  # (l, 3) points, base frame
+        self.cloud: Stamped | None = None  # (l, 3) points, camera frame
         self.pose: Stamped | None = None  # (1, 4, 4) end-effector pose, base frame
         self.start_inputs = None  # (cloud, pose) header stamps (ns) the servo started from
         self._last_tick = -1e9  # monotonic s of the last control tick
@@ -126,7 +128,7 @@ class ServoNode(Node):
             self._warn_throttled("cloud", f"cloud rejected: {problem}")
             return
         stamp = stamp_ns(msg.header) or time.monotonic_ns()  # unstamped clouds: arrival time
-        self.cloud = Stamped(transform_points(self.camera_to_base, points), self._now(), stamp)
+        self.cloud = Stamped(points, self._now(), stamp)  # camera frame: the servo transforms after thinning
         if self.values["controller.tick_on_cloud"] and \
                 cloud_tick_due(stamp, self._last_cloud_tick, self.values["controller.rate_hz"]):
             self._last_cloud_tick = stamp
@@ -178,19 +180,40 @@ class ServoNode(Node):
             response.success, response.message = False, "no fresh cloud to capture"
             return response
         try:
-            self.servo.set_goal(self.cloud.value)
+            self.servo.set_goal(transform_points(self.camera_to_base, self.cloud.value))
         except FeatureError as exc:
             response.success, response.message = False, str(exc)
             return response
         response.success, response.message = True, f"goal captured: {len(self.cloud.value)} points"
         return response
 
+    @contextmanager
+    def _zeros_meanwhile(self, why: str):
+        """Keep sending zero twists (and status) at rate_hz from a helper thread while the executor
+        is busy with something long (the graph fit and build at start take 0.1-1 s)."""
+        done = threading.Event()
+
+        def beat():
+            while not done.wait(1.0 / self.values["controller.rate_hz"]):
+                self.holding = why
+                self._publish_twist(np.zeros(6))
+                self._publish_status(None)
+
+        helper = threading.Thread(target=beat, name="zero_twists", daemon=True)
+        helper.start()
+        try:
+            yield
+        finally:
+            done.set()
+            helper.join()
+
     def _start(self) -> str:
         problem = self._fresh()
         if problem:
             return problem
         try:
-            self.servo.start(self.cloud.value, self.pose.value, self.camera_to_base[:3, 3])
+            with self._zeros_meanwhile("starting (graph fit and build)"):
+                self.servo.start(self.cloud.value, self.pose.value, self.camera_to_base[:3, 3], self.camera_to_base)
         except FeatureError as exc:
             return str(exc)
         self.start_inputs = [self.cloud.stamp_ns, self.pose.stamp_ns]
@@ -266,7 +289,7 @@ class ServoNode(Node):
         if problem:
             self._hold(problem)
         else:
-            out = self.servo.step(self.cloud.value, self.pose.value)
+            out = self.servo.step(self.cloud.value, self.pose.value, points_to_base=self.camera_to_base)
             inputs = [self.cloud.stamp_ns, self.pose.stamp_ns]
             state = out.state
             if out.holding:

@@ -171,6 +171,7 @@ def run_bench(args) -> int:
         t = time.perf_counter()
         graph = build_graph(GraphSpec(node_count=n_nodes), use_cache=False)
         cold = time.perf_counter() - t
+        build_graph(GraphSpec(node_count=n_nodes))  # makes sure it is in the cache
         t = time.perf_counter()
         build_graph(GraphSpec(node_count=n_nodes))
         cached = time.perf_counter() - t

@@ -44,7 +44,7 @@ servo_node:
       extent_margin: 0.3
       extent_fraction: 0.05
       settle_ticks: 5
-      max_hold: 5.0
+      max_hold: 8.0
     frames:
       base_frame: base_link
       camera_frame: camera_optical_frame

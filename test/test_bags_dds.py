@@ -124,6 +124,10 @@ def test_bag_played_into_servo_node_gives_the_twists_of_offline_replay(ros, tmp_
     values.update({"controller.tick_on_cloud": True, "autostart": True})
     params = tmp_path / "servo.yaml"
     params.write_text(dump_yaml(values))
+    # offline first: it also puts the fitted graph in the cache servo_node shares (MODAL_SERVO_CACHE).
+    # A cold build would block servo_node's start for ~1 s, after which its first tick can find the
+    # queued pose stale and rightly hold still, a tick an offline replay cannot know about.
+    offline = replay_bag(bag, values, mode="cloud")
     ticks = []
     node.create_subscription(String, "/servo_node/status",
                              lambda m: ticks.append(json.loads(m.data)) if '"inputs"' in m.data else None, 100)
@@ -139,7 +143,6 @@ def test_bag_played_into_servo_node_gives_the_twists_of_offline_replay(ros, tmp_
         stop(servo)
         if player is not None:
             stop(player)
-    offline = replay_bag(bag, values, mode="cloud")
     by_cloud = {c: (p, t) for (c, p), t in zip(offline.inputs, offline.twists)}
     assert len(ticks) >= 0.9 * len(offline.t) >= 40
     assert ticks[0]["start_inputs"] == offline.start_inputs  # started on the same cloud and pose

@@ -159,7 +159,7 @@ class ShapeServo:
             return self.hold_still(k, f"cloud rejected: {exc}")
         ctl = self.controller
         predicted = ctl.theta / ctl.A * (ctl.H.T @ self._last_v) * ctl.dt  # s_dot = W H^T v
-        artifact = self.gate.check(pts_g[np.isfinite(pts_g).all(axis=1)], result.s, predicted)
+        artifact = self.gate.check(finite, result.s, predicted)
         if artifact:
             return self.hold_still(k, f"gated: {artifact}", ctl.state)
         r = self.manipulation_points(ee_poses)

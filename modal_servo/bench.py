@@ -149,13 +149,13 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
     return row
 
 
-def rss_mb() -> float:
-    """Resident set size of this process (MB), from /proc."""
+def rss_kb(pid="self") -> int:
+    """VmRSS of a process (kB) from /proc, 0 when it is gone (bench and soak)."""
     try:
-        with open("/proc/self/statm") as fh:
-            return int(fh.read().split()[1]) * 4096 / 1e6
-    except OSError:
-        return float("nan")
+        with open(f"/proc/{pid}/status") as fh:
+            return next(int(line.split()[1]) for line in fh if line.startswith("VmRSS:"))
+    except (OSError, StopIteration):
+        return 0
 
 
 def run_bench(args) -> int:
@@ -164,7 +164,7 @@ def run_bench(args) -> int:
     repeats = 30 if args.quick else 300
     graphs = (210, 418) if args.quick else (210, 418, 2000)
     rng = np.random.default_rng(0)
-    results = {"repeats": repeats, "rss_mb_start": rss_mb(), "graphs": {}}
+    results = {"repeats": repeats, "rss_mb_start": rss_kb() / 1e3, "graphs": {}}
     bar = Progress("bench", 30)
     done, total = 0, len(graphs) * len(SIZES)
     for n_nodes in graphs:
@@ -197,7 +197,7 @@ def run_bench(args) -> int:
         from .nodes.latency_probe import measure_latency
 
         results["dds"] = {str(n): measure_latency(n, seconds=10 if args.quick else 30) for n in (300, 3000)}
-    results["rss_mb_end"] = rss_mb()
+    results["rss_mb_end"] = rss_kb() / 1e3
     print_table(results)
     _write_json(args.json, results)
     return 0

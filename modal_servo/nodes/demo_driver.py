@@ -6,6 +6,8 @@ import time
 
 import numpy as np
 
+from ..bench import rss_kb
+
 
 def call_trigger(node, name: str, procs, ready_timeout: float = 60.0):
     """Call a std_srvs/Trigger service, spinning node meanwhile; raises if a stack process died."""
@@ -121,15 +123,6 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
         "steps": len(metrics),
     }
     return result, history
-
-
-def rss_kb(pid: int) -> int:
-    """VmRSS of a process (kB), 0 when it is gone."""
-    try:
-        with open(f"/proc/{pid}/status") as fh:
-            return next(int(line.split()[1]) for line in fh if line.startswith("VmRSS:"))
-    except (OSError, StopIteration):
-        return 0
 
 
 def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> dict:

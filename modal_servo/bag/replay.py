@@ -82,9 +82,11 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto") -> Replay:
     servo = ShapeServo(config)
     out = Replay()
     messages = _read(bag, out)
-    statuses = [json.loads(TYPESTORE.deserialize_cdr(raw, msgtype).data)
-                for _, topic, msgtype, raw in messages if topic.endswith("servo_node/status")]
-    out.mode = mode if mode != "auto" else "status" if any("inputs" in s for s in statuses) else "cloud"
+    if mode == "auto":  # reads statuses only up to the first one that carries servo_node's inputs
+        mode = "status" if any("inputs" in json.loads(TYPESTORE.deserialize_cdr(raw, msgtype).data)
+                               for _, topic, msgtype, raw in messages if topic.endswith("servo_node/status")) \
+            else "cloud"
+    out.mode = mode
     twists = [(stamp, raw, msgtype) for stamp, topic, msgtype, raw in messages if topic.endswith("twist_cmd")]
     twist_times = np.array([t[0] for t in twists], dtype=np.int64)
     t0 = messages[0][0]

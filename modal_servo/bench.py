@@ -6,6 +6,7 @@ baseline and a plain memory copy side by side; `--dds` adds end-to-end latency o
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -188,11 +189,13 @@ def run_bench(args) -> int:
     bar(1.0, "done")
     bar.done()
     if args.record:
-        from .nodes.record_probe import measure_recording
+        from .config import config_dir
+        from .nodes.record_probe import measure_in_subprocess
 
-        minutes = args.record_minutes
-        results["record"] = [measure_recording(300, 60 * minutes, progress=Progress("record 300", 30)),
-                             measure_recording(307200, 30.0, progress=Progress("record 640x480", 30))]
+        large = str(config_dir() / "fastdds_large_clouds.xml")
+        results["record"] = [measure_in_subprocess(300, 60 * args.record_minutes),
+                             measure_in_subprocess(307200, 30.0),
+                             measure_in_subprocess(307200, 30.0, fastdds_profile=large)]
     if args.dds:
         from .nodes.latency_probe import measure_latency
 
@@ -221,6 +224,6 @@ def print_table(results: dict):
     for r in results.get("record", []):
         print(f"recording {r['points']}-point clouds at 15 Hz + poses at 100 Hz for {r['seconds']:.0f} s: "
               f"sent {r['sent']}, recorded {r['recorded']}, dropped {r['dropped']} "
-              f"({r['bag_mb']:.0f} MB, {r['mb_per_s']:.1f} MB/s)")
+              f"({r['bag_mb']:.0f} MB, {r['mb_per_s']:.1f} MB/s; {Path(r['fastdds_profile']).name})")
     print(f"RSS {results['rss_mb_start']:.0f} MB at start, {results['rss_mb_end']:.0f} MB at end")
     print("(dense x: shipped features vs the dense Kronecker reference; cart x: whole step / Cartesian baseline step)")

@@ -120,6 +120,14 @@ class ModalGraph:
 # ---------------------------------------------------------------------------------------------
 # FEM and modal analysis
 
+def preload_solver():
+    """Import scikit-fem now: its first import holds the GIL for about 0.15 s, which a node
+    building graphs on a worker thread must not take mid-run."""
+    import skfem  # noqa: F401
+    import skfem.helpers  # noqa: F401
+    import skfem.models.elasticity  # noqa: F401
+
+
 def assemble_stiffness_mass(mesh: TetMesh, young_modulus: float, poisson_ratio: float, mass: float):
     """Linear-elastic P1 stiffness K and consistent mass M, (3N, 3N) CSR, dof 3*i+j (scikit-fem)."""
     from skfem import Basis, BilinearForm, ElementTetP1, ElementVector, MeshTet, asm

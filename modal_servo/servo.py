@@ -26,6 +26,18 @@ class ServoOutput:
     points_used: int = 0
 
 
+@dataclass
+class StartPlan:
+    """Everything `ShapeServo.start` computes, made current by `commit_start`."""
+    graph: ModalGraph
+    stride: int
+    graph_to_base: np.ndarray  # (4, 4)
+    base_to_graph: np.ndarray  # (4, 4)
+    extractor: FeatureExtractor
+    controller: AdaptiveRobustController
+    goal_points: np.ndarray  # (l*, 3) the goal s* was computed from, base frame
+
+
 class ShapeServo:
     def __init__(self, config: ServoConfig, graph: ModalGraph | None = None):
         self.config = config
@@ -67,44 +79,61 @@ class ShapeServo:
               points_to_base: np.ndarray | None = None):
         """t0 of Algorithm 1: graph pose, support set N0, H, s*; raises FeatureError when impossible.
         points: (l, 3) in the base frame, or in the frame that the 4x4 points_to_base maps to it."""
-        if self.goal_points is None:
+        self.commit_start(self.prepare_start(points, ee_poses, camera_position_base, points_to_base))
+
+    def prepare_start(self, points: np.ndarray, ee_poses: np.ndarray, camera_position_base: np.ndarray,
+                      points_to_base: np.ndarray | None = None) -> StartPlan:
+        """The work of `start` (graph fit and build, support set, H) without changing this servo, so
+        that it can run on a worker thread while ticks go on; `commit_start` makes it current."""
+        goal = self.goal_points
+        if goal is None:
             raise FeatureError("no goal: capture or load a goal cloud before starting")
+        config = self.config
+        v = config.values
         ee_poses = np.asarray(ee_poses, float).reshape(-1, 4, 4)
         pts = np.asarray(points, float)
         pts = pts[np.isfinite(pts).all(axis=1)]
-        if len(pts) < self.config.values["features.min_points"]:
+        if len(pts) < v["features.min_points"]:
             raise FeatureError(f"only {len(pts)} valid points at start (features.min_points = "
-                               f"{self.config.values['features.min_points']})")
-        self.stride = self._stride_for(len(pts))
-        pts = pts[::self.stride] if points_to_base is None else transform_points(points_to_base, pts[::self.stride])
-        if self.config.values["graph.fit"]:
+                               f"{v['features.min_points']})")
+        stride = self._stride_for(len(pts))
+        pts = pts[::stride] if points_to_base is None else transform_points(points_to_base, pts[::stride])
+        graph = self.graph
+        if v["graph.fit"]:
             try:
-                self.graph = build_graph(fitted_graph_spec(pts, self.config.graph))
+                graph = build_graph(fitted_graph_spec(pts, config.graph))
             except ValueError as exc:
                 raise FeatureError(f"graph.fit: the start cloud could not be fitted ({exc})") from exc
-        size = self.graph.shape.size
-        if self.config.pose_mode == "end_effector":
+        size = graph.shape.size
+        if config.pose_mode == "end_effector":
             T = graph_pose_end_effector(ee_poses[0, :3, :3], pts, size[2], camera_position_base)
         else:
             T = graph_pose_moments(pts, size, camera_position_base)
-        self.graph_to_base, self.base_to_graph = T, invert(T)
-        ex = FeatureExtractor(self.graph, self.config.propagation, self.config.stiffness_scale)
-        pts_g = transform_points(self.base_to_graph, pts)
+        base_to_graph = invert(T)
+        ex = FeatureExtractor(graph, config.propagation, config.stiffness_scale)
+        pts_g = transform_points(base_to_graph, pts)
         ex.initialize(pts_g)
-        s_star = ex.features(transform_points(self.base_to_graph, self.goal_points)).s
-        grasp_g = transform_points(self.base_to_graph, self.manipulation_points(ee_poses))
-        rotation = bool(self.config.values["controller.rotation"])
+        s_star = ex.features(transform_points(base_to_graph, goal)).s
+        grasp_g = transform_points(base_to_graph, self.manipulation_points(ee_poses))
+        rotation = bool(v["controller.rotation"])
         H = ex.inversion(grasp_g, pts_g, rotation=rotation)
-        v = self.config.values
         rule = ConvergenceRule(rel_tol=v["controller.converge_rel_tol"], speed_tol=v["controller.converge_speed"],
                                hold_ticks=v["controller.converge_ticks"])
-        self.extractor = ex
-        self.controller = AdaptiveRobustController(
-            H, ex.A, s_star, self.config.gains, v["controller.rate_hz"], v["safety.max_linear_speed"],
+        controller = AdaptiveRobustController(
+            H, ex.A, s_star, config.gains, v["controller.rate_hz"], v["safety.max_linear_speed"],
             v["safety.max_angular_speed"], rule, rotation=rotation)
+        return StartPlan(graph, stride, T, base_to_graph, ex, controller, goal)
+
+    def commit_start(self, plan: StartPlan):
+        """Make a prepared start current (re-targeted if the goal changed meanwhile)."""
+        self.graph, self.stride = plan.graph, plan.stride
+        self.graph_to_base, self.base_to_graph = plan.graph_to_base, plan.base_to_graph
+        self.extractor, self.controller = plan.extractor, plan.controller
         self.converged = False
         self.gate.reset()
-        self._last_v = np.zeros(H.shape[0])
+        self._last_v = np.zeros(plan.controller.H.shape[0])
+        if self.goal_points is not plan.goal_points:
+            self.set_goal(self.goal_points)
 
     def apply_runtime_config(self, config: ServoConfig):
         """New gains, limits and gate settings while running (the graph and features stay)."""

@@ -125,8 +125,8 @@ def test_bag_played_into_servo_node_gives_the_twists_of_offline_replay(ros, tmp_
     params = tmp_path / "servo.yaml"
     params.write_text(dump_yaml(values))
     # offline first: it also puts the fitted graph in the cache servo_node shares (MODAL_SERVO_CACHE).
-    # A cold build would block servo_node's start for ~1 s, after which its first tick can find the
-    # queued pose stale and rightly hold still, a tick an offline replay cannot know about.
+    # During a cold build (~1 s) servo_node holds still for the clouds that arrive, ticks an offline
+    # replay cannot know about; from the cache the start is done before the next cloud.
     offline = replay_bag(bag, values, mode="cloud")
     ticks = []
     node.create_subscription(String, "/servo_node/status",

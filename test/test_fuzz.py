@@ -43,7 +43,10 @@ def node():
     p.header.frame_id, p.pose.position.x, p.pose.orientation.w = "base_link", 0.03, 1.0
     n._on_pose(p)
     n._on_points(encode_xyz(sheet(rng), "camera"))
-    assert n._start() == ""
+    assert n._launch_start() == ""
+    n._start_job.future.result()
+    n._settle_start()
+    assert n.servo.started
     n.published, n.warnings = [], []
     n._publish_twist = lambda v: n.published.append(np.array(v, float))
     warn = n._warn_throttled

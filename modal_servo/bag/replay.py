@@ -4,8 +4,10 @@ Messages are deserialised with rosbags (pure Python). Two ways to tick:
 - the bag has servo_node's `~/status` with `inputs` (our nodes record it): one tick per status, on
   exactly the cloud and pose (by header stamp) servo_node stepped on, from the inputs it started
   from, so the computed twists reproduce servo_node's run;
-- otherwise (any other bag): one tick per cloud, at most controller.rate_hz, on the latest pose,
-  starting at the first cloud once goal and pose are there (servo_node's tick_on_cloud + autostart).
+- otherwise (any other bag): one tick per cloud, at most controller.rate_hz, on the latest pose;
+  the first such cloud once goal and pose are there starts the servo and the next one steps it
+  (servo_node's tick_on_cloud + autostart, when the graph is in the cache: a start that has to
+  build the graph makes servo_node hold still for the clouds that arrive meanwhile).
 Each tick is paired with the recorded twist_cmd nearest in time (within half a period), if any.
 """
 from __future__ import annotations
@@ -132,9 +134,11 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto") -> Replay:
             if out.mode == "cloud" and poses and servo.goal_points is not None and \
                     cloud_tick_due(key, last_tick, config.rate_hz):
                 pose_key = next(reversed(poses))
-                if servo.started or start(key, pose_key):
-                    last_tick = key
+                if servo.started:
                     tick(stamp, key, pose_key)
+                    last_tick = key
+                elif start(key, pose_key):
+                    last_tick = key
         elif topic.endswith("ee_pose"):
             p, q = msg.pose.position, msg.pose.orientation
             poses.put(stamp_ns(msg.header), pose_matrix([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])[None])

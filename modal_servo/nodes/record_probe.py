@@ -2,11 +2,17 @@
 
 A probe publishes clouds (reliable, depth 10, like most camera drivers) and 100 Hz poses for a
 while; a bag_recorder process records them; the bag is then read back and counted per topic.
+Each measurement runs in its own process, because Fast DDS reads its XML profile once per process.
 """
 from __future__ import annotations
 
+import argparse
+import json
+import os
 import shutil
 import signal
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -97,3 +103,35 @@ def measure_recording(points: int, seconds: float, cloud_hz: float = 15.0, pose_
     return {"points": points, "seconds": elapsed, "sent": sent, "recorded": recorded,
             "dropped": sum(sent.values()) - sum(recorded.get(t, 0) for t in sent),
             "bag_mb": size, "mb_per_s": size / elapsed}
+
+
+def measure_in_subprocess(points: int, seconds: float, fastdds_profile: str | None = None) -> dict:
+    """measure_recording in a fresh process (probe and recorder) with an optional Fast DDS profile."""
+    env = dict(os.environ)
+    if fastdds_profile:
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = env["FASTDDS_DEFAULT_PROFILES_FILE"] = fastdds_profile
+    else:
+        env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+        env.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
+    out = subprocess.run([sys.executable, "-m", "modal_servo.nodes.record_probe", "--points", str(points),
+                          "--seconds", str(seconds)], env=env, stdout=subprocess.PIPE, text=True, check=True)
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    result["fastdds_profile"] = fastdds_profile or "default transports"
+    return result
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="record_probe", description=__doc__.split("\n")[0])
+    parser.add_argument("--points", type=int, default=300, help="points per cloud (307200: 640 x 480 organized)")
+    parser.add_argument("--seconds", type=float, default=30.0)
+    opts = parser.parse_args(argv)
+
+    def progress(fraction, text):
+        print(f"  record: {text}", file=sys.stderr, flush=True)
+
+    print(json.dumps(measure_recording(opts.points, opts.seconds, progress=progress)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -8,16 +8,18 @@ from __future__ import annotations
 
 import json
 import sys
-import threading
 import time
-from contextlib import contextmanager
+from concurrent.futures import Future as WorkerFuture
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.task import Future
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
@@ -27,6 +29,7 @@ from ..config import PARAMETER_TABLE, ConfigError, ServoConfig
 from ..features import FeatureError
 from ..frames import pose_from_xyzquat, pose_matrix, transform_points
 from ..pointcloud import decode_xyz, encode_xyz
+from ..graph import preload_solver
 from ..servo import ShapeServo, cloud_tick_due
 from ..messages import stamp_ns, twist_message
 from .params import declare_all, from_ros, make_change_validator
@@ -38,6 +41,16 @@ class Stamped:
     value: np.ndarray
     received: float
     stamp_ns: int
+
+
+@dataclass
+class StartJob:
+    """A start running on the worker thread (ShapeServo.prepare_start)."""
+    future: WorkerFuture  # -> StartPlan
+    inputs: list  # header stamps (ns) [cloud, pose] it started from
+    generation: int  # ~/stop and ~/reset since the node began; a stale job is dropped
+    autostart: bool = False  # launched by a tick (autostart), not by ~/start or ~/reset
+    outcome: str | None = None  # None while running, '' once committed, else why it failed
 
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -76,6 +89,11 @@ class ServoNode(Node):
         self._last_cloud_tick = None  # header stamp (ns) of the last cloud that ticked (tick_on_cloud)
         self.holding = "waiting for goal, cloud and pose"
         self._last_log = {}
+        self._start_worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="servo_start")
+        self._start_job: StartJob | None = None
+        self._generation = 0
+        if self.values["graph.fit"]:
+            preload_solver()  # its first import holds the GIL for 0.15 s, which would stall ticks
         self.add_on_set_parameters_callback(
             make_change_validator(self, lambda: self.values, lambda: self.servo.started))
         self.add_post_set_parameters_callback(self._on_params_set)
@@ -88,10 +106,13 @@ class ServoNode(Node):
         self.status_pub = self.create_publisher(String, "~/status", 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.graph_pub = self.create_publisher(PointCloud2, "~/graph_points", 1)
-        self.create_service(Trigger, "~/capture_goal", self._srv_capture_goal)
-        self.create_service(Trigger, "~/start", self._srv_start)
-        self.create_service(Trigger, "~/stop", self._srv_stop)
-        self.create_service(Trigger, "~/reset", self._srv_reset)
+        # ~/start and ~/reset await a worker thread; in the node's default (mutually exclusive) group
+        # they would keep the ticks and ~/stop from running until the graph is built
+        services = ReentrantCallbackGroup()
+        self.create_service(Trigger, "~/capture_goal", self._srv_capture_goal, callback_group=services)
+        self.create_service(Trigger, "~/start", self._srv_start, callback_group=services)
+        self.create_service(Trigger, "~/stop", self._srv_stop, callback_group=services)
+        self.create_service(Trigger, "~/reset", self._srv_reset, callback_group=services)
         self.timer = self.create_timer(1.0 / self.values["controller.rate_hz"], self._on_timer)
         self._tick_count = 0
         if self.values["goal_cloud_path"]:
@@ -187,47 +208,66 @@ class ServoNode(Node):
         response.success, response.message = True, f"goal captured: {len(self.cloud.value)} points"
         return response
 
-    @contextmanager
-    def _zeros_meanwhile(self, why: str):
-        """Keep sending zero twists (and status) at rate_hz from a helper thread while the executor
-        is busy with something long (the graph fit and build at start take 0.1-1 s)."""
-        done = threading.Event()
-
-        def beat():
-            while not done.wait(1.0 / self.values["controller.rate_hz"]):
-                self.holding = why
-                self._publish_twist(np.zeros(6))
-                self._publish_status(None)
-
-        helper = threading.Thread(target=beat, name="zero_twists", daemon=True)
-        helper.start()
-        try:
-            yield
-        finally:
-            done.set()
-            helper.join()
-
-    def _start(self) -> str:
+    def _launch_start(self, autostart: bool = False) -> str:
+        """Begin a start on the worker thread with the freshest inputs; '' or why it cannot."""
+        if self._start_job is not None:
+            return ""
         problem = self._fresh()
         if problem:
             return problem
+        if self.servo.goal_points is None:
+            return "no goal (call ~/capture_goal, publish goal_points or set goal_cloud_path)"
+        future = self._start_worker.submit(self.servo.prepare_start, self.cloud.value, self.pose.value,
+                                           self.camera_to_base[:3, 3], self.camera_to_base)
+        self._start_job = StartJob(future, [self.cloud.stamp_ns, self.pose.stamp_ns], self._generation, autostart)
+        return ""
+
+    def _settle_start(self):
+        """On the executor thread: commit a finished start job (unless ~/stop came meanwhile)."""
+        job = self._start_job
+        if job is None or not job.future.done():
+            return
+        self._start_job = None
         try:
-            with self._zeros_meanwhile("starting (graph fit and build)"):
-                self.servo.start(self.cloud.value, self.pose.value, self.camera_to_base[:3, 3], self.camera_to_base)
+            plan = job.future.result()
         except FeatureError as exc:
-            return str(exc)
-        self.start_inputs = [self.cloud.stamp_ns, self.pose.stamp_ns]
+            job.outcome = str(exc)
+        except Exception as exc:  # a bug must not take the node down: hold still and say so
+            self.get_logger().error(f"start failed unexpectedly: {exc!r}")
+            job.outcome = f"start failed: {exc!r}"
+        else:
+            job.outcome = "cancelled by ~/stop" if job.generation != self._generation else ""
+        if job.outcome:
+            if job.autostart:
+                self._warn_throttled("autostart", f"autostart failed: {job.outcome}")
+            return
+        self.servo.commit_start(plan)
+        self.start_inputs = job.inputs
+        if job.autostart:
+            self.get_logger().info("servo autostarted")
         if self.values["graph.fit"]:
             g = self.servo.graph
             self.get_logger().info(f"graph.fit: graph of size {list(g.shape.size)} m, squareness "
                                    f"{list(g.shape.squareness)} ({'cache' if g.from_cache else 'solved'})")
-        return ""
 
-    def _srv_start(self, request, response):
+    async def _start(self) -> str:
+        """Start and wait for it without blocking the executor: ticks keep sending zero twists
+        while the graph is fitted and built (0.1-1 s). '' or why the start failed."""
+        problem = self._launch_start()
+        if problem:
+            return problem
+        job = self._start_job
+        finished = Future(executor=self.executor)
+        job.future.add_done_callback(lambda _: finished.set_result(None))
+        await finished
+        self._settle_start()
+        return job.outcome
+
+    async def _srv_start(self, request, response):
         if self.servo.started:
             response.success, response.message = True, "already running"
             return response
-        problem = self._start()
+        problem = await self._start()
         response.success = not problem
         response.message = problem or "servoing"
         if problem:
@@ -237,17 +277,19 @@ class ServoNode(Node):
         return response
 
     def _srv_stop(self, request, response):
+        self._generation += 1  # a start still running is dropped when it finishes
         self.servo.stop()
         self._publish_twist(np.zeros(6))
         response.success, response.message = True, "stopped"
         return response
 
-    def _srv_reset(self, request, response):
+    async def _srv_reset(self, request, response):
         was_running = self.servo.started
+        self._generation += 1
         self.servo.stop()
         self._publish_twist(np.zeros(6))
         if was_running:
-            problem = self._start()
+            problem = await self._start()
             response.success, response.message = not problem, problem or "re-initialised at the current shape"
         else:
             response.success, response.message = True, "reset (not running)"
@@ -275,12 +317,14 @@ class ServoNode(Node):
         twist = np.zeros(6)
         problem = self._fresh()
         if not self.servo.started:
-            if self.values["autostart"] and self.servo.goal_points is not None and not problem:
-                problem = self._start()
-                if not problem:
-                    self.get_logger().info("servo autostarted")
+            self._settle_start()
+            if self._start_job is None and self.values["autostart"] and self.servo.goal_points is not None \
+                    and not problem:
+                self._launch_start(autostart=True)
             if not self.servo.started:
-                if self.servo.goal_points is None:
+                if self._start_job is not None:
+                    problem = "starting (graph fit and build)"
+                elif self.servo.goal_points is None:
                     problem = "no goal (call ~/capture_goal, publish goal_points or set goal_cloud_path)"
                 self._hold(problem or "not started (call ~/start)")
                 self._publish_twist(twist)
@@ -338,6 +382,10 @@ class ServoNode(Node):
             arr = DiagnosticArray(status=[d])
             arr.header.stamp = self.get_clock().now().to_msg()
             self.diag_pub.publish(arr)
+
+    def destroy_node(self):
+        self._start_worker.shutdown(wait=False, cancel_futures=True)
+        super().destroy_node()
 
     def _publish_graph(self):
         """The graph's boundary nodes displaced by Phi s (the current features), base frame (RViz)."""

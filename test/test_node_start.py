@@ -1,0 +1,123 @@
+"""servo_node's ~/start runs the graph fit and build on a worker thread: the ticks (zero twists)
+go on meanwhile, the service answers once the servo runs, and ~/stop drops a start in progress.
+
+One process: a ServoNode and a test node share a SingleThreadedExecutor; prepare_start is slowed
+down so that a blocked executor would show as a gap in the twists.
+"""
+import threading
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from sensor_msgs.msg import PointCloud2  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+import dds  # noqa: E402,F401  (localhost DDS, own domain id)
+from modal_servo.pointcloud import encode_xyz  # noqa: E402
+
+RATE = 15.0
+SLOW_START_S = 1.5
+
+
+def sheet(rng, n=300, bump=0.0):
+    xy = rng.uniform([-0.03, -0.045], [0.03, 0.045], (n, 2))
+    return np.c_[xy, 0.0025 + bump * (xy[:, 0] + 0.03) ** 2 / 0.0036 + rng.normal(0, 0.0005, n)]
+
+
+@pytest.fixture
+def cell():
+    """(servo node, test node, executor, twists [(t, |v|)], publish_inputs())."""
+    from modal_servo.nodes.servo_node import ServoNode
+
+    rclpy.init(args=["--ros-args", "-p", "frames.camera_frame:=camera", "-p", "controller.stop_on_convergence:=false"])
+    servo = ServoNode()
+    rng = np.random.default_rng(0)
+    servo.servo.set_goal(sheet(rng, bump=0.01))
+    prepare = servo.servo.prepare_start
+    servo.servo.prepare_start = lambda *a, **k: (time.sleep(SLOW_START_S), prepare(*a, **k))[1]
+    test = rclpy.create_node("start_test")
+    executor = SingleThreadedExecutor()
+    executor.add_node(servo)
+    executor.add_node(test)
+    twists = []
+    test.create_subscription(Twist, "twist_cmd", lambda m: twists.append(
+        (time.monotonic(), np.linalg.norm([m.linear.x, m.linear.y, m.linear.z]))), 100)
+    cloud_pub = test.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
+    pose_pub = test.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
+    cloud = encode_xyz(sheet(rng), "camera")
+    pose = PoseStamped()
+    pose.header.frame_id, pose.pose.position.x, pose.pose.orientation.w = "base_link", 0.03, 1.0
+
+    def publish_inputs():
+        cloud_pub.publish(cloud)
+        pose_pub.publish(pose)
+
+    stop = threading.Event()
+
+    def feed():
+        while not stop.wait(1 / RATE):
+            publish_inputs()
+
+    feeder = threading.Thread(target=feed, daemon=True)
+    feeder.start()
+    yield servo, test, executor, twists
+    stop.set()
+    feeder.join()
+    executor.shutdown()
+    servo.destroy_node()
+    test.destroy_node()
+    rclpy.try_shutdown()
+
+
+def call(test, executor, name):
+    client = test.create_client(Trigger, f"/servo_node/{name}")
+    assert client.wait_for_service(timeout_sec=10)
+    future = client.call_async(Trigger.Request())
+    executor.spin_until_future_complete(future, timeout_sec=30)
+    assert future.done(), f"~/{name} did not answer"
+    test.destroy_client(client)
+    return future.result()
+
+
+def spin_for(executor, seconds):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+
+
+def test_start_keeps_ticking_zero_twists_and_answers_when_running(cell):
+    servo, test, executor, twists = cell
+    spin_for(executor, 1.0)  # inputs arrive
+    t0 = time.monotonic()
+    response = call(test, executor, "start")
+    t1 = time.monotonic()
+    assert response.success, response.message
+    assert t1 - t0 >= SLOW_START_S  # it answered once the start had finished
+    assert servo.servo.started
+    during = [t for t, _ in twists if t0 <= t <= t1]
+    assert len(during) >= 0.8 * SLOW_START_S * RATE, "the ticks stopped while the servo started"
+    assert max(np.diff([t0] + during + [t1])) < 2.5 / RATE
+    assert all(v == 0.0 for t, v in twists if t < t0 + SLOW_START_S)  # (a tick may commit it before the answer)
+    spin_for(executor, 1.0)
+    assert any(v > 0.0 for t, v in twists if t > t1), "the servo never moved after starting"
+
+
+def test_stop_during_a_start_drops_it(cell):
+    servo, test, executor, twists = cell
+    spin_for(executor, 1.0)
+    client = test.create_client(Trigger, "/servo_node/start")
+    assert client.wait_for_service(timeout_sec=10)
+    pending = client.call_async(Trigger.Request())
+    spin_for(executor, 0.3)
+    assert servo._start_job is not None
+    assert call(test, executor, "stop").success
+    executor.spin_until_future_complete(pending, timeout_sec=30)
+    assert not pending.result().success and "stop" in pending.result().message
+    spin_for(executor, 1.0)
+    assert not servo.servo.started
+    assert all(v == 0.0 for _, v in twists)

@@ -123,7 +123,7 @@ def _print_summary(s: dict):
 def cmd_study(args) -> int:
     from .study import run_studies
 
-    return run_studies(args)
+    return run_studies(args, _servo_overrides(args))
 
 
 # ---- demo, bench, replay, report: in their own modules ------------------------------------------
@@ -192,6 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--png", default="study.png")
     sp.add_argument("--quick", action="store_true", help="shorter runs (CI)")
     sp.add_argument("--only", nargs="*", help="study ids to run (1-6)")
+    sp.add_argument("--set", action="append", metavar="NAME=VALUE",
+                    help="override one servo parameter in every case (e.g. controller.k_s=0.5)")
     sp.set_defaults(func=cmd_study)
 
     sp = sub.add_parser("graph", help="build (or load) a modal graph and print its summary")

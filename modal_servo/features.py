@@ -93,6 +93,7 @@ class FeatureExtractor:
         self._offset = np.array([0.0, 0.0, graph.shape.size[2]])
         self._max_axis = max(graph.shape.size)
         self.support_set: np.ndarray | None = None  # N0, indices into the boundary list
+        self._support_modes: np.ndarray | None = None  # (3 n0, m) Phi(N0), rows node-major
 
     # ---- geometry -------------------------------------------------------------------------
     def local_frame_origin(self, points: np.ndarray) -> np.ndarray:
@@ -140,6 +141,7 @@ class FeatureExtractor:
         if len(support) == 0:
             raise FeatureError("no graph node supports the initial cloud")
         self.support_set = support
+        self._support_modes = self._b_modes[support].reshape(-1, self.graph.num_modes)  # (3 n0, m)
         return self._b_nodes[support]
 
     # ---- features ------------------------------------------------------------------------
@@ -165,7 +167,8 @@ class FeatureExtractor:
             )
         inv_total = np.divide(1.0, total, out=np.zeros_like(total), where=keep)
         nodal_force = w.T @ (u_gamma * inv_total[:, None])  # (n0, 3) = Psi^T u with Shepard rows
-        s = np.einsum("njm,nj->m", self._b_modes[cols], nodal_force) / self.A
+        modes = self._support_modes if cols is self.support_set else self._b_modes[cols].reshape(-1, m)
+        s = (nodal_force.ravel() @ modes) / self.A
         if self.params.normalize == "points":
             s = s / l
         return FeatureResult(s, l, n_nonfinite, n_outliers, int((~keep).sum()), self._b_nodes[used_nodes])

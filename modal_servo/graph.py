@@ -123,9 +123,10 @@ class ModalGraph:
 def preload_solver():
     """Import scikit-fem now: its first import holds the GIL for about 0.15 s, which a node
     building graphs on a worker thread must not take mid-run."""
-    import skfem  # noqa: F401
-    import skfem.helpers  # noqa: F401
-    import skfem.models.elasticity  # noqa: F401
+    import importlib
+
+    for module in ("skfem", "skfem.helpers", "skfem.models.elasticity"):
+        importlib.import_module(module)
 
 
 def assemble_stiffness_mass(mesh: TetMesh, young_modulus: float, poisson_ratio: float, mass: float):

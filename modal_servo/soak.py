@@ -23,6 +23,17 @@ def recorded_ticks(bag: Path) -> tuple[list, str]:
     return sorted({t for t in ticks if t is not None}), problem  # zero-twist beats repeat a tick
 
 
+def rss_trend(series: dict, warmup_s: float) -> dict:
+    """Per process: growth (%) of the median RSS over the last fifth of the cycles against the
+    first fifth after warm-up; single samples swing by a few % with the allocator and the GC."""
+    rows = np.array([r for r in series["rows"] if r[0] >= warmup_s], dtype=float)
+    if len(rows) < 5:
+        return {}
+    fifth = max(1, len(rows) // 5)
+    first, last = np.median(rows[:fifth, 1:], axis=0), np.median(rows[-fifth:, 1:], axis=0)
+    return {name: float((b / a - 1.0) * 100) for name, a, b in zip(series["columns"][1:], first, last) if a}
+
+
 def run_soak(args) -> int:
     from .cli import Progress, _write_json
     from .demo import start_stack
@@ -49,11 +60,17 @@ def run_soak(args) -> int:
     growth = {n: (result["rss_kb"]["end"][n] / result["rss_kb"]["start"][n] - 1.0) * 100
               for n in result["rss_kb"].get("start", {}) if result["rss_kb"]["start"][n]}
     result["rss_growth_percent"] = growth
+    trend = rss_trend(result["rss_series"], warmup_s=min(60.0, 12.0 * args.minutes))
+    result["rss_trend_percent"] = trend
     print(f"{result['cycles']} cycles ({result['converged_cycles']} converged), {result['twists_received']} twists; "
-          f"largest gap {result['max_gap_s'] * 1e3:.0f} ms, {result['missed_ticks_over_2_periods']} gaps over two periods")
+          f"largest gap {result['max_gap_s'] * 1e3:.0f} ms, {result['missed_ticks_over_2_periods']} gaps over two periods "
+          f"as received; servo_node's own count: {result['servo_node_late_twists']} late twists, largest gap "
+          f"{result['servo_node_max_twist_gap_ms']} ms")
     print("RSS after warm-up -> end: " + ", ".join(
         f"{n} {result['rss_kb']['start'][n] / 1e3:.0f} -> {result['rss_kb']['end'][n] / 1e3:.0f} MB ({g:+.1f} %)"
         for n, g in growth.items()))
+    print("RSS trend (median of the last fifth of cycles vs the first fifth after warm-up): " +
+          ", ".join(f"{n} {g:+.1f} %" for n, g in trend.items()))
     print(f"recorder: {result['recorded_statuses']} of {result['recorded_tick_span']} status messages "
           f"({result['dropped_recorded_statuses']} dropped){'; ' + problem if problem else ''}")
     _write_json(args.json, result)

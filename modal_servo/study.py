@@ -78,7 +78,8 @@ def run_case(case: dict) -> dict:
             "t": h["t"], "mesh_rms_mm": h["mesh_rms_mm"]}
 
 
-def run_studies(args) -> int:
+def run_studies(args, overrides: dict | None = None) -> int:
+    """overrides: servo parameters applied on top of every case's (`--set`)."""
     from .cli import Progress, _write_json
     from .plots import plot_study
 
@@ -91,6 +92,7 @@ def run_studies(args) -> int:
         for case in studies[sid][2]:
             if args.quick:
                 case["duration"] = 12.0
+            case["servo"].update(overrides or {})
             cases.append(case)
     # studies 1-3 share their modal-graph run: simulate each distinct setting once
     def setting(case):
@@ -119,7 +121,7 @@ def run_studies(args) -> int:
                                                 for r in mine]})
         rows.extend({k: v for k, v in r.items() if k not in ("t", "mesh_rms_mm")} for r in mine)
     _write_json(args.json, {"studies": {sid: {"title": studies[sid][0], "paper_finding": studies[sid][1]}
-                                        for sid in ids}, "rows": rows})
+                                        for sid in ids}, "overrides": overrides or {}, "rows": rows})
     if args.png:
         plot_study(figure, args.png)
         print(f"\nfigure: {args.png}")

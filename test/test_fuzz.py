@@ -45,7 +45,7 @@ def node():
     n._on_points(encode_xyz(sheet(rng), "camera"))
     assert n._launch_start() == ""
     n._start_job.future.result()
-    n._settle_start()
+    n._settle_start(n._start_job)
     assert n.servo.started
     n.published, n.warnings = [], []
     n._publish_twist = lambda v: n.published.append(np.array(v, float))

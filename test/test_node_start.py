@@ -121,3 +121,12 @@ def test_stop_during_a_start_drops_it(cell):
     spin_for(executor, 1.0)
     assert not servo.servo.started
     assert all(v == 0.0 for _, v in twists)
+    # a start right after a stop is a new start, not the cancelled one still finishing
+    pending = client.call_async(Trigger.Request())
+    spin_for(executor, 0.3)
+    assert call(test, executor, "stop").success
+    response = call(test, executor, "start")
+    executor.spin_until_future_complete(pending, timeout_sec=30)
+    assert not pending.result().success
+    assert response.success, response.message
+    assert servo.servo.started

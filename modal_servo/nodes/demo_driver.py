@@ -139,6 +139,7 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
     node.create_subscription(String, "/servo_node/status", lambda m: status.update(json.loads(m.data)), 10)
     pids = {name: proc.pid for name, proc, _ in procs.procs}
     rss = {}
+    series = []  # per cycle: [s since start, RSS kB of each process in pids order]
     cycles = converged = 0
     bar = Progress("  soak", 30)
     try:
@@ -163,6 +164,7 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
                 if "start" not in rss and time.monotonic() - t0 > warmup_s:
                     rss["start"] = {n: rss_kb(p) for n, p in pids.items()}
             cycles += 1
+            series.append([round(time.monotonic() - t0, 1)] + [rss_kb(p) for p in pids.values()])
             bar((time.monotonic() - t0) / (end - t0), f"cycle {cycles}, {converged} converged, "
                                                       f"{len(twist_times)} twists")
             call_trigger(node, "/servo_node/stop", procs)
@@ -174,4 +176,7 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
         rclpy.try_shutdown()
     gaps = np.diff(twist_times) if len(twist_times) > 1 else np.zeros(0)
     return {"minutes": minutes, "cycles": cycles, "converged_cycles": converged, "twists_received": len(twist_times),
-            "max_gap_s": float(gaps.max()) if len(gaps) else float("nan"), "gaps": gaps, "rss_kb": rss}
+            "max_gap_s": float(gaps.max()) if len(gaps) else float("nan"), "gaps": gaps, "rss_kb": rss,
+            "rss_series": {"columns": ["s"] + list(pids), "rows": series},
+            "servo_node_late_twists": status.get("late_twists"),
+            "servo_node_max_twist_gap_ms": status.get("max_twist_gap_ms")}

@@ -89,6 +89,9 @@ class ServoNode(Node):
         self._last_cloud_tick = None  # header stamp (ns) of the last cloud that ticked (tick_on_cloud)
         self.holding = "waiting for goal, cloud and pose"
         self._last_log = {}
+        self._last_twist_time = None  # monotonic s of the last twist published
+        self.late_twists = 0  # twists published more than two periods after the previous one
+        self.max_twist_gap = 0.0  # s
         self._start_worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="servo_start")
         self._start_job: StartJob | None = None
         self._generation = 0
@@ -210,8 +213,8 @@ class ServoNode(Node):
 
     def _launch_start(self, autostart: bool = False) -> str:
         """Begin a start on the worker thread with the freshest inputs; '' or why it cannot."""
-        if self._start_job is not None:
-            return ""
+        if self._start_job is not None and self._start_job.generation == self._generation:
+            return ""  # one is running already (a cancelled one is left to finish and be dropped)
         problem = self._fresh()
         if problem:
             return problem
@@ -222,12 +225,13 @@ class ServoNode(Node):
         self._start_job = StartJob(future, [self.cloud.stamp_ns, self.pose.stamp_ns], self._generation, autostart)
         return ""
 
-    def _settle_start(self):
-        """On the executor thread: commit a finished start job (unless ~/stop came meanwhile)."""
-        job = self._start_job
-        if job is None or not job.future.done():
+    def _settle_start(self, job: StartJob | None):
+        """On the executor thread: once `job` has finished, set its outcome and commit it, unless
+        ~/stop or ~/reset came meanwhile."""
+        if job is None or job.outcome is not None or not job.future.done():
             return
-        self._start_job = None
+        if job is self._start_job:
+            self._start_job = None
         try:
             plan = job.future.result()
         except FeatureError as exc:
@@ -260,7 +264,7 @@ class ServoNode(Node):
         finished = Future(executor=self.executor)
         job.future.add_done_callback(lambda _: finished.set_result(None))
         await finished
-        self._settle_start()
+        self._settle_start(job)
         return job.outcome
 
     async def _srv_start(self, request, response):
@@ -317,7 +321,7 @@ class ServoNode(Node):
         twist = np.zeros(6)
         problem = self._fresh()
         if not self.servo.started:
-            self._settle_start()
+            self._settle_start(self._start_job)
             if self._start_job is None and self.values["autostart"] and self.servo.goal_points is not None \
                     and not problem:
                 self._launch_start(autostart=True)
@@ -353,6 +357,12 @@ class ServoNode(Node):
         self.holding = why
 
     def _publish_twist(self, v):
+        now = self._now()
+        if self._last_twist_time is not None:  # the node's own account of late commands
+            gap = now - self._last_twist_time
+            self.max_twist_gap = max(self.max_twist_gap, gap)
+            self.late_twists += gap > 2.0 / self.values["controller.rate_hz"]
+        self._last_twist_time = now
         stamped = self.values["twist_stamped"]
         self.twist_pub.publish(twist_message(v, stamped, self.values["frames.base_frame"],
                                              self.get_clock().now().to_msg() if stamped else None))
@@ -364,7 +374,8 @@ class ServoNode(Node):
         if self.servo.converged:
             mode = "converged"
         status = {"mode": mode, "holding": self.holding, "goal": self.servo.goal_points is not None,
-                  "tick": self._tick_count}
+                  "tick": self._tick_count, "late_twists": self.late_twists,
+                  "max_twist_gap_ms": round(1e3 * self.max_twist_gap, 1)}
         if inputs is not None:
             status.update(inputs=inputs, start_inputs=self.start_inputs, twist=[float(a) for a in twist])
         if state is not None:

@@ -11,10 +11,7 @@ DURATIONS = {"sheet_pull_right": 14, "tube_push_left": 10, "liver_1point": 12, "
              "sheet_push_midrun": 20, "sheet_occluding_card": 14, "sheet_translate_rotate": 14,
              "sheet_background_leak": 12, **{f"sheet_card_{f}_{side}": 14 for f in (30, 50, 70)
                                              for side in ("far", "grasp")}}
-KNOWN_FAILING = {
-    "block_push_down_right": "the top face's lateral shear is near-invisible from above: the features reach "
-                             "their noise floor 8.7 mm from the goal (noise-free CD 4.8 -> 4.0 mm only)",
-}
+KNOWN_FAILING = {}  # scenario -> why it is expected to fail (strict xfail)
 _runs = {}
 
 

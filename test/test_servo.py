@@ -51,3 +51,18 @@ def test_the_stride_is_fixed_at_start_so_lost_points_still_show():
     covered = rest[rest[:, 0] > -0.012]  # a card over the 30 % of the sheet at x < -0.012
     used_covered = servo.step(covered, np.eye(4)[None]).points_used
     assert used_covered == pytest.approx(0.7 * used, rel=0.05)  # the gate's point-count test sees the card
+
+
+def test_a_prepared_start_changes_nothing_until_committed_and_follows_a_new_goal():
+    rng = np.random.default_rng(5)
+    rest, goal, other = organized_sheet(rng, rows=40, cols=60), organized_sheet(rng, 0.01, rows=40, cols=60), \
+        organized_sheet(rng, -0.01, rows=40, cols=60)
+    servo = started(3000, rest, goal)
+    servo.stop()
+    plan = servo.prepare_start(rest, np.eye(4)[None], np.array([0.0, 0.0, 0.3]))
+    assert not servo.started  # preparing (on the node's worker thread) leaves the servo alone
+    servo.set_goal(other)  # a goal that arrives while the start is being prepared
+    servo.commit_start(plan)
+    assert servo.started
+    np.testing.assert_allclose(servo.controller.s_star, servo.features(other), atol=1e-12)
+    assert np.linalg.norm(servo.features(other) - servo.features(goal)) > 0

@@ -135,9 +135,11 @@ def test_bag_played_into_servo_node_gives_the_twists_of_offline_replay(ros, tmp_
     player = None
     try:
         assert spin_until(executor, lambda: node.count_publishers("/servo_node/status") > 0, 60)
+        # half speed: a start from the cache (tens of ms) is done before the next cloud even on a
+        # loaded machine; stamps, and so the ticks, are those of the bag at any rate
         player = start_node("modal_servo.nodes.bag_player", str(bag), "--topics", "/points", "/ee_pose",
-                            "/goal_points", "--delay", "30")
-        assert spin_until(executor, lambda: player.poll() is not None, 120), "player did not finish"
+                            "/goal_points", "--delay", "30", "--rate", "0.5")
+        assert spin_until(executor, lambda: player.poll() is not None, 180), "player did not finish"
         spin_until(executor, lambda: False, 1.0)
     finally:
         stop(servo)

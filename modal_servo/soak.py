@@ -45,9 +45,10 @@ def run_soak(args) -> int:
     if bag.exists():
         shutil.rmtree(bag)
     print(f"soak: {scenario.name} looping for {args.minutes:g} min")
+    warmup_s = min(60.0, 12.0 * args.minutes)  # RSS is compared from then on
     procs, _ = start_stack(scenario, args.scenario, {}, bag, args.domain_id)
     try:
-        result = soak(scenario, procs, args.minutes, Progress, warmup_s=min(60.0, 12.0 * args.minutes))
+        result = soak(scenario, procs, args.minutes, Progress, warmup_s=warmup_s)
     finally:
         procs.stop()
     period = 1.0 / 15.0
@@ -60,7 +61,7 @@ def run_soak(args) -> int:
     growth = {n: (result["rss_kb"]["end"][n] / result["rss_kb"]["start"][n] - 1.0) * 100
               for n in result["rss_kb"].get("start", {}) if result["rss_kb"]["start"][n]}
     result["rss_growth_percent"] = growth
-    trend = rss_trend(result["rss_series"], warmup_s=min(60.0, 12.0 * args.minutes))
+    trend = rss_trend(result["rss_series"], warmup_s)
     result["rss_trend_percent"] = trend
     print(f"{result['cycles']} cycles ({result['converged_cycles']} converged), {result['twists_received']} twists; "
           f"largest gap {result['max_gap_s'] * 1e3:.0f} ms, {result['missed_ticks_over_2_periods']} gaps over two periods "

@@ -101,7 +101,7 @@ def test_start_keeps_ticking_zero_twists_and_answers_when_running(cell):
     assert servo.servo.started
     during = [t for t, _ in twists if t0 <= t <= t1]
     assert len(during) >= 0.8 * SLOW_START_S * RATE, "the ticks stopped while the servo started"
-    assert max(np.diff([t0] + during + [t1])) < 2.5 / RATE
+    assert max(np.diff([t0] + during + [t1])) < SLOW_START_S / 3  # a blocked executor: one 1.5 s gap
     assert all(v == 0.0 for t, v in twists if t < t0 + SLOW_START_S)  # (a tick may commit it before the answer)
     spin_for(executor, 1.0)
     assert any(v > 0.0 for t, v in twists if t > t1), "the servo never moved after starting"

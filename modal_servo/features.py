@@ -167,8 +167,7 @@ class FeatureExtractor:
             )
         inv_total = np.divide(1.0, total, out=np.zeros_like(total), where=keep)
         nodal_force = w.T @ (u_gamma * inv_total[:, None])  # (n0, 3) = Psi^T u with Shepard rows
-        modes = self._support_modes if cols is self.support_set else self._b_modes[cols].reshape(-1, m)
-        s = (nodal_force.ravel() @ modes) / self.A
+        s = (nodal_force.ravel() @ self._support_modes) / self.A  # cols is the support set N0
         if self.params.normalize == "points":
             s = s / l
         return FeatureResult(s, l, n_nonfinite, n_outliers, int((~keep).sum()), self._b_nodes[used_nodes])

@@ -53,6 +53,7 @@ class StartJob:
     outcome: str | None = None  # None while running, '' once committed, else why it failed
 
 
+NO_GOAL = "no goal (call ~/capture_goal, publish goal_points or set goal_cloud_path)"
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
@@ -219,7 +220,7 @@ class ServoNode(Node):
         if problem:
             return problem
         if self.servo.goal_points is None:
-            return "no goal (call ~/capture_goal, publish goal_points or set goal_cloud_path)"
+            return NO_GOAL
         future = self._start_worker.submit(self.servo.prepare_start, self.cloud.value, self.pose.value,
                                            self.camera_to_base[:3, 3], self.camera_to_base)
         self._start_job = StartJob(future, [self.cloud.stamp_ns, self.pose.stamp_ns], self._generation, autostart)
@@ -322,14 +323,13 @@ class ServoNode(Node):
         problem = self._fresh()
         if not self.servo.started:
             self._settle_start(self._start_job)
-            if self._start_job is None and self.values["autostart"] and self.servo.goal_points is not None \
-                    and not problem:
-                self._launch_start(autostart=True)
+            if self._start_job is None and self.values["autostart"]:
+                self._launch_start(autostart=True)  # unless inputs or goal are missing
             if not self.servo.started:
                 if self._start_job is not None:
                     problem = "starting (graph fit and build)"
                 elif self.servo.goal_points is None:
-                    problem = "no goal (call ~/capture_goal, publish goal_points or set goal_cloud_path)"
+                    problem = NO_GOAL
                 self._hold(problem or "not started (call ~/start)")
                 self._publish_twist(twist)
                 self._publish_status(None)

@@ -159,6 +159,24 @@ def rss_kb(pid="self") -> int:
         return 0
 
 
+def spawned_children(pid: int) -> list[int]:
+    """Child processes of `pid` started by multiprocessing's spawn (servo_node's start worker)."""
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as fh:
+            children = [int(c) for c in fh.read().split()]
+    except OSError:
+        return []
+    spawned = []
+    for child in children:
+        try:
+            with open(f"/proc/{child}/cmdline", "rb") as fh:
+                if b"spawn_main" in fh.read():
+                    spawned.append(child)
+        except OSError:
+            pass
+    return spawned
+
+
 def run_bench(args) -> int:
     from .cli import Progress, _write_json
 

@@ -84,7 +84,8 @@ class ShapeServo:
     def prepare_start(self, points: np.ndarray, ee_poses: np.ndarray, camera_position_base: np.ndarray,
                       points_to_base: np.ndarray | None = None) -> StartPlan:
         """The work of `start` (graph fit and build, support set, H) without changing this servo, so
-        that it can run on a worker thread while ticks go on; `commit_start` makes it current."""
+        that it can run elsewhere (servo_node: a worker process on a pickled copy) while ticks go
+        on; `commit_start` makes it current."""
         goal = self.goal_points
         if goal is None:
             raise FeatureError("no goal: capture or load a goal cloud before starting")
@@ -132,7 +133,7 @@ class ShapeServo:
         self.converged = False
         self.gate.reset()
         self._last_v = np.zeros(plan.controller.H.shape[0])
-        if self.goal_points is not plan.goal_points:
+        if not np.array_equal(self.goal_points, plan.goal_points):
             self.set_goal(self.goal_points)
 
     def apply_runtime_config(self, config: ServoConfig):

@@ -1,9 +1,12 @@
-"""servo_node's ~/start runs the graph fit and build on a worker thread: the ticks (zero twists)
-go on meanwhile, the service answers once the servo runs, and ~/stop drops a start in progress.
+"""servo_node's ~/start runs the graph fit and build in a worker process: the ticks (zero twists)
+go on meanwhile, the service answers once the servo runs, ~/stop drops a start in progress, and a
+worker that dies fails that start only.
 
-One process: a ServoNode and a test node share a SingleThreadedExecutor; prepare_start is slowed
+A ServoNode and a test node share a SingleThreadedExecutor; the worker's prepare_start is slowed
 down so that a blocked executor would show as a gap in the twists.
 """
+import os
+import signal
 import threading
 import time
 
@@ -24,6 +27,12 @@ RATE = 15.0
 SLOW_START_S = 1.5
 
 
+def slow_prepare(servo, *args):
+    """Runs in the worker process (pickled by name, so at module level)."""
+    time.sleep(SLOW_START_S)
+    return servo.prepare_start(*args)
+
+
 def sheet(rng, n=300, bump=0.0):
     xy = rng.uniform([-0.03, -0.045], [0.03, 0.045], (n, 2))
     return np.c_[xy, 0.0025 + bump * (xy[:, 0] + 0.03) ** 2 / 0.0036 + rng.normal(0, 0.0005, n)]
@@ -38,8 +47,7 @@ def cell():
     servo = ServoNode()
     rng = np.random.default_rng(0)
     servo.servo.set_goal(sheet(rng, bump=0.01))
-    prepare = servo.servo.prepare_start
-    servo.servo.prepare_start = lambda *a, **k: (time.sleep(SLOW_START_S), prepare(*a, **k))[1]
+    servo._start_worker.prepare = slow_prepare
     test = rclpy.create_node("start_test")
     executor = SingleThreadedExecutor()
     executor.add_node(servo)
@@ -130,3 +138,21 @@ def test_stop_during_a_start_drops_it(cell):
     assert not pending.result().success
     assert response.success, response.message
     assert servo.servo.started
+
+
+def test_a_worker_that_dies_fails_that_start_only(cell):
+    servo, test, executor, twists = cell
+    spin_for(executor, 1.0)
+    client = test.create_client(Trigger, "/servo_node/start")
+    assert client.wait_for_service(timeout_sec=10)
+    pending = client.call_async(Trigger.Request())
+    spin_for(executor, 0.3)
+    os.kill(servo._start_worker.pid(), signal.SIGKILL)
+    executor.spin_until_future_complete(pending, timeout_sec=30)
+    assert not pending.result().success and "start failed" in pending.result().message
+    assert not servo.servo.started
+    assert all(v == 0.0 for _, v in twists)
+    response = call(test, executor, "start")  # a new worker process
+    assert response.success, response.message
+    spin_for(executor, 1.0)
+    assert any(v > 0.0 for _, v in twists), "the servo never moved after the second start"

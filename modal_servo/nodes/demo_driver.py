@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from ..bench import rss_kb
+from ..bench import rss_kb, spawned_children
 
 
 def call_trigger(node, name: str, procs, ready_timeout: float = 60.0):
@@ -138,6 +138,8 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
     node.create_subscription(Twist, "/twist_cmd", lambda _: twist_times.append(time.monotonic()), 50)
     node.create_subscription(String, "/servo_node/status", lambda m: status.update(json.loads(m.data)), 10)
     pids = {name: proc.pid for name, proc, _ in procs.procs}
+    for name, proc, _ in procs.procs:
+        pids.update({f"{name} worker": child for child in spawned_children(proc.pid)})
     rss = {}
     series = []  # per cycle: [s since start, RSS kB of each process in pids order]
     cycles = converged = 0

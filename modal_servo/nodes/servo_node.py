@@ -10,7 +10,6 @@ import json
 import sys
 import time
 from concurrent.futures import Future as WorkerFuture
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,10 +28,10 @@ from ..config import PARAMETER_TABLE, ConfigError, ServoConfig
 from ..features import FeatureError
 from ..frames import pose_from_xyzquat, pose_matrix, transform_points
 from ..pointcloud import decode_xyz, encode_xyz
-from ..graph import preload_solver
 from ..servo import ShapeServo, cloud_tick_due
 from ..messages import stamp_ns, twist_message
 from .params import declare_all, from_ros, make_change_validator
+from .start_worker import StartWorker
 
 
 @dataclass
@@ -45,7 +44,7 @@ class Stamped:
 
 @dataclass
 class StartJob:
-    """A start running on the worker thread (ShapeServo.prepare_start)."""
+    """A start running in the worker process (ShapeServo.prepare_start)."""
     future: WorkerFuture  # -> StartPlan
     inputs: list  # header stamps (ns) [cloud, pose] it started from
     generation: int  # ~/stop and ~/reset since the node began; a stale job is dropped
@@ -93,11 +92,9 @@ class ServoNode(Node):
         self._last_twist_time = None  # monotonic s of the last twist published
         self.late_twists = 0  # twists published more than two periods after the previous one
         self.max_twist_gap = 0.0  # s
-        self._start_worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="servo_start")
+        self._start_worker = StartWorker(preload=self.values["graph.fit"])
         self._start_job: StartJob | None = None
         self._generation = 0
-        if self.values["graph.fit"]:
-            preload_solver()  # its first import holds the GIL for 0.15 s, which would stall ticks
         self.add_on_set_parameters_callback(
             make_change_validator(self, lambda: self.values, lambda: self.servo.started))
         self.add_post_set_parameters_callback(self._on_params_set)
@@ -110,7 +107,7 @@ class ServoNode(Node):
         self.status_pub = self.create_publisher(String, "~/status", 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.graph_pub = self.create_publisher(PointCloud2, "~/graph_points", 1)
-        # ~/start and ~/reset await a worker thread; in the node's default (mutually exclusive) group
+        # ~/start and ~/reset await the worker process; in the node's default (mutually exclusive) group
         # they would keep the ticks and ~/stop from running until the graph is built
         services = ReentrantCallbackGroup()
         self.create_service(Trigger, "~/capture_goal", self._srv_capture_goal, callback_group=services)
@@ -213,7 +210,7 @@ class ServoNode(Node):
         return response
 
     def _launch_start(self, autostart: bool = False) -> str:
-        """Begin a start on the worker thread with the freshest inputs; '' or why it cannot."""
+        """Begin a start in the worker process with the freshest inputs; '' or why it cannot."""
         if self._start_job is not None and self._start_job.generation == self._generation:
             return ""  # one is running already (a cancelled one is left to finish and be dropped)
         problem = self._fresh()
@@ -221,7 +218,7 @@ class ServoNode(Node):
             return problem
         if self.servo.goal_points is None:
             return NO_GOAL
-        future = self._start_worker.submit(self.servo.prepare_start, self.cloud.value, self.pose.value,
+        future = self._start_worker.submit(self.servo, self.cloud.value, self.pose.value,
                                            self.camera_to_base[:3, 3], self.camera_to_base)
         self._start_job = StartJob(future, [self.cloud.stamp_ns, self.pose.stamp_ns], self._generation, autostart)
         return ""
@@ -395,7 +392,7 @@ class ServoNode(Node):
             self.diag_pub.publish(arr)
 
     def destroy_node(self):
-        self._start_worker.shutdown(wait=False, cancel_futures=True)
+        self._start_worker.shutdown()
         super().destroy_node()
 
     def _publish_graph(self):

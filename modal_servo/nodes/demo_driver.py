@@ -138,8 +138,6 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
     node.create_subscription(Twist, "/twist_cmd", lambda _: twist_times.append(time.monotonic()), 50)
     node.create_subscription(String, "/servo_node/status", lambda m: status.update(json.loads(m.data)), 10)
     pids = {name: proc.pid for name, proc, _ in procs.procs}
-    for name, proc, _ in procs.procs:
-        pids.update({f"{name} worker": child for child in spawned_children(proc.pid)})
     rss = {}
     series = []  # per cycle: [s since start, RSS kB of each process in pids order]
     cycles = converged = 0
@@ -152,6 +150,9 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
             if not call_trigger(node, "/servo_node/start", procs).success:
                 rclpy.spin_once(node, timeout_sec=0.2)
                 continue
+            if not series:  # the nodes are up: add their start workers (servo_node's) to the watch
+                for name, proc, _ in procs.procs:
+                    pids.update({f"{name} worker": child for child in spawned_children(proc.pid)})
             t_cycle, since = time.monotonic(), None
             while time.monotonic() < min(end, t_cycle + scenario.duration):
                 rclpy.spin_once(node, timeout_sec=0.05)

@@ -358,7 +358,10 @@ class ServoNode(Node):
         if self._last_twist_time is not None:  # the node's own account of late commands
             gap = now - self._last_twist_time
             self.max_twist_gap = max(self.max_twist_gap, gap)
-            self.late_twists += gap > 2.0 / self.values["controller.rate_hz"]
+            if gap > 2.0 / self.values["controller.rate_hz"]:
+                self.late_twists += 1
+                self._warn_throttled("late", f"twist_cmd late: {1e3 * gap:.0f} ms since the previous one "
+                                             f"({self.late_twists} so far; the node was starved of CPU or busy)")
         self._last_twist_time = now
         stamped = self.values["twist_stamped"]
         self.twist_pub.publish(twist_message(v, stamped, self.values["frames.base_frame"],

@@ -21,6 +21,7 @@ servo_node:
     features:
       normalize: points
       camera_facing: true
+      factored: true
       outlier_radius: 10.0
       min_points: 10
       max_points: 3000

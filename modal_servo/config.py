@@ -61,6 +61,8 @@ PARAMETERS = [
     Param("features.normalize", "points", "'points': divide features by l(t); 'none': the paper's raw sum",
           choices=NORMALIZATIONS, runtime=False),
     Param("features.camera_facing", True, "map visible points to the camera-facing hemisphere", runtime=False),
+    Param("features.factored", True, "with r_s_running = inf on a lattice graph, factor the weights (same "
+          "features to 1e-13, 5-20x faster); false: the (l, n0) weight matrix", runtime=False),
     Param("features.outlier_radius", 10.0, "drop points beyond this many graph max-semi-axes", 1.0, 1e3,
           runtime=False),
     Param("features.min_points", 10, "hold still when fewer points than this remain", 1, 100000),
@@ -206,7 +208,7 @@ class ServoConfig:
                               mode_indices=tuple(mode_indices) if mode_indices else None)
             prop = PropagationParams(c=v["propagation.c"], r_s_initial=v["propagation.r_s_initial"],
                                      r_s_running=v["propagation.r_s_running"], normalize=v["features.normalize"],
-                                     camera_facing=v["features.camera_facing"],
+                                     camera_facing=v["features.camera_facing"], factored=v["features.factored"],
                                      outlier_radius=v["features.outlier_radius"])
             gains = ControllerGains(k_s=v["controller.k_s"], k=v["controller.k"], k_d=v["controller.k_d"],
                                     gamma=v["controller.gamma"], theta_min=v["controller.theta_min"],

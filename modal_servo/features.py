@@ -28,6 +28,7 @@ class PropagationParams:
     normalize: str = "points"  # 'points': divide by l(t); 'none': the paper's raw sum
     camera_facing: bool = True  # map visible points to the camera-facing hemisphere
     outlier_radius: float = 10.0  # drop points farther than this many graph max-semi-axes from {p}
+    factored: bool = True  # r_s = inf on a lattice graph: factored weights (same features, 5x faster)
 
     def __post_init__(self):
         if not (np.isfinite(self.c) and self.c > 0):
@@ -66,6 +67,63 @@ def shepard(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return weights[keep] / total[keep, None], keep
 
 
+@dataclass(frozen=True)
+class SupportLattice:
+    """N0 on the mesh's (zeta, sigma) lattice: with r_s = inf the weight exp(-(dz^2 + ds^2) / c^2)
+    factors into exp(-dz^2 / c^2) exp(-ds^2 / c^2), so the (l, n0) weights are never formed (the
+    418-node graph's 255 boundary nodes sit on 13 latitudes x 24 longitudes)."""
+    zeta: np.ndarray  # (nz,) distinct latitudes of N0, rad
+    sigma: np.ndarray  # (ns,) distinct longitudes of N0, rad
+    zeta_index: np.ndarray  # (n0,) into zeta
+    sigma_index: np.ndarray  # (n0,) into sigma
+    occupancy: np.ndarray  # (nz, ns) 1.0 where a node of N0 sits
+    column: np.ndarray  # (nz + ns,) 0 for the latitude rows, 1 for the longitude rows
+    angle: np.ndarray  # (nz + ns, 1) [zeta; sigma]
+
+    @classmethod
+    def of(cls, coords: np.ndarray, decimals: int = 12) -> "SupportLattice | None":
+        """coords: (n0, 2) of N0; None unless the factored form is cheaper (nz + ns <= n0 / 2)."""
+        zeta, zi = np.unique(coords[:, 0].round(decimals), return_inverse=True)
+        sigma, si = np.unique(coords[:, 1].round(decimals), return_inverse=True)
+        if len(zeta) + len(sigma) > len(coords) / 2:
+            return None
+        occupancy = np.zeros((len(zeta), len(sigma)))
+        occupancy[zi, si] = 1.0
+        return cls(zeta, sigma, zi.ravel(), si.ravel(), occupancy, np.repeat([0, 1], [len(zeta), len(sigma)]),
+                   np.concatenate([zeta, sigma])[:, None])
+
+    def factors(self, coords: np.ndarray, c: float) -> tuple[np.ndarray, np.ndarray]:
+        """(nz, l) exp(-dz^2 / c^2) and (ns, l) exp(-ds^2 / c^2), ds wrapped to [-pi, pi); one
+        (nz + ns, l) buffer, point index last (contiguous for the sums)."""
+        nz = len(self.zeta)
+        d = coords.T[self.column]  # (nz + ns, l)
+        d -= self.angle
+        ds = d[nz:]
+        np.abs(ds, out=ds)
+        ds -= np.pi
+        np.abs(ds, out=ds)
+        np.subtract(np.pi, ds, out=ds)  # min(|d|, 2 pi - |d|)
+        np.square(d, out=d)
+        d *= -1.0 / c**2
+        np.exp(d, out=d)
+        return d[:nz], ds
+
+    def weighted_sums(self, ez: np.ndarray, es: np.ndarray, u: np.ndarray):
+        """-> (row sums of W (l,), W^T u (n0, 3), nodes of N0 with a non-zero weight (n0,) bool),
+        W_ij = ez[zeta_index[j], i] es[sigma_index[j], i] and u: (l, 3)."""
+        total = np.einsum("bi,bi->i", self.occupancy.T @ ez, es)
+        inv_total = np.divide(1.0, total, out=np.zeros_like(total), where=total > 0)
+        v = np.multiply(u.T, inv_total, order="C")  # (3, l)
+        nz, l = ez.shape
+        t = (v[:, None, :] * ez[None]).reshape(3 * nz, l) @ es.T  # (3 nz, ns)
+        t = t.reshape(3, nz, -1)
+        if ez.min() > 0 and es.min() > 0:
+            reached = np.ones(len(self.zeta_index), bool)
+        else:  # underflow with a tiny c
+            reached = (((ez > 0).astype(float) @ (es > 0).T) > 0)[self.zeta_index, self.sigma_index]
+        return total, t[:, self.zeta_index, self.sigma_index].T, reached
+
+
 @dataclass
 class FeatureResult:
     s: np.ndarray  # (m,) features
@@ -94,36 +152,41 @@ class FeatureExtractor:
         self._max_axis = max(graph.shape.size)
         self.support_set: np.ndarray | None = None  # N0, indices into the boundary list
         self._support_modes: np.ndarray | None = None  # (3 n0, m) Phi(N0), rows node-major
+        self._lattice: SupportLattice | None = None  # N0 on a lattice: the factored r_s = inf path
 
     # ---- geometry -------------------------------------------------------------------------
     def local_frame_origin(self, points: np.ndarray) -> np.ndarray:
         """Origin of {p}(t) in {g}: centroid minus a_z along z, (3,)."""
         return points.mean(axis=0) - self._offset
 
-    def _clean(self, points) -> tuple[np.ndarray, int, int]:
+    def _clean(self, points) -> tuple[np.ndarray, np.ndarray, int, int]:
+        """-> (finite inliers (l', 3), their {p} origin (3,), non-finite dropped, outliers dropped)."""
         pts = np.asarray(points, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise FeatureError(f"cloud must have shape (l, 3), got {pts.shape}")
         finite = np.isfinite(pts).all(axis=1)
-        pts = pts[finite]
+        n_nonfinite = len(pts) - int(np.count_nonzero(finite))
+        if n_nonfinite:
+            pts = pts[finite]
         if len(pts) == 0:
-            raise FeatureError("cloud is empty" if len(finite) == 0 else "cloud has no finite points")
+            raise FeatureError("cloud is empty" if n_nonfinite == 0 else "cloud has no finite points")
         origin = self.local_frame_origin(pts)
-        radius = np.linalg.norm(pts - origin, axis=1)
-        inlier = radius <= self.params.outlier_radius * self._max_axis
-        if inlier.sum() < inlier.size and inlier.any():
-            pts = pts[inlier]
-        elif not inlier.any():
+        d = pts - origin
+        inlier = np.einsum("ij,ij->i", d, d) <= (self.params.outlier_radius * self._max_axis) ** 2
+        n_outliers = len(pts) - int(np.count_nonzero(inlier))
+        if n_outliers == len(pts):
             raise FeatureError(
                 f"all {len(pts)} points lie beyond features.outlier_radius "
                 f"({self.params.outlier_radius} x {self._max_axis:.3f} m) of their centroid"
             )
-        return pts, int((~finite).sum()), int((~inlier).sum())
+        if n_outliers:
+            pts = pts[inlier]
+            origin = self.local_frame_origin(pts)
+        return pts, origin, n_nonfinite, n_outliers
 
     def _coords_and_projection(self, points: np.ndarray, origin: np.ndarray):
-        coords = self.graph.shape.parametric_coords(points - origin, camera_facing=self.params.camera_facing)
-        gamma = self.graph.shape.surface(coords[:, 0], coords[:, 1])
-        return coords, points - gamma  # (l, 2), u_gamma (l, 3)
+        coords, gamma = self.graph.shape.coords_and_surface(points - origin, camera_facing=self.params.camera_facing)
+        return coords, np.subtract(points, gamma, out=gamma)  # (l, 2), u_gamma (l, 3), graph frame
 
     def _weights(self, coords: np.ndarray, r_s: float, columns: np.ndarray | None):
         cols = np.arange(len(self._b_nodes)) if columns is None else columns
@@ -134,14 +197,15 @@ class FeatureExtractor:
     # ---- t0 ------------------------------------------------------------------------------
     def initialize(self, points0) -> np.ndarray:
         """Fix the support set N0 = S(p(t0)) with r_s_initial; returns N0 as graph node indices."""
-        pts, _, _ = self._clean(points0)
-        coords, _ = self._coords_and_projection(pts, self.local_frame_origin(pts))
+        pts, origin, _, _ = self._clean(points0)
+        coords, _ = self._coords_and_projection(pts, origin)
         w, _ = self._weights(coords, self.params.r_s_initial, None)
         support = np.flatnonzero(w.max(axis=0) > 0)
         if len(support) == 0:
             raise FeatureError("no graph node supports the initial cloud")
         self.support_set = support
         self._support_modes = self._b_modes[support].reshape(-1, self.graph.num_modes)  # (3 n0, m)
+        self._lattice = SupportLattice.of(self._b_coords[support]) if self.params.factored else None
         return self._b_nodes[support]
 
     # ---- features ------------------------------------------------------------------------
@@ -149,15 +213,24 @@ class FeatureExtractor:
         """Features of a raw cloud (any size and order). r_s defaults to r_s_running over N0."""
         if self.support_set is None:
             self.initialize(points)
-        pts, n_nonfinite, n_outliers = self._clean(points)
+        pts, origin, n_nonfinite, n_outliers = self._clean(points)
         r_s = self.params.r_s_running if r_s is None else r_s
-        coords, u_gamma = self._coords_and_projection(pts, self.local_frame_origin(pts))
-        w, cols = self._weights(coords, r_s, self.support_set)
-        total = w.sum(axis=1)  # Shepard normalisation folded into the point side: W^T (u / total)
+        coords, u_gamma = self._coords_and_projection(pts, origin)
+        cols = self.support_set
+        if self._lattice is not None and np.isinf(r_s):
+            # Shepard normalisation folded into the point side: W^T (u / total)
+            total, nodal_force, reached = self._lattice.weighted_sums(
+                *self._lattice.factors(coords, self.params.c), u_gamma)
+        else:
+            w, _ = self._weights(coords, r_s, cols)
+            total = w.sum(axis=1)
+            inv_total = np.divide(1.0, total, out=np.zeros_like(total), where=total > 0)
+            nodal_force = w.T @ (u_gamma * inv_total[:, None])  # (n0, 3) = Psi^T u with Shepard rows
+            reached = w.max(axis=0) > 0
         keep = total > 0
         l = int(keep.sum())
         m = self.graph.num_modes
-        used_nodes = cols[np.flatnonzero(w.max(axis=0) > 0)] if l else cols[:0]
+        used_nodes = cols[reached] if l else cols[:0]
         if l == 0:
             raise FeatureError(f"none of {len(pts)} points has a supporting node (r_s={r_s})")
         if m > 3 * l or m > 3 * len(used_nodes):
@@ -165,9 +238,7 @@ class FeatureExtractor:
                 f"rank condition m <= min(3l, 3n) fails: m={m}, l={l} points, n={len(used_nodes)} nodes; "
                 f"need at least {int(np.ceil(m / 3))} points"
             )
-        inv_total = np.divide(1.0, total, out=np.zeros_like(total), where=keep)
-        nodal_force = w.T @ (u_gamma * inv_total[:, None])  # (n0, 3) = Psi^T u with Shepard rows
-        s = (nodal_force.ravel() @ self._support_modes) / self.A  # cols is the support set N0
+        s = (nodal_force.ravel() @ self._support_modes) / self.A
         if self.params.normalize == "points":
             s = s / l
         return FeatureResult(s, l, n_nonfinite, n_outliers, int((~keep).sum()), self._b_nodes[used_nodes])
@@ -179,9 +250,9 @@ class FeatureExtractor:
         grasp_points0: (k, 3) manipulation points at t0 (graph frame); points0: the cloud at t0.
         Rows are ordered point by point: [x1 y1 z1 (wx1 wy1 wz1) x2 ...].
         """
-        pts, _, _ = self._clean(points0)
+        _, origin, _, _ = self._clean(points0)
         r = np.atleast_2d(np.asarray(grasp_points0, dtype=float))
-        coords = self.graph.shape.parametric_coords(r - self.local_frame_origin(pts),
+        coords = self.graph.shape.parametric_coords(r - origin,
                                                      camera_facing=self.params.camera_facing)
         w, cols = self._weights(coords, self.params.r_s_initial, None)
         if (w.sum(axis=1) <= 0).any():  # a grasp point beyond every support: fall back to r_s = inf

@@ -13,6 +13,8 @@ import numpy as np
 def spow(x, p):
     """Signed power sign(x) |x|^p, elementwise."""
     x = np.asarray(x, dtype=float)
+    if p == 1.0:  # ellipsoids (squareness 1, 1): the features' hot path
+        return x
     return np.sign(x) * np.abs(x) ** p
 
 
@@ -62,12 +64,35 @@ class Superquadric:
         a1, a2 = self.squareness
         p = np.asarray(local_points, dtype=float) / self.a
         sigma = np.arctan2(spow(p[:, 1], 1.0 / a2), spow(p[:, 0], 1.0 / a2))
-        rho = (np.abs(p[:, 0]) ** (2.0 / a2) + np.abs(p[:, 1]) ** (2.0 / a2)) ** (a2 / 2.0)
-        zeta = np.arctan2(spow(p[:, 2], 1.0 / a1), rho ** (1.0 / a1))
+        rho = np.hypot(p[:, 0], p[:, 1]) if a2 == 1.0 else \
+            (np.abs(p[:, 0]) ** (2.0 / a2) + np.abs(p[:, 1]) ** (2.0 / a2)) ** (a2 / 2.0)
+        zeta = np.arctan2(spow(p[:, 2], 1.0 / a1), rho if a1 == 1.0 else rho ** (1.0 / a1))
         if camera_facing:
             zeta = np.abs(zeta)
         sigma = np.where(sigma >= np.pi, sigma - 2 * np.pi, sigma)
         return np.stack([zeta, sigma], axis=-1)
+
+    def coords_and_surface(self, local_points, camera_facing: bool = False):
+        """-> ((l, 2) parametric_coords, (l, 3) surface points gamma at them). For an ellipsoid
+        (squareness 1, 1) gamma is the radial projection a q / |q| of q = p / a (z mirrored to
+        the camera-facing side), computed with the coordinates: no trigonometry back."""
+        if self.squareness != (1.0, 1.0):
+            coords = self.parametric_coords(local_points, camera_facing)
+            return coords, self.surface(coords[:, 0], coords[:, 1])
+        q = np.asarray(local_points, dtype=float) / self.a
+        if camera_facing:
+            np.abs(q[:, 2], out=q[:, 2])
+        coords = np.empty((len(q), 2))
+        rho = np.hypot(q[:, 0], q[:, 1])
+        np.arctan2(q[:, 2], rho, out=coords[:, 0])
+        np.arctan2(q[:, 1], q[:, 0], out=coords[:, 1])
+        coords[coords[:, 1] >= np.pi, 1] -= 2 * np.pi
+        norm = np.hypot(rho, q[:, 2])
+        degenerate = norm == 0.0  # the centre itself: gamma(0, 0), as its coordinates say
+        if degenerate.any():
+            q[degenerate], norm[degenerate] = (1.0, 0.0, 0.0), 1.0
+        q *= self.a / norm[:, None]
+        return coords, q
 
     def inside_outside(self, local_points) -> np.ndarray:
         """Solina-Bajcsy inside-outside function F: (l, 3) -> (l,); F < 1 inside, 1 on, > 1 outside."""

@@ -135,3 +135,33 @@ def test_features_equal_the_dense_kronecker_reference(paper_graph, rng, r_s_runn
     moved = cloud + [0.001, -0.0005, 0.002]
     reference = dense_reference_features(ex, moved)
     np.testing.assert_allclose(ex.features(moved).s, reference, rtol=0, atol=1e-12 * np.abs(reference).max())
+
+
+@pytest.mark.parametrize("spec, c", [({}, 2.0), ({}, 0.05), ({"squareness": (0.5, 0.8), "node_count": 210}, 2.0)])
+def test_factored_weights_give_the_features_of_the_weight_matrix(rng, spec, c):
+    from modal_servo.graph import GraphSpec, build_graph
+
+    graph = build_graph(GraphSpec(**spec))
+    cloud = top_surface_cloud(graph, 300, rng, bump=0.002)
+    factored = extractor(graph, cloud, c=c)
+    dense = extractor(graph, cloud, c=c, factored=False)
+    assert factored._lattice is not None and dense._lattice is None
+    for moved in (cloud + [0.001, -0.0005, 0.002], cloud[:40] * 1.05, cloud + rng.normal(0, 0.001, cloud.shape)):
+        a, b = factored.features(moved), dense.features(moved)
+        np.testing.assert_allclose(a.s, b.s, rtol=0, atol=1e-12 * np.abs(b.s).max())
+        assert a.points_used == b.points_used and np.array_equal(a.supports, b.supports)
+
+
+def test_an_irregular_support_set_uses_the_weight_matrix(rng):
+    from modal_servo.features import SupportLattice
+
+    assert SupportLattice.of(rng.uniform(-1, 1, (100, 2))) is None
+
+
+@pytest.mark.parametrize("camera_facing", [True, False])
+def test_ellipsoid_surface_projection_is_gamma_of_the_coordinates(paper_graph, rng, camera_facing):
+    shape = paper_graph.shape
+    points = np.vstack([rng.normal(0, 0.03, (200, 3)), np.zeros((1, 3)), [[-0.01, 0.0, 0.001]]])
+    coords, gamma = shape.coords_and_surface(points, camera_facing)
+    np.testing.assert_allclose(coords, shape.parametric_coords(points, camera_facing), atol=1e-15)
+    np.testing.assert_allclose(gamma, shape.surface(coords[:, 0], coords[:, 1]), atol=1e-15)

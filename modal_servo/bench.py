@@ -115,9 +115,12 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
     s_values = [ex.features(p).s for p in thinned]
     raw = bytes(msgs[0].data)
 
-    def coords_and_supports(p):
+    def coords_and_supports(p):  # the weights as features() computes them: factored or the (l, n0) matrix
         coords, _ = ex._coords_and_projection(p, ex.local_frame_origin(p))
-        ex._weights(coords, ex.params.r_s_running, ex.support_set)
+        if ex._lattice is not None and np.isinf(ex.params.r_s_running):
+            ex._lattice.factors(coords, ex.params.c)
+        else:
+            ex._weights(coords, ex.params.r_s_running, ex.support_set)
 
     def whole_step(msg):  # as servo_node: decode, servo step (thin, to the graph frame, ...), twist
         points, _ = decode_xyz(msg)

@@ -227,10 +227,9 @@ class FeatureExtractor:
             inv_total = np.divide(1.0, total, out=np.zeros_like(total), where=total > 0)
             nodal_force = w.T @ (u_gamma * inv_total[:, None])  # (n0, 3) = Psi^T u with Shepard rows
             reached = w.max(axis=0) > 0
-        keep = total > 0
-        l = int(keep.sum())
+        l = int(np.count_nonzero(total))  # weights are >= 0: a zero sum means no support
         m = self.graph.num_modes
-        used_nodes = cols[reached] if l else cols[:0]
+        used_nodes = cols if reached.all() else cols[reached] if l else cols[:0]
         if l == 0:
             raise FeatureError(f"none of {len(pts)} points has a supporting node (r_s={r_s})")
         if m > 3 * l or m > 3 * len(used_nodes):
@@ -241,7 +240,7 @@ class FeatureExtractor:
         s = (nodal_force.ravel() @ self._support_modes) / self.A
         if self.params.normalize == "points":
             s = s / l
-        return FeatureResult(s, l, n_nonfinite, n_outliers, int((~keep).sum()), self._b_nodes[used_nodes])
+        return FeatureResult(s, l, n_nonfinite, n_outliers, len(total) - l, self._b_nodes[used_nodes])
 
     # ---- inversion -----------------------------------------------------------------------
     def inversion(self, grasp_points0, points0, rotation: bool = False) -> np.ndarray:

@@ -2,10 +2,13 @@
 
 servo_node runs as its own process with controller.tick_on_cloud (so a cloud is answered at once,
 not at the next timer tick); this probe publishes poses at 100 Hz and clouds at 15 Hz and times,
-on one monotonic clock, each cloud's publish to the first twist_cmd received after it.
+on one monotonic clock, each cloud's publish to the first twist_cmd received after it. Both
+sides publish synchronously (RMW_FASTRTPS_PUBLICATION_MODE, as servo_node sets it by default) so
+that Fast DDS's writer thread is not part of what is timed, unless the caller chose a mode.
 """
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -21,6 +24,7 @@ from ..pointcloud import encode_xyz
 def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 15.0) -> dict:
     """-> {'p50', 'p99', 'max'} ms, 'samples', 'unanswered'. Starts a fresh servo_node; DDS stays on this
     host (the caller's ROS_DOMAIN_ID, else a random one)."""
+    os.environ.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")  # read at rclpy.init
     import rclpy
     from geometry_msgs.msg import PoseStamped, Twist
     from rclpy.qos import qos_profile_sensor_data

@@ -79,9 +79,11 @@ class SupportLattice:
     occupancy: np.ndarray  # (nz, ns) 1.0 where a node of N0 sits
     column: np.ndarray  # (nz + ns,) 0 for the latitude rows, 1 for the longitude rows
     angle: np.ndarray  # (nz + ns, 1) [zeta; sigma]
+    c: float  # weight-function shape constant, rad
+    positive: bool  # every weight > 0: |dz|, |ds| <= pi, so w >= exp(-2 pi^2 / c^2) does not underflow
 
     @classmethod
-    def of(cls, coords: np.ndarray, decimals: int = 12) -> "SupportLattice | None":
+    def of(cls, coords: np.ndarray, c: float, decimals: int = 12) -> "SupportLattice | None":
         """coords: (n0, 2) of N0; None unless the factored form is cheaper (nz + ns <= n0 / 2)."""
         zeta, zi = np.unique(coords[:, 0].round(decimals), return_inverse=True)
         sigma, si = np.unique(coords[:, 1].round(decimals), return_inverse=True)
@@ -90,9 +92,9 @@ class SupportLattice:
         occupancy = np.zeros((len(zeta), len(sigma)))
         occupancy[zi, si] = 1.0
         return cls(zeta, sigma, zi.ravel(), si.ravel(), occupancy, np.repeat([0, 1], [len(zeta), len(sigma)]),
-                   np.concatenate([zeta, sigma])[:, None])
+                   np.concatenate([zeta, sigma])[:, None], c, 2 * np.pi**2 / c**2 < 700.0)
 
-    def factors(self, coords: np.ndarray, c: float) -> tuple[np.ndarray, np.ndarray]:
+    def factors(self, coords: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(nz, l) exp(-dz^2 / c^2) and (ns, l) exp(-ds^2 / c^2), ds wrapped to [-pi, pi); one
         (nz + ns, l) buffer, point index last (contiguous for the sums)."""
         nz = len(self.zeta)
@@ -104,7 +106,7 @@ class SupportLattice:
         np.abs(ds, out=ds)
         np.subtract(np.pi, ds, out=ds)  # min(|d|, 2 pi - |d|)
         np.square(d, out=d)
-        d *= -1.0 / c**2
+        d *= -1.0 / self.c**2
         np.exp(d, out=d)
         return d[:nz], ds
 
@@ -112,16 +114,15 @@ class SupportLattice:
         """-> (row sums of W (l,), W^T u (n0, 3), nodes of N0 with a non-zero weight (n0,) bool),
         W_ij = ez[zeta_index[j], i] es[sigma_index[j], i] and u: (l, 3)."""
         total = np.einsum("bi,bi->i", self.occupancy.T @ ez, es)
-        inv_total = np.divide(1.0, total, out=np.zeros_like(total), where=total > 0)
+        if self.positive:
+            inv_total, reached = 1.0 / total, np.ones(len(self.zeta_index), bool)
+        else:  # a tiny c: weights may underflow to 0
+            inv_total = np.divide(1.0, total, out=np.zeros_like(total), where=total > 0)
+            reached = (((ez > 0).astype(float) @ (es > 0).T) > 0)[self.zeta_index, self.sigma_index]
         v = np.multiply(u.T, inv_total, order="C")  # (3, l)
         nz, l = ez.shape
         t = (v[:, None, :] * ez[None]).reshape(3 * nz, l) @ es.T  # (3 nz, ns)
-        t = t.reshape(3, nz, -1)
-        if ez.min() > 0 and es.min() > 0:
-            reached = np.ones(len(self.zeta_index), bool)
-        else:  # underflow with a tiny c
-            reached = (((ez > 0).astype(float) @ (es > 0).T) > 0)[self.zeta_index, self.sigma_index]
-        return total, t[:, self.zeta_index, self.sigma_index].T, reached
+        return total, t.reshape(3, nz, -1)[:, self.zeta_index, self.sigma_index].T, reached
 
 
 @dataclass
@@ -205,7 +206,7 @@ class FeatureExtractor:
             raise FeatureError("no graph node supports the initial cloud")
         self.support_set = support
         self._support_modes = self._b_modes[support].reshape(-1, self.graph.num_modes)  # (3 n0, m)
-        self._lattice = SupportLattice.of(self._b_coords[support]) if self.params.factored else None
+        self._lattice = SupportLattice.of(self._b_coords[support], self.params.c) if self.params.factored else None
         return self._b_nodes[support]
 
     # ---- features ------------------------------------------------------------------------
@@ -217,10 +218,9 @@ class FeatureExtractor:
         r_s = self.params.r_s_running if r_s is None else r_s
         coords, u_gamma = self._coords_and_projection(pts, origin)
         cols = self.support_set
-        if self._lattice is not None and np.isinf(r_s):
+        if self._lattice is not None and r_s == np.inf:
             # Shepard normalisation folded into the point side: W^T (u / total)
-            total, nodal_force, reached = self._lattice.weighted_sums(
-                *self._lattice.factors(coords, self.params.c), u_gamma)
+            total, nodal_force, reached = self._lattice.weighted_sums(*self._lattice.factors(coords), u_gamma)
         else:
             w, _ = self._weights(coords, r_s, cols)
             total = w.sum(axis=1)

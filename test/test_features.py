@@ -155,7 +155,7 @@ def test_factored_weights_give_the_features_of_the_weight_matrix(rng, spec, c):
 def test_an_irregular_support_set_uses_the_weight_matrix(rng):
     from modal_servo.features import SupportLattice
 
-    assert SupportLattice.of(rng.uniform(-1, 1, (100, 2))) is None
+    assert SupportLattice.of(rng.uniform(-1, 1, (100, 2)), 2.0) is None
 
 
 @pytest.mark.parametrize("camera_facing", [True, False])

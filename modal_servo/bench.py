@@ -218,9 +218,11 @@ def run_bench(args) -> int:
                              measure_in_subprocess(307200, 30.0),
                              measure_in_subprocess(307200, 30.0, fastdds_profile=large)]
     if args.dds:
-        from .nodes.latency_probe import measure_latency
+        from .config import config_dir
+        from .nodes.latency_probe import measure_in_subprocess
 
-        results["dds"] = {str(n): measure_latency(n, seconds=10 if args.quick else 30) for n in (300, 3000)}
+        seconds, large = (10 if args.quick else 30), str(config_dir() / "fastdds_large_clouds.xml")
+        results["dds"] = [measure_in_subprocess(n, seconds, profile) for n in (300, 3000) for profile in (None, large)]
     results["rss_mb_end"] = rss_kb() / 1e3
     print_table(results)
     _write_json(args.json, results)
@@ -239,9 +241,9 @@ def print_table(results: dict):
             print(f"{n:>5} {count:>7} {cells} {row.get('speedup_vs_dense_p50', float('nan')):>8.1f} "
                   f"{row.get('whole_step_vs_cartesian_p50', float('nan')):>7.2f} {row['decode_vs_memcpy_p50']:>13.1f}")
         print(f"      graph {n}: cold build {entry['cold_build_s']:.2f} s, from cache {entry['cached_load_ms']:.1f} ms")
-    for count, d in results.get("dds", {}).items():
-        print(f"DDS cloud -> twist, {count} points: p50 {d['p50']:.2f} ms, p99 {d['p99']:.2f} ms, max {d['max']:.2f} ms "
-              f"({d['samples']} clouds, {d['unanswered']} unanswered)")
+    for d in results.get("dds", []):
+        print(f"DDS cloud -> twist, {d['points']} points: p50 {d['p50']:.2f} ms, p99 {d['p99']:.2f} ms, max {d['max']:.2f} ms "
+              f"({d['samples']} clouds, {d['unanswered']} unanswered; {Path(d['fastdds_profile']).name})")
     for r in results.get("record", []):
         print(f"recording {r['points']}-point clouds at 15 Hz + poses at 100 Hz for {r['seconds']:.0f} s: "
               f"sent {r['sent']}, recorded {r['recorded']}, dropped {r['dropped']} "

@@ -8,7 +8,10 @@ that Fast DDS's writer thread is not part of what is timed, unless the caller ch
 """
 from __future__ import annotations
 
+import argparse
+import json
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -19,6 +22,7 @@ from ..bench import CAMERA_TO_BASE, _stats, synthetic_sheet
 from ..config import dump_yaml
 from ..frames import pose_from_xyzquat, transform_points
 from ..pointcloud import encode_xyz
+from .probe_process import run_probe
 
 
 def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 15.0) -> dict:
@@ -101,3 +105,21 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
     result = _stats(latencies) if latencies else {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}
     result.update(samples=len(latencies), unanswered=timed - len(latencies), points=points)
     return result
+
+
+def measure_in_subprocess(points: int, seconds: float, fastdds_profile: str | None = None) -> dict:
+    """measure_latency in a fresh process (probe and servo_node) with an optional Fast DDS profile."""
+    return run_probe("modal_servo.nodes.latency_probe", ["--points", points, "--seconds", seconds], fastdds_profile)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="latency_probe", description=__doc__.split("\n")[0])
+    parser.add_argument("--points", type=int, default=300)
+    parser.add_argument("--seconds", type=float, default=30.0)
+    opts = parser.parse_args(argv)
+    print(json.dumps(measure_latency(opts.points, opts.seconds)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -8,10 +8,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shutil
 import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -21,6 +19,7 @@ import numpy as np
 
 from ..bag.io import read_messages
 from ..pointcloud import encode_xyz
+from .probe_process import run_probe
 
 
 def measure_recording(points: int, seconds: float, cloud_hz: float = 15.0, pose_hz: float = 100.0,
@@ -107,17 +106,7 @@ def measure_recording(points: int, seconds: float, cloud_hz: float = 15.0, pose_
 
 def measure_in_subprocess(points: int, seconds: float, fastdds_profile: str | None = None) -> dict:
     """measure_recording in a fresh process (probe and recorder) with an optional Fast DDS profile."""
-    env = dict(os.environ)
-    if fastdds_profile:
-        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = env["FASTDDS_DEFAULT_PROFILES_FILE"] = fastdds_profile
-    else:
-        env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
-        env.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
-    out = subprocess.run([sys.executable, "-m", "modal_servo.nodes.record_probe", "--points", str(points),
-                          "--seconds", str(seconds)], env=env, stdout=subprocess.PIPE, text=True, check=True)
-    result = json.loads(out.stdout.strip().splitlines()[-1])
-    result["fastdds_profile"] = fastdds_profile or "default transports"
-    return result
+    return run_probe("modal_servo.nodes.record_probe", ["--points", points, "--seconds", seconds], fastdds_profile)
 
 
 def main(argv=None) -> int:

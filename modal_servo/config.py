@@ -62,7 +62,7 @@ PARAMETERS = [
           choices=NORMALIZATIONS, runtime=False),
     Param("features.camera_facing", True, "map visible points to the camera-facing hemisphere", runtime=False),
     Param("features.factored", True, "with r_s_running = inf on a lattice graph, factor the weights (same "
-          "features to 1e-13, 5-20x faster); false: the (l, n0) weight matrix", runtime=False),
+          "features to 1e-13, about 2.5x faster at 300 points); false: the (l, n0) weight matrix", runtime=False),
     Param("features.outlier_radius", 10.0, "drop points beyond this many graph max-semi-axes", 1.0, 1e3,
           runtime=False),
     Param("features.min_points", 10, "hold still when fewer points than this remain", 1, 100000),

@@ -28,7 +28,7 @@ class PropagationParams:
     normalize: str = "points"  # 'points': divide by l(t); 'none': the paper's raw sum
     camera_facing: bool = True  # map visible points to the camera-facing hemisphere
     outlier_radius: float = 10.0  # drop points farther than this many graph max-semi-axes from {p}
-    factored: bool = True  # r_s = inf on a lattice graph: factored weights (same features, 5x faster)
+    factored: bool = True  # r_s = inf on a lattice graph: factored weights (same features, about 2.5x faster)
 
     def __post_init__(self):
         if not (np.isfinite(self.c) and self.c > 0):

@@ -121,8 +121,8 @@ class ModalGraph:
 # FEM and modal analysis
 
 def preload_solver():
-    """Import scikit-fem now: its first import holds the GIL for about 0.15 s, which a node
-    building graphs on a worker thread must not take mid-run."""
+    """Import scikit-fem now (servo_node's start worker, at start-up): its first import takes
+    about 0.15 s, which the first start need not wait for."""
     import importlib
 
     for module in ("skfem", "skfem.helpers", "skfem.models.elasticity"):

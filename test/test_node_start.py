@@ -92,6 +92,15 @@ def call(test, executor, name):
     return future.result()
 
 
+def start_pending(test, executor):
+    """(client, future) of a ~/start call left running for 0.3 s (the slowed start takes 1.5 s)."""
+    client = test.create_client(Trigger, "/servo_node/start")
+    assert client.wait_for_service(timeout_sec=10)
+    pending = client.call_async(Trigger.Request())
+    spin_for(executor, 0.3)
+    return client, pending
+
+
 def spin_for(executor, seconds):
     end = time.monotonic() + seconds
     while time.monotonic() < end:
@@ -118,10 +127,7 @@ def test_start_keeps_ticking_zero_twists_and_answers_when_running(cell):
 def test_stop_during_a_start_drops_it(cell):
     servo, test, executor, twists = cell
     spin_for(executor, 1.0)
-    client = test.create_client(Trigger, "/servo_node/start")
-    assert client.wait_for_service(timeout_sec=10)
-    pending = client.call_async(Trigger.Request())
-    spin_for(executor, 0.3)
+    client, pending = start_pending(test, executor)
     assert servo._start_job is not None
     assert call(test, executor, "stop").success
     executor.spin_until_future_complete(pending, timeout_sec=30)
@@ -143,10 +149,7 @@ def test_stop_during_a_start_drops_it(cell):
 def test_a_worker_that_dies_fails_that_start_only(cell):
     servo, test, executor, twists = cell
     spin_for(executor, 1.0)
-    client = test.create_client(Trigger, "/servo_node/start")
-    assert client.wait_for_service(timeout_sec=10)
-    pending = client.call_async(Trigger.Request())
-    spin_for(executor, 0.3)
+    _, pending = start_pending(test, executor)
     os.kill(servo._start_worker.pid(), signal.SIGKILL)
     executor.spin_until_future_complete(pending, timeout_sec=30)
     assert not pending.result().success and "start failed" in pending.result().message

@@ -192,6 +192,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--png", default="study.png")
     sp.add_argument("--quick", action="store_true", help="shorter runs (CI)")
     sp.add_argument("--only", nargs="*", help="study ids to run (1-6)")
+    sp.add_argument("--seeds", type=int, default=1,
+                    help="run every case with this many noise and sampling seeds; the table gives the "
+                         "mean and the range (default 1: seed 0)")
     sp.add_argument("--set", action="append", metavar="NAME=VALUE",
                     help="override one servo parameter in every case (e.g. controller.k_s=0.5)")
     sp.set_defaults(func=cmd_study)

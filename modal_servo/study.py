@@ -58,8 +58,10 @@ def study_cases() -> dict:
     }
 
 
-def run_case(case: dict) -> dict:
+def run_case(case: dict, seed: int = 0) -> dict:
+    """One case with the scenario's noise and sampling seed offset by `seed`."""
     scenario = load_scenario(case["scenario"])
+    scenario.seed += seed
     scenario.camera = {**scenario.camera, **SAMPLING_CAMERA, "sample_count": case["l"]}
     scenario.duration = case["duration"]
     result = run_scenario(scenario, deepcopy(case["servo"]), controller=case["controller"])
@@ -77,6 +79,20 @@ def run_case(case: dict) -> dict:
             "oscillation_mm": oscillation_amplitude(h["mesh_rms_mm"]),
             "time_to_converge_s": settle, "wall_seconds": s["wall_seconds"],
             "t": h["t"], "mesh_rms_mm": h["mesh_rms_mm"]}
+
+
+SEED_AVERAGED = ("final_cd_mm", "final_mesh_error", "final_mesh_rms_mm", "oscillation_mm", "time_to_converge_s")
+
+
+def over_seeds(runs: list) -> dict:
+    """The seed-0 run (its curves) with each metric's mean over the seeds and its [min, max]."""
+    row = dict(runs[0])
+    for key in SEED_AVERAGED:
+        values = np.array([r[key] for r in runs], dtype=float)
+        row[key] = float(values.mean())
+        row[key + "_range"] = [float(values.min()), float(values.max())]
+    row["seeds"] = len(runs)
+    return row
 
 
 def run_studies(args, overrides: dict | None = None) -> int:
@@ -101,28 +117,34 @@ def run_studies(args, overrides: dict | None = None) -> int:
                      case["duration"]))
 
     unique = list({setting(c): c for c in cases}.values())
+    seeds = max(1, int(args.seeds))
+    tasks = [(case, seed) for case in unique for seed in range(seeds)]
     bar = Progress("study", 30)
     runs = {}
     with ProcessPoolExecutor(max_workers=2) as pool:
-        for i, (case, res) in enumerate(zip(unique, pool.map(run_case, unique))):
-            runs[setting(case)] = res
-            bar((i + 1) / len(unique), f"{res['study']}: {res['label']}")
+        for i, ((case, _), res) in enumerate(zip(tasks, pool.map(run_case, *zip(*tasks)))):
+            runs.setdefault(setting(case), []).append(res)
+            bar((i + 1) / len(tasks), f"{res['study']}: {res['label']}")
     bar.done()
-    results = [{**runs[setting(c)], "study": c["study"], "label": c["label"]} for c in cases]
+    results = [{**over_seeds(runs[setting(c)]), "study": c["study"], "label": c["label"]} for c in cases]
     rows, figure = [], []
-    print(f"\n{'study':<6}{'case':<52}{'CD mm':>8}{'e_x m^2':>11}{'rms mm':>8}{'osc mm':>8}{'t_conv s':>9}")
+    spread = f"{'CD range':>14}" if seeds > 1 else ""
+    print(f"\n{'study':<6}{'case':<52}{'CD mm':>8}{spread}{'e_x m^2':>11}{'rms mm':>8}{'osc mm':>8}{'t_conv s':>9}"
+          + (f"   (means over {seeds} seeds)" if seeds > 1 else ""))
     for sid in ids:
         title, finding, _ = studies[sid]
         mine = [r for r in results if r["study"] == sid]
         print(f"-- {title}\n   paper: {finding}")
         for r in mine:
-            print(f"{sid:<6}{r['label'][:51]:<52}{r['final_cd_mm']:8.2f}{r['final_mesh_error']:11.2e}"
+            low, high = r["final_cd_mm_range"]
+            cd_range = f"{f'{low:.2f}-{high:.2f}':>14}" if seeds > 1 else ""
+            print(f"{sid:<6}{r['label'][:51]:<52}{r['final_cd_mm']:8.2f}{cd_range}{r['final_mesh_error']:11.2e}"
                   f"{r['final_mesh_rms_mm']:8.2f}{r['oscillation_mm']:8.2f}{r['time_to_converge_s']:9.1f}")
         figure.append({"title": title, "cases": [{"label": r["label"], "t": r["t"], "mesh_rms_mm": r["mesh_rms_mm"]}
                                                 for r in mine]})
         rows.extend({k: v for k, v in r.items() if k not in ("t", "mesh_rms_mm")} for r in mine)
     _write_json(args.json, {"studies": {sid: {"title": studies[sid][0], "paper_finding": studies[sid][1]}
-                                        for sid in ids}, "overrides": overrides or {}, "rows": rows})
+                                        for sid in ids}, "overrides": overrides or {}, "seeds": seeds, "rows": rows})
     if args.png:
         plot_study(figure, args.png)
         print(f"\nfigure: {args.png}")

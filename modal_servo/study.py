@@ -117,7 +117,9 @@ def run_studies(args, overrides: dict | None = None) -> int:
                      case["duration"]))
 
     unique = list({setting(c): c for c in cases}.values())
-    seeds = max(1, int(args.seeds))
+    seeds = int(args.seeds)
+    if seeds < 1:
+        raise ValueError(f"--seeds must be at least 1, got {args.seeds}")
     tasks = [(case, seed) for case in unique for seed in range(seeds)]
     bar = Progress("study", 30)
     runs = {}

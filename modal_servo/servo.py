@@ -224,9 +224,10 @@ class ShapeServo:
 
 
 def clamp_twists(twists: np.ndarray, max_linear: float, max_angular: float) -> np.ndarray:
-    """Scale each (6,) twist so that |v| <= max_linear and |w| <= max_angular, direction kept."""
-    lin = np.linalg.norm(twists[:, :3], axis=1)
-    ang = np.linalg.norm(twists[:, 3:], axis=1)
+    """Scale each (6,) twist so that |v| <= max_linear and |w| <= max_angular, direction kept.
+    Norms by hypot: no underflow or overflow of the squares with absurd limits or commands."""
+    lin = np.hypot.reduce(twists[:, :3], axis=1)
+    ang = np.hypot.reduce(twists[:, 3:], axis=1)
     factor = np.minimum(1.0, np.minimum(max_linear / np.maximum(lin, 1e-300), max_angular / np.maximum(ang, 1e-300)))
     return twists * factor[:, None]
 

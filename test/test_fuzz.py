@@ -147,8 +147,9 @@ def test_commands_are_finite_and_within_the_limits_in_any_state(graph, state):
     for _ in range(ticks):
         out = servo.step(sheet(rng, bump=rng.uniform(0, 0.03)), pose)
         assert np.isfinite(out.twists).all()
-        assert np.linalg.norm(out.twists[:, :3], axis=1).max() <= values["safety.max_linear_speed"] * (1 + 1e-9)
-        assert np.linalg.norm(out.twists[:, 3:], axis=1).max() <= values["safety.max_angular_speed"] * (1 + 1e-9)
+        # hypot: a plain norm squares 1e-160 limits into subnormals and misjudges them by 1e-6
+        assert np.hypot.reduce(out.twists[:, :3], axis=1).max() <= values["safety.max_linear_speed"] * (1 + 1e-9)
+        assert np.hypot.reduce(out.twists[:, 3:], axis=1).max() <= values["safety.max_angular_speed"] * (1 + 1e-9)
         assert out.holding or values["controller.rotation"] or not out.twists[:, 3:].any()
     grasp = servo.manipulation_points(pose)[0]
     outside = ServoConfig.from_values({**values, "safety.workspace_max": [grasp[0] - 0.01, 1.0, 1.0]})

@@ -117,7 +117,7 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
 
     def coords_and_supports(p):  # the weights as features() computes them: factored or the (l, n0) matrix
         coords, _ = ex._coords_and_projection(p, ex.local_frame_origin(p))
-        if ex._lattice is not None and np.isinf(ex.params.r_s_running):
+        if ex.factored(ex.params.r_s_running):
             ex._lattice.factors(coords)
         else:
             ex._weights(coords, ex.params.r_s_running, ex.support_set)

@@ -209,6 +209,10 @@ class FeatureExtractor:
         self._lattice = SupportLattice.of(self._b_coords[support], self.params.c) if self.params.factored else None
         return self._b_nodes[support]
 
+    def factored(self, r_s: float) -> bool:
+        """Do features at support size r_s take the factored lattice path (else the weight matrix)?"""
+        return self._lattice is not None and r_s == np.inf
+
     # ---- features ------------------------------------------------------------------------
     def features(self, points, r_s: float | None = None) -> FeatureResult:
         """Features of a raw cloud (any size and order). r_s defaults to r_s_running over N0."""
@@ -218,7 +222,7 @@ class FeatureExtractor:
         r_s = self.params.r_s_running if r_s is None else r_s
         coords, u_gamma = self._coords_and_projection(pts, origin)
         cols = self.support_set
-        if self._lattice is not None and r_s == np.inf:
+        if self.factored(r_s):
             # Shepard normalisation folded into the point side: W^T (u / total)
             total, nodal_force, reached = self._lattice.weighted_sums(*self._lattice.factors(coords), u_gamma)
         else:

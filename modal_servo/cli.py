@@ -1,4 +1,4 @@
-"""`modal-servo`: demo, run, study, graph, bench, soak, replay, report."""
+"""`modal-servo`: demo, run, study, conditioning, graph, bench, soak, replay, report."""
 from __future__ import annotations
 
 import argparse
@@ -126,6 +126,31 @@ def cmd_study(args) -> int:
     return run_studies(args, _servo_overrides(args))
 
 
+# ---- conditioning (simulation: can the features see the goal, does the law converge) -----------
+def cmd_conditioning(args) -> int:
+    import numpy as np
+
+    from .sim.jacobian import measure_conditioning
+    from .sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    bar = Progress(f"{scenario.name} conditioning")
+    result = measure_conditioning(scenario, _servo_overrides(args), progress=bar)
+    bar.done()
+    ev = result.loop_eigenvalues
+    print(f"{scenario.name}: feature Jacobian at the goal, {result.jacobian.shape[0]} features x "
+          f"{result.jacobian.shape[1]} grasp coordinates")
+    print(f"  seen per cm of grasp motion, in frames' noise (weakest last): "
+          f"{np.array2string(result.snr_per_cm, precision=2)}")
+    print(f"  weakest motion (per grasp point, base frame): {np.array2string(result.weakest_motion, precision=2)}")
+    print(f"  closed-loop rates of the paper's law, real part / largest |eigenvalue|: "
+          f"{np.array2string(ev.real / np.abs(ev).max(), precision=4)}")
+    if ev.real.min() <= 0:
+        print("  a rate <= 0: the law does not converge along that direction")
+    _write_json(args.json, result.summary())
+    return 0
+
+
 # ---- demo, bench, replay, report: in their own modules ------------------------------------------
 def cmd_demo(args) -> int:
     from .demo import run_demo
@@ -198,6 +223,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--set", action="append", metavar="NAME=VALUE",
                     help="override one servo parameter in every case (e.g. controller.k_s=0.5)")
     sp.set_defaults(func=cmd_study)
+
+    sp = sub.add_parser("conditioning", help="simulation: how well the features see the goal and how fast "
+                                             "the paper's law converges along each grasp motion")
+    sp.add_argument("--scenario", default=DEFAULT_SCENARIO)
+    sp.add_argument("--json")
+    servo_args(sp)
+    sp.set_defaults(func=cmd_conditioning)
 
     sp = sub.add_parser("graph", help="build (or load) a modal graph and print its summary")
     sp.add_argument("--params", help="servo parameters YAML")

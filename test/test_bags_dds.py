@@ -93,6 +93,51 @@ def test_player_replays_every_message_with_latched_goal(ros, tmp_path):
     assert got_points[:len(sent)] == [c for c, _ in sent]  # same messages, same order
 
 
+def test_player_pause_resume_clock_topics_and_start_offset(ros, tmp_path):
+    from rosgraph_msgs.msg import Clock
+    from std_srvs.srv import Trigger
+
+    from modal_servo.bag.io import read_messages
+
+    node, executor = ros
+    bag, sent = record(ros, tmp_path / "rec")
+    recorded = [stamp for _, _, stamp, _ in read_messages(bag, {"/rec_pose"})]
+    offset = 0.3  # s after the first selected message
+    expected = [i for i, stamp in enumerate(recorded) if (stamp - recorded[0]) * 1e-9 >= offset]
+    assert 0 < len(expected) < len(recorded)
+    poses, clocks, points = [], [], []
+    node.create_subscription(PoseStamped, "rec_pose", poses.append, 100)
+    node.create_subscription(Clock, "/clock", clocks.append, 100)
+    node.create_subscription(type(encode_xyz(np.zeros((1, 3)))), "rec_points", points.append, 100)
+    pause = node.create_client(Trigger, "/bag_player/pause")
+    resume = node.create_client(Trigger, "/bag_player/resume")
+
+    def call(client):
+        assert spin_until(executor, client.service_is_ready, 20)
+        future = client.call_async(Trigger.Request())
+        assert spin_until(executor, future.done, 10) and future.result().success
+
+    # at a quarter of the recorded speed the poses come ~80 ms apart
+    proc = start_node("modal_servo.nodes.bag_player", str(bag), "--topics", "/rec_pose", "--clock", "--rate", "0.25",
+                      "--start-offset", str(offset), "--delay", "30")
+    try:
+        assert spin_until(executor, lambda: len(poses) >= 3, 60), f"{len(poses)} poses"
+        call(pause)
+        spin_until(executor, lambda: False, 0.3)  # what was in flight arrives
+        held = len(poses)
+        spin_until(executor, lambda: False, 1.5)
+        assert len(poses) == held < len(expected)  # nothing played while paused
+        call(resume)
+        assert spin_until(executor, lambda: proc.poll() is not None, 60), "player did not finish"
+        spin_until(executor, lambda: False, 0.5)
+    finally:
+        stop(proc)
+    assert [p.pose.position.x for p in poses] == [float(i) for i in expected]  # offset and order kept
+    assert points == []  # --topics selected the poses only
+    clock_ns = [c.clock.sec * 10**9 + c.clock.nanosec for c in clocks]
+    assert clock_ns == [recorded[i] for i in expected]  # /clock carries each message's recorded time
+
+
 def test_truncated_bag_is_reported_with_what_was_recovered(ros, tmp_path):
     from modal_servo.bag.io import BagError, read_messages
 

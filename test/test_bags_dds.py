@@ -106,9 +106,9 @@ def test_player_pause_resume_clock_topics_and_start_offset(ros, tmp_path):
     expected = [i for i, stamp in enumerate(recorded) if (stamp - recorded[0]) * 1e-9 >= offset]
     assert 0 < len(expected) < len(recorded)
     poses, clocks, points = [], [], []
-    node.create_subscription(PoseStamped, "rec_pose", poses.append, 100)
-    node.create_subscription(Clock, "/clock", clocks.append, 100)
-    node.create_subscription(type(encode_xyz(np.zeros((1, 3)))), "rec_points", points.append, 100)
+    subscriptions = [node.create_subscription(PoseStamped, "rec_pose", poses.append, 100),
+                     node.create_subscription(Clock, "/clock", clocks.append, 100),
+                     node.create_subscription(type(encode_xyz(np.zeros((1, 3)))), "rec_points", points.append, 100)]
     pause = node.create_client(Trigger, "/bag_player/pause")
     resume = node.create_client(Trigger, "/bag_player/resume")
 
@@ -132,6 +132,10 @@ def test_player_pause_resume_clock_topics_and_start_offset(ros, tmp_path):
         spin_until(executor, lambda: False, 0.5)
     finally:
         stop(proc)
+        for sub in subscriptions:  # the module's node is shared: leave no subscriber to later tests' topics
+            node.destroy_subscription(sub)
+        for client in (pause, resume):
+            node.destroy_client(client)
     assert [p.pose.position.x for p in poses] == [float(i) for i in expected]  # offset and order kept
     assert points == []  # --topics selected the poses only
     clock_ns = [c.clock.sec * 10**9 + c.clock.nanosec for c in clocks]

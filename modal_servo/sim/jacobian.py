@@ -58,9 +58,11 @@ def measure_conditioning(scenario: Scenario, servo_values: dict | None = None, s
     servo.start(transform_points(T, cell.observe()[0]), np.stack([cell.gripper_pose(i) for i in range(k)]),
                 cell.camera.spec.position)
 
-    def features_at(positions, noise: bool):
+    def place(positions):
         cell.reset()
         cell.move_grippers_to(positions, rotations, steps=8)
+
+    def features(noise: bool):
         return servo.features(transform_points(T, cell.observe(noise=noise)[0]))
 
     columns = []
@@ -68,13 +70,15 @@ def measure_conditioning(scenario: Scenario, servo_values: dict | None = None, s
         delta = np.zeros(3 * k)
         delta[j] = step
         delta = delta.reshape(k, 3)
-        plus, minus = (features_at(goal.grasp_positions + sign * delta, noise=False) for sign in (1, -1))
-        columns.append((plus - minus) / (2 * step))
+        place(goal.grasp_positions + delta)
+        plus = features(noise=False)
+        place(goal.grasp_positions - delta)
+        columns.append((plus - features(noise=False)) / (2 * step))
         if progress is not None:
             progress((j + 1) / (3 * k + 1), f"grasp coordinate {j + 1} of {3 * k}")
     J = np.stack(columns, axis=1)
-    features_at(goal.grasp_positions, noise=False)
-    frames = np.stack([servo.features(transform_points(T, cell.observe()[0])) for _ in range(noise_frames)])
+    place(goal.grasp_positions)
+    frames = np.stack([features(noise=True) for _ in range(noise_frames)])
     frames -= frames.mean(axis=0)
     covariance = frames.T @ frames / noise_frames
     whitened = np.linalg.solve(np.linalg.cholesky(covariance), J)

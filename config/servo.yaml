@@ -35,11 +35,31 @@ servo_node:
       theta_max: 20.0
       rotation: false
       tick_on_cloud: false
+      law: paper
       converge_rel_tol: 0.1
       converge_speed: 0.05
       converge_ticks: 15
       stop_on_convergence: true
       resume_factor: 2.0
+    local_jacobian:
+      probe_step: 0.002
+      probe_frames: 3
+      step_frames: 6
+      settle_ticks: 1
+      position_tol: 0.0001
+      position_gain: 8.0
+      pose_timeout: 3.0
+      damping: 0.001
+      max_step: 0.01
+      min_step: 0.0002
+      stall_window: 2.0
+      stall_fraction: 0.05
+      polish_gain: 0.5
+      stall_motion: 0.0005
+      polish_time: 8.0
+      max_probes: 2
+      max_travel: 0.03
+      whiten: true
     gate:
       enabled: true
       count_jump: 0.3

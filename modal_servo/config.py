@@ -15,6 +15,10 @@ from .features import NORMALIZATIONS, PropagationParams
 from .frames import POSE_MODES
 from .gate import GateParams
 from .graph import STIFFNESS_SCALES, GraphSpec
+from .local_jacobian import LocalJacobianParams
+
+LAWS = ("paper", "local_jacobian")
+LOCAL = LocalJacobianParams()  # defaults of local_jacobian.*
 
 INF = float("inf")
 
@@ -80,11 +84,35 @@ PARAMETERS = [
     Param("controller.rotation", False, "also command end-effector rotation (Section 7.3.7)", runtime=False),
     Param("controller.tick_on_cloud", False, "tick when a cloud arrives (at most controller.rate_hz; the "
           "timer then only holds still on stale input) instead of on the rate_hz timer", runtime=False),
+    Param("controller.law", "paper", "'paper': the adaptive robust law throughout; 'local_jacobian': the paper's "
+          "law until it stalls, then Gauss-Newton on a Jacobian measured by probing (local_jacobian.*; for "
+          "several grasp points, where the paper's law stalls millimetres short)", choices=LAWS, runtime=False),
     Param("controller.converge_rel_tol", 0.1, "converged when ||z|| < this x ||e_s(t0)|| ...", 0.0, 1.0),
     Param("controller.converge_speed", 0.05, "... and the unsaturated command speed < this (m/s) ...", 0.0, 10.0),
     Param("controller.converge_ticks", 15, "... for this many consecutive ticks", 1, 100000),
     Param("controller.stop_on_convergence", True, "hold still once converged ...", runtime=True),
     Param("controller.resume_factor", 2.0, "... until ||z|| exceeds this x the convergence threshold", 1.0, 100.0),
+    # local-Jacobian refinement (controller.law = local_jacobian; not in the paper; fixed once started)
+    *[Param(f"local_jacobian.{name}", getattr(LOCAL, name), text, *limits, runtime=False) for name, text, *limits in (
+        ("probe_step", "displacement of every axis of every point at a probe pose (m)", 1e-5, 0.05),
+        ("probe_frames", "feature vectors averaged at each probe pose", 1, 1000),
+        ("step_frames", "feature vectors averaged where a Gauss-Newton step ends", 1, 1000),
+        ("settle_ticks", "ticks held still at a pose before averaging", 0, 1000),
+        ("position_tol", "a pose is reached when every point is this close (m)", 1e-6, 0.05),
+        ("position_gain", "proportional gain moving to a pose (1/s)", 0.01, 100.0),
+        ("pose_timeout", "s before an unreached pose is measured where the points are", 0.1, 600.0),
+        ("damping", "Levenberg damping, relative to the largest singular value of the whitened J", 0.0, 10.0),
+        ("max_step", "initial and largest trust radius of a Gauss-Newton step, per point (m)", 1e-4, 1.0),
+        ("min_step", "a Gauss-Newton step shorter than this (m, per point) ends the steps: polish", 0.0, 0.1),
+        ("stall_window", "s over which the paper's law must reduce ||z|| ...", 0.1, 600.0),
+        ("stall_fraction", "... by this share, else it has stalled and probing starts", 0.0, 1.0),
+        ("polish_gain", "gain of the continuous Gauss-Newton that ends the refinement (1/s)", 1e-4, 100.0),
+        ("stall_motion", "polishing is done when no point moved this far (m, net) over stall_window ...", 0.0, 0.1),
+        ("polish_time", "... or after this long (s)", 0.0, 600.0),
+        ("max_probes", "probe rounds per goal", 1, 1000),
+        ("max_travel", "no step ends further than this from where refinement began (m, per point)", 1e-3, 10.0),
+        ("whiten", "Gauss-Newton in noise-whitened features (covariance from the probe frames); false: raw"),
+    )],
     # measurement gate (not in the paper: hold still on artifacts; gate.enabled false reproduces the paper)
     Param("gate.enabled", True, "hold still while a cloud looks like an artifact, not a shape change"),
     Param("gate.count_jump", 0.3, "relative jump of the point count that flags an artifact", 0.01, 10.0),
@@ -191,6 +219,7 @@ class ServoConfig:
     gains: ControllerGains = field(default_factory=ControllerGains)
     values: dict = field(default_factory=lambda: validate({}))
     gate: GateParams = field(default_factory=GateParams)
+    local_jacobian: LocalJacobianParams = field(default_factory=LocalJacobianParams)
 
     @property
     def rate_hz(self) -> float:
@@ -219,7 +248,9 @@ class ServoConfig:
                           innovation=v["gate.innovation"], extent_margin=v["gate.extent_margin"],
                           extent_fraction=v["gate.extent_fraction"], settle_ticks=v["gate.settle_ticks"],
                           max_hold=v["gate.max_hold"])
-        return cls(graph, v["graph.stiffness_scale"], v["graph.pose_mode"], prop, gains, v, gate)
+        local = LocalJacobianParams(**{name.split(".", 1)[1]: value for name, value in v.items()
+                                       if name.startswith("local_jacobian.")})
+        return cls(graph, v["graph.stiffness_scale"], v["graph.pose_mode"], prop, gains, v, gate, local)
 
 
 def config_dir() -> Path:

@@ -55,6 +55,7 @@ class ControllerState:
     v: np.ndarray  # (3k,) or (6k,) applied command (graph frame)
     saturation: float = 1.0  # factor applied to the raw command (1: not saturated)
     converged: bool = False
+    phase: str = "paper"  # controller.law = local_jacobian: 'paper' | 'probe' | 'step' | 'polish' | 'done'
 
 
 @dataclass
@@ -118,6 +119,18 @@ class AdaptiveRobustController:
         self.s_star = np.asarray(s_star, dtype=float).copy()
         self.reset()
 
+    def resume_threshold(self) -> float:
+        """||z|| at which a converged servo is disturbed enough to move again (x resume_factor)."""
+        return self.convergence.rel_tol * self.e0_norm
+
+    def resume(self):
+        """Servo again after convergence (a disturbance)."""
+        self.convergence.reset()
+
+    def predicted_rate(self, v: np.ndarray) -> np.ndarray:
+        """(m,) feature rate the law's model predicts for the command v: W H^T v."""
+        return self.theta / self.A * (self.H.T @ v)
+
     def _saturate(self, v: np.ndarray) -> tuple[np.ndarray, float]:
         per = v.reshape(-1, self.rows_per_point)
         lin = np.linalg.norm(per[:, :3], axis=1).max()
@@ -130,8 +143,9 @@ class AdaptiveRobustController:
                 factor = self.max_angular_speed / ang
         return v * factor, factor
 
-    def step(self, s: np.ndarray, adapt: bool = True) -> ControllerState:
-        """One control tick with features s (m,); returns the state with the applied command v."""
+    def step(self, s: np.ndarray, adapt: bool = True, grasp: np.ndarray | None = None) -> ControllerState:
+        """One control tick with features s (m,); returns the state with the applied command v.
+        grasp: (3k,) manipulation points in the graph frame, unused by the paper's law."""
         s = np.asarray(s, dtype=float)
         e = s - self.s_star
         g = self.gains

@@ -16,6 +16,7 @@ from .fit import fitted_graph_spec
 from .frames import graph_pose_end_effector, graph_pose_moments, invert, transform_points
 from .gate import MeasurementGate
 from .graph import ModalGraph, build_graph
+from .local_jacobian import LocalJacobianController
 
 
 @dataclass
@@ -120,9 +121,13 @@ class ShapeServo:
         H = ex.inversion(grasp_g, pts_g, rotation=rotation)
         rule = ConvergenceRule(rel_tol=v["controller.converge_rel_tol"], speed_tol=v["controller.converge_speed"],
                                hold_ticks=v["controller.converge_ticks"])
-        controller = AdaptiveRobustController(
-            H, ex.A, s_star, config.gains, v["controller.rate_hz"], v["safety.max_linear_speed"],
-            v["safety.max_angular_speed"], rule, rotation=rotation)
+        law = {"paper": AdaptiveRobustController, "local_jacobian": LocalJacobianController}[v["controller.law"]]
+        extra = {"params": config.local_jacobian} if law is LocalJacobianController else {}
+        try:
+            controller = law(H, ex.A, s_star, config.gains, v["controller.rate_hz"], v["safety.max_linear_speed"],
+                             v["safety.max_angular_speed"], rule, rotation=rotation, **extra)
+        except ValueError as exc:
+            raise FeatureError(str(exc)) from exc
         return StartPlan(graph, stride, T, base_to_graph, ex, controller, goal)
 
     def commit_start(self, plan: StartPlan):
@@ -188,7 +193,7 @@ class ShapeServo:
         except FeatureError as exc:
             return self.hold_still(k, f"cloud rejected: {exc}")
         ctl = self.controller
-        predicted = ctl.theta / ctl.A * (ctl.H.T @ self._last_v) * ctl.dt  # s_dot = W H^T v
+        predicted = ctl.predicted_rate(self._last_v) * ctl.dt
         artifact = self.gate.check(finite, result.s, predicted)
         if artifact:
             return self.hold_still(k, f"gated: {artifact}", ctl.state)
@@ -197,16 +202,17 @@ class ShapeServo:
         outside = bool(((r < lo) | (r > hi)).any())
         stop_when_done = v["controller.stop_on_convergence"]
         # theta adapts only from motion that is really applied
-        state = self.controller.step(result.s, adapt=adapt and not outside and not (self.converged and stop_when_done))
+        grasp_g = transform_points(self.base_to_graph, r).ravel()
+        state = self.controller.step(result.s, adapt=adapt and not outside and not (self.converged and stop_when_done),
+                                     grasp=grasp_g)
         if outside:
             return self.hold_still(k, "manipulation point outside safety.workspace bounds", state)
         if stop_when_done:
-            threshold = v["controller.converge_rel_tol"] * self.controller.e0_norm
             if state.converged:
                 self.converged = True
-            elif self.converged and np.linalg.norm(state.z) > v["controller.resume_factor"] * threshold:
+            elif self.converged and np.linalg.norm(state.z) > v["controller.resume_factor"] * ctl.resume_threshold():
                 self.converged = False  # disturbed after convergence: servo again
-                self.controller.convergence.reset()
+                ctl.resume()
             if self.converged:
                 return self.hold_still(k, "converged", state, result.points_used)
         per_point = state.v.reshape(k, rows)

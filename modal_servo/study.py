@@ -17,6 +17,7 @@ SIM_GRAPH = {"graph.fit": False, "graph.node_count": 210, "graph.young_modulus":
              "graph.mass": 1.0,
              "graph.size": [0.065, 0.045, 0.02], "graph.pose_mode": "moments", "features.camera_facing": True,
              "gate.enabled": False,  # the paper's loop, without this package's measurement gate
+             "controller.law": "paper", "propagation.c": 2.0,  # whatever a scenario tunes for itself
              # loop gain scales with 1/M (M-orthonormal modes): 5x the 0.05 kg default graph's gains
              # (studies 1-3, final CD of the modal loop: 3.80 mm at 0.1, 1.20 at 0.5, 1.70 at 1.0, 2.57 at 2.0)
              "controller.k_s": 0.5, "controller.k_d": 0.5}

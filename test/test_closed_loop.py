@@ -7,7 +7,7 @@ from modal_servo.sim.scenario import load_scenario, scenario_names
 
 # simulated seconds per scenario: long enough to converge, short enough for CI
 DURATIONS = {"sheet_pull_right": 14, "tube_push_left": 10, "liver_1point": 12, "liver_2point": 14,
-             "liver_3point": 14, "block_push_down_right": 10, "wire_lift_forward": 14, "sheet_unreachable": 20,
+             "liver_3point": 60, "block_push_down_right": 10, "wire_lift_forward": 14, "sheet_unreachable": 20,
              "sheet_push_midrun": 20, "sheet_occluding_card": 14, "sheet_translate_rotate": 14,
              "sheet_background_leak": 12, **{f"sheet_card_{f}_{side}": 14 for f in (30, 50, 70)
                                              for side in ("far", "grasp")}}
@@ -59,6 +59,15 @@ def test_sheet_reaches_the_goal_within_2mm_with_1mm_depth_noise():
     r = run("sheet_pull_right")
     assert r.final_mean_cd_mm < 2.0
     assert r.summary()["final_true_cd_mm"] < 2.5
+
+
+def test_three_grasp_points_reach_the_goal_with_the_local_jacobian_law():
+    """The paper's law stalls at 4.2 mm here (docs/DECISIONS.md); the scenario's local_jacobian law
+    converges under 2 mm (measured: 1.10 mm, grasp error 3.6 mm, converged after 49 s)."""
+    r = run("liver_3point")
+    assert load_scenario("liver_3point").servo["controller.law"] == "local_jacobian"
+    assert r.final_mean_cd_mm < 2.5
+    assert r.summary()["final_grasp_error_mm"] < 8.0  # the paper's law: 15.7 mm
 
 
 def test_unreachable_goal_stays_bounded_and_comes_to_rest():

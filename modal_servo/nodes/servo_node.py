@@ -383,8 +383,8 @@ class ServoNode(Node):
             status.update({
                 "e_s_norm": float(np.linalg.norm(state.e_s)), "z_norm": float(np.linalg.norm(state.z)),
                 "theta_min": float(state.theta.min()), "theta_max": float(state.theta.max()),
-                "saturation": float(state.saturation), "s": state.s.tolist(), "s_star": state.s_star.tolist(),
-                "v": state.v.tolist()})
+                "saturation": float(state.saturation), "law_phase": state.phase, "s": state.s.tolist(),
+                "s_star": state.s_star.tolist(), "v": state.v.tolist()})
         self.status_pub.publish(String(data=json.dumps(status)))
         if self._tick_count % max(1, int(self.values["controller.rate_hz"])) == 0:
             d = DiagnosticStatus(name="modal_servo: servo_node", hardware_id="shape_servo")

@@ -75,6 +75,16 @@ def probe_design(n: int) -> np.ndarray:
     return rows[order]
 
 
+def damped_least_squares(J: np.ndarray, e: np.ndarray, damping: float) -> np.ndarray:
+    """The (n,) step d = -(J^T J + lam^2 I)^-1 J^T e, lam = damping sigma_max(J), for J (m, n) and
+    e (m,); as a stacked least-squares problem, so that a J without rank (an arm that did not move
+    while probing) gives the least-norm step instead of an error."""
+    n = J.shape[1]
+    lam = damping * np.linalg.norm(J, 2)
+    A = np.vstack([J, lam * np.eye(n)])
+    return -np.linalg.lstsq(A, np.concatenate([e, np.zeros(n)]), rcond=None)[0]
+
+
 def per_point(d: np.ndarray) -> float:
     """Largest per-point length (m) of a (3k,) displacement."""
     return float(np.linalg.norm(d.reshape(-1, 3), axis=1).max())
@@ -205,8 +215,7 @@ class LocalJacobianController(AdaptiveRobustController):
         p = self.params
         J = self.whitening @ self.J
         e = self.whitening @ (self.s_base - self.s_star)
-        lam = p.damping * np.linalg.norm(J, 2)
-        self._full_step = -np.linalg.solve(J.T @ J + lam ** 2 * np.eye(J.shape[1]), J.T @ e)
+        self._full_step = damped_least_squares(J, e, p.damping)
         self._try_step()
 
     def _try_step(self):
@@ -229,7 +238,6 @@ class LocalJacobianController(AdaptiveRobustController):
 
     def _start_polish(self):
         self.phase = "polish"
-        self._go(self.base, 1, "hold")
         self._recent_grasp = deque(maxlen=self._z_norms.maxlen)
         self._polish_ticks = 0
 
@@ -239,8 +247,7 @@ class LocalJacobianController(AdaptiveRobustController):
         where refinement began."""
         p = self.params
         J, z = self.whitening @ self.J, self.whitening @ self.z
-        lam = p.damping * np.linalg.norm(J, 2)
-        v = -p.polish_gain * np.linalg.solve(J.T @ J + lam ** 2 * np.eye(J.shape[1]), J.T @ z)
+        v = p.polish_gain * damped_least_squares(J, z, p.damping)
         desired = grasp + v * self.dt
         for centre, radius in ((self.base, p.max_step), (self.origin, p.max_travel)):
             offset = desired - centre
@@ -269,8 +276,9 @@ class LocalJacobianController(AdaptiveRobustController):
             return
         s_new = frames.mean(axis=0)
         cost = self._cost(s_new, len(frames))
-        if cost < self.base_cost - self._margin(len(frames)):  # accepted: the new base; Broyden's update of J
-            d = x - self.base
+        d = x - self.base  # where the points really went (none: they could not move)
+        if per_point(d) > 0.0 and cost < self.base_cost - self._margin(len(frames)):
+            # accepted: the new base, and Broyden's update of J along the step
             self.J = self.J + np.outer(s_new - self.s_base - self.J @ d, d) / (d @ d)
             if per_point(self._step) >= 0.99 * self.radius:
                 self.radius = min(2.0 * self.radius, p.max_step)

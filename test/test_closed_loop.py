@@ -63,7 +63,7 @@ def test_sheet_reaches_the_goal_within_2mm_with_1mm_depth_noise():
 
 def test_three_grasp_points_reach_the_goal_with_the_local_jacobian_law():
     """The paper's law stalls at 4.2 mm here (docs/DECISIONS.md); the scenario's local_jacobian law
-    converges under 2 mm (measured: 1.10 mm, grasp error 3.6 mm, converged after 49 s)."""
+    converges under 2 mm (measured: 1.01 mm, grasp error 3.6 mm, converged after 49 s)."""
     r = run("liver_3point")
     assert load_scenario("liver_3point").servo["controller.law"] == "local_jacobian"
     assert r.final_mean_cd_mm < 2.5

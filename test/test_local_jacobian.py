@@ -111,6 +111,16 @@ def test_a_disturbance_after_convergence_starts_over_with_the_paper_law():
     assert ctl._noise_dof == dof  # the sensor's noise is still known
 
 
+def test_an_arm_that_does_not_move_gets_finite_commands_and_ends_holding():
+    features, J0 = plant()
+    ctl = make("local", features, np.zeros(6), J0)
+    x = np.full(6, 0.01)
+    for _ in range(int(75 * RATE)):  # every probe pose times out (3 s each), J fits to zero
+        v = ctl.step(features(x), grasp=x).v
+        assert np.isfinite(v).all() and np.linalg.norm(v.reshape(-1, 3), axis=1).max() <= 0.02 + 1e-12
+    assert ctl.phase == "done" and ctl.state.converged
+
+
 def test_rotation_is_refused_with_the_parameter_named():
     with pytest.raises(ValueError, match="controller.rotation"):
         LocalJacobianController(np.zeros((6, 4)), np.ones(4), np.zeros(4), ControllerGains(), RATE,

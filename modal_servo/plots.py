@@ -42,6 +42,24 @@ def plot_graph(graph, path, modes=(7, 8, 9, 10, 11)):
     plt.close(fig)
 
 
+PHASE_COLOURS = {"probe": "tab:orange", "step": "tab:blue", "polish": "tab:green"}
+
+
+def _shade_phases(ax, t: np.ndarray, phases: list):
+    """Shade the spans of controller.law = local_jacobian's probe, step and polish phases."""
+    labelled = set()
+    start = 0
+    for i in range(1, len(phases) + 1):
+        if i == len(phases) or phases[i] != phases[start]:
+            colour = PHASE_COLOURS.get(phases[start])
+            if colour:
+                end = t[i] if i < len(t) else t[-1]
+                ax.axvspan(t[start], end, color=colour, alpha=0.12, lw=0,
+                           label=None if phases[start] in labelled else phases[start])
+                labelled.add(phases[start])
+            start = i
+
+
 def plot_run(history: dict, path, title: str = "", goal_cloud=None, final_cloud=None):
     """The paper's figures for one run: feature error, CD, mesh and grasp error, front/side point views."""
     plt = _pyplot()
@@ -58,13 +76,14 @@ def plot_run(history: dict, path, title: str = "", goal_cloud=None, final_cloud=
     if "true_cd_mm" in history and len(history["true_cd_mm"]):
         ax.plot(t, history["true_cd_mm"], label="noise-free surface")
     ax.set_title("Chamfer distance (mm)")
-    ax.legend()
     ax = axes[0, 2]
     if "mesh_rms_mm" in history and len(history["mesh_rms_mm"]):
         ax.plot(t, history["mesh_rms_mm"], label="mesh rms error (mm)")
     ax.plot(t, history["e_d_mm"], label="||e_d|| grasp (mm)")
     ax.set_title("manipulation error")
-    ax.legend()
+    for ax in axes[0, 1:]:  # where controller.law = local_jacobian probes, steps and polishes
+        _shade_phases(ax, t, history.get("phase", []))
+        ax.legend()
     ax = axes[1, 0]
     ax.plot(t, 1e3 * np.asarray(history["speed"]), label="speed (mm/s)")
     ax2 = ax.twinx()

@@ -159,7 +159,7 @@ def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: Mo
         law.set_goal(goal.cloud_base)
 
     history = {key: [] for key in ("t", "e_s", "z", "cd_mm", "true_cd_mm", "e_x", "mesh_rms_mm", "e_d_mm", "speed",
-                                   "points", "holding", "theta_min", "theta_max", "grasp")}
+                                   "points", "holding", "theta_min", "theta_max", "grasp", "phase")}
     truth = GroundTruth(cell, goal, scenario.goal_frames)
     converge_time = float("nan")
     n_steps = int(round(scenario.duration * rate))
@@ -168,6 +168,7 @@ def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: Mo
         pts = transform_points(T_cb, pts_cam)
         ee = np.stack([cell.gripper_pose(i) for i in range(k)])
         theta = (float("nan"), float("nan"))
+        phase = ""  # the law's phase (controller.law = local_jacobian: probe, step, polish, done)
         if controller in ("cartesian", "online_basis"):
             twists, e_norm, z_norm, holding = law.step(pts, pix, ee)
         else:
@@ -179,6 +180,7 @@ def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: Mo
             if st is not None:
                 e_norm, z_norm = float(np.linalg.norm(st.e_s)), float(np.linalg.norm(st.z))
                 theta = (float(st.theta.min()), float(st.theta.max()))
+                phase = st.phase
                 if st.converged and np.isnan(converge_time):
                     converge_time = step * dt
         cell.command(twists)
@@ -192,6 +194,7 @@ def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: Mo
         history["speed"].append(float(np.linalg.norm(twists[:, :3], axis=1).max()))
         history["points"].append(len(pts))
         history["holding"].append(holding)
+        history["phase"].append(phase)
         history["grasp"].append(np.array([g.position for g in cell.grippers]).ravel().tolist())
         cell.step(dt)
         if progress is not None:

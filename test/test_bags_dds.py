@@ -201,5 +201,10 @@ def test_bag_played_into_servo_node_gives_the_twists_of_offline_replay(ros, tmp_
     assert len(matched) >= 0.9 * len(ticks)
     moving = sum(np.linalg.norm(t[:3]) > 1e-3 for t, _ in matched)
     assert moving >= 10
-    diff = max(np.abs(a - b).max() for a, b in matched)
-    assert diff < 1e-9, f"largest twist difference {diff:.3e} m/s over {len(matched)} ticks"
+    # the same inputs give the same twists: replayed on exactly the cloud and pose servo_node ticked
+    # on (a pose delivered after the cloud that follows it in the bag makes servo_node tick on the
+    # previous pose, where the one-per-cloud replay takes the newest; measured once: 3e-4 m/s)
+    exact = replay_bag(bag, values, statuses=ticks)
+    assert exact.inputs == [s["inputs"] for s in ticks]
+    diff = max(np.abs(np.array(s["twist"]) - b).max() for s, b in zip(ticks, exact.twists))
+    assert diff < 1e-9, f"largest twist difference {diff:.3e} m/s over {len(ticks)} ticks"

@@ -72,8 +72,10 @@ def _read(bag: Path, out: "Replay") -> list:
     return messages
 
 
-def replay_bag(bag, values: dict | None = None, mode: str = "auto") -> Replay:
-    """mode: 'status', 'cloud' or 'auto' ('status' when the bag has servo_node's inputs)."""
+def replay_bag(bag, values: dict | None = None, mode: str = "auto", statuses: list | None = None) -> Replay:
+    """mode: 'status', 'cloud' or 'auto' ('status' when the bag has servo_node's inputs).
+    statuses: servo_node `~/status` dicts (with `inputs`) seen elsewhere, e.g. live over DDS, to
+    tick on instead of the bag's own (mode 'status')."""
     bag = Path(bag)
     if values is None:
         values = load_yaml(bag / PARAMS_FILE) if (bag / PARAMS_FILE).exists() else {}
@@ -84,6 +86,8 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto") -> Replay:
     servo = ShapeServo(config)
     out = Replay()
     messages = _read(bag, out)
+    if statuses is not None:
+        mode = "status"
     if mode == "auto":  # reads statuses only up to the first one that carries servo_node's inputs
         mode = "status" if any("inputs" in json.loads(TYPESTORE.deserialize_cdr(raw, msgtype).data)
                                for _, topic, msgtype, raw in messages if topic.endswith("servo_node/status")) \
@@ -95,6 +99,10 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto") -> Replay:
     clouds, poses = _Recent(), _Recent()
     started_from = None
     pending = deque()  # (stamp, status) not yet ticked
+    outside = {}  # cloud stamp -> the given statuses that ticked on it
+    for status in statuses or []:
+        if "inputs" in status:
+            outside.setdefault(status["inputs"][0], []).append(status)
     last_tick = None  # header stamp (ns) of the last cloud that ticked
 
     def tick(stamp, cloud_stamp, pose_stamp):
@@ -116,6 +124,21 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto") -> Replay:
         out.start_inputs = [cloud_stamp, pose_stamp]
         return True
 
+    def tick_pending(stamp, started_from):
+        """Tick the pending statuses in order, each once its inputs have been read (topics may arrive
+        out of order; after 1 s a status whose inputs never came is dropped); returns started_from."""
+        while pending:
+            when, status = pending[0]
+            needed = [status["inputs"]] + ([status["start_inputs"]] if status["start_inputs"] != started_from else [])
+            if not all(c in clouds and p in poses for c, p in needed):
+                if stamp - when < 1e9:
+                    break  # wait for the inputs
+            elif status["start_inputs"] == started_from or start(*status["start_inputs"]):
+                started_from = status["start_inputs"]  # servo_node (re)started from these inputs
+                tick(when, *status["inputs"])
+            pending.popleft()
+        return started_from
+
     for stamp, topic, msgtype, raw in messages:
         if not (topic == "points" or topic.endswith(("/points", "goal_points", "ee_pose", "servo_node/status"))):
             continue
@@ -131,6 +154,7 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto") -> Replay:
             out.clouds += 1
             key = stamp_ns(msg.header) or stamp  # unstamped clouds: receive time
             clouds.put(key, pts)  # camera frame, as servo_node keeps them
+            pending.extend((stamp, status) for status in outside.pop(key, []))
             if out.mode == "cloud" and poses and servo.goal_points is not None and \
                     cloud_tick_due(key, last_tick, config.rate_hz):
                 pose_key = next(reversed(poses))
@@ -142,20 +166,13 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto") -> Replay:
         elif topic.endswith("ee_pose"):
             p, q = msg.pose.position, msg.pose.orientation
             poses.put(stamp_ns(msg.header), pose_matrix([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])[None])
-        elif out.mode == "status":
+        elif out.mode == "status" and statuses is None:
             status = json.loads(msg.data)
             if "inputs" in status:
                 pending.append((stamp, status))
-        while pending:  # statuses in order, each once its inputs have been read (topics may arrive out of order)
-            when, status = pending[0]
-            needed = [status["inputs"]] + ([status["start_inputs"]] if status["start_inputs"] != started_from else [])
-            if not all(c in clouds and p in poses for c, p in needed):
-                if stamp - when < 1e9:
-                    break  # wait for the inputs
-            elif status["start_inputs"] == started_from or start(*status["start_inputs"]):
-                started_from = status["start_inputs"]  # servo_node (re)started from these inputs
-                tick(when, *status["inputs"])
-            pending.popleft()
+        started_from = tick_pending(stamp, started_from)
+    if statuses is not None:  # the last ones may wait for inputs that came after their cloud
+        tick_pending(messages[-1][0] + 10**9, started_from)
     return out
 
 

@@ -131,6 +131,13 @@ class AdaptiveRobustController:
         """(m,) feature rate the law's model predicts for the command v: W H^T v."""
         return self.theta / self.A * (self.H.T @ v)
 
+    def _update_z(self, e: np.ndarray):
+        """The dynamic extension z <- (1 - q) z + q e; z = e at the first tick and without the robust terms."""
+        if self.z is None or not self.gains.robust:
+            self.z = e.copy()
+        else:
+            self.z = (1.0 - self.gains.q) * self.z + self.gains.q * e
+
     def _saturate(self, v: np.ndarray) -> tuple[np.ndarray, float]:
         per = v.reshape(-1, self.rows_per_point)
         lin = np.linalg.norm(per[:, :3], axis=1).max()
@@ -149,10 +156,7 @@ class AdaptiveRobustController:
         s = np.asarray(s, dtype=float)
         e = s - self.s_star
         g = self.gains
-        if self.z is None or not g.robust:
-            self.z = e.copy()
-        else:
-            self.z = (1.0 - g.q) * self.z + g.q * e
+        self._update_z(e)
         if self.e0_norm is None:
             self.e0_norm = max(float(np.linalg.norm(e)), 1e-12)
         wt = self.theta / self.A  # diagonal of W^T

@@ -15,13 +15,12 @@ falling, then refines with a Jacobian measured where the manipulation points are
    An error ||e_w||^2 (less its expected noise) lower by more than the noise of that comparison
    (one standard deviation) is accepted: the new x_0, J corrected along d by Broyden's update, the
    radius doubled, the next step. Otherwise the radius halves.
-3. polish: once a step would be under min_step, continuous
-   Gauss-Newton on the last J, which averages the noise over time as single steps cannot, within
-   max_step of x_0, until the points move less than stall_motion over stall_window, or for
-   polish_time. Then, if that moved the points more than probe_step and rounds are left, probe
-   there (1.); else done.
+3. polish: once a step would be under min_step, continuous Gauss-Newton on the last J, which
+   averages the noise over time as single steps cannot, within max_step of x_0, until the points
+   move less than stall_motion over stall_window, or for polish_time. Then, if that moved the
+   points more than probe_step and rounds are left, probe there (1.); else done.
 
-Every move is position control towards a target, at most safety.max_linear_speed. Nothing goes
+Every move is position control towards a target, at most safety.max_linear_speed. No step ends
 further than max_travel from where refinement began (probe poses add up to sqrt(3) probe_step).
 A disturbance that resumes the servo after it is done starts over with the paper's law.
 """
@@ -304,7 +303,7 @@ class LocalJacobianController(AdaptiveRobustController):
             return state
         s = np.asarray(s, dtype=float)
         e = s - self.s_star
-        self.z = (1.0 - self.gains.q) * self.z + self.gains.q * e
+        self._update_z(e)
         self._z_norms.append(float(np.linalg.norm(self.z)))
         if self.phase == "polish":
             self._recent_grasp.append(grasp)

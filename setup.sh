@@ -1,11 +1,41 @@
 #!/usr/bin/env bash
-# One-time set-up on a fresh Debian/Ubuntu machine with Python 3 and pip: system library for
-# Open3D, the ROS 2 Jazzy Python wheels (rclpy + Fast DDS + common messages), this package.
+# One-time set-up on a fresh Debian/Ubuntu machine: the system library Open3D needs, then a
+# project virtual environment .venv (so a stock, PEP 668 "externally managed" python3 works)
+# holding the ROS 2 Jazzy Python wheels (rclpy + Fast DDS + common messages), the Python
+# dependencies and this package (editable). Where ROS 2 Jazzy is installed and sourced, the venv
+# sees its rclpy (system site packages) and the PyPI ROS wheels are not installed.
+# PYTHON=/path/to/python3 picks the interpreter (default: python3 on PATH).
 set -euo pipefail
 cd "$(dirname "$0")"
-if ! ldconfig -p 2>/dev/null | grep -q libusb-1.0; then
-  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
-  $SUDO apt-get update -qq && $SUDO apt-get install -y -qq libusb-1.0-0 >/dev/null
+PYTHON="${PYTHON:-python3}"
+SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+apt_packages=()
+ldconfig -p 2>/dev/null | grep -q libusb-1.0 || apt_packages+=(libusb-1.0-0)
+"$PYTHON" -c "import ensurepip, venv" 2>/dev/null || apt_packages+=(python3-venv)
+if [ ${#apt_packages[@]} -gt 0 ]; then
+  echo "setup: apt-get install ${apt_packages[*]}"
+  $SUDO apt-get update -qq && $SUDO apt-get install -y -qq "${apt_packages[@]}" >/dev/null
 fi
-python3 -m pip install -q -r requirements.txt
-python3 -m pip install -q -e . --no-deps
+
+ros_from_system=0
+if [ "${ROS_DISTRO:-}" = "jazzy" ] && "$PYTHON" -c "import rclpy" 2>/dev/null; then
+  ros_from_system=1
+fi
+if [ ! -x .venv/bin/python ]; then
+  if [ $ros_from_system -eq 1 ]; then
+    echo "setup: ROS 2 Jazzy is sourced: .venv uses its rclpy (system site packages)"
+    "$PYTHON" -m venv --system-site-packages .venv
+  else
+    "$PYTHON" -m venv .venv
+  fi
+fi
+VPY=.venv/bin/python
+"$VPY" -m pip install -q --upgrade pip
+if [ $ros_from_system -eq 1 ]; then
+  grep -v '^ros-jazzy-' requirements.txt > .venv/requirements-no-ros.txt
+  "$VPY" -m pip install -q -r .venv/requirements-no-ros.txt
+else
+  "$VPY" -m pip install -q -r requirements.txt
+fi
+"$VPY" -m pip install -q -e . --no-deps
+echo "setup: done; the package runs as .venv/bin/python -m modal_servo (or .venv/bin/modal-servo)"

@@ -151,6 +151,34 @@ def cmd_conditioning(args) -> int:
     return 0
 
 
+# ---- sweep (randomized cells, core loop) -------------------------------------------------------
+def cmd_sweep(args) -> int:
+    from .sweep import format_tables, run_sweep, shipped_values, write_outputs
+
+    if args.runs is not None and args.runs < 1:
+        raise ValueError("--runs must be at least 1")
+    runs = args.runs or (6 if args.quick else 60)
+    duration = args.duration or (12.0 if args.quick else 15.0)
+    values = shipped_values()
+    values.update(_servo_overrides(args))
+    bar = Progress(f"sweep ({runs} cells, {duration:.0f} s each)")
+
+    def progress(fraction, record):
+        d = record["draw"]
+        text = (f"last: run {d['run']} {d['kind']}{d['points']} "
+                + ("error" if "error" in record else f"tail CD {record['tail_cd_mm']:.2f} mm"))
+        bar(fraction, text)
+
+    summary, records = run_sweep(runs, args.seed, duration, values, workers=args.workers, progress=progress)
+    bar.done()
+    print(format_tables(summary, records))
+    write_outputs(summary, records, args.json, args.png)
+    for path in (args.json, args.png):
+        if path:
+            print(f"wrote {path}")
+    return 0
+
+
 # ---- demo, bench, replay, report: in their own modules ------------------------------------------
 def cmd_demo(args) -> int:
     from .demo import run_demo
@@ -223,6 +251,19 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--set", action="append", metavar="NAME=VALUE",
                     help="override one servo parameter in every case (e.g. controller.k_s=0.5)")
     sp.set_defaults(func=cmd_study)
+
+    sp = sub.add_parser("sweep", help="the shipped defaults on randomized simulated cells (object, camera, "
+                                      "point stream, latency, robot lag): success rate, runaways, tail CD")
+    sp.add_argument("--runs", type=int, default=None, help="number of cells (default 60; --quick: 6)")
+    sp.add_argument("--seed", type=int, default=0, help="seed of the draws (same seed, same cells)")
+    sp.add_argument("--duration", type=float, default=None, help="simulated seconds per run (default 15; "
+                                                                  "--quick: 12)")
+    sp.add_argument("--quick", action="store_true", help="6 short runs (a few minutes)")
+    sp.add_argument("--workers", type=int, default=2, help="processes running cells in parallel")
+    sp.add_argument("--json")
+    sp.add_argument("--png")
+    servo_args(sp)
+    sp.set_defaults(func=cmd_sweep)
 
     sp = sub.add_parser("conditioning", help="simulation: how well the features see the goal and how fast "
                                              "the paper's law converges along each grasp motion")

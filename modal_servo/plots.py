@@ -125,3 +125,35 @@ def plot_study(studies: list, path):
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def plot_sweep(records: list, summary: dict, path):
+    """Sweep: each run's noise-free tail CD (mm) by object and grasp points, and success by condition."""
+    plt = _pyplot()
+    from .sweep import SUCCESS_CD_MM, by_condition
+
+    ok = [r for r in records if "error" not in r]
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.5))
+    kinds = sorted({r["draw"]["kind"] for r in ok})
+    for r in ok:
+        d = r["draw"]
+        x = kinds.index(d["kind"]) + 0.25 * (d["points"] - 2) + np.random.default_rng(d["run"]).uniform(-0.06, 0.06)
+        ax.scatter(x, r["tail_cd_mm"], c=f"C{d['points'] - 1}", marker="x" if r["runaway"] else "o", s=22)
+    for k in (1, 2, 3):
+        ax.scatter([], [], c=f"C{k - 1}", label=f"{k} grasp point{'s' if k > 1 else ''}")
+    ax.axhline(SUCCESS_CD_MM, color="k", lw=0.8, ls="--")
+    ax.set_xticks(range(len(kinds)), kinds)
+    ax.set_yscale("log")
+    ax.set_ylabel("tail noise-free surface CD (mm)")
+    ax.set_title(f"{summary['runs']} randomized cells: success {100 * summary['success_rate']:.0f}%")
+    ax.legend(fontsize=8)
+    rows = by_condition(records)
+    labels = [f"{name}: {value} ({n})" for name, value, n, _, _ in rows]
+    bx.barh(range(len(rows)), [100 * rate for _, _, _, rate, _ in rows], color="C0")
+    bx.set_yticks(range(len(rows)), labels, fontsize=7)
+    bx.invert_yaxis()
+    bx.set_xlabel("success (%)")
+    bx.set_xlim(0, 100)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

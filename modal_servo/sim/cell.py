@@ -46,9 +46,10 @@ class SimulatedCell:
 
     def __init__(self, obj: DeformableObject, camera: CameraSpec = CameraSpec(), formulation="neohookean",
                  max_linear_speed=0.05, max_angular_speed=0.5, command_timeout=0.5, seed=0,
-                 events: list | None = None):
+                 events: list | None = None, solver_tolerance: float = 5e-5):
         self.object = obj
-        self.solver = QuasiStaticSolver(obj.nodes, obj.tets, obj.young_modulus, obj.poisson_ratio, formulation)
+        self.solver = QuasiStaticSolver(obj.nodes, obj.tets, obj.young_modulus, obj.poisson_ratio, formulation,
+                                        tolerance=solver_tolerance)
         self.camera = DepthCamera(camera, seed=seed)
         self.faces = boundary_faces(obj.tets)
         self.max_linear_speed = max_linear_speed

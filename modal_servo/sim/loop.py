@@ -11,6 +11,7 @@ from ..frames import transform_points
 from ..graph import ModalGraph, build_graph
 from ..metrics import chamfer_distance, mesh_error, oscillation_amplitude
 from ..servo import ShapeServo
+from .effects import CellEffects, EffectsRuntime
 from .scenario import Scenario, make_events
 
 
@@ -95,6 +96,7 @@ class RunResult:
     final_mean_cd_mm: float = float("nan")  # CD of the per-pixel mean of the last frames vs the goal
     goal_cloud: np.ndarray | None = None
     final_cloud: np.ndarray | None = None
+    goal_grasp: np.ndarray | None = None  # (k, 3) m, where the grasp points were at the goal
 
     def final(self, key: str, tail_ticks: int = 15) -> float:
         v = np.asarray(self.history[key], dtype=float)[-tail_ticks:]
@@ -125,10 +127,12 @@ class RunResult:
 
 
 def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: ModalGraph | None = None,
-                 controller: str = "modal", progress=None, stop_on_convergence: bool = False) -> RunResult:
+                 controller: str = "modal", progress=None, stop_on_convergence: bool = False,
+                 effects: CellEffects | None = None) -> RunResult:
     """Run one scenario to its duration. controller: 'modal' | 'modal_plain' | 'cartesian' | 'online_basis'.
 
     progress: optional callable(fraction, history) called every tick.
+    effects: the point stream, cloud latency and robot tracking of a real cell (default: none).
     """
     t_wall = time.perf_counter()
     values = dict(scenario.servo)
@@ -145,6 +149,7 @@ def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: Mo
     dt = 1.0 / rate
     T_cb = cell.camera_to_base
     k = len(cell.grippers)
+    real = EffectsRuntime(effects or CellEffects(), k, scenario.seed)
 
     if controller == "cartesian":
         from ..baselines.cartesian import CartesianDiminishingRigidity
@@ -164,7 +169,7 @@ def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: Mo
     converge_time = float("nan")
     n_steps = int(round(scenario.duration * rate))
     for step in range(n_steps):
-        pts_cam, pix = cell.observe()
+        pts_cam, pix = real.delayed(real.stream(*cell.observe()))
         pts = transform_points(T_cb, pts_cam)
         ee = np.stack([cell.gripper_pose(i) for i in range(k)])
         theta = (float("nan"), float("nan"))
@@ -183,7 +188,7 @@ def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: Mo
                 phase = st.phase
                 if st.converged and np.isnan(converge_time):
                     converge_time = step * dt
-        cell.command(twists)
+        cell.command(real.actuate(twists, dt))
         for key, value in truth.frame(pts_cam, pix).items():
             history[key].append(value)
         history["t"].append(step * dt)
@@ -202,4 +207,5 @@ def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: Mo
         if stop_on_convergence and not np.isnan(converge_time):
             break
     return RunResult(scenario.name, controller, not np.isnan(converge_time), converge_time, history,
-                     time.perf_counter() - t_wall, truth.mean_cd_mm(), goal.cloud_base, truth.mean_cloud())
+                     time.perf_counter() - t_wall, truth.mean_cd_mm(), goal.cloud_base, truth.mean_cloud(),
+                     goal.grasp_positions)

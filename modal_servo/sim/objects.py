@@ -129,7 +129,30 @@ def liver(center=(0.0, 0.0, 0.0), size=(0.14, 0.09, 0.05), grasp_count=1, young_
 OBJECTS = {"sheet": sheet, "wire": wire, "tube": tube, "block": block, "liver": liver}
 
 
-def make_object(kind: str, **kwargs) -> DeformableObject:
+def regrasp(obj: DeformableObject, grasp_at) -> DeformableObject:
+    """The object grasped at other points: grasp_at (k, 3) are fractions of its bounding box from its
+    centre (-0.5..0.5 per axis); each grasp is the nearest free node and the free nodes within
+    10 % of the box's largest side (6-15 mm) around it."""
+    frac = np.asarray(grasp_at, float).reshape(-1, 3)
+    lo, hi = obj.nodes.min(axis=0), obj.nodes.max(axis=0)
+    targets = 0.5 * (lo + hi) + frac * (hi - lo)
+    radius = float(np.clip(0.1 * (hi - lo).max(), 0.006, 0.015))
+    free = np.flatnonzero(~obj.fixed)
+    points, groups = [], []
+    for target in targets:
+        centre = obj.nodes[free[np.argmin(np.linalg.norm(obj.nodes[free] - target, axis=1))]]
+        groups.append(free[np.linalg.norm(obj.nodes[free] - centre, axis=1) <= radius])
+        points.append(centre)
+    taken = np.concatenate(groups)
+    if len(np.unique(taken)) < len(taken):
+        raise ValueError("object.grasp_at: two grasps share nodes; place them further apart")
+    return DeformableObject(obj.name, obj.nodes, obj.tets, obj.young_modulus, obj.poisson_ratio, obj.fixed, groups,
+                            np.array(points))
+
+
+def make_object(kind: str, grasp_at=None, **kwargs) -> DeformableObject:
+    """An object of `kind` (OBJECTS) with its own keyword arguments; grasp_at: see `regrasp`."""
     if kind not in OBJECTS:
         raise ValueError(f"object.kind must be one of {sorted(OBJECTS)}, got {kind!r}")
-    return OBJECTS[kind](**kwargs)
+    obj = OBJECTS[kind](**kwargs)
+    return obj if grasp_at is None else regrasp(obj, grasp_at)

@@ -41,6 +41,7 @@ class Scenario:
     reachable: bool = True
     formulation: str = "neohookean"
     seed: int = 0
+    solver_tolerance: float = 5e-5  # m, FEM Newton step at which equilibrium is reached
 
     @classmethod
     def from_dict(cls, d: dict) -> "Scenario":
@@ -66,7 +67,8 @@ class Scenario:
         obj = make_object(kind, **obj_kw)
         cam_kw = {k: tuple(v) if isinstance(v, list) else v for k, v in self.camera.items()}
         return SimulatedCell(obj, CameraSpec(**cam_kw), formulation=self.formulation,
-                             seed=self.seed if seed is None else seed, events=make_events(self.events))
+                             seed=self.seed if seed is None else seed, events=make_events(self.events),
+                             solver_tolerance=self.solver_tolerance)
 
     def goal_poses(self, cell: SimulatedCell):
         """Target gripper positions (k, 3) and rotations (k, 3, 3) or None."""

@@ -1,0 +1,210 @@
+"""`modal-servo sweep`: the shipped servo defaults on randomized simulated cells.
+
+Each run draws a cell (modal_servo.sim.random_cell), makes a reachable goal the paper's way, and
+runs the core loop with config/servo.yaml as shipped, changing only what a user sets for a cell:
+the frames (here the camera pose, known exactly), the rate and the speed cap. The score of a run
+is the noise-free surface Chamfer distance (simulation truth), never the noisy cloud's.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+SUCCESS_CD_MM = 2.0  # success: median noise-free surface CD over the tail <= this
+TAIL_S = 5.0  # s, the tail over which a run is judged
+RUNAWAY_MM = 10.0  # a manipulation point ever this much further from its goal than at the start
+POINT_SHARES = (0.5, 0.25, 0.25)  # share of runs with 1, 2, 3 grasp points
+
+
+def plan_draws(runs: int, seed: int, duration: float) -> list[dict]:
+    """`runs` cells from one seed; grasp-point counts in POINT_SHARES, interleaved."""
+    from .sim.random_cell import draw_cell
+
+    rng = np.random.default_rng(seed)
+    counts = np.round(np.cumsum(POINT_SHARES) * runs).astype(int)
+    points = [1 + int(np.searchsorted(counts, i, side="right")) for i in range(runs)]
+    order = np.argsort([(i * 0.618034) % 1.0 for i in range(runs)], kind="stable")
+    return [dict(draw_cell(rng, points[i], duration), run=int(j)) for j, i in enumerate(order)]
+
+
+def run_one(draw: dict, servo_values: dict) -> dict:
+    """One sweep run: the draw's cell with `servo_values`; returns the run's record (JSON-ready)."""
+    from .sim.fem import InversionError
+    from .sim.loop import run_scenario
+    from .sim.random_cell import cell_from_draw
+
+    draw = dict(draw)
+    values = dict(servo_values)
+    values["safety.max_linear_speed"] = draw["max_linear_speed"]
+    values["controller.stop_on_convergence"] = values.get("controller.stop_on_convergence", True)
+    t0 = time.perf_counter()
+    for attempt in range(4):  # a goal the object cannot take without tearing: a smaller move
+        scenario, effects = cell_from_draw(draw)
+        try:
+            result = run_scenario(scenario, values, effects=effects)
+            break
+        except InversionError:
+            draw["goal_translation"] = (0.6 * np.asarray(draw["goal_translation"])).tolist()
+    else:
+        return {"draw": draw, "error": "goal not reachable without inverting the mesh"}
+    return dict(score_run(result), draw=draw, wall_seconds=time.perf_counter() - t0)
+
+
+def score_run(result) -> dict:
+    """Per-run metrics of a RunResult (see the README's sweep section); distances in mm."""
+    h = result.history
+    t = np.asarray(h["t"])
+    cd = np.asarray(h["true_cd_mm"])
+    tail = t >= t[-1] - TAIL_S
+    grasp = np.asarray(h["grasp"]).reshape(len(t), -1, 3)
+    goal = result.goal_grasp  # (k, 3) m
+    dist = np.linalg.norm(grasp - goal, axis=2)  # (T, k) m
+    excess = (dist - dist[0]).max() * 1e3
+    below = np.flatnonzero(cd <= SUCCESS_CD_MM)
+    holding = np.asarray(h["holding"], dtype=object)
+    speed = np.asarray(h["speed"])
+    i_tail = np.flatnonzero(tail)[0]
+    tail_cd = float(np.median(cd[tail]))
+    return {
+        "success": bool(tail_cd <= SUCCESS_CD_MM),
+        "tail_cd_mm": tail_cd,
+        "initial_cd_mm": float(cd[0]),
+        "time_to_2mm_s": float(t[below[0]]) if len(below) else None,
+        "runaway": bool(excess > RUNAWAY_MM),
+        "max_excess_distance_mm": float(excess),
+        "gated_fraction": float(np.mean([str(w).startswith("gated") for w in holding])),
+        "tail_median_speed_mm_s": float(1e3 * np.median(speed[tail])),
+        "tail_grasp_drift_mm": float(1e3 * np.linalg.norm(grasp[-1] - grasp[i_tail], axis=1).max()),
+        "final_grasp_error_mm": float(1e3 * dist[-1].max()),
+        "converged": bool(result.converged),
+        "holding_last": str(holding[-1]),
+    }
+
+
+def summarize(records: list[dict]) -> dict:
+    ok = [r for r in records if "error" not in r]
+    by_points = {}
+    for k in ("1", "2", "3"):
+        sel = [r["success"] for r in ok if str(r["draw"]["points"]) == k]
+        by_points[k] = float(np.mean(sel)) if sel else None
+    winners = [r for r in ok if r["success"]]
+    return {
+        "runs": len(records),
+        "success_rate": float(np.mean([r["success"] for r in ok])) if ok else 0.0,
+        "success_rate_by_points": by_points,
+        "runaways": int(sum(r["runaway"] for r in ok)),
+        "p90_tail_cd_mm": float(np.percentile([r["tail_cd_mm"] for r in ok], 90)) if ok else None,
+        "median_tail_cd_mm": float(np.median([r["tail_cd_mm"] for r in ok])) if ok else None,
+        "gated_fraction_clean": float(np.mean([r["gated_fraction"] for r in ok])) if ok else None,
+        "median_tail_speed_success_mm_s": float(np.median([r["tail_median_speed_mm_s"] for r in winners]))
+        if winners else None,
+        "errors": len(records) - len(ok),
+    }
+
+
+def by_condition(records: list[dict]) -> list[tuple[str, str, int, float, float]]:
+    """(condition, value, runs, success rate, median tail CD mm) rows."""
+    ok = [r for r in records if "error" not in r]
+    conditions = {
+        "points": lambda d: str(d["points"]),
+        "object": lambda d: d["kind"],
+        "stream": lambda d: d["stream"],
+        "latency": lambda d: f"{d['latency_ticks']} ticks",
+        "robot lag": lambda d: "< 50 ms" if d["robot_lag"] < 0.05 else ">= 50 ms",
+        "scale": lambda d: "< 1" if d["scale"] < 1 else ">= 1",
+    }
+    rows = []
+    for name, key in conditions.items():
+        groups: dict[str, list] = {}
+        for r in ok:
+            groups.setdefault(key(r["draw"]), []).append(r)
+        for value in sorted(groups):
+            g = groups[value]
+            rows.append((name, value, len(g), float(np.mean([r["success"] for r in g])),
+                         float(np.median([r["tail_cd_mm"] for r in g]))))
+    return rows
+
+
+def format_tables(summary: dict, records: list[dict]) -> str:
+    lines = ["run  object  k  stream   lat  lag_ms  scale  stiff  tail_CD_mm  2mm_at_s  gated  "
+             "speed_mm_s  drift_mm  result"]
+    for r in records:
+        d = r["draw"]
+        if "error" in r:
+            lines.append(f"{d['run']:3d}  {d['kind']:6s}  {d['points']}  error: {r['error']}")
+            continue
+        t2 = f"{r['time_to_2mm_s']:.1f}" if r["time_to_2mm_s"] is not None else "-"
+        lines.append(f"{d['run']:3d}  {d['kind']:6s}  {d['points']}  {d['stream']:7s}  {d['latency_ticks']:3d}  "
+                     f"{1e3 * d['robot_lag']:6.0f}  {d['scale']:5.2f}  {d['stiffness']:5.2f}  "
+                     f"{r['tail_cd_mm']:10.2f}  {t2:>8s}  {r['gated_fraction']:5.2f}  "
+                     f"{r['tail_median_speed_mm_s']:10.2f}  {r['tail_grasp_drift_mm']:8.2f}  "
+                     f"{'ok' if r['success'] else 'FAIL'}{' RUNAWAY' if r['runaway'] else ''}")
+    lines.append("")
+    lines.append("condition  value      runs  success  median_tail_CD_mm")
+    for name, value, n, rate, cd in by_condition(records):
+        lines.append(f"{name:10s} {value:10s} {n:4d}  {100 * rate:6.0f}%  {cd:8.2f}")
+    s = summary
+    bp = s["success_rate_by_points"]
+    lines.append("")
+    lines.append(f"success {100 * s['success_rate']:.0f}% of {s['runs']} (1 point: {_pct(bp['1'])}, 2: "
+                 f"{_pct(bp['2'])}, 3: {_pct(bp['3'])}); runaways {s['runaways']}; tail CD (noise-free) median "
+                 f"{_num(s['median_tail_cd_mm'])} mm, p90 {_num(s['p90_tail_cd_mm'])} mm; gated "
+                 f"{100 * (s['gated_fraction_clean'] or 0):.1f}% of ticks; tail speed of successful runs "
+                 f"{_num(s['median_tail_speed_success_mm_s'])} mm/s")
+    return "\n".join(lines)
+
+
+def _pct(x):
+    return "-" if x is None else f"{100 * x:.0f}%"
+
+
+def _num(x):
+    return "-" if x is None else f"{x:.2f}"
+
+
+def _worker(job):
+    draw, values = job
+    return run_one(draw, values)
+
+
+def run_sweep(runs: int, seed: int, duration: float, servo_values: dict, workers: int = 2,
+              progress=None) -> tuple[dict, list[dict]]:
+    """Run `runs` randomized cells (in `workers` processes); returns (summary, records by run)."""
+    draws = plan_draws(runs, seed, duration)
+    jobs = [(d, servo_values) for d in draws]
+    records = []
+    if workers <= 1:
+        for i, job in enumerate(jobs):
+            records.append(_worker(job))
+            if progress:
+                progress(len(records) / len(jobs), records[-1])
+    else:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(workers) as pool:
+            for rec in pool.imap_unordered(_worker, jobs):
+                records.append(rec)
+                if progress:
+                    progress(len(records) / len(jobs), rec)
+    records.sort(key=lambda r: r["draw"]["run"])
+    return summarize(records), records
+
+
+def shipped_values() -> dict:
+    """config/servo.yaml as shipped (flat dotted names)."""
+    from .config import config_dir, load_yaml
+
+    return load_yaml(config_dir() / "servo.yaml")
+
+
+def write_outputs(summary: dict, records: list[dict], json_path=None, png_path=None):
+    if json_path:
+        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+        Path(json_path).write_text(json.dumps({"summary": summary, "runs": records}, indent=2, default=float) + "\n")
+    if png_path:
+        from .plots import plot_sweep
+
+        plot_sweep(records, summary, png_path)

@@ -35,7 +35,10 @@ servo_node:
       theta_max: 20.0
       rotation: false
       tick_on_cloud: false
-      law: paper
+      law: calibrated
+      time_constant: 0.1
+      noise_threshold: 1.0
+      converge_noise: 2.0
       converge_rel_tol: 0.1
       converge_speed: 0.05
       converge_ticks: 15
@@ -62,7 +65,8 @@ servo_node:
       whiten: true
     gate:
       enabled: true
-      count_jump: 0.3
+      count_jump: 0.15
+      count_sigma: 5.0
       innovation: 6.0
       extent_margin: 0.3
       extent_fraction: 0.05
@@ -74,6 +78,7 @@ servo_node:
       camera_to_base: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
       grasp_offset: [0.0, 0.0, 0.0]
     safety:
+      max_travel: 0.1
       max_linear_speed: 0.02
       max_angular_speed: 0.2
       cloud_timeout: 0.5

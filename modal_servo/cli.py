@@ -113,8 +113,9 @@ def cmd_run(args) -> int:
 def _print_summary(s: dict):
     print(f"{s['scenario']}: {'converged' if s['converged'] else 'not converged'}"
           + (f" at {s['converge_time_s']:.1f} s" if s['converged'] else ""))
-    print(f"  Chamfer distance {s['initial_cd_mm']:.2f} -> {s['final_cd_mm']:.2f} mm "
-          f"(per frame {s['final_frame_cd_mm']:.2f} mm, noise-free {s['final_true_cd_mm']:.2f} mm)")
+    print(f"  noise-free surface Chamfer distance {s['initial_true_cd_mm']:.2f} -> {s['final_true_cd_mm']:.2f} mm; "
+          f"camera cloud's {s['initial_cd_mm']:.2f} -> {s['final_cd_mm']:.2f} mm (per frame "
+          f"{s['final_frame_cd_mm']:.2f} mm)")
     print(f"  grasp error {s['final_grasp_error_mm']:.2f} mm, mesh rms {s['final_mesh_rms_mm']:.2f} mm, "
           f"max speed {1e3 * s['max_speed']:.1f} mm/s, {s['steps']} steps in {s['wall_seconds']:.1f} s")
 

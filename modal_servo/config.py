@@ -10,14 +10,14 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .controller import ControllerGains
+from .controller import ControllerGains, LoopCalibration
 from .features import NORMALIZATIONS, PropagationParams
 from .frames import POSE_MODES
 from .gate import GateParams
 from .graph import STIFFNESS_SCALES, GraphSpec
 from .local_jacobian import LocalJacobianParams
 
-LAWS = ("paper", "local_jacobian")
+LAWS = ("calibrated", "paper", "local_jacobian")
 LOCAL = LocalJacobianParams()  # defaults of local_jacobian.*
 
 INF = float("inf")
@@ -84,9 +84,17 @@ PARAMETERS = [
     Param("controller.rotation", False, "also command end-effector rotation (Section 7.3.7)", runtime=False),
     Param("controller.tick_on_cloud", False, "tick when a cloud arrives (at most controller.rate_hz; the "
           "timer then only holds still on stale input) instead of on the rate_hz timer", runtime=False),
-    Param("controller.law", "paper", "'paper': the adaptive robust law throughout; 'local_jacobian': the paper's "
-          "law until it stalls, then Gauss-Newton on a Jacobian measured by probing (local_jacobian.*; for "
-          "several grasp points, where the paper's law stalls millimetres short)", choices=LAWS, runtime=False),
+    Param("controller.law", "calibrated", "'calibrated': the paper's law with its gains set by "
+          "controller.time_constant and its command shrunk to zero at the measured noise floor; 'paper': the "
+          "paper's exact law (k_s, k_d as given); 'local_jacobian': the paper's law until it stalls, then "
+          "Gauss-Newton on a Jacobian measured by probing (local_jacobian.*)", choices=LAWS, runtime=False),
+    Param("controller.time_constant", 0.1, "calibrated law: nominal closed-loop time constant (s), of the model's fastest feature "
+          "motion; k_s and k_d keep their ratio", 0.05, 600.0, runtime=False),
+    Param("controller.noise_threshold", 1.0, "calibrated law: the command is scaled by (1 - this / rho)+, rho = "
+          "mean((z / sigma_z)^2) with sigma_z the noise of z, estimated online (rho is 1 at the noise floor)",
+          0.0, 100.0, runtime=False),
+    Param("controller.converge_noise", 2.0, "calibrated law: converged when rho, averaged over 1 s, stays below "
+          "this for controller.converge_ticks ticks", 0.1, 1e6, runtime=False),
     Param("controller.converge_rel_tol", 0.1, "converged when ||z|| < this x ||e_s(t0)|| ...", 0.0, 1.0),
     Param("controller.converge_speed", 0.05, "... and the unsaturated command speed < this (m/s) ...", 0.0, 10.0),
     Param("controller.converge_ticks", 15, "... for this many consecutive ticks", 1, 100000),
@@ -115,7 +123,10 @@ PARAMETERS = [
     )],
     # measurement gate (not in the paper: hold still on artifacts; gate.enabled false reproduces the paper)
     Param("gate.enabled", True, "hold still while a cloud looks like an artifact, not a shape change"),
-    Param("gate.count_jump", 0.3, "relative jump of the point count that flags an artifact", 0.01, 10.0),
+    Param("gate.count_jump", 0.15, "a point-count change smaller than this share of its recent median never "
+          "flags an artifact ...", 0.01, 10.0),
+    Param("gate.count_sigma", 5.0, "... nor one within this many robust standard deviations (1.4826 MAD) of "
+          "the recent counts", 0.0, 1000.0),
     Param("gate.innovation", 6.0, "feature change beyond this x its running mean (after the predicted one) "
           "flags an artifact", 1.0, 1000.0),
     Param("gate.extent_margin", 0.3, "points beyond the recent extent grown by this fraction of its size ...",
@@ -131,6 +142,8 @@ PARAMETERS = [
     Param("frames.grasp_offset", [0.0, 0.0, 0.0], "manipulation point in the end-effector frame (m)", -10.0, 10.0,
           runtime=False),
     # safety
+    Param("safety.max_travel", 0.10, "hold still once a manipulation point is this far (m) from where the "
+          "servo started; 0: no limit", 0.0, 100.0),
     Param("safety.max_linear_speed", 0.02, "hard cap on commanded linear speed (m/s)", 0.0, 1.0),
     Param("safety.max_angular_speed", 0.2, "hard cap on commanded angular speed (rad/s)", 0.0, 3.2),
     Param("safety.cloud_timeout", 0.5, "seconds without a fresh cloud before holding still", 0.01, 60.0),
@@ -220,6 +233,7 @@ class ServoConfig:
     values: dict = field(default_factory=lambda: validate({}))
     gate: GateParams = field(default_factory=GateParams)
     local_jacobian: LocalJacobianParams = field(default_factory=LocalJacobianParams)
+    calibration: LoopCalibration | None = field(default_factory=LoopCalibration)  # None unless law calibrated
 
     @property
     def rate_hz(self) -> float:
@@ -244,13 +258,18 @@ class ServoConfig:
                                     theta_max=v["controller.theta_max"])
         except ValueError as exc:
             raise ConfigError(str(exc)) from exc
-        gate = GateParams(enabled=v["gate.enabled"], count_jump=v["gate.count_jump"],
+        gate = GateParams(enabled=v["gate.enabled"], count_jump=v["gate.count_jump"], count_sigma=v["gate.count_sigma"],
                           innovation=v["gate.innovation"], extent_margin=v["gate.extent_margin"],
                           extent_fraction=v["gate.extent_fraction"], settle_ticks=v["gate.settle_ticks"],
                           max_hold=v["gate.max_hold"])
         local = LocalJacobianParams(**{name.split(".", 1)[1]: value for name, value in v.items()
                                        if name.startswith("local_jacobian.")})
-        return cls(graph, v["graph.stiffness_scale"], v["graph.pose_mode"], prop, gains, v, gate, local)
+        calibration = None
+        if v["controller.law"] == "calibrated":
+            calibration = LoopCalibration(time_constant=v["controller.time_constant"],
+                                          noise_threshold=v["controller.noise_threshold"],
+                                          converge_noise=v["controller.converge_noise"])
+        return cls(graph, v["graph.stiffness_scale"], v["graph.pose_mode"], prop, gains, v, gate, local, calibration)
 
 
 def config_dir() -> Path:

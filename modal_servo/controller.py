@@ -7,12 +7,25 @@ Discrete at rate f with one tick dt = 1/f seconds:
 The regressor uses the velocity actually applied after saturation, so a saturated command adapts
 only by what the robot really did (no wind-up), and theta is projected onto [theta_min, theta_max]
 so that no mode's command can flip sign.
+
+controller.law = calibrated (the default; `LoopCalibration`, not in the paper) keeps this law and
+changes two things a user's cell needs:
+- the gains are a closed-loop time constant: k_s and k_d are scaled together so that the model's
+  fastest feature rate, (k_s + k_d) sigma_max(H A^-1)^2, is 1 / time_constant, whatever the
+  graph's size, mass and stiffness scale or the object's size;
+- the command vanishes at the noise floor: with sigma the features' one-frame noise, estimated
+  online (feature_noise.py) and sigma_z that of the filter z, the command is scaled by the
+  positive-part James-Stein factor (1 - noise_threshold / rho)+, rho = mean((z / sigma_z)^2), so
+  an error that is all noise (rho about 1) moves nothing, and convergence is rho, averaged over
+  average_time, staying <= converge_noise for converge_ticks ticks.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .feature_noise import FeatureNoise
 
 
 @dataclass(frozen=True)
@@ -45,6 +58,21 @@ class ControllerGains:
         return 1.0 / (1.0 + self.k)
 
 
+@dataclass(frozen=True)
+class LoopCalibration:
+    """controller.law = calibrated: gains from a time constant, command and convergence at the noise floor."""
+
+    time_constant: float = 0.1  # s, of the model's fastest feature motion (the realised loop is slower)
+    noise_threshold: float = 1.0  # c of the command factor (1 - c / mean((z / sigma_z)^2))+
+    converge_noise: float = 2.0  # converged when rho, averaged over average_time, stays <= this
+    average_time: float = 1.0  # s
+    noise_window: int = 60  # ticks of second differences behind the noise estimate
+
+    def __post_init__(self):
+        if not (np.isfinite(self.time_constant) and self.time_constant > 0):
+            raise ValueError(f"controller.time_constant must be positive, got {self.time_constant}")
+
+
 @dataclass
 class ControllerState:
     s: np.ndarray  # (m,) current features
@@ -55,6 +83,7 @@ class ControllerState:
     v: np.ndarray  # (3k,) or (6k,) applied command (graph frame)
     saturation: float = 1.0  # factor applied to the raw command (1: not saturated)
     converged: bool = False
+    noise_ratio: float = float("nan")  # calibrated law: mean((z / sigma_z)^2), 1 at the noise floor
     phase: str = "paper"  # controller.law = local_jacobian: 'paper' | 'probe' | 'step' | 'polish' | 'done'
 
 
@@ -71,7 +100,11 @@ class ConvergenceRule:
 
     def update(self, e_norm: float, e0_norm: float, speed: float) -> bool:
         small = e_norm <= max(self.rel_tol * e0_norm, self.abs_tol)
-        self._count = self._count + 1 if (small and speed <= self.speed_tol) else 0
+        return self.count(small and speed <= self.speed_tol)
+
+    def count(self, small: bool) -> bool:
+        """One tick whose error is small (or not); converged after hold_ticks small ones in a row."""
+        self._count = self._count + 1 if small else 0
         return self._count >= self.hold_ticks
 
     def reset(self):
@@ -88,7 +121,8 @@ class AdaptiveRobustController:
 
     def __init__(self, H: np.ndarray, A: np.ndarray, s_star: np.ndarray, gains: ControllerGains,
                  rate_hz: float, max_linear_speed: float = 0.02, max_angular_speed: float = 0.2,
-                 convergence: ConvergenceRule | None = None, rotation: bool = False):
+                 convergence: ConvergenceRule | None = None, rotation: bool = False,
+                 calibration: LoopCalibration | None = None):
         H = np.asarray(H, dtype=float)
         if H.ndim != 2 or H.shape[1] != len(A) or H.shape[0] % 3:
             raise ValueError(f"H must be (3k or 6k, m) with m = {len(A)}, got {H.shape}")
@@ -98,6 +132,7 @@ class AdaptiveRobustController:
         self.A = np.asarray(A, dtype=float)
         self.gains = gains
         self.dt = 1.0 / rate_hz
+        self.rate_hz = float(rate_hz)
         self.max_linear_speed = float(max_linear_speed)
         self.max_angular_speed = float(max_angular_speed)
         self.convergence = convergence or ConvergenceRule()
@@ -105,6 +140,11 @@ class AdaptiveRobustController:
         if H.shape[0] % self.rows_per_point:
             raise ValueError(f"H has {H.shape[0]} rows, not a multiple of {self.rows_per_point}")
         self.s_star = np.asarray(s_star, dtype=float).copy()
+        self.calibration = calibration
+        # sigma_max(H A^-1)^2 over the translation rows: the model's fastest rate, 1/s per unit gain
+        linear = H.reshape(-1, self.rows_per_point, H.shape[1])[:, :3].reshape(-1, H.shape[1])
+        self.fastest_rate = np.linalg.norm(linear / self.A, 2) ** 2
+        self.noise = FeatureNoise(calibration.noise_window) if calibration is not None else None
         self.reset()
 
     def reset(self):
@@ -114,6 +154,8 @@ class AdaptiveRobustController:
         self.e0_norm = None
         self.convergence.reset()
         self.state = None
+        self.noise_ratio = float("nan")  # calibrated: rho = mean((z / sigma_z)^2)
+        self.average_ratio = float("nan")  # calibrated: rho averaged over average_time
 
     def set_goal(self, s_star: np.ndarray):
         self.s_star = np.asarray(s_star, dtype=float).copy()
@@ -122,6 +164,23 @@ class AdaptiveRobustController:
     def resume_threshold(self) -> float:
         """||z|| at which a converged servo is disturbed enough to move again (x resume_factor)."""
         return self.convergence.rel_tol * self.e0_norm
+
+    @property
+    def gain_scale(self) -> float:
+        """Factor on k_s and k_d: 1 (paper), or what makes the fastest model rate 1 / time_constant."""
+        if self.calibration is None:
+            return 1.0
+        g = self.gains
+        return 1.0 / (self.calibration.time_constant * (g.k_s + (g.k_d if g.robust else 0.0))
+                      * max(self.fastest_rate, 1e-300))
+
+    def disturbed(self, resume_factor: float) -> bool:
+        """After convergence: has the error grown enough to servo again? Paper: ||z|| beyond
+        resume_factor x the convergence threshold; calibrated: the whitened error beyond
+        resume_factor^2 x converge_noise."""
+        if self.calibration is not None and np.isfinite(self.noise_ratio):
+            return self.average_ratio > resume_factor ** 2 * self.calibration.converge_noise
+        return float(np.linalg.norm(self.z)) > resume_factor * self.resume_threshold()
 
     def resume(self):
         """Servo again after convergence (a disturbance)."""
@@ -160,7 +219,8 @@ class AdaptiveRobustController:
         if self.e0_norm is None:
             self.e0_norm = max(float(np.linalg.norm(e)), 1e-12)
         wt = self.theta / self.A  # diagonal of W^T
-        feedback = g.k_s * wt * self.z + (g.k_d * wt * e if g.robust else 0.0)
+        factor_noise = self._at_noise_floor(s, e)
+        feedback = factor_noise * self.gain_scale * (g.k_s * wt * self.z + (g.k_d * wt * e if g.robust else 0.0))
         v_raw = -self.H @ feedback
         if not np.all(np.isfinite(v_raw)):
             v_raw = np.zeros_like(v_raw)
@@ -169,6 +229,27 @@ class AdaptiveRobustController:
             Y = (self.H.T @ (-v)) / self.A  # diagonal of the regressor
             self.theta = np.clip(self.theta - self.dt / g.gamma * Y * e, g.theta_min, g.theta_max)
         speed = float(np.linalg.norm(v_raw.reshape(-1, self.rows_per_point)[:, :3], axis=1).max())
-        converged = self.convergence.update(float(np.linalg.norm(self.z)), self.e0_norm, speed)
-        self.state = ControllerState(s, self.s_star, e, self.z.copy(), self.theta.copy(), v, factor, converged)
+        if self.calibration is None:
+            converged = self.convergence.update(float(np.linalg.norm(self.z)), self.e0_norm, speed)
+        else:
+            converged = self.convergence.count(self.average_ratio <= self.calibration.converge_noise)
+        self.state = ControllerState(s, self.s_star, e, self.z.copy(), self.theta.copy(), v, factor, converged,
+                                     self.noise_ratio)
         return self.state
+
+    def _at_noise_floor(self, s: np.ndarray, e: np.ndarray) -> float:
+        """Factor on the command: 1 (paper), or the positive-part James-Stein factor (1 - c / rho)+ of
+        the filtered error, rho = mean((z / sigma_z)^2) (calibrated: no motion where z is noise).
+        Also updates rho's slow average (over average_time), on which convergence is decided."""
+        if self.noise is None:
+            return 1.0
+        sigma = self.noise.update(s)
+        if sigma is None:  # the noise is not known yet
+            return 1.0
+        q = self.gains.q if self.gains.robust else 1.0
+        sigma_z = sigma * np.sqrt(q / (2.0 - q))  # stationary noise of the filter z
+        self.noise_ratio = float(np.mean((self.z / sigma_z) ** 2))
+        a = min(1.0, 1.0 / (self.calibration.average_time * self.rate_hz))
+        self.average_ratio = self.noise_ratio if not np.isfinite(self.average_ratio) else \
+            (1 - a) * self.average_ratio + a * self.noise_ratio
+        return max(0.0, 1.0 - self.calibration.noise_threshold / max(self.noise_ratio, 1e-12))

@@ -125,9 +125,10 @@ def run_demo(args) -> int:
     result["bag"] = str(bag)
     print(f"{scenario.name}: {'converged' if result['converged'] else 'not converged'} after "
           f"{result['sim_time_s']:.1f} s simulated ({result['steps']} control steps)")
-    print(f"  Chamfer distance {result['initial_cd_mm']:.2f} -> {result['final_cd_mm']:.2f} mm "
-          f"(per-pixel mean of the last frames; per frame {result['final_frame_cd_mm']:.2f} mm), "
-          f"grasp error {result['final_grasp_error_mm']:.2f} mm")
+    print(f"  noise-free surface Chamfer distance {result['initial_true_cd_mm']:.2f} -> "
+          f"{result['final_true_cd_mm']:.2f} mm; grasp error {result['final_grasp_error_mm']:.2f} mm")
+    print(f"  camera cloud's Chamfer distance {result['initial_cd_mm']:.2f} -> {result['final_cd_mm']:.2f} mm "
+          f"(per-pixel mean of the last frames; per frame {result['final_frame_cd_mm']:.2f} mm)")
     print(f"  bag: {bag}")
     png = args.png or str(bag) + "_report.png"
     if history["t"]:

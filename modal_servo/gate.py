@@ -1,7 +1,10 @@
 """Measurement gate: hold still instead of chasing an artifact (occlusion, leak, dropped frame).
 
 Not in the paper (its error curves show bumps at occlusions). Three tests on every cloud:
-- point count: l(t) jumps by more than `count_jump` (relative) from its running estimate;
+- point count: l(t) differs from the median of the recent clean counts by more than `count_jump`
+  of it and by more than `count_sigma` robust standard deviations of those counts (1.4826 MAD),
+  so a stream whose count flickers by nature (a random sampling filter, a flickering mask) is
+  not taken for an artifact; the test starts once `learn_ticks` counts are known;
 - innovation: the feature change is not what the commanded motion predicts (s_dot = W H^T v):
   ||s - s_good - W H^T v dt|| above `innovation` x its running mean + half the predicted change;
 - extent: more than `extent_fraction` of the points lie beyond the recent extent of the object
@@ -12,15 +15,20 @@ measurements it accepts them as the new truth (e.g. a permanent change of the ob
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+
+from .feature_noise import MAD_TO_SIGMA
 
 
 @dataclass(frozen=True)
 class GateParams:
     enabled: bool = True
-    count_jump: float = 0.3
+    count_jump: float = 0.15  # share of the median count below which a change never flags
+    count_sigma: float = 5.0  # robust standard deviations of the recent counts ...
+    count_window: int = 45  # ... over this many clean ticks
     innovation: float = 6.0
     extent_margin: float = 0.3
     extent_fraction: float = 0.05
@@ -37,7 +45,7 @@ class MeasurementGate:
         self.reset()
 
     def reset(self):
-        self.count_estimate = None  # running estimate of l(t)
+        self.counts = deque(maxlen=self.p.count_window)  # l(t) of the recent clean ticks
         self.innovation_scale = None  # running mean of the innovation norm on clean ticks
         self.s_good = None  # (m,) features of the last clean tick
         self.box = None  # (2, 3) bounding box of the last clean cloud
@@ -57,8 +65,13 @@ class MeasurementGate:
         p = self.p
         out = []
         l = len(points)
-        if abs(l - self.count_estimate) > p.count_jump * self.count_estimate:
-            out.append(f"point count jumped from ~{self.count_estimate:.0f} to {l}")
+        if len(self.counts) >= p.learn_ticks:
+            counts = np.asarray(self.counts, float)
+            median = float(np.median(counts))
+            spread = MAD_TO_SIGMA * float(np.median(np.abs(counts - median)))
+            if abs(l - median) > max(p.count_jump * median, p.count_sigma * spread):
+                out.append(f"point count jumped from ~{median:.0f} to {l} (limit +-"
+                           f"{max(p.count_jump * median, p.count_sigma * spread):.0f})")
         lo, hi = self.box
         grow = p.extent_margin * (hi - lo) + 0.005
         outside = np.any((points < lo - grow) | (points > hi + grow), axis=1).mean()
@@ -116,11 +129,10 @@ class MeasurementGate:
 
     def _accept(self, points, s, predicted_ds, first=False):
         a = self.p.smoothing
-        l = float(len(points))
-        if first or self.count_estimate is None:
-            self.count_estimate = l
-        else:
-            self.count_estimate = (1 - a) * self.count_estimate + a * l
+        if first:
+            self.counts.clear()
+        self.counts.append(len(points))
+        if not first:
             innovation = float(np.linalg.norm(s - self.s_good - predicted_ds))
             self.innovation_scale = innovation if self.innovation_scale is None else \
                 (1 - a) * self.innovation_scale + a * innovation

@@ -328,5 +328,5 @@ class LocalJacobianController(AdaptiveRobustController):
             v_raw = np.zeros_like(v_raw)
         v, factor = self._saturate(v_raw)
         self.state = ControllerState(s, self.s_star, e, self.z.copy(), self.theta.copy(), v, factor,
-                                     self.phase == "done", self.phase)
+                                     self.phase == "done", phase=self.phase)
         return self.state

@@ -51,6 +51,7 @@ class ShapeServo:
         self.converged = False
         self.gate = MeasurementGate(config.gate, config.rate_hz)
         self._last_v = None  # (3k,) or (6k,) graph-frame command actually sent last tick
+        self.travel_origin = None  # (k, 3) base frame, where the manipulation points were at the first tick
         self.stride = 1  # index stride thinning clouds to about features.max_points, fixed at start
 
     def _stride_for(self, count: int) -> int:
@@ -121,8 +122,9 @@ class ShapeServo:
         H = ex.inversion(grasp_g, pts_g, rotation=rotation)
         rule = ConvergenceRule(rel_tol=v["controller.converge_rel_tol"], speed_tol=v["controller.converge_speed"],
                                hold_ticks=v["controller.converge_ticks"])
-        law = {"paper": AdaptiveRobustController, "local_jacobian": LocalJacobianController}[v["controller.law"]]
-        extra = {"params": config.local_jacobian} if law is LocalJacobianController else {}
+        law = LocalJacobianController if v["controller.law"] == "local_jacobian" else AdaptiveRobustController
+        extra = {"params": config.local_jacobian} if law is LocalJacobianController else \
+            {"calibration": config.calibration}
         try:
             controller = law(H, ex.A, s_star, config.gains, v["controller.rate_hz"], v["safety.max_linear_speed"],
                              v["safety.max_angular_speed"], rule, rotation=rotation, **extra)
@@ -138,6 +140,7 @@ class ShapeServo:
         self.converged = False
         self.gate.reset()
         self._last_v = np.zeros(plan.controller.H.shape[0])
+        self.travel_origin = None
         if not np.array_equal(self.goal_points, plan.goal_points):
             self.set_goal(self.goal_points)
 
@@ -198,19 +201,26 @@ class ShapeServo:
         if artifact:
             return self.hold_still(k, f"gated: {artifact}", ctl.state)
         r = self.manipulation_points(ee_poses)
+        if self.travel_origin is None or len(self.travel_origin) != k:
+            self.travel_origin = r.copy()
         lo, hi = np.asarray(v["safety.workspace_min"]), np.asarray(v["safety.workspace_max"])
         outside = bool(((r < lo) | (r > hi)).any())
+        travel = float(np.linalg.norm(r - self.travel_origin, axis=1).max())
+        too_far = 0 < v["safety.max_travel"] < travel
         stop_when_done = v["controller.stop_on_convergence"]
         # theta adapts only from motion that is really applied
         grasp_g = transform_points(self.base_to_graph, r).ravel()
-        state = self.controller.step(result.s, adapt=adapt and not outside and not (self.converged and stop_when_done),
-                                     grasp=grasp_g)
+        state = self.controller.step(result.s, adapt=adapt and not (outside or too_far)
+                                     and not (self.converged and stop_when_done), grasp=grasp_g)
         if outside:
             return self.hold_still(k, "manipulation point outside safety.workspace bounds", state)
+        if too_far:
+            return self.hold_still(k, f"travel limit: a manipulation point is {travel:.3f} m from where the servo "
+                                      f"started (safety.max_travel = {v['safety.max_travel']} m)", state)
         if stop_when_done:
             if state.converged:
                 self.converged = True
-            elif self.converged and np.linalg.norm(state.z) > v["controller.resume_factor"] * ctl.resume_threshold():
+            elif self.converged and ctl.disturbed(v["controller.resume_factor"]):
                 self.converged = False  # disturbed after convergence: servo again
                 ctl.resume()
             if self.converged:

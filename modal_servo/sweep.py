@@ -32,6 +32,7 @@ def plan_draws(runs: int, seed: int, duration: float) -> list[dict]:
 
 def run_one(draw: dict, servo_values: dict) -> dict:
     """One sweep run: the draw's cell with `servo_values`; returns the run's record (JSON-ready)."""
+    from .features import FeatureError
     from .sim.fem import InversionError
     from .sim.loop import run_scenario
     from .sim.random_cell import cell_from_draw
@@ -48,6 +49,10 @@ def run_one(draw: dict, servo_values: dict) -> dict:
             break
         except InversionError:
             draw["goal_translation"] = (0.6 * np.asarray(draw["goal_translation"])).tolist()
+        except FeatureError as exc:  # e.g. the camera sees too little of the object to start
+            return {"draw": draw, "error": f"servo could not start: {exc}"}
+        except Exception as exc:  # noqa: BLE001 - one broken cell must not end a long sweep; it is reported
+            return {"draw": draw, "error": f"{type(exc).__name__}: {exc}"}
     else:
         return {"draw": draw, "error": "goal not reachable without inverting the mesh"}
     return dict(score_run(result), draw=draw, wall_seconds=time.perf_counter() - t0)

@@ -62,3 +62,20 @@ def test_disabled_gate_never_holds():
     rng = np.random.default_rng(5)
     gate = warmed_gate(rng, enabled=False)
     assert gate.check(clouds(rng, 10), np.ones(6), np.zeros(6)) == ""
+
+
+def test_a_count_that_flickers_by_nature_is_learnt_not_gated():
+    """A random 50-100 % subset every frame (a flickering mask): the count test learns the spread."""
+    rng = np.random.default_rng(3)
+    gate = MeasurementGate(GateParams(), 15.0)
+    answers = [gate.check(clouds(rng, int(300 * rng.uniform(0.5, 1.0))), rng.normal(0, 1e-3, 6), np.zeros(6))
+               for _ in range(300)]
+    assert not any("point count" in a for a in answers)
+
+
+def test_a_stable_count_still_gates_a_loss_of_a_third():
+    rng = np.random.default_rng(4)
+    gate = MeasurementGate(GateParams(), 15.0)
+    for _ in range(30):
+        assert gate.check(clouds(rng, rng.integers(290, 310)), rng.normal(0, 1e-3, 6), np.zeros(6)) == ""
+    assert "point count" in gate.check(clouds(rng, 200), rng.normal(0, 1e-3, 6), np.zeros(6))

@@ -238,3 +238,57 @@ def test_gate_holds_the_arm_still_under_a_card_over_dds(tmp_path):
     t0, t1 = statuses[best[0]][0], statuses[best[1] - 1][0]
     inside = [x for t, x in poses if t0 <= t <= t1]
     assert inside and max(np.linalg.norm(x - inside[0]) for x in inside) <= 0.003
+
+
+def test_travel_limit_holds_the_arm_still_and_says_why_over_dds(ros, tmp_path):
+    """An arm that follows the twists towards a goal the cloud never reaches stops once it is
+    safety.max_travel from where the servo started, and ~/status names the limit."""
+    import json
+
+    from std_msgs.msg import String
+
+    from modal_servo.pointcloud import encode_xyz
+
+    node, executor = ros
+    goal = tmp_path / "goal.npy"
+    np.save(goal, sheet_points(shift=0.03))
+    params = write_params(tmp_path, **{"goal_cloud_path": str(goal), "autostart": True, "safety.max_travel": 0.004,
+                                       "frames.camera_to_base": [0.0, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0]})
+    proc = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
+    arm = {"x": np.array([0.06, 0.0, 0.0]), "v": np.zeros(3), "t": time.monotonic()}
+    statuses = []
+
+    def on_twist(m):  # the arm integrates the commanded velocity
+        now = time.monotonic()
+        arm["x"] = arm["x"] + arm["v"] * (now - arm["t"])
+        arm["v"], arm["t"] = np.array([m.linear.x, m.linear.y, m.linear.z]), now
+
+    subs = [node.create_subscription(Twist, "twist_cmd", on_twist, 50),
+            node.create_subscription(String, "/servo_node/status", lambda m: statuses.append(json.loads(m.data)), 50)]
+    cloud_pub = node.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
+    pose_pub = node.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
+    cam_pts = sheet_points() * [1, -1, -1] + [0, 0, 0.5]
+    start = arm["x"].copy()
+    try:
+        end = time.monotonic() + 40
+        while time.monotonic() < end and not any("travel limit" in s.get("holding", "") for s in statuses[-3:]):
+            cloud_pub.publish(encode_xyz(cam_pts, "camera"))
+            pose = PoseStamped()
+            pose.header.frame_id = "base_link"
+            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, arm["x"])
+            pose.pose.orientation.w = 1.0
+            pose_pub.publish(pose)
+            spin_until(executor, lambda: False, 1 / RATE)
+            assert proc.poll() is None, proc.stdout.read()
+        holding = statuses[-1]["holding"] if statuses else ""
+        assert "travel limit" in holding and "safety.max_travel" in holding, holding
+        travelled = np.linalg.norm(arm["x"] - start)
+        assert 0.004 <= travelled <= 0.004 + 0.02 / RATE * 3  # stopped within about two periods of the limit
+        spin_until(executor, lambda: False, 0.5)
+        assert np.linalg.norm(arm["v"]) == 0.0  # and stays still
+    finally:
+        stop(proc)
+        for sub in subs:
+            node.destroy_subscription(sub)
+        node.destroy_publisher(cloud_pub)
+        node.destroy_publisher(pose_pub)

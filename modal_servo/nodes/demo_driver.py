@@ -110,13 +110,14 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
         raise RuntimeError("no metrics received from sim_cell")
     last = metrics[-1]
     tail = [x["cd_mm"] for x in metrics[-15:]]
-    result = {
+    result = {  # the noise-free surface Chamfer distance first: the shape error that counts
+        "final_true_cd_mm": float(last["true_cd_mm"]),
+        "initial_true_cd_mm": float(metrics[0]["true_cd_mm"]),
         "scenario": scenario.name,
         "converged": last_status.get("mode") == "converged",
         "final_cd_mm": float(last["mean_cd_mm"]),
         "final_frame_cd_mm": float(np.mean(tail)),
         "initial_cd_mm": float(metrics[0]["cd_mm"]),
-        "final_true_cd_mm": float(last["true_cd_mm"]),
         "final_grasp_error_mm": float(last["e_d_mm"]),
         "final_feature_error": float(last_status.get("e_s_norm", float("nan"))),
         "sim_time_s": float(last["t"] - metrics[0]["t"]),

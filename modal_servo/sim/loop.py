@@ -105,7 +105,9 @@ class RunResult:
 
     def summary(self) -> dict:
         h = self.history
-        return {
+        return {  # the noise-free surface Chamfer distance first: the shape error that counts
+            "final_true_cd_mm": self.final("true_cd_mm"),
+            "initial_true_cd_mm": float(h["true_cd_mm"][0]) if h["true_cd_mm"] else float("nan"),
             "scenario": self.scenario,
             "controller": self.controller,
             "converged": self.converged,
@@ -113,7 +115,6 @@ class RunResult:
             "initial_cd_mm": float(h["cd_mm"][0]) if h["cd_mm"] else float("nan"),
             "final_cd_mm": self.final_mean_cd_mm,
             "final_frame_cd_mm": self.final("cd_mm"),
-            "final_true_cd_mm": self.final("true_cd_mm"),
             "final_mesh_error": self.final("e_x"),
             "final_mesh_rms_mm": self.final("mesh_rms_mm"),
             "final_grasp_error_mm": self.final("e_d_mm"),

@@ -116,7 +116,8 @@ def liver(center=(0.0, 0.0, 0.0), size=(0.14, 0.09, 0.05), grasp_count=1, young_
 
     def top_node(du, dv):
         """The highest node within 12 mm (horizontally) of (du, dv) from the centre."""
-        near = np.flatnonzero(np.linalg.norm(pts[:, :2] - (c[:2] + [du, dv]), axis=1) <= 0.012)
+        horizontal = np.linalg.norm(pts[:, :2] - (c[:2] + [du, dv]), axis=1)
+        near = np.flatnonzero(horizontal <= max(0.012, horizontal.min() + 1e-9))  # a small liver: its edge
         return pts[near[np.argmax(pts[near, 2])]]
 
     candidates = [top_node(0.045, -0.02), top_node(-0.045, -0.015), top_node(0.0, -0.035)]
@@ -132,22 +133,22 @@ OBJECTS = {"sheet": sheet, "wire": wire, "tube": tube, "block": block, "liver": 
 def regrasp(obj: DeformableObject, grasp_at) -> DeformableObject:
     """The object grasped at other points: grasp_at (k, 3) are fractions of its bounding box from its
     centre (-0.5..0.5 per axis); each grasp is the nearest free node and the free nodes within
-    10 % of the box's largest side (6-15 mm) around it."""
+    10 % of the box's largest side (6-15 mm) around it, less where two grasps would overlap."""
     frac = np.asarray(grasp_at, float).reshape(-1, 3)
     lo, hi = obj.nodes.min(axis=0), obj.nodes.max(axis=0)
     targets = 0.5 * (lo + hi) + frac * (hi - lo)
-    radius = float(np.clip(0.1 * (hi - lo).max(), 0.006, 0.015))
     free = np.flatnonzero(~obj.fixed)
-    points, groups = [], []
-    for target in targets:
-        centre = obj.nodes[free[np.argmin(np.linalg.norm(obj.nodes[free] - target, axis=1))]]
-        groups.append(free[np.linalg.norm(obj.nodes[free] - centre, axis=1) <= radius])
-        points.append(centre)
+    points = np.array([obj.nodes[free[np.argmin(np.linalg.norm(obj.nodes[free] - t, axis=1))]] for t in targets])
+    radius = float(np.clip(0.1 * (hi - lo).max(), 0.006, 0.015))
+    if len(points) > 1:  # grasps never overlap: at most 45 % of the distance between two of them
+        gaps = np.linalg.norm(points[:, None] - points[None], axis=2)[np.triu_indices(len(points), 1)]
+        radius = min(radius, 0.45 * float(gaps.min()))
+    groups = [free[np.linalg.norm(obj.nodes[free] - centre, axis=1) <= radius] for centre in points]
     taken = np.concatenate(groups)
     if len(np.unique(taken)) < len(taken):
         raise ValueError("object.grasp_at: two grasps share nodes; place them further apart")
     return DeformableObject(obj.name, obj.nodes, obj.tets, obj.young_modulus, obj.poisson_ratio, obj.fixed, groups,
-                            np.array(points))
+                            points)
 
 
 def make_object(kind: str, grasp_at=None, **kwargs) -> DeformableObject:

@@ -1,0 +1,58 @@
+"""The control laws on a synthetic linear plant: the paper's law and controller.law = calibrated."""
+import numpy as np
+
+from modal_servo.controller import AdaptiveRobustController, ControllerGains, LoopCalibration
+
+M, K = 9, 1  # features, grasp points
+
+
+def plant(rng):
+    """(H (3k, m), A (m,), J (m, 3k)): the model's inversion and a true Jacobian 0.3x the model's."""
+    H = rng.normal(0, 1, (3 * K, M))
+    A = np.r_[np.ones(6), 1.0 + rng.uniform(0, 3, M - 6)]
+    J = 0.3 * (H / A).T
+    return H, A, J
+
+
+def law(H, A, s_star, calibrated=True, **kw):
+    return AdaptiveRobustController(H, A, s_star, ControllerGains(k_s=0.1, k_d=0.1), 15.0, 0.02,
+                                    calibration=LoopCalibration(**kw) if calibrated else None)
+
+
+def test_calibrated_gain_does_not_depend_on_the_graphs_mass():
+    """A graph of other mass scales the modes, hence H and the features, by one factor c: the
+    calibrated command is the same, the paper's changes by c^2."""
+    rng = np.random.default_rng(0)
+    H, A, _ = plant(rng)
+    e = rng.normal(0, 1e-3, M)
+    for calibrated, expect in ((True, 1.0), (False, 9.0)):
+        v1 = law(H, A, np.zeros(M), calibrated).step(e, adapt=False).v
+        v3 = law(3 * H, A, np.zeros(M), calibrated).step(3 * e, adapt=False).v
+        np.testing.assert_allclose(v3, expect * v1, rtol=1e-9)
+
+
+def closed_loop(rng, ticks=600, sigma=2e-4, **kw):
+    H, A, J = plant(rng)
+    r_goal = rng.normal(0, 0.01, 3 * K)
+    s_star = J @ r_goal
+    ctl = law(H, A, s_star, **kw)
+    r = np.zeros(3 * K)
+    speeds, errors, converged = [], [], []
+    for _ in range(ticks):
+        st = ctl.step(J @ r + rng.normal(0, sigma, M))
+        r = r + st.v / 15.0
+        speeds.append(np.linalg.norm(st.v))
+        errors.append(np.linalg.norm(r - r_goal))
+        converged.append(st.converged)
+    return np.array(speeds), np.array(errors), np.array(converged)
+
+
+def test_calibrated_law_reaches_the_goal_then_holds_still_at_the_noise_floor():
+    rng = np.random.default_rng(1)
+    speeds, errors, converged = closed_loop(rng)
+    assert errors[-150:].max() < 1.5e-3  # m: within the noise's reach of the goal
+    assert np.median(speeds[-150:]) < 1e-5  # m/s: the noise no longer drives the arm
+    assert converged[-100:].all()
+    rng = np.random.default_rng(1)  # the same loop without the noise factor: driven by the noise
+    speeds, _, _ = closed_loop(rng, noise_threshold=0.0)
+    assert np.median(speeds[-150:]) > 1e-4

@@ -159,7 +159,7 @@ def cmd_sweep(args) -> int:
     if args.runs is not None and args.runs < 1:
         raise ValueError("--runs must be at least 1")
     runs = args.runs or (6 if args.quick else 60)
-    duration = args.duration or (12.0 if args.quick else 15.0)
+    duration = args.duration or (12.0 if args.quick else 20.0)
     values = shipped_values()
     values.update(_servo_overrides(args))
     bar = Progress(f"sweep ({runs} cells, {duration:.0f} s each)")
@@ -257,7 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       "point stream, latency, robot lag): success rate, runaways, tail CD")
     sp.add_argument("--runs", type=int, default=None, help="number of cells (default 60; --quick: 6)")
     sp.add_argument("--seed", type=int, default=0, help="seed of the draws (same seed, same cells)")
-    sp.add_argument("--duration", type=float, default=None, help="simulated seconds per run (default 15; "
+    sp.add_argument("--duration", type=float, default=None, help="simulated seconds per run (default 20; "
                                                                   "--quick: 12)")
     sp.add_argument("--quick", action="store_true", help="6 short runs (a few minutes)")
     sp.add_argument("--workers", type=int, default=2, help="processes running cells in parallel")

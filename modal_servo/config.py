@@ -12,7 +12,6 @@ from pathlib import Path
 
 from .controller import ControllerGains, LoopCalibration
 from .features import NORMALIZATIONS, PropagationParams
-from .fit import FIT_SHAPES
 from .frames import POSE_MODES
 from .gate import GateParams
 from .graph import STIFFNESS_SCALES, GraphSpec
@@ -55,9 +54,6 @@ PARAMETERS = [
           choices=STIFFNESS_SCALES, runtime=False),
     Param("graph.fit", True, "fit the graph's size and squareness to the cloud at start (Section 4.1, graph "
           "from rest-shape measurements); false: the fixed graph.size and graph.squareness", runtime=False),
-    Param("graph.fit_shape", "superquadric", "graph.fit: 'superquadric' takes size and squareness from the fit; "
-          "'flat' only the two largest semi-axes, keeping graph.size's thickness (a_z) and graph.squareness",
-          choices=FIT_SHAPES, runtime=False),
     Param("graph.pose_mode", "moments", "graph pose at t0: 'moments' (centroid + principal axes) or "
           "'end_effector' (the experiments' rule)", choices=POSE_MODES, runtime=False),
     # propagation (Section 4.2.1)

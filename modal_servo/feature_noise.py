@@ -5,6 +5,7 @@ constant velocity and leaves 6 sigma^2 of white noise. Its median absolute value
 robust to the ticks where the motion does change (start, stop, a gated frame), so
     sigma_i = 1.4826 median |d2_i| / sqrt(6)
 is the one-frame noise of feature i, whatever the camera, the point count or the stream.
+Only new clouds count: a control tick that reuses the last cloud adds no sample.
 """
 from __future__ import annotations
 
@@ -28,7 +29,11 @@ class FeatureNoise:
         self.sigma = None
 
     def update(self, s: np.ndarray):
+        """Add the features of one cloud; the same cloud again (a tick with no new cloud gives
+        identical features) is not a new sample. Returns sigma (m,) or None."""
         s = np.asarray(s, float)
+        if self.recent and np.array_equal(s, self.recent[-1]):
+            return self.sigma
         if len(self.recent) == 2:
             self.d2.append(np.abs(s - 2 * self.recent[1] + self.recent[0]))
             if len(self.d2) >= self.min_samples:

@@ -72,26 +72,15 @@ def graph_spec_from_cloud(points, **graph_kwargs):
     return spec, fit.pose, fit
 
 
-FIT_SHAPES = ("flat", "superquadric")
-
-
-def fitted_graph_spec(points, base, shape: str = "superquadric"):
+def fitted_graph_spec(points, base):
     """`graph.fit`: the graph spec `base` (a GraphSpec) resized to the superquadric fitted to a rest
     cloud. The semi-axes are put in the paper's order (middle, largest, smallest: z, the thinnest
     axis, faces the camera) and rounded (0.1 mm, 0.01) so that refits of the same object hit the
-    graph cache. shape 'flat' takes only the two largest semi-axes from the fit and keeps base's
-    thickness and squareness (a thin graph facing the camera, as the paper's). Raises ValueError
-    when the cloud cannot be fitted."""
+    graph cache. Raises ValueError when the cloud cannot be fitted."""
     from dataclasses import replace
 
-    if shape not in FIT_SHAPES:
-        raise ValueError(f"graph.fit_shape must be one of {FIT_SHAPES}, got {shape!r}")
     fit = fit_superquadric(points)
     small, middle, large = sorted(fit.shape.size)
-    if shape == "flat":
-        small = min(small, base.size[2])
     size = tuple(max(1e-4, round(float(a), 4)) for a in (middle, large, small))
-    if shape == "flat":
-        return replace(base, size=size)
     squareness = tuple(round(float(e), 2) for e in fit.shape.squareness)
     return replace(base, size=size, squareness=squareness)

@@ -104,7 +104,7 @@ class ShapeServo:
         graph = self.graph
         if v["graph.fit"]:
             try:
-                graph = build_graph(fitted_graph_spec(pts, config.graph, v["graph.fit_shape"]))
+                graph = build_graph(fitted_graph_spec(pts, config.graph))
             except ValueError as exc:
                 raise FeatureError(f"graph.fit: the start cloud could not be fitted ({exc})") from exc
         size = graph.shape.size

@@ -18,3 +18,15 @@ def test_unknown_until_enough_samples():
     noise = FeatureNoise(min_samples=8)
     assert all(noise.update(np.ones(3) * i) is None for i in range(9))
     assert noise.update(np.ones(3) * 9) is not None
+
+
+def test_a_cloud_used_twice_is_one_sample():
+    """servo_node's timer can tick twice on one cloud: repeats must not make the noise look smaller."""
+    rng = np.random.default_rng(1)
+    once, twice = FeatureNoise(window=400), FeatureNoise(window=400)
+    for _ in range(300):
+        s = rng.normal(0, 1e-3, 4)
+        once.update(s)
+        twice.update(s)
+        twice.update(s)
+    np.testing.assert_allclose(twice.sigma, once.sigma)

@@ -176,8 +176,8 @@ class AdaptiveRobustController:
 
     def disturbed(self, resume_factor: float) -> bool:
         """After convergence: has the error grown enough to servo again? Paper: ||z|| beyond
-        resume_factor x the convergence threshold; calibrated: the whitened error beyond
-        resume_factor^2 x converge_noise."""
+        resume_factor x the convergence threshold; calibrated: rho averaged over average_time
+        beyond resume_factor^2 x converge_noise."""
         if self.calibration is not None and np.isfinite(self.noise_ratio):
             return self.average_ratio > resume_factor ** 2 * self.calibration.converge_noise
         return float(np.linalg.norm(self.z)) > resume_factor * self.resume_threshold()

@@ -383,7 +383,9 @@ class ServoNode(Node):
             status.update({
                 "e_s_norm": float(np.linalg.norm(state.e_s)), "z_norm": float(np.linalg.norm(state.z)),
                 "theta_min": float(state.theta.min()), "theta_max": float(state.theta.max()),
-                "saturation": float(state.saturation), "law_phase": state.phase, "s": state.s.tolist(),
+                "saturation": float(state.saturation), "law_phase": state.phase,
+                "noise_ratio": float(state.noise_ratio) if np.isfinite(state.noise_ratio) else None,
+                "s": state.s.tolist(),
                 "s_star": state.s_star.tolist(), "v": state.v.tolist()})
         self.status_pub.publish(String(data=json.dumps(status)))
         if self._tick_count % max(1, int(self.values["controller.rate_hz"])) == 0:

@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 24188417787
+    nanoseconds: 29050540301
   files:
   - duration:
-      nanoseconds: 24188417787
-    message_count: 2032
+      nanoseconds: 29050540301
+    message_count: 1987
     path: sheet_occluding_card.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797163994050197504
-  message_count: 2032
+      nanoseconds_since_epoch: 1797350886158588311
+  message_count: 1987
   relative_file_paths:
   - sheet_occluding_card.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797163994050197504
+    nanoseconds_since_epoch: 1797350886158588311
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 973
+  - message_count: 799
     topic_metadata:
       name: /ee_pose
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -41,7 +41,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 174
+  - message_count: 159
     topic_metadata:
       name: /points
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -52,7 +52,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 364
+  - message_count: 436
     topic_metadata:
       name: /servo_node/status
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -74,7 +74,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 365
+  - message_count: 437
     topic_metadata:
       name: /twist_cmd
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:

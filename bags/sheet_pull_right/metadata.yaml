@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 11805594743
+    nanoseconds: 22952908071
   files:
   - duration:
-      nanoseconds: 11805594743
-    message_count: 913
+      nanoseconds: 22952908071
+    message_count: 1654
     path: sheet_pull_right.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797163915434103054
-  message_count: 913
+      nanoseconds_since_epoch: 1797350859591444170
+  message_count: 1654
   relative_file_paths:
   - sheet_pull_right.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797163915434103054
+    nanoseconds_since_epoch: 1797350859591444170
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 514
+  - message_count: 715
     topic_metadata:
       name: /ee_pose
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -41,7 +41,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 65
+  - message_count: 125
     topic_metadata:
       name: /points
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -52,18 +52,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 65
-    topic_metadata:
-      name: /sim_cell/metrics
-      offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
-        {nsec: 4294967295, sec: 2147483647}\n  depth: 0\n  durability: 2\n  history:
-        3\n  lifespan: {nsec: 4294967295, sec: 2147483647}\n  liveliness: 1\n  liveliness_lease_duration:
-        {nsec: 4294967295, sec: 2147483647}\n  reliability: 1"
-      serialization_format: cdr
-      type: std_msgs/msg/String
-      type_description_hash: 
-        RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 134
+  - message_count: 344
     topic_metadata:
       name: /servo_node/status
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -74,7 +63,18 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 134
+  - message_count: 124
+    topic_metadata:
+      name: /sim_cell/metrics
+      offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
+        {nsec: 4294967295, sec: 2147483647}\n  depth: 0\n  durability: 2\n  history:
+        3\n  lifespan: {nsec: 4294967295, sec: 2147483647}\n  liveliness: 1\n  liveliness_lease_duration:
+        {nsec: 4294967295, sec: 2147483647}\n  reliability: 1"
+      serialization_format: cdr
+      type: std_msgs/msg/String
+      type_description_hash: 
+        RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
+  - message_count: 345
     topic_metadata:
       name: /twist_cmd
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:

@@ -19,6 +19,7 @@ servo_node:
     features:
       normalize: points
       camera_facing: true
+      factored: true
       outlier_radius: 10.0
       min_points: 10
       max_points: 3000
@@ -32,14 +33,38 @@ servo_node:
       theta_max: 20.0
       rotation: false
       tick_on_cloud: false
+      law: calibrated
+      time_constant: 0.1
+      noise_threshold: 1.0
+      converge_noise: 2.0
       converge_rel_tol: 0.1
       converge_speed: 0.05
       converge_ticks: 15
       stop_on_convergence: true
       resume_factor: 2.0
+    local_jacobian:
+      probe_step: 0.002
+      probe_frames: 3
+      step_frames: 6
+      settle_ticks: 1
+      position_tol: 0.0001
+      position_gain: 8.0
+      pose_timeout: 3.0
+      damping: 0.001
+      max_step: 0.01
+      min_step: 0.0002
+      stall_window: 2.0
+      stall_fraction: 0.05
+      polish_gain: 0.5
+      stall_motion: 0.0005
+      polish_time: 8.0
+      max_probes: 2
+      max_travel: 0.03
+      whiten: true
     gate:
       enabled: true
-      count_jump: 0.3
+      count_jump: 0.15
+      count_sigma: 5.0
       innovation: 6.0
       extent_margin: 0.3
       extent_fraction: 0.05
@@ -51,6 +76,7 @@ servo_node:
       camera_to_base: [0.0, -0.05, 0.45, 0.9984697628555457, 0.0, 0.0, -0.055300385741788013]
       grasp_offset: [0.0, 0.0, 0.0]
     safety:
+      max_travel: 0.1
       max_linear_speed: 0.02
       max_angular_speed: 0.2
       cloud_timeout: 0.5

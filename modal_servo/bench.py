@@ -181,7 +181,7 @@ def spawned_children(pid: int) -> list[int]:
 
 
 def run_bench(args) -> int:
-    from .cli import Progress, _write_json
+    from .console import Progress, write_json as _write_json
 
     repeats = 30 if args.quick else 300
     graphs = (210, 418) if args.quick else (210, 418, 2000)

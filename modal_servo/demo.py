@@ -98,7 +98,7 @@ def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_
 
 
 def run_demo(args) -> int:
-    from .cli import Progress, _servo_overrides, _write_json
+    from .console import Progress, servo_overrides as _servo_overrides, write_json as _write_json
     from .sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)

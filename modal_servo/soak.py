@@ -35,7 +35,7 @@ def rss_trend(series: dict, warmup_s: float) -> dict:
 
 
 def run_soak(args) -> int:
-    from .cli import Progress, _write_json
+    from .console import Progress, write_json as _write_json
     from .demo import start_stack
     from .nodes.demo_driver import soak
     from .sim.scenario import load_scenario

@@ -98,7 +98,7 @@ def over_seeds(runs: list) -> dict:
 
 def run_studies(args, overrides: dict | None = None) -> int:
     """overrides: servo parameters applied on top of every case's (`--set`)."""
-    from .cli import Progress, _write_json
+    from .console import Progress, write_json as _write_json
     from .plots import plot_study
 
     studies = study_cases()

@@ -7,9 +7,7 @@ is the noise-free surface Chamfer distance (simulation truth), never the noisy c
 """
 from __future__ import annotations
 
-import json
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -42,7 +40,7 @@ def run_one(draw: dict, servo_values: dict) -> dict:
     values["safety.max_linear_speed"] = draw["max_linear_speed"]
     values["controller.stop_on_convergence"] = values.get("controller.stop_on_convergence", True)
     t0 = time.perf_counter()
-    for attempt in range(4):  # a goal the object cannot take without tearing: a smaller move
+    for _ in range(4):  # a goal the object cannot take without tearing: a smaller move
         scenario, effects = cell_from_draw(draw)
         try:
             result = run_scenario(scenario, values, effects=effects)
@@ -182,7 +180,7 @@ def run_sweep(runs: int, seed: int, duration: float, servo_values: dict, workers
     jobs = [(d, servo_values) for d in draws]
     records = []
     if workers <= 1:
-        for i, job in enumerate(jobs):
+        for job in jobs:
             records.append(_worker(job))
             if progress:
                 progress(len(records) / len(jobs), records[-1])
@@ -206,9 +204,9 @@ def shipped_values() -> dict:
 
 
 def write_outputs(summary: dict, records: list[dict], json_path=None, png_path=None):
-    if json_path:
-        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_path).write_text(json.dumps({"summary": summary, "runs": records}, indent=2, default=float) + "\n")
+    from .console import write_json
+
+    write_json(json_path, {"summary": summary, "runs": records})
     if png_path:
         from .plots import plot_sweep
 

@@ -190,7 +190,7 @@ def _nearest_twist(twists, times, stamp, window_ns):
 
 
 def run_replay(args) -> int:
-    from ..cli import _servo_overrides, _write_json
+    from ..console import servo_overrides as _servo_overrides, write_json as _write_json
 
     values = None
     overrides = _servo_overrides(args)

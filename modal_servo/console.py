@@ -1,0 +1,54 @@
+"""Console helpers shared by the command line and the tools it runs: a progress bar, JSON output,
+servo parameter overrides from --params / --set. No argparse here, so tools need not import the CLI."""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+
+class Progress:
+    """A one-line progress bar on stderr (quiet when stderr is not a terminal, except every 10 %)."""
+
+    def __init__(self, label: str, width: int = 30):
+        self.label, self.width = label, width
+        self.tty = sys.stderr.isatty()
+        self._last_decile = -1
+        self._start = time.perf_counter()
+
+    def __call__(self, fraction: float, text: str = ""):
+        fraction = min(max(fraction, 0.0), 1.0)
+        decile = int(fraction * 10)
+        if not self.tty and decile == self._last_decile:
+            return
+        self._last_decile = decile
+        bar = "#" * int(fraction * self.width)
+        line = f"{self.label} [{bar:<{self.width}}] {100 * fraction:5.1f}% {text}"
+        sys.stderr.write(("\r" + line) if self.tty else (line + "\n"))
+        sys.stderr.flush()
+
+    def done(self):
+        if self.tty:
+            sys.stderr.write("\n")
+
+
+def write_json(path, data):
+    if path:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(json.dumps(data, indent=2, default=float) + "\n")
+
+
+def servo_overrides(args) -> dict:
+    """Flat servo values from args.params (a YAML file) then args.set (NAME=VALUE items), if present."""
+    values = {}
+    if getattr(args, "params", None):
+        from .config import load_yaml
+
+        values.update(load_yaml(args.params))
+    for item in getattr(args, "set", None) or []:
+        import yaml
+
+        name, _, text = item.partition("=")
+        values[name.strip()] = yaml.safe_load(text)
+    return values

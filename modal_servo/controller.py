@@ -132,7 +132,6 @@ class AdaptiveRobustController:
         self.A = np.asarray(A, dtype=float)
         self.gains = gains
         self.dt = 1.0 / rate_hz
-        self.rate_hz = float(rate_hz)
         self.max_linear_speed = float(max_linear_speed)
         self.max_angular_speed = float(max_angular_speed)
         self.convergence = convergence or ConvergenceRule()
@@ -178,7 +177,7 @@ class AdaptiveRobustController:
         """After convergence: has the error grown enough to servo again? Paper: ||z|| beyond
         resume_factor x the convergence threshold; calibrated: rho averaged over average_time
         beyond resume_factor^2 x converge_noise."""
-        if self.calibration is not None and np.isfinite(self.noise_ratio):
+        if self.calibration is not None and np.isfinite(self.average_ratio):
             return self.average_ratio > resume_factor ** 2 * self.calibration.converge_noise
         return float(np.linalg.norm(self.z)) > resume_factor * self.resume_threshold()
 
@@ -249,7 +248,7 @@ class AdaptiveRobustController:
         q = self.gains.q if self.gains.robust else 1.0
         sigma_z = sigma * np.sqrt(q / (2.0 - q))  # stationary noise of the filter z
         self.noise_ratio = float(np.mean((self.z / sigma_z) ** 2))
-        a = min(1.0, 1.0 / (self.calibration.average_time * self.rate_hz))
+        a = min(1.0, self.dt / self.calibration.average_time)
         self.average_ratio = self.noise_ratio if not np.isfinite(self.average_ratio) else \
             (1 - a) * self.average_ratio + a * self.noise_ratio
         return max(0.0, 1.0 - self.calibration.noise_threshold / max(self.noise_ratio, 1e-12))

@@ -201,7 +201,7 @@ class ShapeServo:
         if artifact:
             return self.hold_still(k, f"gated: {artifact}", ctl.state)
         r = self.manipulation_points(ee_poses)
-        if self.travel_origin is None or len(self.travel_origin) != k:
+        if self.travel_origin is None:
             self.travel_origin = r.copy()
         lo, hi = np.asarray(v["safety.workspace_min"]), np.asarray(v["safety.workspace_max"])
         outside = bool(((r < lo) | (r > hi)).any())

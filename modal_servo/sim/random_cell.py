@@ -74,7 +74,7 @@ def draw_cell(rng: np.random.Generator, points: int, duration: float) -> dict:
 def object_extent(kind: str, scale: float) -> np.ndarray:
     """(3,) bounding-box size of a scaled object at rest (m)."""
     n = NOMINAL[kind]
-    if kind in ("wire",):
+    if kind == "wire":
         return scale * np.array([n["length"], n["thickness"], n["thickness"]])
     if kind == "tube":
         return scale * np.array([n["length"], 2 * n["outer_radius"], 2 * n["outer_radius"]])

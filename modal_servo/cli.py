@@ -265,7 +265,6 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("report", help="the paper's figures for a recorded run")
     sp.add_argument("bag")
     sp.add_argument("--png", required=True)
-    servo_args(sp)
     sp.set_defaults(func=cmd_report)
     return p
 

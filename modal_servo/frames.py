@@ -97,7 +97,3 @@ def graph_pose_moments(points, graph_size, camera_position) -> np.ndarray:
     T[:3, :3] = R
     T[:3, 3] = centroid - graph_size[2] * R[:, 2]
     return T
-
-
-def skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])

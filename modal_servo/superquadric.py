@@ -94,13 +94,6 @@ class Superquadric:
         q *= self.a / norm[:, None]
         return coords, q
 
-    def inside_outside(self, local_points) -> np.ndarray:
-        """Solina-Bajcsy inside-outside function F: (l, 3) -> (l,); F < 1 inside, 1 on, > 1 outside."""
-        a1, a2 = self.squareness
-        p = np.abs(np.asarray(local_points, dtype=float) / self.a)
-        xy = (p[:, 0] ** (2.0 / a2) + p[:, 1] ** (2.0 / a2)) ** (a2 / a1)
-        return xy + p[:, 2] ** (2.0 / a1)
-
 
 def wrapped_parametric_sqdist(coords_a, coords_b) -> np.ndarray:
     """Squared parametric distance with the longitude difference wrapped to [-pi, pi).

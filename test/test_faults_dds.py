@@ -24,13 +24,9 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from modal_servo.config import dump_yaml  # noqa: E402
 from modal_servo.pointcloud import encode_xyz  # noqa: E402
+from clouds import sheet  # noqa: E402
 
 RATE, CLOUD_TIMEOUT, POSE_TIMEOUT = 15.0, 0.5, 0.2
-
-
-def sheet(rng, n=300, bump=0.0):
-    xy = rng.uniform([-0.03, -0.045], [0.03, 0.045], (n, 2))
-    return np.c_[xy, 0.0025 + bump * (xy[:, 0] + 0.03) ** 2 / 0.0036 + rng.normal(0, 0.0005, n)]
 
 
 class Cell:

@@ -16,15 +16,10 @@ from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 from modal_servo.config import ServoConfig  # noqa: E402
 from modal_servo.pointcloud import decode_xyz, encode_xyz  # noqa: E402
 from modal_servo.servo import ShapeServo  # noqa: E402
+from clouds import sheet  # noqa: E402
 
 MAX_LINEAR, MAX_ANGULAR = 0.02, 0.2
 FUZZ = settings(max_examples=10_000, deadline=None, suppress_health_check=list(HealthCheck))
-
-
-def sheet(rng, n=300, bump=0.0):
-    """(n, 3) points on the default graph's 0.06 x 0.09 m sheet, base = camera frame."""
-    xy = rng.uniform([-0.03, -0.045], [0.03, 0.045], (n, 2))
-    return np.c_[xy, 0.0025 + bump * (xy[:, 0] + 0.03) ** 2 / 0.0036 + rng.normal(0, 0.0005, n)]
 
 
 @pytest.fixture(scope="module")

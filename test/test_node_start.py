@@ -22,6 +22,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 import dds  # noqa: E402,F401  (localhost DDS, own domain id)
 from modal_servo.pointcloud import encode_xyz  # noqa: E402
+from clouds import sheet  # noqa: E402
 
 RATE = 15.0
 SLOW_START_S = 1.5
@@ -31,11 +32,6 @@ def slow_prepare(servo, *args):
     """Runs in the worker process (pickled by name, so at module level)."""
     time.sleep(SLOW_START_S)
     return servo.prepare_start(*args)
-
-
-def sheet(rng, n=300, bump=0.0):
-    xy = rng.uniform([-0.03, -0.045], [0.03, 0.045], (n, 2))
-    return np.c_[xy, 0.0025 + bump * (xy[:, 0] + 0.03) ** 2 / 0.0036 + rng.normal(0, 0.0005, n)]
 
 
 @pytest.fixture

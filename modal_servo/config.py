@@ -95,6 +95,14 @@ PARAMETERS = [
           0.0, 100.0, runtime=False),
     Param("controller.converge_noise", 2.0, "calibrated law: converged when rho, averaged over 1 s, stays below "
           "this for controller.converge_ticks ticks", 0.1, 1e6, runtime=False),
+    Param("controller.regions", 0, "calibrated law: > 0 also servos the means of this many regions of the goal "
+          "cloud (k-means), each manipulation point moving against the error of the regions near it "
+          "(regions.py); 0: the modal features only, as the paper", 0, 200, runtime=False),
+    Param("controller.region_time_constant", 0.5, "calibrated law: time constant (s) of the region-mean term",
+          0.05, 600.0, runtime=False),
+    Param("controller.modal_term", "always", "calibrated law with controller.regions: 'always' servo the modal "
+          "features too, 'after_regions' only while the region means are at their noise floor, 'off' never",
+          choices=("always", "after_regions", "off"), runtime=False),
     Param("controller.converge_rel_tol", 0.1, "converged when ||z|| < this x ||e_s(t0)|| ...", 0.0, 1.0),
     Param("controller.converge_speed", 0.05, "... and the unsaturated command speed < this (m/s) ...", 0.0, 10.0),
     Param("controller.converge_ticks", 15, "... for this many consecutive ticks", 1, 100000),
@@ -268,7 +276,9 @@ class ServoConfig:
         if v["controller.law"] == "calibrated":
             calibration = LoopCalibration(time_constant=v["controller.time_constant"],
                                           noise_threshold=v["controller.noise_threshold"],
-                                          converge_noise=v["controller.converge_noise"])
+                                          converge_noise=v["controller.converge_noise"],
+                                          region_time_constant=v["controller.region_time_constant"],
+                                          modal_term=v["controller.modal_term"])
         return cls(graph, v["graph.stiffness_scale"], v["graph.pose_mode"], prop, gains, v, gate, local, calibration)
 
 

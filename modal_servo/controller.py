@@ -17,7 +17,10 @@ changes two things a user's cell needs:
   online (feature_noise.py) and sigma_z that of the filter z, the command is scaled by the
   positive-part James-Stein factor (1 - noise_threshold / rho)+, rho = mean((z / sigma_z)^2), so
   an error that is all noise (rho about 1) moves nothing, and convergence is rho, averaged over
-  average_time, staying <= converge_noise for converge_ticks ticks.
+  average_time, staying <= converge_noise for converge_ticks ticks;
+- with region_weights (k, K), the K goal-region means (regions.py) are servoed too: they follow
+  the m modal features in s, and every manipulation point moves against the weighted mean error
+  of the regions near it at 1 / region_time_constant, scaled by the same noise factor.
 """
 from __future__ import annotations
 
@@ -67,6 +70,8 @@ class LoopCalibration:
     converge_noise: float = 2.0  # converged when rho, averaged over average_time, stays <= this
     average_time: float = 1.0  # s
     noise_window: int = 60  # ticks of second differences behind the noise estimate
+    region_time_constant: float = 0.5  # s, of the region-mean term (when the law has region weights)
+    modal_term: str = "always"  # with regions: 'always', 'after_regions' (once they settle) or 'off'
 
     def __post_init__(self):
         if not (np.isfinite(self.time_constant) and self.time_constant > 0):
@@ -122,7 +127,7 @@ class AdaptiveRobustController:
     def __init__(self, H: np.ndarray, A: np.ndarray, s_star: np.ndarray, gains: ControllerGains,
                  rate_hz: float, max_linear_speed: float = 0.02, max_angular_speed: float = 0.2,
                  convergence: ConvergenceRule | None = None, rotation: bool = False,
-                 calibration: LoopCalibration | None = None):
+                 calibration: LoopCalibration | None = None, region_weights: np.ndarray | None = None):
         H = np.asarray(H, dtype=float)
         if H.ndim != 2 or H.shape[1] != len(A) or H.shape[0] % 3:
             raise ValueError(f"H must be (3k or 6k, m) with m = {len(A)}, got {H.shape}")
@@ -138,13 +143,24 @@ class AdaptiveRobustController:
         self.rows_per_point = 6 if rotation else 3
         if H.shape[0] % self.rows_per_point:
             raise ValueError(f"H has {H.shape[0]} rows, not a multiple of {self.rows_per_point}")
-        self.s_star = np.asarray(s_star, dtype=float).copy()
         self.calibration = calibration
+        if region_weights is not None and calibration is None:
+            raise ValueError("region features need the calibrated law (controller.law = calibrated)")
+        self.region_weights = None if region_weights is None else np.asarray(region_weights, float)  # (k, K)
+        self.modal_term = "always" if calibration is None else calibration.modal_term
+        self.s_star = np.asarray(s_star, dtype=float).copy()
+        if len(self.s_star) != self.feature_count:
+            raise ValueError(f"s_star has {len(self.s_star)} entries, expected {self.feature_count}")
         # sigma_max(H A^-1)^2 over the translation rows: the model's fastest rate, 1/s per unit gain
         linear = H.reshape(-1, self.rows_per_point, H.shape[1])[:, :3].reshape(-1, H.shape[1])
         self.fastest_rate = np.linalg.norm(linear / self.A, 2) ** 2
         self.noise = FeatureNoise(calibration.noise_window) if calibration is not None else None
         self.reset()
+
+    @property
+    def feature_count(self) -> int:
+        """Length of s: the m modal features, then 3K region means if any."""
+        return len(self.A) + (0 if self.region_weights is None else 3 * self.region_weights.shape[1])
 
     def reset(self):
         m = len(self.A)
@@ -155,6 +171,8 @@ class AdaptiveRobustController:
         self.state = None
         self.noise_ratio = float("nan")  # calibrated: rho = mean((z / sigma_z)^2)
         self.average_ratio = float("nan")  # calibrated: rho averaged over average_time
+        self.region_ratio = float("nan")  # calibrated with regions: rho of the region means, averaged
+        self.modal_on = False  # modal_term = after_regions: the modal term is on (the regions have settled)
 
     def set_goal(self, s_star: np.ndarray):
         self.s_star = np.asarray(s_star, dtype=float).copy()
@@ -218,9 +236,18 @@ class AdaptiveRobustController:
         if self.e0_norm is None:
             self.e0_norm = max(float(np.linalg.norm(e)), 1e-12)
         wt = self.theta / self.A  # diagonal of W^T
-        factor_noise = self._at_noise_floor(s, e)
-        feedback = factor_noise * self.gain_scale * (g.k_s * wt * self.z + (g.k_d * wt * e if g.robust else 0.0))
+        factor_modal, factor_regions = self._at_noise_floor(s, e)
+        m = len(self.A)
+        z, e = self.z[:m], e[:m]
+        if self.region_weights is not None and not (self.modal_term == "always" or
+                                                    self.modal_term == "after_regions" and self.modal_on):
+            factor_modal = 0.0
+        feedback = factor_modal * self.gain_scale * (g.k_s * wt * z + (g.k_d * wt * e if g.robust else 0.0))
         v_raw = -self.H @ feedback
+        if self.region_weights is not None:  # each point moves against the error of the regions near it
+            per = v_raw.reshape(-1, self.rows_per_point)
+            per[:, :3] -= factor_regions / self.calibration.region_time_constant * (
+                self.region_weights @ self.z[m:].reshape(-1, 3))
         if not np.all(np.isfinite(v_raw)):
             v_raw = np.zeros_like(v_raw)
         v, factor = self._saturate(v_raw)
@@ -232,23 +259,37 @@ class AdaptiveRobustController:
             converged = self.convergence.update(float(np.linalg.norm(self.z)), self.e0_norm, speed)
         else:
             converged = self.convergence.count(self.average_ratio <= self.calibration.converge_noise)
-        self.state = ControllerState(s, self.s_star, e, self.z.copy(), self.theta.copy(), v, factor, converged,
+        self.state = ControllerState(s, self.s_star, s - self.s_star, self.z.copy(), self.theta.copy(), v, factor, converged,
                                      self.noise_ratio)
         return self.state
 
-    def _at_noise_floor(self, s: np.ndarray, e: np.ndarray) -> float:
-        """Factor on the command: 1 (paper), or the positive-part James-Stein factor (1 - c / rho)+ of
-        the filtered error, rho = mean((z / sigma_z)^2) (calibrated: no motion where z is noise).
-        Also updates rho's slow average (over average_time), on which convergence is decided."""
+    def _at_noise_floor(self, s: np.ndarray, e: np.ndarray) -> tuple[float, float]:
+        """Factors on the modal and the region terms: 1 (paper), or the positive-part James-Stein
+        factor (1 - c / rho)+ of each block of the filtered error, rho = mean((z / sigma_z)^2)
+        (calibrated: no motion where z is noise). Also updates the averages (over average_time) of
+        rho on which convergence and the modal term's switch (modal_term = after_regions) are decided."""
         if self.noise is None:
-            return 1.0
+            return 1.0, 1.0
         sigma = self.noise.update(s)
         if sigma is None:  # the noise is not known yet
-            return 1.0
+            return 1.0, 1.0
         q = self.gains.q if self.gains.robust else 1.0
-        sigma_z = sigma * np.sqrt(q / (2.0 - q))  # stationary noise of the filter z
-        self.noise_ratio = float(np.mean((self.z / sigma_z) ** 2))
+        ratio = (self.z / (sigma * np.sqrt(q / (2.0 - q)))) ** 2  # sigma_z: stationary noise of the filter z
+        m = len(self.A)
+        modal, regions = float(np.mean(ratio[:m])), float(np.mean(ratio[m:])) if len(ratio) > m else np.nan
+        self.noise_ratio = regions if self.modal_term == "off" and len(ratio) > m else float(np.mean(ratio))
         a = min(1.0, self.dt / self.calibration.average_time)
-        self.average_ratio = self.noise_ratio if not np.isfinite(self.average_ratio) else \
-            (1 - a) * self.average_ratio + a * self.noise_ratio
-        return max(0.0, 1.0 - self.calibration.noise_threshold / max(self.noise_ratio, 1e-12))
+        self.average_ratio = _average(self.average_ratio, self.noise_ratio, a)
+        self.region_ratio = _average(self.region_ratio, regions, a)
+        limit = self.calibration.converge_noise
+        if self.region_ratio <= limit:
+            self.modal_on = True
+        elif self.region_ratio > 2 * limit:
+            self.modal_on = False
+        c = self.calibration.noise_threshold
+        return max(0.0, 1.0 - c / max(modal, 1e-12)), max(0.0, 1.0 - c / max(regions, 1e-12))
+
+
+def _average(average: float, value: float, a: float) -> float:
+    """Exponential average with weight a on the new value; the first finite value starts it."""
+    return value if not np.isfinite(average) else (1 - a) * average + a * value

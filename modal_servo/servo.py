@@ -17,6 +17,7 @@ from .frames import graph_pose_end_effector, graph_pose_moments, invert, transfo
 from .gate import MeasurementGate
 from .graph import ModalGraph, build_graph
 from .local_jacobian import LocalJacobianController
+from .regions import RegionMeans
 
 
 @dataclass
@@ -37,6 +38,8 @@ class StartPlan:
     extractor: FeatureExtractor
     controller: AdaptiveRobustController
     goal_points: np.ndarray  # (l*, 3) the goal s* was computed from, base frame
+    regions: RegionMeans | None  # goal regions (graph frame) when controller.regions > 0
+    grasp0: np.ndarray  # (k, 3) graph frame, the manipulation points at start
 
 
 class ShapeServo:
@@ -53,6 +56,8 @@ class ShapeServo:
         self._last_v = None  # (3k,) or (6k,) graph-frame command actually sent last tick
         self.travel_origin = None  # (k, 3) base frame, where the manipulation points were at the first tick
         self.stride = 1  # index stride thinning clouds to about features.max_points, fixed at start
+        self.regions: RegionMeans | None = None  # goal regions, graph frame (controller.regions > 0)
+        self.grasp0 = None  # (k, 3) graph frame, the manipulation points at start
 
     def _stride_for(self, count: int) -> int:
         return max(1, -(-count // self.config.values["features.max_points"]))
@@ -68,7 +73,12 @@ class ShapeServo:
             raise FeatureError("goal cloud is empty or has no finite (l, 3) points")
         self.goal_points = pts[::self._stride_for(len(pts))]
         if self.started:  # new goal while running: re-target without re-initialising the graph
-            s_star = self.extractor.features(transform_points(self.base_to_graph, self.goal_points)).s
+            goal_g = transform_points(self.base_to_graph, self.goal_points)
+            s_star = self.extractor.features(goal_g).s
+            if self.regions is not None:
+                self.regions = self.make_regions(goal_g)
+                self.controller.region_weights = self.regions.weights(self.grasp0)
+                s_star = np.concatenate([s_star, self.regions.goal_means.ravel()])
             self.controller.set_goal(s_star)
             self.converged = False
 
@@ -116,27 +126,34 @@ class ShapeServo:
         ex = FeatureExtractor(graph, config.propagation, config.stiffness_scale)
         pts_g = transform_points(base_to_graph, pts)
         ex.initialize(pts_g)
-        s_star = ex.features(transform_points(base_to_graph, goal)).s
+        goal_g = transform_points(base_to_graph, goal)
+        s_star = ex.features(goal_g).s
         grasp_g = transform_points(base_to_graph, self.manipulation_points(ee_poses))
+        regions = self.make_regions(goal_g) if v["controller.regions"] and config.calibration is not None \
+            and v["controller.law"] == "calibrated" else None
+        if regions is not None:
+            s_star = np.concatenate([s_star, regions.goal_means.ravel()])
         rotation = bool(v["controller.rotation"])
         H = ex.inversion(grasp_g, pts_g, rotation=rotation)
         rule = ConvergenceRule(rel_tol=v["controller.converge_rel_tol"], speed_tol=v["controller.converge_speed"],
                                hold_ticks=v["controller.converge_ticks"])
         law = LocalJacobianController if v["controller.law"] == "local_jacobian" else AdaptiveRobustController
         extra = {"params": config.local_jacobian} if law is LocalJacobianController else \
-            {"calibration": config.calibration}
+            {"calibration": config.calibration,
+             "region_weights": None if regions is None else regions.weights(grasp_g)}
         try:
             controller = law(H, ex.A, s_star, config.gains, v["controller.rate_hz"], v["safety.max_linear_speed"],
                              v["safety.max_angular_speed"], rule, rotation=rotation, **extra)
         except ValueError as exc:
             raise FeatureError(str(exc)) from exc
-        return StartPlan(graph, stride, T, base_to_graph, ex, controller, goal)
+        return StartPlan(graph, stride, T, base_to_graph, ex, controller, goal, regions, grasp_g)
 
     def commit_start(self, plan: StartPlan):
         """Make a prepared start current (re-targeted if the goal changed meanwhile)."""
         self.graph, self.stride = plan.graph, plan.stride
         self.graph_to_base, self.base_to_graph = plan.graph_to_base, plan.base_to_graph
         self.extractor, self.controller = plan.extractor, plan.controller
+        self.regions, self.grasp0 = plan.regions, plan.grasp0
         self.converged = False
         self.gate.reset()
         self._last_v = np.zeros(plan.controller.H.shape[0])
@@ -157,6 +174,10 @@ class ShapeServo:
         self.controller = None
         self.extractor = None
         self.converged = False
+
+    def make_regions(self, goal_graph_frame: np.ndarray) -> RegionMeans:
+        """controller.regions goal regions of a goal cloud (graph frame)."""
+        return RegionMeans(goal_graph_frame, self.config.values["controller.regions"])
 
     def features(self, points_base: np.ndarray) -> np.ndarray:
         """(m,) features of a base-frame cloud, thinned by the stride fixed at start."""
@@ -210,7 +231,8 @@ class ShapeServo:
         stop_when_done = v["controller.stop_on_convergence"]
         # theta adapts only from motion that is really applied
         grasp_g = transform_points(self.base_to_graph, r).ravel()
-        state = self.controller.step(result.s, adapt=adapt and not (outside or too_far)
+        s = result.s if self.regions is None else np.concatenate([result.s, self.regions.means(finite).ravel()])
+        state = self.controller.step(s, adapt=adapt and not (outside or too_far)
                                      and not (self.converged and stop_when_done), grasp=grasp_g)
         if outside:
             return self.hold_still(k, "manipulation point outside safety.workspace bounds", state)

@@ -117,7 +117,9 @@ def servo_states(draw):
               "controller.gamma": draw(st.floats(1e-3, 1e6)), "controller.k": draw(st.floats(0, 10)),
               "controller.rotation": draw(st.booleans()), "gate.enabled": draw(st.booleans()),
               "safety.max_linear_speed": draw(st.floats(0, 0.5)), "safety.max_angular_speed": draw(st.floats(0, 3)),
-              "frames.grasp_offset": draw(st.lists(st.floats(-0.1, 0.1), min_size=3, max_size=3))}
+              "frames.grasp_offset": draw(st.lists(st.floats(-0.1, 0.1), min_size=3, max_size=3)),
+              "controller.regions": draw(st.sampled_from([0, 1, 8])),
+              "controller.modal_term": draw(st.sampled_from(["always", "after_regions", "off"]))}
     return values, draw(st.integers(0, 2**16)), draw(st.floats(0, 0.03)), draw(st.integers(1, 8))
 
 

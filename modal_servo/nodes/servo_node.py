@@ -402,13 +402,13 @@ class ServoNode(Node):
         super().destroy_node()
 
     def _publish_graph(self):
-        """The graph's boundary nodes displaced by Phi s (the current features), base frame (RViz)."""
+        """The graph's boundary nodes displaced by Phi s (the current modal features), base frame (RViz)."""
         s = self.servo
         if not s.started or s.controller.state is None:
             return
         g = s.graph
         b = g.mesh.boundary
-        nodes = g.mesh.nodes[b] + np.einsum("njm,m->nj", g.modes[b], s.controller.state.s)
+        nodes = g.mesh.nodes[b] + np.einsum("njm,m->nj", g.modes[b], s.controller.state.s[:g.num_modes])
         self.graph_pub.publish(encode_xyz(transform_points(s.graph_to_base, nodes),
                                           self.values["frames.base_frame"], self.get_clock().now().to_msg()))
 

@@ -71,7 +71,7 @@ class LoopCalibration:
     average_time: float = 1.0  # s
     noise_window: int = 60  # ticks of second differences behind the noise estimate
     region_time_constant: float = 0.5  # s, of the region-mean term (when the law has region weights)
-    modal_term: str = "always"  # with regions: 'always', 'after_regions' (once they settle) or 'off'
+    modal_term: str = "always"  # with regions: 'always', 'after_regions' (once they settle) or 'never'
 
     def __post_init__(self):
         if not (np.isfinite(self.time_constant) and self.time_constant > 0):
@@ -277,7 +277,7 @@ class AdaptiveRobustController:
         ratio = (self.z / (sigma * np.sqrt(q / (2.0 - q)))) ** 2  # sigma_z: stationary noise of the filter z
         m = len(self.A)
         modal, regions = float(np.mean(ratio[:m])), float(np.mean(ratio[m:])) if len(ratio) > m else np.nan
-        self.noise_ratio = regions if self.modal_term == "off" and len(ratio) > m else float(np.mean(ratio))
+        self.noise_ratio = regions if self.modal_term == "never" and len(ratio) > m else float(np.mean(ratio))
         a = min(1.0, self.dt / self.calibration.average_time)
         self.average_ratio = _average(self.average_ratio, self.noise_ratio, a)
         self.region_ratio = _average(self.region_ratio, regions, a)

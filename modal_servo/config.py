@@ -100,8 +100,9 @@ PARAMETERS = [
           "(regions.py); 0: the modal features only, as the paper", 0, 200, runtime=False),
     Param("controller.region_time_constant", 0.5, "calibrated law: time constant (s) of the region-mean term",
           0.05, 600.0, runtime=False),
-    Param("controller.modal_term", "always", "calibrated law with controller.regions: 'always' servo the modal "
-          "features too, 'after_regions' only while the region means are at their noise floor, 'never': region means only",
+    Param("controller.modal_term", "always", "calibrated law with controller.regions: 'always' servo the "
+          "modal features too, 'after_regions' only while the region means are at their noise floor, "
+          "'never': region means only",
           choices=("always", "after_regions", "never"), runtime=False),
     Param("controller.converge_rel_tol", 0.1, "converged when ||z|| < this x ||e_s(t0)|| ...", 0.0, 1.0),
     Param("controller.converge_speed", 0.05, "... and the unsaturated command speed < this (m/s) ...", 0.0, 10.0),

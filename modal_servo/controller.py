@@ -259,8 +259,8 @@ class AdaptiveRobustController:
             converged = self.convergence.update(float(np.linalg.norm(self.z)), self.e0_norm, speed)
         else:
             converged = self.convergence.count(self.average_ratio <= self.calibration.converge_noise)
-        self.state = ControllerState(s, self.s_star, s - self.s_star, self.z.copy(), self.theta.copy(), v, factor, converged,
-                                     self.noise_ratio)
+        self.state = ControllerState(s, self.s_star, s - self.s_star, self.z.copy(), self.theta.copy(), v, factor,
+                                     converged, self.noise_ratio)
         return self.state
 
     def _at_noise_floor(self, s: np.ndarray, e: np.ndarray) -> tuple[float, float]:

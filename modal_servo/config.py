@@ -19,6 +19,9 @@ from .local_jacobian import LocalJacobianParams
 
 LAWS = ("calibrated", "paper", "local_jacobian")
 LOCAL = LocalJacobianParams()  # defaults of local_jacobian.*
+GAINS = ControllerGains()  # defaults of the paper's gains, controller.k_s ...
+CALIBRATION = LoopCalibration()  # defaults of the calibrated law's controller.* parameters
+GATE = GateParams()  # defaults of gate.*
 
 INF = float("inf")
 
@@ -75,12 +78,12 @@ PARAMETERS = [
           runtime=False),
     # controller (Section 5)
     Param("controller.rate_hz", 15.0, "control rate (Hz)", 0.5, 1000.0, runtime=False),
-    Param("controller.k_s", 0.1, "nominal feedback gain k_s", 1e-6, 1e4),
-    Param("controller.k", 0.65, "dynamic-extension constant k = (1 - q) / q", 0.0, 100.0),
-    Param("controller.k_d", 0.1, "robust feedback gain k_d", 0.0, 1e4),
-    Param("controller.gamma", 800.0, "adaptation gain Gamma", 1e-6, 1e9),
-    Param("controller.theta_min", 0.05, "lower projection bound of theta_hat", 1e-6, 1.0),
-    Param("controller.theta_max", 20.0, "upper projection bound of theta_hat", 1.0, 1e6),
+    Param("controller.k_s", GAINS.k_s, "nominal feedback gain k_s", 1e-6, 1e4),
+    Param("controller.k", GAINS.k, "dynamic-extension constant k = (1 - q) / q", 0.0, 100.0),
+    Param("controller.k_d", GAINS.k_d, "robust feedback gain k_d", 0.0, 1e4),
+    Param("controller.gamma", GAINS.gamma, "adaptation gain Gamma", 1e-6, 1e9),
+    Param("controller.theta_min", GAINS.theta_min, "lower projection bound of theta_hat", 1e-6, 1.0),
+    Param("controller.theta_max", GAINS.theta_max, "upper projection bound of theta_hat", 1.0, 1e6),
     Param("controller.rotation", False, "also command end-effector rotation (Section 7.3.7)", runtime=False),
     Param("controller.tick_on_cloud", False, "tick when a cloud arrives (at most controller.rate_hz; the "
           "timer then only holds still on stale input) instead of on the rate_hz timer", runtime=False),
@@ -88,19 +91,19 @@ PARAMETERS = [
           "controller.time_constant and its command shrunk to zero at the measured noise floor; 'paper': the "
           "paper's exact law (k_s, k_d as given); 'local_jacobian': the paper's law until it stalls, then "
           "Gauss-Newton on a Jacobian measured by probing (local_jacobian.*)", choices=LAWS, runtime=False),
-    Param("controller.time_constant", 0.1, "calibrated law: nominal closed-loop time constant (s), of the model's fastest feature "
+    Param("controller.time_constant", CALIBRATION.time_constant, "calibrated law: nominal closed-loop time constant (s), of the model's fastest feature "
           "motion; k_s and k_d keep their ratio", 0.05, 600.0, runtime=False),
-    Param("controller.noise_threshold", 1.0, "calibrated law: the command is scaled by (1 - this / rho)+, rho = "
+    Param("controller.noise_threshold", CALIBRATION.noise_threshold, "calibrated law: the command is scaled by (1 - this / rho)+, rho = "
           "mean((z / sigma_z)^2) with sigma_z the noise of z, estimated online (rho is 1 at the noise floor)",
           0.0, 100.0, runtime=False),
-    Param("controller.converge_noise", 2.0, "calibrated law: converged when rho, averaged over 1 s, stays below "
+    Param("controller.converge_noise", CALIBRATION.converge_noise, "calibrated law: converged when rho, averaged over 1 s, stays below "
           "this for controller.converge_ticks ticks", 0.1, 1e6, runtime=False),
-    Param("controller.regions", 0, "calibrated law: > 0 also servos the means of this many regions of the goal "
+    Param("controller.regions", 8, "calibrated law: > 0 also servos the means of this many regions of the goal "
           "cloud (k-means), each manipulation point moving against the error of the regions near it "
           "(regions.py); 0: the modal features only, as the paper", 0, 200, runtime=False),
-    Param("controller.region_time_constant", 0.5, "calibrated law: time constant (s) of the region-mean term",
+    Param("controller.region_time_constant", CALIBRATION.region_time_constant, "calibrated law: time constant (s) of the region-mean term",
           0.05, 600.0, runtime=False),
-    Param("controller.modal_term", "always", "calibrated law with controller.regions: 'always' servo the "
+    Param("controller.modal_term", CALIBRATION.modal_term, "calibrated law with controller.regions: 'always' servo the "
           "modal features too, 'after_regions' only while the region means are at their noise floor, "
           "'never': region means only",
           choices=("always", "after_regions", "never"), runtime=False),
@@ -131,18 +134,18 @@ PARAMETERS = [
         ("whiten", "Gauss-Newton in noise-whitened features (covariance from the probe frames); false: raw"),
     )],
     # measurement gate (not in the paper: hold still on artifacts; gate.enabled false reproduces the paper)
-    Param("gate.enabled", True, "hold still while a cloud looks like an artifact, not a shape change"),
-    Param("gate.count_jump", 0.15, "a point-count change smaller than this share of its recent median never "
+    Param("gate.enabled", GATE.enabled, "hold still while a cloud looks like an artifact, not a shape change"),
+    Param("gate.count_jump", GATE.count_jump, "a point-count change smaller than this share of its recent median never "
           "flags an artifact ...", 0.01, 10.0),
-    Param("gate.count_sigma", 5.0, "... nor one within this many robust standard deviations (1.4826 MAD) of "
+    Param("gate.count_sigma", GATE.count_sigma, "... nor one within this many robust standard deviations (1.4826 MAD) of "
           "the recent counts", 0.0, 1000.0),
-    Param("gate.innovation", 6.0, "feature change beyond this x its running mean (after the predicted one) "
+    Param("gate.innovation", GATE.innovation, "feature change beyond this x its running mean (after the predicted one) "
           "flags an artifact", 1.0, 1000.0),
-    Param("gate.extent_margin", 0.3, "points beyond the recent extent grown by this fraction of its size ...",
+    Param("gate.extent_margin", GATE.extent_margin, "points beyond the recent extent grown by this fraction of its size ...",
           0.0, 10.0),
-    Param("gate.extent_fraction", 0.05, "... flag an artifact when more than this share of the cloud", 0.0, 1.0),
-    Param("gate.settle_ticks", 5, "clean ticks before servoing resumes", 1, 1000),
-    Param("gate.max_hold", 5.0, "s of self-consistent gated measurements before they are accepted", 0.1, 600.0),
+    Param("gate.extent_fraction", GATE.extent_fraction, "... flag an artifact when more than this share of the cloud", 0.0, 1.0),
+    Param("gate.settle_ticks", GATE.settle_ticks, "clean ticks before servoing resumes", 1, 1000),
+    Param("gate.max_hold", GATE.max_hold, "s of self-consistent gated measurements before they are accepted", 0.1, 600.0),
     # frames
     Param("frames.base_frame", "base_link", "frame of ee_pose and of the commanded twist"),
     Param("frames.camera_frame", "", "expected frame_id of points; empty accepts any"),

@@ -9,7 +9,7 @@ only by what the robot really did (no wind-up), and theta is projected onto [the
 so that no mode's command can flip sign.
 
 controller.law = calibrated (the default; `LoopCalibration`, not in the paper) keeps this law and
-changes two things a user's cell needs:
+changes what a user's cell needs:
 - the gains are a closed-loop time constant: k_s and k_d are scaled together so that the model's
   fastest feature rate, (k_s + k_d) sigma_max(H A^-1)^2, is 1 / time_constant, whatever the
   graph's size, mass and stiffness scale or the object's size;
@@ -19,8 +19,10 @@ changes two things a user's cell needs:
   an error that is all noise (rho about 1) moves nothing, and convergence is rho, averaged over
   average_time, staying <= converge_noise for converge_ticks ticks;
 - with region_weights (k, K), the K goal-region means (regions.py) are servoed too: they follow
-  the m modal features in s, and every manipulation point moves against the weighted mean error
-  of the regions near it at 1 / region_time_constant, scaled by the same noise factor.
+  the m modal features in s (and count in rho), and every manipulation point moves against the
+  weighted mean error of the regions near it at 1 / region_time_constant, scaled by the same
+  noise factor. The modal term then runs always, never, or only while the regions' own rho,
+  averaged, is at most converge_noise (off again above twice that): modal_term.
 """
 from __future__ import annotations
 
@@ -33,7 +35,7 @@ from .feature_noise import FeatureNoise
 
 @dataclass(frozen=True)
 class ControllerGains:
-    k_s: float = 4.0  # nominal dynamic-state feedback gain
+    k_s: float = 0.1  # nominal dynamic-state feedback gain
     k: float = 0.65  # smoothing constant k = (1 - q) / q
     k_d: float = 0.1  # robust (dissipating) gain
     gamma: float = 800.0  # adaptation gain Gamma (scalar, positive)
@@ -70,8 +72,8 @@ class LoopCalibration:
     converge_noise: float = 2.0  # converged when rho, averaged over average_time, stays <= this
     average_time: float = 1.0  # s
     noise_window: int = 60  # ticks of second differences behind the noise estimate
-    region_time_constant: float = 0.5  # s, of the region-mean term (when the law has region weights)
-    modal_term: str = "always"  # with regions: 'always', 'after_regions' (once they settle) or 'never'
+    region_time_constant: float = 0.15  # s, of the region-mean term (when the law has region weights)
+    modal_term: str = "never"  # with regions: 'always', 'after_regions' (once they settle) or 'never'
 
     def __post_init__(self):
         if not (np.isfinite(self.time_constant) and self.time_constant > 0):
@@ -236,17 +238,16 @@ class AdaptiveRobustController:
         if self.e0_norm is None:
             self.e0_norm = max(float(np.linalg.norm(e)), 1e-12)
         wt = self.theta / self.A  # diagonal of W^T
-        factor_modal, factor_regions = self._at_noise_floor(s, e)
+        factor_noise = self._at_noise_floor(s, e)
         m = len(self.A)
         z, e = self.z[:m], e[:m]
-        if self.region_weights is not None and not (self.modal_term == "always" or
-                                                    self.modal_term == "after_regions" and self.modal_on):
-            factor_modal = 0.0
-        feedback = factor_modal * self.gain_scale * (g.k_s * wt * z + (g.k_d * wt * e if g.robust else 0.0))
+        modal = self.region_weights is None or self.modal_term == "always" or \
+            self.modal_term == "after_regions" and self.modal_on
+        feedback = modal * factor_noise * self.gain_scale * (g.k_s * wt * z + (g.k_d * wt * e if g.robust else 0.0))
         v_raw = -self.H @ feedback
         if self.region_weights is not None:  # each point moves against the error of the regions near it
             per = v_raw.reshape(-1, self.rows_per_point)
-            per[:, :3] -= factor_regions / self.calibration.region_time_constant * (
+            per[:, :3] -= factor_noise / self.calibration.region_time_constant * (
                 self.region_weights @ self.z[m:].reshape(-1, 3))
         if not np.all(np.isfinite(v_raw)):
             v_raw = np.zeros_like(v_raw)
@@ -263,31 +264,30 @@ class AdaptiveRobustController:
                                      converged, self.noise_ratio)
         return self.state
 
-    def _at_noise_floor(self, s: np.ndarray, e: np.ndarray) -> tuple[float, float]:
-        """Factors on the modal and the region terms: 1 (paper), or the positive-part James-Stein
-        factor (1 - c / rho)+ of each block of the filtered error, rho = mean((z / sigma_z)^2)
-        (calibrated: no motion where z is noise). Also updates the averages (over average_time) of
-        rho on which convergence and the modal term's switch (modal_term = after_regions) are decided."""
+    def _at_noise_floor(self, s: np.ndarray, e: np.ndarray) -> float:
+        """Factor on the command: 1 (paper), or the positive-part James-Stein factor (1 - c / rho)+ of
+        the filtered error, rho = mean((z / sigma_z)^2) over every feature servoed or not (calibrated:
+        no motion where z is noise). Also updates rho's average over average_time (convergence) and,
+        with regions, that of the region means alone (modal_term = after_regions switches on it)."""
         if self.noise is None:
-            return 1.0, 1.0
+            return 1.0
         sigma = self.noise.update(s)
         if sigma is None:  # the noise is not known yet
-            return 1.0, 1.0
+            return 1.0
         q = self.gains.q if self.gains.robust else 1.0
         ratio = (self.z / (sigma * np.sqrt(q / (2.0 - q)))) ** 2  # sigma_z: stationary noise of the filter z
-        m = len(self.A)
-        modal, regions = float(np.mean(ratio[:m])), float(np.mean(ratio[m:])) if len(ratio) > m else np.nan
-        self.noise_ratio = regions if self.modal_term == "never" and len(ratio) > m else float(np.mean(ratio))
+        self.noise_ratio = float(np.mean(ratio))
         a = min(1.0, self.dt / self.calibration.average_time)
         self.average_ratio = _average(self.average_ratio, self.noise_ratio, a)
-        self.region_ratio = _average(self.region_ratio, regions, a)
-        limit = self.calibration.converge_noise
-        if self.region_ratio <= limit:
-            self.modal_on = True
-        elif self.region_ratio > 2 * limit:
-            self.modal_on = False
-        c = self.calibration.noise_threshold
-        return max(0.0, 1.0 - c / max(modal, 1e-12)), max(0.0, 1.0 - c / max(regions, 1e-12))
+        m = len(self.A)
+        if len(ratio) > m:
+            self.region_ratio = _average(self.region_ratio, float(np.mean(ratio[m:])), a)
+            limit = self.calibration.converge_noise
+            if self.region_ratio <= limit:
+                self.modal_on = True
+            elif self.region_ratio > 2 * limit:
+                self.modal_on = False
+        return max(0.0, 1.0 - self.calibration.noise_threshold / max(self.noise_ratio, 1e-12))
 
 
 def _average(average: float, value: float, a: float) -> float:

@@ -38,8 +38,8 @@ class SimCellNode(Node):
             "camera_rate_hz": (15.0, "rate of points and of the simulation step (Hz)"),
             "pose_rate_hz": (50.0, "rate of ee_pose (Hz)"),
             "twist_stamped": (False, "subscribe TwistStamped instead of Twist"),
-            "base_frame": ("base_link", "frame of ee_pose and of twist_cmd"),
-            "camera_frame": ("camera_optical_frame", "frame_id of points"),
+            "frames.base_frame": ("base_link", "frame of ee_pose and of twist_cmd (as servo_node's)"),
+            "frames.camera_frame": ("camera_optical_frame", "frame_id of points (as servo_node's)"),
             "gripper": (0, "which gripper the single-arm topics drive"),
         }
         self.params = {name: self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
@@ -79,7 +79,7 @@ class SimCellNode(Node):
         t0 = time.perf_counter()
         self.goal = make_goal(self.cell, self.scenario)
         self.truth = GroundTruth(self.cell, self.goal, self.scenario.goal_frames)
-        self.goal_pub.publish(encode_xyz(self.goal.cloud_base, self.params["base_frame"],
+        self.goal_pub.publish(encode_xyz(self.goal.cloud_base, self.params["frames.base_frame"],
                                          self.get_clock().now().to_msg()))
         response.success = True
         response.message = f"goal made and published: {len(self.goal.cloud_base)} points " \
@@ -94,7 +94,7 @@ class SimCellNode(Node):
     def _step(self):
         pts_cam, pixels = self.cell.observe()
         stamp = self.get_clock().now().to_msg()
-        self.points_pub.publish(encode_xyz(pts_cam, self.params["camera_frame"], stamp))
+        self.points_pub.publish(encode_xyz(pts_cam, self.params["frames.camera_frame"], stamp))
         if self.truth is not None:
             m = self.truth.frame(pts_cam, pixels)
             m.update(t=self.cell.time, points=len(pts_cam), mean_cd_mm=self.truth.mean_cd_mm(),
@@ -106,7 +106,7 @@ class SimCellNode(Node):
         T = self.cell.gripper_pose(self.params["gripper"])
         msg = PoseStamped()
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.header.frame_id = self.params["base_frame"]
+        msg.header.frame_id = self.params["frames.base_frame"]
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in T[:3, 3])
         q = quaternion_xyzw(T)
         msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z, msg.pose.orientation.w = \

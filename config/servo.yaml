@@ -39,9 +39,9 @@ servo_node:
       time_constant: 0.1
       noise_threshold: 1.0
       converge_noise: 2.0
-      regions: 0
-      region_time_constant: 0.5
-      modal_term: always
+      regions: 8
+      region_time_constant: 0.15
+      modal_term: never
       converge_rel_tol: 0.1
       converge_speed: 0.05
       converge_ticks: 15

@@ -38,7 +38,7 @@ servo_node:
       law: calibrated
       time_constant: 0.1
       noise_threshold: 1.0
-      converge_noise: 2.0
+      converge_noise: 1.5
       regions: 8
       region_time_constant: 0.15
       modal_term: never

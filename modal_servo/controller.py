@@ -69,7 +69,7 @@ class LoopCalibration:
 
     time_constant: float = 0.1  # s, of the model's fastest feature motion (the realised loop is slower)
     noise_threshold: float = 1.0  # c of the command factor (1 - c / mean((z / sigma_z)^2))+
-    converge_noise: float = 2.0  # converged when rho, averaged over average_time, stays <= this
+    converge_noise: float = 1.5  # converged when rho, averaged over average_time, stays <= this
     average_time: float = 1.0  # s
     noise_window: int = 60  # ticks of second differences behind the noise estimate
     region_time_constant: float = 0.15  # s, of the region-mean term (when the law has region weights)

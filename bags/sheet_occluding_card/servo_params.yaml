@@ -36,7 +36,10 @@ servo_node:
       law: calibrated
       time_constant: 0.1
       noise_threshold: 1.0
-      converge_noise: 2.0
+      converge_noise: 1.5
+      regions: 8
+      region_time_constant: 0.15
+      modal_term: never
       converge_rel_tol: 0.1
       converge_speed: 0.05
       converge_ticks: 15

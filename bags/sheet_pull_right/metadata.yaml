@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 22952908071
+    nanoseconds: 17646646074
   files:
   - duration:
-      nanoseconds: 22952908071
-    message_count: 1654
+      nanoseconds: 17646646074
+    message_count: 1777
     path: sheet_pull_right.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797350859591444170
-  message_count: 1654
+      nanoseconds_since_epoch: 1797359957976446329
+  message_count: 1777
   relative_file_paths:
   - sheet_pull_right.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797350859591444170
+    nanoseconds_since_epoch: 1797359957976446329
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 715
+  - message_count: 870
     topic_metadata:
       name: /ee_pose
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -41,7 +41,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 125
+  - message_count: 190
     topic_metadata:
       name: /points
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -52,7 +52,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 344
+  - message_count: 264
     topic_metadata:
       name: /servo_node/status
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -63,7 +63,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 124
+  - message_count: 187
     topic_metadata:
       name: /sim_cell/metrics
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -74,7 +74,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 345
+  - message_count: 265
     topic_metadata:
       name: /twist_cmd
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:

@@ -19,7 +19,7 @@ SIM_GRAPH = {"graph.fit": False, "graph.node_count": 210, "graph.young_modulus":
              "gate.enabled": False,  # the paper's loop, without this package's measurement gate
              "controller.law": "paper", "propagation.c": 2.0,  # whatever a scenario tunes for itself
              # loop gain scales with 1/M (M-orthonormal modes): 5x the 0.05 kg default graph's gains
-             # (studies 1-3, final CD of the modal loop: 3.80 mm at 0.1, 1.20 at 0.5, 1.70 at 1.0, 2.57 at 2.0)
+             # (the gains measured in docs/DECISIONS.md, the table of the paper's studies)
              "controller.k_s": 0.5, "controller.k_d": 0.5}
 SAMPLING_CAMERA = {"stride": 23, "dropout": 0.0, "depth_noise": 0.0005}  # about 30 front-surface points
 

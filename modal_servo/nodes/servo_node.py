@@ -415,8 +415,8 @@ class ServoNode(Node):
 
 def main(args=None):
     # twists, status and diagnostics are small: Fast DDS sends them from the publishing thread
-    # rather than handing them to its asynchronous writer thread (cloud -> twist over DDS at 300
-    # points, p50 / p99: 5.4-6.4 / 10-11 ms -> 3.3 / 6.4 ms); the user's own choice is kept
+    # rather than handing them to its asynchronous writer thread (faster cloud -> twist, measured
+    # in docs/DECISIONS.md, "Publication mode"); the user's own choice is kept
     os.environ.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
     rclpy.init(args=args)
     try:

@@ -38,7 +38,8 @@ def test_thinning_a_640x480_cloud_keeps_its_features():
     assert np.linalg.norm(strided - s_full) < 0.03 * change
     # end to end: thinned from the start on (the support set N0 then comes from ~3000 points, as
     # with the paper's 100-300; measured: 10 % in size, cosine 0.995)
-    e_full, e_thin = s_full - full.controller.s_star, thin.features(bent) - thin.controller.s_star
+    m = full.graph.num_modes  # s_star: the modal features, then the region means
+    e_full, e_thin = s_full - full.controller.s_star[:m], thin.features(bent) - thin.controller.s_star[:m]
     assert np.linalg.norm(e_thin - e_full) < 0.2 * np.linalg.norm(e_full)
     assert e_thin @ e_full > 0.98 * np.linalg.norm(e_thin) * np.linalg.norm(e_full)
 
@@ -64,5 +65,8 @@ def test_a_prepared_start_changes_nothing_until_committed_and_follows_a_new_goal
     servo.set_goal(other)  # a goal that arrives while the start is being prepared
     servo.commit_start(plan)
     assert servo.started
-    np.testing.assert_allclose(servo.controller.s_star, servo.features(other), atol=1e-12)
+    m = servo.graph.num_modes  # s_star: the modal features, then the region means of the new goal
+    np.testing.assert_allclose(servo.controller.s_star[:m], servo.features(other), atol=1e-12)
     assert np.linalg.norm(servo.features(other) - servo.features(goal)) > 0
+    other_g = transform_points(servo.base_to_graph, servo.goal_points)
+    np.testing.assert_allclose(servo.controller.s_star[m:], servo.regions.means(other_g).ravel(), atol=1e-12)

@@ -238,12 +238,13 @@ class AdaptiveRobustController:
         if self.e0_norm is None:
             self.e0_norm = max(float(np.linalg.norm(e)), 1e-12)
         wt = self.theta / self.A  # diagonal of W^T
-        factor_noise = self._at_noise_floor(s, e)
+        factor_noise = self._at_noise_floor(s)
         m = len(self.A)
-        z, e = self.z[:m], e[:m]
+        z_modal, e_modal = self.z[:m], e[:m]
         modal = self.region_weights is None or self.modal_term == "always" or \
             self.modal_term == "after_regions" and self.modal_on
-        feedback = modal * factor_noise * self.gain_scale * (g.k_s * wt * z + (g.k_d * wt * e if g.robust else 0.0))
+        feedback = modal * factor_noise * self.gain_scale * (g.k_s * wt * z_modal
+                                                             + (g.k_d * wt * e_modal if g.robust else 0.0))
         v_raw = -self.H @ feedback
         if self.region_weights is not None:  # each point moves against the error of the regions near it
             per = v_raw.reshape(-1, self.rows_per_point)
@@ -254,17 +255,17 @@ class AdaptiveRobustController:
         v, factor = self._saturate(v_raw)
         if adapt and g.adaptive:
             Y = (self.H.T @ (-v)) / self.A  # diagonal of the regressor
-            self.theta = np.clip(self.theta - self.dt / g.gamma * Y * e, g.theta_min, g.theta_max)
+            self.theta = np.clip(self.theta - self.dt / g.gamma * Y * e_modal, g.theta_min, g.theta_max)
         speed = float(np.linalg.norm(v_raw.reshape(-1, self.rows_per_point)[:, :3], axis=1).max())
         if self.calibration is None:
             converged = self.convergence.update(float(np.linalg.norm(self.z)), self.e0_norm, speed)
         else:
             converged = self.convergence.count(self.average_ratio <= self.calibration.converge_noise)
-        self.state = ControllerState(s, self.s_star, s - self.s_star, self.z.copy(), self.theta.copy(), v, factor,
-                                     converged, self.noise_ratio)
+        self.state = ControllerState(s, self.s_star, e, self.z.copy(), self.theta.copy(), v, factor, converged,
+                                     self.noise_ratio)
         return self.state
 
-    def _at_noise_floor(self, s: np.ndarray, e: np.ndarray) -> float:
+    def _at_noise_floor(self, s: np.ndarray) -> float:
         """Factor on the command: 1 (paper), or the positive-part James-Stein factor (1 - c / rho)+ of
         the filtered error, rho = mean((z / sigma_z)^2) over every feature servoed or not (calibrated:
         no motion where z is noise). Also updates rho's average over average_time (convergence) and,

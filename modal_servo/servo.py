@@ -74,12 +74,10 @@ class ShapeServo:
         self.goal_points = pts[::self._stride_for(len(pts))]
         if self.started:  # new goal while running: re-target without re-initialising the graph
             goal_g = transform_points(self.base_to_graph, self.goal_points)
-            s_star = self.extractor.features(goal_g).s
             if self.regions is not None:
                 self.regions = self.make_regions(goal_g)
                 self.controller.region_weights = self.regions.weights(self.grasp0)
-                s_star = np.concatenate([s_star, self.regions.goal_means.ravel()])
-            self.controller.set_goal(s_star)
+            self.controller.set_goal(servoed(self.extractor.features(goal_g), goal_g, self.regions))
             self.converged = False
 
     def manipulation_points(self, ee_poses: np.ndarray) -> np.ndarray:
@@ -127,12 +125,10 @@ class ShapeServo:
         pts_g = transform_points(base_to_graph, pts)
         ex.initialize(pts_g)
         goal_g = transform_points(base_to_graph, goal)
-        s_star = ex.features(goal_g).s
         grasp_g = transform_points(base_to_graph, self.manipulation_points(ee_poses))
-        regions = self.make_regions(goal_g) if v["controller.regions"] and config.calibration is not None \
-            and v["controller.law"] == "calibrated" else None
-        if regions is not None:
-            s_star = np.concatenate([s_star, regions.goal_means.ravel()])
+        # region means need the calibrated law (config.calibration is set for it alone)
+        regions = self.make_regions(goal_g) if v["controller.regions"] and config.calibration is not None else None
+        s_star = servoed(ex.features(goal_g), goal_g, regions)
         rotation = bool(v["controller.rotation"])
         H = ex.inversion(grasp_g, pts_g, rotation=rotation)
         rule = ConvergenceRule(rel_tol=v["controller.converge_rel_tol"], speed_tol=v["controller.converge_speed"],
@@ -231,8 +227,7 @@ class ShapeServo:
         stop_when_done = v["controller.stop_on_convergence"]
         # theta adapts only from motion that is really applied
         grasp_g = transform_points(self.base_to_graph, r).ravel()
-        s = result.s if self.regions is None else np.concatenate([result.s, self.regions.means(finite).ravel()])
-        state = self.controller.step(s, adapt=adapt and not (outside or too_far)
+        state = self.controller.step(servoed(result, finite, self.regions), adapt=adapt and not (outside or too_far)
                                      and not (self.converged and stop_when_done), grasp=grasp_g)
         if outside:
             return self.hold_still(k, "manipulation point outside safety.workspace bounds", state)
@@ -259,6 +254,12 @@ class ShapeServo:
         self._last_v = state.v.copy()
         return ServoOutput(clamp_twists(twists, v["safety.max_linear_speed"], v["safety.max_angular_speed"]),
                            "", state, result.points_used)
+
+
+def servoed(result, points_graph: np.ndarray, regions: RegionMeans | None) -> np.ndarray:
+    """The vector the law servos: the m modal features of `result`, then, with regions, the (K, 3)
+    region means of the same cloud (l, 3, graph frame) flattened; s* is this of the goal cloud."""
+    return result.s if regions is None else np.concatenate([result.s, regions.means(points_graph).ravel()])
 
 
 def clamp_twists(twists: np.ndarray, max_linear: float, max_angular: float) -> np.ndarray:

@@ -1,6 +1,6 @@
-# servo_node parameters: ros2 run modal_servo servo_node --ros-args --params-file config/servo.yaml
+# servo_node parameters (node name modal_servo): ros2 run modal_servo servo_node --ros-args --params-file config/servo.yaml
 # Defaults of every parameter; ranges and meanings: README (Parameters) or modal_servo/config.py.
-servo_node:
+modal_servo:
   ros__parameters:
     graph:
       size: [0.03, 0.045, 0.0025]

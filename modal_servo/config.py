@@ -30,6 +30,10 @@ class ConfigError(ValueError):
     pass
 
 
+NODE_NAME = "modal_servo"  # the servo node's ROS name (MoveIt Servo's node is servo_node)
+LEGACY_NODE_NAME = "servo_node"  # its name before 0.2, still read in parameter files
+
+
 @dataclass(frozen=True)
 class Param:
     name: str
@@ -296,7 +300,7 @@ def config_dir() -> Path:
     raise FileNotFoundError("modal_servo config/ not found (neither a source checkout nor an install)")
 
 
-def dump_yaml(values: dict, node_name: str = "servo_node") -> str:
+def dump_yaml(values: dict, node_name: str = NODE_NAME) -> str:
     """A ROS params file (nested maps) for flat values."""
     import yaml
 
@@ -314,8 +318,9 @@ def dump_yaml(values: dict, node_name: str = "servo_node") -> str:
     return yaml.dump({node_name: {"ros__parameters": tree}}, Dumper=Dumper, sort_keys=False)
 
 
-def load_yaml(path, node_name: str = "servo_node") -> dict:
-    """Flat parameter values from a ROS params file (`node: ros__parameters: ...`) or a plain map."""
+def load_yaml(path, node_name: str = NODE_NAME) -> dict:
+    """Flat parameter values from a ROS params file (`node: ros__parameters: ...`) or a plain map;
+    the node key may also be the name before 0.2 (servo_node) or /**."""
     import yaml
 
     try:
@@ -325,7 +330,7 @@ def load_yaml(path, node_name: str = "servo_node") -> dict:
         raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(doc, dict):
         raise ConfigError(f"{path}: expected a map at the top level")
-    for key in (node_name, f"/{node_name}", "/**"):
+    for key in (node_name, f"/{node_name}", LEGACY_NODE_NAME, f"/{LEGACY_NODE_NAME}", "/**"):
         if isinstance(doc.get(key), dict) and "ros__parameters" in doc[key]:
             doc = doc[key]["ros__parameters"]
             break

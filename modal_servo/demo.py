@@ -12,10 +12,10 @@ import time
 from pathlib import Path
 
 
-from .config import config_dir, dump_yaml, load_yaml, validate
+from .config import NODE_NAME, config_dir, dump_yaml, load_yaml, validate
 from .frames import quaternion_xyzw
 
-RECORDED = ["points", "ee_pose", "twist_cmd", "goal_points", "/servo_node/status", "/sim_cell/metrics"]
+RECORDED = ["points", "ee_pose", "twist_cmd", "goal_points", f"/{NODE_NAME}/status", "/sim_cell/metrics"]
 
 
 def dds_env(domain_id: int | None = None) -> dict:

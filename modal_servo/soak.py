@@ -10,13 +10,14 @@ from pathlib import Path
 import numpy as np
 
 from .bag.io import BagError, TYPESTORE, read_messages
+from .config import NODE_NAME
 
 
 def recorded_ticks(bag: Path) -> tuple[list, str]:
     """servo_node's tick counters as recorded in ~/status, and any damage found."""
     ticks, problem = [], ""
     try:
-        for topic, msgtype, _, raw in read_messages(bag, topics=["/servo_node/status"]):
+        for topic, msgtype, _, raw in read_messages(bag, topics=[f"/{NODE_NAME}/status"]):
             ticks.append(json.loads(TYPESTORE.deserialize_cdr(raw, msgtype).data).get("tick"))
     except BagError as exc:
         problem = str(exc)

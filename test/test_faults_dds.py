@@ -22,7 +22,7 @@ from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from modal_servo.config import dump_yaml  # noqa: E402
+from modal_servo.config import NODE_NAME, dump_yaml  # noqa: E402
 from modal_servo.pointcloud import encode_xyz  # noqa: E402
 from clouds import sheet  # noqa: E402
 
@@ -41,7 +41,7 @@ class Cell:
         self.twists = []  # (monotonic s, |v|)
         self.status = {}
         node.create_subscription(Twist, "twist_cmd", self._on_twist, 10)
-        node.create_subscription(String, "/servo_node/status", lambda m: self.status.update(json.loads(m.data)), 10)
+        node.create_subscription(String, f"/{NODE_NAME}/status", lambda m: self.status.update(json.loads(m.data)), 10)
         self.timers = [node.create_timer(1.0 / RATE, self._cloud), node.create_timer(0.01, self._pose)]
 
     def _on_twist(self, msg):
@@ -117,7 +117,7 @@ def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):
         assert spin_until(executor, lambda: cell.status.get("goal") and
                           cell.status.get("holding", "").startswith("not started"), 60), \
             f"servo_node did not come up with goal, cloud and pose: {cell.status}"
-        assert call(node, executor, "/servo_node/start").success
+        assert call(node, executor, f"/{NODE_NAME}/start").success
         assert spin_until(executor, lambda: cell.moving_since(time.monotonic() - 0.1), 10)
         wait(1.0)
         fault("camera stops 2 s", lambda on: setattr(cell, "camera", on), 2.0, CLOUD_TIMEOUT)
@@ -137,7 +137,7 @@ def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):
         t_up = time.monotonic()
         wait(2.0)
         assert cell.all_zero(t_kill, time.monotonic()), "the restarted servo moved before ~/start"
-        assert call(node, executor, "/servo_node/start").success
+        assert call(node, executor, f"/{NODE_NAME}/start").success
         t_start = time.monotonic()
         assert spin_until(executor, lambda: cell.moving_since(t_start), 10)
         times["servo restarted"] = {"holding_s": time.monotonic() - t_up, "after_start_s": cell.first(t_start, True)}

@@ -21,6 +21,7 @@ from sensor_msgs.msg import PointCloud2  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 import dds  # noqa: E402,F401  (localhost DDS, own domain id)
+from modal_servo.config import NODE_NAME  # noqa: E402
 from modal_servo.pointcloud import encode_xyz  # noqa: E402
 from clouds import sheet  # noqa: E402
 
@@ -79,7 +80,7 @@ def cell():
 
 
 def call(test, executor, name):
-    client = test.create_client(Trigger, f"/servo_node/{name}")
+    client = test.create_client(Trigger, f"/{NODE_NAME}/{name}")
     assert client.wait_for_service(timeout_sec=10)
     future = client.call_async(Trigger.Request())
     executor.spin_until_future_complete(future, timeout_sec=30)
@@ -90,7 +91,7 @@ def call(test, executor, name):
 
 def start_pending(test, executor):
     """(client, future) of a ~/start call left running for 0.3 s (the slowed start takes 1.5 s)."""
-    client = test.create_client(Trigger, "/servo_node/start")
+    client = test.create_client(Trigger, f"/{NODE_NAME}/start")
     assert client.wait_for_service(timeout_sec=10)
     pending = client.call_async(Trigger.Request())
     spin_for(executor, 0.3)

@@ -12,7 +12,7 @@ from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 
-from modal_servo.config import PARAMETERS, dump_yaml  # noqa: E402
+from modal_servo.config import NODE_NAME, PARAMETERS, dump_yaml  # noqa: E402
 from modal_servo.pointcloud import decode_xyz  # noqa: E402
 
 RATE = 15.0
@@ -178,8 +178,8 @@ def test_runtime_parameter_changes_are_validated_and_refused_whole(ros, tmp_path
 
     node, executor = ros
     proc = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(write_params(tmp_path)))
-    set_cli = node.create_client(SetParametersAtomically, "/servo_node/set_parameters_atomically")
-    get_cli = node.create_client(GetParameters, "/servo_node/get_parameters")
+    set_cli = node.create_client(SetParametersAtomically, f"/{NODE_NAME}/set_parameters_atomically")
+    get_cli = node.create_client(GetParameters, f"/{NODE_NAME}/get_parameters")
 
     def double(name, value):
         return Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
@@ -221,7 +221,7 @@ def test_gate_holds_the_arm_still_under_a_card_over_dds(tmp_path):
                           text=True, timeout=400)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     statuses, poses = [], []
-    for topic, msgtype, stamp, raw in read_messages(bag, {"/servo_node/status", "/ee_pose"}):
+    for topic, msgtype, stamp, raw in read_messages(bag, {f"/{NODE_NAME}/status", "/ee_pose"}):
         msg = TYPESTORE.deserialize_cdr(raw, msgtype)
         if topic == "/ee_pose":
             p = msg.pose.position
@@ -264,7 +264,7 @@ def test_travel_limit_holds_the_arm_still_and_says_why_over_dds(ros, tmp_path):
         arm["v"], arm["t"] = np.array([m.linear.x, m.linear.y, m.linear.z]), now
 
     subs = [node.create_subscription(Twist, "twist_cmd", on_twist, 50),
-            node.create_subscription(String, "/servo_node/status", lambda m: statuses.append(json.loads(m.data)), 50)]
+            node.create_subscription(String, f"/{NODE_NAME}/status", lambda m: statuses.append(json.loads(m.data)), 50)]
     cloud_pub = node.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
     pose_pub = node.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
     cam_pts = sheet_points() * [1, -1, -1] + [0, 0, 0.5]

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import ServoConfig, load_yaml
+from ..config import LEGACY_NODE_NAME, NODE_NAME, ServoConfig, load_yaml
 from ..features import FeatureError
 from ..frames import pose_from_xyzquat, pose_matrix, transform_points
 from ..pointcloud import decode_xyz
@@ -28,6 +28,7 @@ from ..servo import ShapeServo, cloud_tick_due
 from .io import TYPESTORE, BagError, read_messages
 
 PARAMS_FILE = "servo_params.yaml"  # written next to metadata.yaml by `modal-servo demo`
+STATUS_TOPICS = (f"{NODE_NAME}/status", f"{LEGACY_NODE_NAME}/status")  # the servo node's, now and before 0.2
 KEEP = 64  # recent clouds and poses kept for status-driven ticks
 
 
@@ -90,7 +91,7 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto", statuses: li
         mode = "status"
     if mode == "auto":  # reads statuses only up to the first one that carries servo_node's inputs
         mode = "status" if any("inputs" in json.loads(TYPESTORE.deserialize_cdr(raw, msgtype).data)
-                               for _, topic, msgtype, raw in messages if topic.endswith("servo_node/status")) \
+                               for _, topic, msgtype, raw in messages if topic.endswith(STATUS_TOPICS)) \
             else "cloud"
     out.mode = mode
     twists = [(stamp, raw, msgtype) for stamp, topic, msgtype, raw in messages if topic.endswith("twist_cmd")]
@@ -140,7 +141,7 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto", statuses: li
         return started_from
 
     for stamp, topic, msgtype, raw in messages:
-        if not (topic == "points" or topic.endswith(("/points", "goal_points", "ee_pose", "servo_node/status"))):
+        if not (topic == "points" or topic.endswith(("/points", "goal_points", "ee_pose") + STATUS_TOPICS)):
             continue
         msg = TYPESTORE.deserialize_cdr(raw, msgtype)
         if topic.endswith("goal_points"):

@@ -7,6 +7,7 @@ import time
 import numpy as np
 
 from ..bench import rss_kb, spawned_children
+from ..config import NODE_NAME
 
 
 def call_trigger(node, name: str, procs, ready_timeout: float = 60.0):
@@ -52,7 +53,7 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
         history["e_s"].append(last_status.get("e_s_norm", float("nan")))
         history["z"].append(last_status.get("z_norm", float("nan")))
 
-    node.create_subscription(String, "/servo_node/status", on_status, 10)
+    node.create_subscription(String, f"/{NODE_NAME}/status", on_status, 10)
     node.create_subscription(String, "/sim_cell/metrics", on_metrics, 50)
     deadline = time.monotonic() + timeout
 
@@ -69,7 +70,7 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
             if time.monotonic() > t_end:
                 raise RuntimeError("servo_node did not receive the goal within 30 s")
         while True:
-            res = call("/servo_node/start")
+            res = call(f"/{NODE_NAME}/start")
             if res.success:
                 break
             if time.monotonic() > t_end:
@@ -102,7 +103,7 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
             if elapsed >= scenario.duration:
                 break
         bar.done()
-        call("/servo_node/stop")
+        call(f"/{NODE_NAME}/stop")
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -137,7 +138,7 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
     node = rclpy.create_node("modal_servo_soak")
     twist_times, status = [], {}
     node.create_subscription(Twist, "/twist_cmd", lambda _: twist_times.append(time.monotonic()), 50)
-    node.create_subscription(String, "/servo_node/status", lambda m: status.update(json.loads(m.data)), 10)
+    node.create_subscription(String, f"/{NODE_NAME}/status", lambda m: status.update(json.loads(m.data)), 10)
     pids = {name: proc.pid for name, proc, _ in procs.procs}
     rss = {}
     series = []  # per cycle: [s since start, RSS kB of each process in pids order]
@@ -148,7 +149,7 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
         t0 = time.monotonic()
         end = t0 + 60.0 * minutes
         while time.monotonic() < end:
-            if not call_trigger(node, "/servo_node/start", procs).success:
+            if not call_trigger(node, f"/{NODE_NAME}/start", procs).success:
                 rclpy.spin_once(node, timeout_sec=0.2)
                 continue
             if not series:  # the nodes are up: add their start workers (servo_node's) to the watch
@@ -171,7 +172,7 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
             series.append([round(time.monotonic() - t0, 1)] + [rss_kb(p) for p in pids.values()])
             bar((time.monotonic() - t0) / (end - t0), f"cycle {cycles}, {converged} converged, "
                                                       f"{len(twist_times)} twists")
-            call_trigger(node, "/servo_node/stop", procs)
+            call_trigger(node, f"/{NODE_NAME}/stop", procs)
             call_trigger(node, "/sim_cell/reset", procs)
         rss["end"] = {n: rss_kb(p) for n, p in pids.items()}
         bar.done()

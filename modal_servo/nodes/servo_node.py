@@ -25,7 +25,7 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from ..config import PARAMETER_TABLE, ConfigError, ServoConfig
+from ..config import NODE_NAME, PARAMETER_TABLE, ConfigError, ServoConfig
 from ..features import FeatureError
 from ..frames import pose_from_xyzquat, pose_matrix, transform_points
 from ..pointcloud import decode_xyz, encode_xyz
@@ -73,7 +73,7 @@ def load_goal_file(path: str) -> np.ndarray:
 
 class ServoNode(Node):
     def __init__(self):
-        super().__init__("servo_node")
+        super().__init__(NODE_NAME)
         self.values = declare_all(self)  # raises ConfigError naming the parameter
         self.config = ServoConfig.from_values(self.values)
         t0 = time.perf_counter()

@@ -11,6 +11,7 @@ from geometry_msgs.msg import PoseStamped  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 
+from modal_servo.config import NODE_NAME  # noqa: E402
 from modal_servo.pointcloud import encode_xyz  # noqa: E402
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -53,7 +54,11 @@ def test_record_round_trip_with_rosbags_and_mcap(ros, tmp_path):
     from mcap.reader import make_reader
     from rosbags.rosbag2 import Reader
 
+    import yaml
+
     bag, sent = record(ros, tmp_path)
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert (info["version"], info["ros_distro"], info["storage_identifier"]) == (9, "jazzy", "mcap")
     with Reader(bag) as reader:
         by_topic = {}
         for conn, stamp, raw in reader.messages():
@@ -138,8 +143,13 @@ def test_player_pause_resume_clock_topics_and_start_offset(ros, tmp_path):
             node.destroy_client(client)
     assert [p.pose.position.x for p in poses] == [float(i) for i in expected]  # offset and order kept
     assert points == []  # --topics selected the poses only
-    clock_ns = [c.clock.sec * 10**9 + c.clock.nanosec for c in clocks]
-    assert clock_ns == [recorded[i] for i in expected]  # /clock carries each message's recorded time
+    clock_ns = np.array([c.clock.sec * 10**9 + c.clock.nanosec for c in clocks])
+    # /clock runs at its own rate (40 Hz wall, as ros2 bag play --clock), in the bag's time: from the
+    # offset to the last message, never backwards (not even across the pause)
+    assert len(clock_ns) > 2 * len(poses)
+    assert np.all(np.diff(clock_ns) >= 0)
+    assert recorded[0] + offset * 1e9 - 1e6 <= clock_ns[0] <= recorded[expected[0]] + 1e6
+    assert clock_ns[-1] <= recorded[-1] + 1e6
 
 
 def test_truncated_bag_is_reported_with_what_was_recovered(ros, tmp_path):
@@ -178,16 +188,18 @@ def test_bag_played_into_servo_node_gives_the_twists_of_offline_replay(ros, tmp_
     # replay cannot know about; from the cache the start is done before the next cloud.
     offline = replay_bag(bag, values, mode="cloud")
     ticks = []
-    node.create_subscription(String, "/servo_node/status",
+    node.create_subscription(String, f"/{NODE_NAME}/status",
                              lambda m: ticks.append(json.loads(m.data)) if '"inputs"' in m.data else None, 100)
-    servo = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
+    # on the bag's clock: the inputs' header stamps age on /clock as they did live
+    servo = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params),
+                       "-p", "use_sim_time:=true")
     player = None
     try:
-        assert spin_until(executor, lambda: node.count_publishers("/servo_node/status") > 0, 60)
+        assert spin_until(executor, lambda: node.count_publishers(f"/{NODE_NAME}/status") > 0, 60)
         # half speed: a start from the cache (tens of ms) is done before the next cloud even on a
         # loaded machine; stamps, and so the ticks, are those of the bag at any rate
         player = start_node("modal_servo.nodes.bag_player", str(bag), "--topics", "/points", "/ee_pose",
-                            "/goal_points", "--delay", "30", "--rate", "0.5")
+                            "/goal_points", "--delay", "30", "--rate", "0.5", "--clock")
         assert spin_until(executor, lambda: player.poll() is not None, 180), "player did not finish"
         spin_until(executor, lambda: False, 1.0)
     finally:

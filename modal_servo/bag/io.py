@@ -47,13 +47,24 @@ def rosbags_qos(profile) -> Qos:
     )
 
 
+BAG_VERSION = 9  # rosbag2 metadata version of Jazzy's `ros2 bag record`
+
+
 def open_writer(path) -> Writer:
+    """A rosbag2 MCAP writer with Jazzy's metadata version; close it with `close_writer`."""
     path = Path(path)
     if path.exists():
         raise BagError(f"{path}: already exists; choose a new bag folder")
-    writer = Writer(path, version=8, storage_plugin=StoragePlugin.MCAP)
+    writer = Writer(path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
     writer.open()
     return writer
+
+
+def close_writer(writer: Writer):
+    """Close the bag; its metadata.yaml names the distribution (rosbags writes its own name)."""
+    writer.close()
+    meta = writer.metapath
+    meta.write_text(meta.read_text().replace("ros_distro: rosbags", "ros_distro: jazzy"))
 
 
 def flush(writer: Writer):

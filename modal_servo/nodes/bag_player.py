@@ -1,10 +1,12 @@
 """bag_player: replay a rosbag2 bag (MCAP, ours or `ros2 bag record`'s) with its recorded timing.
 
-    bag_player BAG [--rate R] [--loop] [--start-offset S] [--topics T ...] [--remap FROM:=TO ...] [--clock]
-               [--delay S]
+    bag_player BAG [--rate R] [--loop] [--start-offset S] [--topics T ...] [--remap FROM:=TO ...]
+               [--clock [HZ]] [--delay S]
 
 Serialized messages are published as recorded, each topic with the QoS it was offered with when
-recorded (latched topics stay latched). ~/pause and ~/resume (std_srvs/Trigger) pause the clock.
+recorded (latched topics stay latched). --clock publishes the bag's time on /clock at HZ (40 by
+default, as `ros2 bag play --clock`), for nodes run with use_sim_time. ~/pause and ~/resume
+(std_srvs/Trigger) pause the playback and its clock.
 """
 from __future__ import annotations
 
@@ -43,6 +45,7 @@ class BagPlayer(Node):
         self.qos = topic_qos(opts.bag)
         self.publishers_ = {}
         self.clock_pub = self.create_publisher(Clock, "/clock", 10) if opts.clock else None
+        self._clock_sent = -1e9  # monotonic s of the last /clock message
         self.paused = False
         self.create_service(Trigger, "~/pause", self._pause)
         self.create_service(Trigger, "~/resume", self._resume)
@@ -103,17 +106,25 @@ class BagPlayer(Node):
                     start_wall += 0.01
                     time.sleep(0.01)
                     continue
+                self._publish_clock(first_stamp, start_wall)
                 wait = start_wall + offset / self.opts.rate - time.monotonic()
                 if wait <= 0:
                     break
                 time.sleep(min(wait, 0.01))
-            if self.clock_pub is not None:
-                c = Clock()
-                c.clock.sec, c.clock.nanosec = divmod(int(stamp), 10**9)
-                self.clock_pub.publish(c)
             self._publisher(topic, msgtype).publish(bytes(raw))
             count += 1
         return count
+
+    def _publish_clock(self, first_stamp: int, start_wall: float):
+        """/clock at --clock Hz (wall time): the bag time reached by now, in ns of the bag's stamps."""
+        now = time.monotonic()
+        if self.clock_pub is None or now - self._clock_sent < 1.0 / self.opts.clock:
+            return
+        self._clock_sent = now
+        bag_ns = first_stamp + int(1e9 * (self.opts.start_offset + (now - start_wall) * self.opts.rate))
+        c = Clock()
+        c.clock.sec, c.clock.nanosec = divmod(bag_ns, 10**9)
+        self.clock_pub.publish(c)
 
 
 def main(args=None):
@@ -126,12 +137,15 @@ def main(args=None):
     p.add_argument("--start-offset", type=float, default=0.0, help="seconds into the bag to start")
     p.add_argument("--topics", nargs="*", default=None)
     p.add_argument("--remap", nargs="*", default=[], metavar="FROM:=TO")
-    p.add_argument("--clock", action="store_true", help="publish /clock from the recorded stamps")
+    p.add_argument("--clock", nargs="?", type=float, const=40.0, default=None, metavar="HZ",
+                   help="publish the bag's time on /clock at HZ (default 40) for use_sim_time")
     p.add_argument("--delay", type=float, default=2.0,
                    help="wait up to this many seconds for subscribers before playing")
     opts = p.parse_args(argv)
     if not opts.rate > 0:
         p.error("--rate must be > 0")
+    if opts.clock is not None and not opts.clock > 0:
+        p.error("--clock must be > 0 Hz")
     code = 0
     node = None
     try:

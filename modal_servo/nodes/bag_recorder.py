@@ -20,7 +20,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from ..bag.io import TYPESTORE, BagError, flush, message_class, open_writer, rosbags_qos
+from ..bag.io import TYPESTORE, BagError, close_writer, flush, message_class, open_writer, rosbags_qos
 
 SKIP = {"/rosout", "/parameter_events"}
 
@@ -88,7 +88,7 @@ class BagRecorder(Node):
     def close(self):
         self.pending.put(None)
         self.writer_thread.join()
-        self.writer.close()
+        close_writer(self.writer)
         total = sum(self.counts.values())
         self.get_logger().info(f"bag {self.output}: {total} messages on {len(self.counts)} topics")
 

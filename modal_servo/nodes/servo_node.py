@@ -37,10 +37,15 @@ from .start_worker import StartWorker
 
 @dataclass
 class Stamped:
-    """The freshest input: its value, when it arrived (monotonic s) and its header stamp (ns)."""
+    """The freshest input: its value, when it arrived (monotonic s) and its header stamp (ns, 0: none)."""
     value: np.ndarray
     received: float
     stamp_ns: int
+
+    def age(self, clock_ns: int, now: float) -> float:
+        """Seconds since the header stamp on the node clock (sim time under use_sim_time), or since
+        arrival (monotonic `now`) for an unstamped input."""
+        return (clock_ns - self.stamp_ns) * 1e-9 if self.stamp_ns else now - self.received
 
 
 @dataclass
@@ -150,11 +155,12 @@ class ServoNode(Node):
         if problem:
             self._warn_throttled("cloud", f"cloud rejected: {problem}")
             return
-        stamp = stamp_ns(msg.header) or time.monotonic_ns()  # unstamped clouds: arrival time
+        stamp = stamp_ns(msg.header)
         self.cloud = Stamped(points, self._now(), stamp)  # camera frame: the servo transforms after thinning
+        key = stamp or time.monotonic_ns()  # unstamped clouds tick on their arrival time
         if self.values["controller.tick_on_cloud"] and \
-                cloud_tick_due(stamp, self._last_cloud_tick, self.values["controller.rate_hz"]):
-            self._last_cloud_tick = stamp
+                cloud_tick_due(key, self._last_cloud_tick, self.values["controller.rate_hz"]):
+            self._last_cloud_tick = key
             self._control()
 
     def _on_pose(self, msg: PoseStamped):
@@ -186,20 +192,27 @@ class ServoNode(Node):
 
     # ---- services -------------------------------------------------------------------------
     def _fresh(self) -> str:
-        """'' when both inputs are present and fresh, else why not."""
-        now = self._now()
+        """'' when both inputs are present and fresh, else why not. Ages are taken from the header
+        stamps against the node clock, so a bag played with --clock under use_sim_time ages as live."""
         if self.cloud is None:
             return "no cloud received"
         if self.pose is None:
             return "no end-effector pose received"
-        if now - self.cloud.received > self.values["safety.cloud_timeout"]:
-            return f"cloud stale ({now - self.cloud.received:.2f} s > safety.cloud_timeout)"
-        if now - self.pose.received > self.values["safety.pose_timeout"]:
-            return f"pose stale ({now - self.pose.received:.2f} s > safety.pose_timeout)"
+        return self._stale("cloud", self.cloud, "safety.cloud_timeout") or \
+            self._stale("pose", self.pose, "safety.pose_timeout")
+
+    def _stale(self, name: str, item: Stamped, timeout: str) -> str:
+        """'' when `item` is no older than the parameter `timeout` (s), else why not."""
+        age, limit = item.age(self.get_clock().now().nanoseconds, self._now()), self.values[timeout]
+        if age > limit:
+            return f"{name} stale ({age:.2f} s > {timeout})"
+        if age < -limit:
+            return f"{name} stamped {-age:.2f} s ahead of the node clock (clocks not synchronised, " \
+                   f"or use_sim_time without /clock)"
         return ""
 
     def _srv_capture_goal(self, request, response):
-        if self.cloud is None or self._now() - self.cloud.received > self.values["safety.cloud_timeout"]:
+        if self.cloud is None or self._stale("cloud", self.cloud, "safety.cloud_timeout"):
             response.success, response.message = False, "no fresh cloud to capture"
             return response
         try:

@@ -79,6 +79,8 @@ modal_servo:
       base_frame: base_link
       camera_frame: ''
       camera_to_base: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+      source: parameter
+      ee_frame: ''
       grasp_offset: [0.0, 0.0, 0.0]
     safety:
       max_travel: 0.1

@@ -155,6 +155,10 @@ PARAMETERS = [
     Param("frames.camera_frame", "", "expected frame_id of points; empty accepts any"),
     Param("frames.camera_to_base", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
           "pose of the camera frame in the base frame [x, y, z, qx, qy, qz, qw]", -1e3, 1e3, runtime=False),
+    Param("frames.source", "parameter", "where camera -> base comes from: 'parameter' (frames.camera_to_base) "
+          "or 'tf' (looked up at each cloud's stamp; needs tf2_ros)", choices=("parameter", "tf"), runtime=False),
+    Param("frames.ee_frame", "", "frames.source = tf: the end-effector frame, looked up in the base frame at "
+          "each cloud's stamp instead of the ee_pose topic; empty: ee_pose", runtime=False),
     Param("frames.grasp_offset", [0.0, 0.0, 0.0], "manipulation point in the end-effector frame (m)", -10.0, 10.0,
           runtime=False),
     # safety

@@ -25,3 +25,11 @@ def twist_message(v: np.ndarray, stamped: bool = False, frame_id: str = "", stam
 def stamp_ns(header) -> int:
     """A std_msgs/Header's stamp in integer nanoseconds."""
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def transform_matrix(transform) -> np.ndarray:
+    """geometry_msgs/Transform (of a TransformStamped) -> (4, 4) homogeneous matrix."""
+    from .frames import pose_matrix
+
+    t, q = transform.translation, transform.rotation
+    return pose_matrix([t.x, t.y, t.z], [q.x, q.y, q.z, q.w])

@@ -41,6 +41,8 @@ class Stamped:
     value: np.ndarray
     received: float
     stamp_ns: int
+    to_base: np.ndarray | None = None  # cloud: (4, 4) camera -> base at its stamp
+    problem: str = ""  # why it cannot be used (frames.source = tf: no transform at its stamp)
 
     def age(self, clock_ns: int, now: float) -> float:
         """Seconds since the header stamp on the node clock (sim time under use_sim_time), or since
@@ -77,8 +79,11 @@ def load_goal_file(path: str) -> np.ndarray:
 
 
 class ServoNode(Node):
-    def __init__(self):
-        super().__init__(NODE_NAME)
+    def __init__(self, transform_lookup=None, **node_options):
+        """transform_lookup: (target, source, stamp_ns) -> (4, 4), raising LookupError; used with
+        frames.source = tf instead of tf2 (tests inject one). node_options go to rclpy's Node
+        (e.g. parameter_overrides)."""
+        super().__init__(NODE_NAME, **node_options)
         self.values = declare_all(self)  # raises ConfigError naming the parameter
         self.config = ServoConfig.from_values(self.values)
         t0 = time.perf_counter()
@@ -88,6 +93,11 @@ class ServoNode(Node):
             f"modal graph: {g.num_nodes} nodes, {g.num_modes} modes, "
             f"{'cache' if g.from_cache else 'solved'} in {1e3 * (time.perf_counter() - t0):.0f} ms")
         self.camera_to_base = pose_from_xyzquat(self.values["frames.camera_to_base"])
+        self.lookup = None  # frames.source = tf: (target, source, stamp_ns) -> (4, 4)
+        if self.values["frames.source"] == "tf":
+            self.lookup = transform_lookup or self._tf_lookup()
+        self.ee_from_tf = self.lookup is not None and bool(self.values["frames.ee_frame"])
+        self._cloud_frame = ""  # frame_id of the clouds (a goal in it is a camera-frame goal)
         self.cloud: Stamped | None = None  # (l, 3) points, camera frame
         self.pose: Stamped | None = None  # (1, 4, 4) end-effector pose, base frame
         self.start_inputs = None  # (cloud, pose) header stamps (ns) the servo started from
@@ -106,7 +116,8 @@ class ServoNode(Node):
         self.add_post_set_parameters_callback(self._on_params_set)
 
         self.create_subscription(PointCloud2, "points", self._on_points, qos_profile_sensor_data)
-        self.create_subscription(PoseStamped, "ee_pose", self._on_pose, qos_profile_sensor_data)
+        if not self.ee_from_tf:
+            self.create_subscription(PoseStamped, "ee_pose", self._on_pose, qos_profile_sensor_data)
         self.create_subscription(PointCloud2, "goal_points", self._on_goal, LATCHED)
         twist_type = TwistStamped if self.values["twist_stamped"] else Twist
         self.twist_pub = self.create_publisher(twist_type, "twist_cmd", 10)
@@ -127,6 +138,15 @@ class ServoNode(Node):
             self.get_logger().info(f"goal loaded from {self.values['goal_cloud_path']}")
 
     # ---- helpers --------------------------------------------------------------------------
+    def _tf_lookup(self):
+        from .tf_lookup import TfLookup
+
+        try:
+            return TfLookup(self)
+        except ImportError as exc:
+            raise ConfigError(f"frames.source = tf needs tf2_ros (ROS 2 Jazzy's, e.g. apt install "
+                              f"ros-jazzy-tf2-ros, then source it); it is not importable here: {exc}") from exc
+
     def _now(self) -> float:
         return time.monotonic()
 
@@ -156,12 +176,29 @@ class ServoNode(Node):
             self._warn_throttled("cloud", f"cloud rejected: {problem}")
             return
         stamp = stamp_ns(msg.header)
-        self.cloud = Stamped(points, self._now(), stamp)  # camera frame: the servo transforms after thinning
+        self._cloud_frame = msg.header.frame_id
+        self.cloud = Stamped(points, self._now(), stamp, *self._cloud_to_base(msg.header.frame_id, stamp))
+        if self.ee_from_tf:  # the end effector where it was when the cloud was taken
+            try:
+                T = self.lookup(self.values["frames.base_frame"], self.values["frames.ee_frame"], stamp)
+                self.pose = Stamped(T[None], self._now(), stamp)
+            except LookupError as exc:
+                self.pose = Stamped(np.eye(4)[None], self._now(), stamp, problem=f"end-effector pose: {exc}")
         key = stamp or time.monotonic_ns()  # unstamped clouds tick on their arrival time
         if self.values["controller.tick_on_cloud"] and \
                 cloud_tick_due(key, self._last_cloud_tick, self.values["controller.rate_hz"]):
             self._last_cloud_tick = key
             self._control()
+
+    def _cloud_to_base(self, frame_id: str, stamp: int) -> tuple:
+        """(camera -> base (4, 4) or None, problem) for a cloud in `frame_id` taken at `stamp`."""
+        if self.lookup is None:
+            return self.camera_to_base, ""
+        try:
+            return self.lookup(self.values["frames.base_frame"], frame_id, stamp), ""
+        except LookupError as exc:
+            self._warn_throttled("tf", f"cloud unusable: {exc}")
+            return None, f"camera -> base: {exc}"
 
     def _on_pose(self, msg: PoseStamped):
         base = self.values["frames.base_frame"]
@@ -185,8 +222,23 @@ class ServoNode(Node):
         if problem:
             self._warn_throttled("goal", f"goal rejected: {problem}")
             return
-        goal = points if msg.header.frame_id in ("", self.values["frames.base_frame"]) else \
-            transform_points(self.camera_to_base, points)
+        frame = msg.header.frame_id
+        if frame in ("", self.values["frames.base_frame"]):
+            goal = points
+        elif self.lookup is not None:
+            to_base, problem = self._cloud_to_base(frame, stamp_ns(msg.header))
+            if problem:
+                self.get_logger().error(f"goal rejected: frame_id '{frame}': {problem}")
+                return
+            goal = transform_points(to_base, points)
+        elif frame == (self.values["frames.camera_frame"] or self._cloud_frame or frame):
+            goal = transform_points(self.camera_to_base, points)  # the camera's (any, before a cloud)
+        else:
+            self.get_logger().error(
+                f"goal rejected: frame_id '{frame}' is neither frames.base_frame "
+                f"'{self.values['frames.base_frame']}' nor the camera frame "
+                f"'{self.values['frames.camera_frame'] or self._cloud_frame}'")
+            return
         self.servo.set_goal(goal)
         self.get_logger().info(f"goal received: {len(goal)} points")
 
@@ -198,6 +250,8 @@ class ServoNode(Node):
             return "no cloud received"
         if self.pose is None:
             return "no end-effector pose received"
+        if self.cloud.problem or self.pose.problem:
+            return self.cloud.problem or self.pose.problem
         return self._stale("cloud", self.cloud, "safety.cloud_timeout") or \
             self._stale("pose", self.pose, "safety.pose_timeout")
 
@@ -216,7 +270,9 @@ class ServoNode(Node):
             response.success, response.message = False, "no fresh cloud to capture"
             return response
         try:
-            self.servo.set_goal(transform_points(self.camera_to_base, self.cloud.value))
+            if self.cloud.problem:
+                raise FeatureError(self.cloud.problem)
+            self.servo.set_goal(transform_points(self.cloud.to_base, self.cloud.value))
         except FeatureError as exc:
             response.success, response.message = False, str(exc)
             return response
@@ -233,7 +289,7 @@ class ServoNode(Node):
         if self.servo.goal_points is None:
             return NO_GOAL
         future = self._start_worker.submit(self.servo, self.cloud.value, self.pose.value,
-                                           self.camera_to_base[:3, 3], self.camera_to_base)
+                                           self.cloud.to_base[:3, 3], self.cloud.to_base)
         self._start_job = StartJob(future, [self.cloud.stamp_ns, self.pose.stamp_ns], self._generation, autostart)
         return ""
 
@@ -348,7 +404,7 @@ class ServoNode(Node):
         if problem:
             self._hold(problem)
         else:
-            out = self.servo.step(self.cloud.value, self.pose.value, points_to_base=self.camera_to_base)
+            out = self.servo.step(self.cloud.value, self.pose.value, points_to_base=self.cloud.to_base)
             inputs = [self.cloud.stamp_ns, self.pose.stamp_ns]
             state = out.state
             if out.holding:

@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>modal_servo</name>
-  <version>0.1.0</version>
+  <version>0.2.0</version>
   <description>Modal-graph 3D shape servoing of deformable objects from raw segmented point clouds
     (Yang, Sui, Zhong, Liu): correspondence-free modal features, adaptive robust (ISS) controller,
     simulated robot-camera cell and MCAP bag tools.</description>
@@ -10,19 +10,31 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <!-- frames.source: tf, and the launch file's static transform of the hand-eye calibration -->
+  <exec_depend>tf2_ros</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- from PyPI on a ROS install: open3d, scikit-fem, mcap, rosbags (see README) -->
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-open3d-pip</exec_depend>
+  <!-- No rosdep key exists for these three (rosdistro rosdep/python.yaml); install them from
+       PyPI: pip install scikit-fem mcap rosbags (setup.sh does, README "On a ROS machine").
+       scikit-fem: the simulated cell's FEM; mcap, rosbags: bag recording and replay. -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-catkin-pkg-modules</test_depend>
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

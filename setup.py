@@ -7,12 +7,13 @@ PACKAGE = "modal_servo"
 
 setup(
     name=PACKAGE,
-    version="0.1.0",
+    version="0.2.0",
     packages=find_packages(exclude=["test"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
         (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
         (f"share/{PACKAGE}/bags", glob("bags/*.md")),
     ] + [(f"share/{PACKAGE}/{folder}", glob(f"{folder}/*")) for folder in sorted(p.rstrip("/") for p in glob("bags/*/"))],

@@ -28,25 +28,28 @@ from ..sim.loop import GroundTruth, make_goal
 from ..sim.scenario import load_scenario
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+SIM_PARAMETERS = {  # name: (default, description)
+    "scenario": ("sheet_pull_right", "scenario name (config/scenarios) or path to a scenario YAML"),
+    "camera_rate_hz": (15.0, "rate of points and of the simulation step (Hz)"),
+    "pose_rate_hz": (50.0, "rate of ee_pose (Hz)"),
+    "twist_stamped": (False, "subscribe TwistStamped instead of Twist"),
+    "frames.base_frame": ("base_link", "frame of ee_pose and of twist_cmd (as servo_node's)"),
+    "frames.camera_frame": ("camera_optical_frame", "frame_id of points (as servo_node's)"),
+    "gripper": (0, "which gripper the single-arm topics drive"),
+    "make_goal_after": (0.0, "s after start-up to make and publish the goal by itself; 0: on ~/make_goal only"),
+}
 
 
 class SimCellNode(Node):
     def __init__(self):
         super().__init__("sim_cell")
-        p = {
-            "scenario": ("sheet_pull_right", "scenario name (config/scenarios) or path to a scenario YAML"),
-            "camera_rate_hz": (15.0, "rate of points and of the simulation step (Hz)"),
-            "pose_rate_hz": (50.0, "rate of ee_pose (Hz)"),
-            "twist_stamped": (False, "subscribe TwistStamped instead of Twist"),
-            "frames.base_frame": ("base_link", "frame of ee_pose and of twist_cmd (as servo_node's)"),
-            "frames.camera_frame": ("camera_optical_frame", "frame_id of points (as servo_node's)"),
-            "gripper": (0, "which gripper the single-arm topics drive"),
-        }
         self.params = {name: self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
-                       for name, (default, text) in p.items()}
+                       for name, (default, text) in SIM_PARAMETERS.items()}
         for name in ("camera_rate_hz", "pose_rate_hz"):
             if not self.params[name] > 0:
                 raise ValueError(f"parameter '{name}' must be > 0, got {self.params[name]}")
+        if not self.params["make_goal_after"] >= 0:
+            raise ValueError(f"parameter 'make_goal_after' must be >= 0, got {self.params['make_goal_after']}")
         self.scenario = load_scenario(self.params["scenario"])
         self.cell = self.scenario.make_cell()
         self.goal = None
@@ -66,6 +69,9 @@ class SimCellNode(Node):
         # poses keep flowing while a simulation step or a goal is being computed (own thread)
         self.create_timer(1.0 / self.params["pose_rate_hz"], self._publish_pose,
                           callback_group=MutuallyExclusiveCallbackGroup())
+        self._goal_timer = None
+        if self.params["make_goal_after"] > 0:
+            self._goal_timer = self.create_timer(self.params["make_goal_after"], self._make_goal_once)
         self.get_logger().info(f"simulating {self.scenario.name}: {self.scenario.description}")
 
     def _on_twist(self, msg):
@@ -75,15 +81,21 @@ class SimCellNode(Node):
         twists[self.params["gripper"]] = tw
         self.cell.command(twists)
 
-    def _srv_make_goal(self, request, response):
+    def _make_goal(self) -> str:
+        """Make the scenario's goal (deform, record, return to rest) and publish it, latched."""
         t0 = time.perf_counter()
         self.goal = make_goal(self.cell, self.scenario)
         self.truth = GroundTruth(self.cell, self.goal, self.scenario.goal_frames)
         self.goal_pub.publish(encode_xyz(self.goal.cloud_base, self.params["frames.base_frame"],
                                          self.get_clock().now().to_msg()))
-        response.success = True
-        response.message = f"goal made and published: {len(self.goal.cloud_base)} points " \
-                           f"({time.perf_counter() - t0:.1f} s)"
+        return f"goal made and published: {len(self.goal.cloud_base)} points ({time.perf_counter() - t0:.1f} s)"
+
+    def _make_goal_once(self):
+        self._goal_timer.cancel()
+        self.get_logger().info(f"make_goal_after: {self._make_goal()}")
+
+    def _srv_make_goal(self, request, response):
+        response.success, response.message = True, self._make_goal()
         return response
 
     def _srv_reset(self, request, response):

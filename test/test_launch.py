@@ -1,0 +1,118 @@
+"""The launch files (ros2 launch cannot run here): they are installed, compile, and, run against a
+stand-in of the launch API, start the executables, node names and parameters that exist."""
+import ast
+import sys
+import types
+from importlib import metadata
+from pathlib import Path
+
+import pytest
+
+from modal_servo.config import NODE_NAME, PARAMETER_TABLE
+from modal_servo.nodes.sim_cell_node import SIM_PARAMETERS
+
+LAUNCH = Path(__file__).resolve().parents[1] / "launch"
+FILES = ("servo.launch.py", "sim_demo.launch.py")
+
+
+class Recorded:
+    """Any launch action or substitution: keeps its arguments."""
+
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+class LaunchConfiguration(Recorded):
+    def perform(self, context):
+        return context[self.args[0]]
+
+
+@pytest.fixture
+def launch_api(monkeypatch):
+    """Stand-ins for launch and launch_ros: LaunchDescription keeps its list, Node its keywords."""
+    api = {
+        "launch": {"LaunchDescription": Recorded},
+        "launch.actions": {"DeclareLaunchArgument": Recorded, "OpaqueFunction": Recorded},
+        "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration,
+                                 "PathJoinSubstitution": Recorded},
+        "launch_ros": {}, "launch_ros.actions": {"Node": Recorded},
+        "launch_ros.substitutions": {"FindPackageShare": Recorded},
+    }
+    for name, attrs in api.items():
+        module = types.ModuleType(name)
+        module.__dict__.update(attrs)
+        monkeypatch.setitem(sys.modules, name, module)
+
+
+def run(file, **given):
+    """The nodes a launch file starts with the launch arguments `given` (others at their defaults)."""
+    namespace = {"__name__": "launch_file"}
+    exec(compile((LAUNCH / file).read_text(), str(LAUNCH / file), "exec"), namespace)
+    description = namespace["generate_launch_description"]()
+    entities = description.args[0]
+    declared = {e.kwargs.get("name", e.args[0] if e.args else None): e.kwargs["default_value"]
+                for e in entities if "default_value" in e.kwargs}
+    assert set(given) <= set(declared), set(given) - set(declared)
+    context = {name: value if isinstance(value, str) else "/share/modal_servo/config/servo.yaml"
+               for name, value in declared.items()}
+    context.update(given)
+    nodes = []
+    for entity in entities:
+        if "function" in entity.kwargs:
+            nodes += entity.kwargs["function"](context)
+    return [n.kwargs for n in nodes]
+
+
+def parameters(node):
+    """The parameter dicts a Node is given (files are paths)."""
+    out = {}
+    for p in node.get("parameters", []):
+        if isinstance(p, dict):
+            out.update(p)
+    return out
+
+
+def test_launch_files_compile_and_are_installed():
+    for file in FILES:
+        ast.parse((LAUNCH / file).read_text())
+    setup = (Path(__file__).resolve().parents[1] / "setup.py").read_text()
+    assert 'f"share/{PACKAGE}/launch", glob("launch/*.launch.py")' in setup
+
+
+def test_servo_launch_starts_the_servo_node_with_known_parameters(launch_api):
+    executables = {e.name for e in metadata.distribution("modal_servo").entry_points
+                   if e.group == "console_scripts"}
+    nodes = run("servo.launch.py", points="/camera/object_points", camera_frame="cam",
+                camera_to_base="0.5 0 0.6 0 0 0 1", twist_stamped="true")
+    servo = [n for n in nodes if n["package"] == "modal_servo"]
+    assert len(servo) == 1 and servo[0]["executable"] in executables and servo[0]["name"] == NODE_NAME
+    values = parameters(servo[0])
+    assert set(values) - {"use_sim_time"} <= set(PARAMETER_TABLE)
+    assert values["frames.camera_to_base"] == [0.5, 0, 0.6, 0, 0, 0, 1]
+    assert values["twist_stamped"] is True and values["frames.camera_frame"] == "cam"
+    assert ("points", "/camera/object_points") in servo[0]["remappings"]
+    tf = [n for n in nodes if n["package"] == "tf2_ros"]
+    assert len(tf) == 1 and tf[0]["executable"] == "static_transform_publisher"
+    assert tf[0]["arguments"][-4:] == ["--frame-id", "base_link", "--child-frame-id", "cam"]
+    # without a calibration given, no static transform and the params file's extrinsic
+    nodes = run("servo.launch.py")
+    assert [n["package"] for n in nodes] == ["modal_servo"]
+    assert "frames.camera_to_base" not in parameters(nodes[0])
+    with pytest.raises(ValueError, match="camera_to_base"):
+        run("servo.launch.py", camera_to_base="1 2 3")
+
+
+def test_sim_demo_launch_starts_what_the_demo_starts(launch_api, tmp_path):
+    from modal_servo.config import load_yaml
+
+    executables = {e.name for e in metadata.distribution("modal_servo").entry_points
+                   if e.group == "console_scripts"}
+    nodes = run("sim_demo.launch.py", bag=str(tmp_path / "bag"))
+    assert [n["executable"] for n in nodes] == ["sim_cell", "servo_node", "bag_recorder"]
+    assert all(n["package"] == "modal_servo" and n["executable"] in executables for n in nodes)
+    assert nodes[1]["name"] == NODE_NAME
+    assert set(parameters(nodes[0])) <= set(SIM_PARAMETERS)
+    servo_values = load_yaml(nodes[1]["parameters"][0])
+    assert servo_values["autostart"] is True and set(servo_values) <= set(PARAMETER_TABLE)
+    assert servo_values["frames.camera_frame"] == SIM_PARAMETERS["frames.camera_frame"][0]
+    assert [n["executable"] for n in run("sim_demo.launch.py")] == ["sim_cell", "servo_node"]

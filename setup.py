@@ -1,4 +1,5 @@
 """modal_servo: ament_python package; also a plain pip package (console_scripts)."""
+
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -16,7 +17,11 @@ setup(
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
         (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
         (f"share/{PACKAGE}/bags", glob("bags/*.md")),
-    ] + [(f"share/{PACKAGE}/{folder}", glob(f"{folder}/*")) for folder in sorted(p.rstrip("/") for p in glob("bags/*/"))],
+    ]
+    + [
+        (f"share/{PACKAGE}/{folder}", glob(f"{folder}/*"))
+        for folder in sorted(p.rstrip("/") for p in glob("bags/*/"))
+    ],
     install_requires=["numpy", "scipy", "pyyaml", "scikit-fem", "mcap", "rosbags", "matplotlib"],
     extras_require={"test": ["pytest", "hypothesis"]},
     zip_safe=True,

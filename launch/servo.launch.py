@@ -1,4 +1,5 @@
-"""Start modal_servo's servo_node on a real cell, as `ros2 run modal_servo servo_node` would.
+"""
+Start modal_servo's servo_node on a real cell, as `ros2 run modal_servo servo_node` would.
 
     ros2 launch modal_servo servo.launch.py params_file:=my_servo.yaml \
         points:=/camera/object_points ee_pose:=/robot/tool_pose \
@@ -11,6 +12,7 @@ that RViz and other nodes see the same camera. With frames_source:=tf the node l
 in TF instead. For MoveIt Servo: twist_stamped:=true twist_cmd:=/servo_node/delta_twist_cmds
 (README, "MoveIt Servo").
 """
+
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
@@ -18,23 +20,29 @@ from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
 ARGUMENTS = {  # name: (default, description)
-    "params_file": (PathJoinSubstitution([FindPackageShare("modal_servo"), "config", "servo.yaml"]),
-                    "servo parameters (YAML keyed modal_servo: ros__parameters:)"),
+    "params_file": (
+        PathJoinSubstitution([FindPackageShare("modal_servo"), "config", "servo.yaml"]),
+        "servo parameters (YAML keyed modal_servo: ros__parameters:)",
+    ),
     "points": ("points", "the segmented object cloud (sensor_msgs/PointCloud2)"),
     "ee_pose": ("ee_pose", "the end-effector pose in the base frame (geometry_msgs/PoseStamped)"),
     "twist_cmd": ("twist_cmd", "where the velocity commands go"),
     "twist_stamped": ("false", "publish TwistStamped (MoveIt Servo) instead of Twist"),
     "base_frame": ("base_link", "frames.base_frame"),
     "camera_frame": ("", "frames.camera_frame: the clouds' frame_id (empty: accept any)"),
-    "camera_to_base": ("", "'x y z qx qy qz qw': frames.camera_to_base and a static transform; "
-                           "empty: the params file's"),
+    "camera_to_base": (
+        "",
+        "'x y z qx qy qz qw': frames.camera_to_base and a static transform; "
+        "empty: the params file's",
+    ),
     "frames_source": ("parameter", "frames.source: parameter or tf"),
     "use_sim_time": ("false", "run on /clock (a bag played with bag_player --clock)"),
 }
 
 
 def servo_actions(context):
-    """The servo node and, with camera_to_base, the static transform of the hand-eye calibration."""
+    """Start the servo node, and with camera_to_base the hand-eye static transform."""
+
     def arg(name):
         return LaunchConfiguration(name).perform(context)
 
@@ -50,23 +58,43 @@ def servo_actions(context):
     if arg("camera_to_base"):
         pose = [float(v) for v in arg("camera_to_base").replace(",", " ").split()]
         if len(pose) != 7:
-            raise ValueError(f"camera_to_base: expected 'x y z qx qy qz qw', got {arg('camera_to_base')!r}")
+            raise ValueError(
+                f"camera_to_base: expected 'x y z qx qy qz qw', got {arg('camera_to_base')!r}"
+            )
         overrides["frames.camera_to_base"] = pose
         if arg("camera_frame"):
             names = ("--x", "--y", "--z", "--qx", "--qy", "--qz", "--qw")
-            actions.append(Node(
-                package="tf2_ros", executable="static_transform_publisher", name="modal_servo_hand_eye",
-                arguments=[a for pair in zip(names, map(str, pose)) for a in pair]
-                + ["--frame-id", arg("base_frame"), "--child-frame-id", arg("camera_frame")]))
-    actions.append(Node(
-        package="modal_servo", executable="servo_node", name="modal_servo", output="screen",
-        parameters=[arg("params_file"), overrides],
-        remappings=[("points", arg("points")), ("ee_pose", arg("ee_pose")), ("twist_cmd", arg("twist_cmd"))]))
+            actions.append(
+                Node(
+                    package="tf2_ros",
+                    executable="static_transform_publisher",
+                    name="modal_servo_hand_eye",
+                    arguments=[a for pair in zip(names, map(str, pose)) for a in pair]
+                    + ["--frame-id", arg("base_frame"), "--child-frame-id", arg("camera_frame")],
+                )
+            )
+    actions.append(
+        Node(
+            package="modal_servo",
+            executable="servo_node",
+            name="modal_servo",
+            output="screen",
+            parameters=[arg("params_file"), overrides],
+            remappings=[
+                ("points", arg("points")),
+                ("ee_pose", arg("ee_pose")),
+                ("twist_cmd", arg("twist_cmd")),
+            ],
+        )
+    )
     return actions
 
 
 def generate_launch_description():
     return LaunchDescription(
-        [DeclareLaunchArgument(name, default_value=default, description=text)
-         for name, (default, text) in ARGUMENTS.items()]
-        + [OpaqueFunction(function=servo_actions)])
+        [
+            DeclareLaunchArgument(name, default_value=default, description=text)
+            for name, (default, text) in ARGUMENTS.items()
+        ]
+        + [OpaqueFunction(function=servo_actions)]
+    )

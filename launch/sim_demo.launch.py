@@ -1,4 +1,5 @@
-"""The processes of `modal-servo demo`: the simulated cell, the servo node and the recorder.
+"""
+The processes of `modal-servo demo`: the simulated cell, the servo node and the recorder.
 
     ros2 launch modal_servo sim_demo.launch.py [scenario:=sheet_pull_right] [bag:=demo_bag]
 
@@ -9,6 +10,7 @@ progress line, the noise-free Chamfer distance in its JSON and the report, is no
 /sim_cell/metrics (JSON, true_cd_mm) and /modal_servo/status instead, or run `modal-servo report`
 on the bag.
 """
+
 import tempfile
 from pathlib import Path
 
@@ -18,7 +20,10 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 ARGUMENTS = {  # name: (default, description)
-    "scenario": ("sheet_pull_right", "scenario name (config/scenarios) or path to a scenario YAML"),
+    "scenario": (
+        "sheet_pull_right",
+        "scenario name (config/scenarios) or path to a scenario YAML",
+    ),
     "make_goal_after": ("3.0", "s before sim_cell makes the goal"),
     "bag": ("", "record the demo's topics into this new bag folder; empty: no recording"),
 }
@@ -33,21 +38,45 @@ def demo_actions(context):
         return LaunchConfiguration(name).perform(context)
 
     scenario = load_scenario(arg("scenario"))
-    params = servo_params_file(scenario, {"autostart": True}, Path(tempfile.mkdtemp(prefix="modal_servo_launch_")))
+    params = servo_params_file(
+        scenario, {"autostart": True}, Path(tempfile.mkdtemp(prefix="modal_servo_launch_"))
+    )
     actions = [
-        Node(package="modal_servo", executable="sim_cell", name="sim_cell", output="screen",
-             parameters=[{"scenario": arg("scenario"), "make_goal_after": float(arg("make_goal_after"))}]),
-        Node(package="modal_servo", executable="servo_node", name="modal_servo", output="screen",
-             parameters=[str(params)]),
+        Node(
+            package="modal_servo",
+            executable="sim_cell",
+            name="sim_cell",
+            output="screen",
+            parameters=[
+                {"scenario": arg("scenario"), "make_goal_after": float(arg("make_goal_after"))}
+            ],
+        ),
+        Node(
+            package="modal_servo",
+            executable="servo_node",
+            name="modal_servo",
+            output="screen",
+            parameters=[str(params)],
+        ),
     ]
     if arg("bag"):
-        actions.append(Node(package="modal_servo", executable="bag_recorder", name="bag_recorder",
-                            output="screen", arguments=["-o", arg("bag"), *RECORDED]))
+        actions.append(
+            Node(
+                package="modal_servo",
+                executable="bag_recorder",
+                name="bag_recorder",
+                output="screen",
+                arguments=["-o", arg("bag"), *RECORDED],
+            )
+        )
     return actions
 
 
 def generate_launch_description():
     return LaunchDescription(
-        [DeclareLaunchArgument(name, default_value=default, description=text)
-         for name, (default, text) in ARGUMENTS.items()]
-        + [OpaqueFunction(function=demo_actions)])
+        [
+            DeclareLaunchArgument(name, default_value=default, description=text)
+            for name, (default, text) in ARGUMENTS.items()
+        ]
+        + [OpaqueFunction(function=demo_actions)]
+    )

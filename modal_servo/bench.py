@@ -1,8 +1,13 @@
-"""`modal-servo bench`: per-stage latency of servo_node's step (p50 / p99 / max, ms) by cloud size
-and graph size (decode, thin by the stride, transform camera -> graph, parametric coordinates and
-supports, features, controller, Twist), with the dense Kronecker-product reference, the Cartesian
-baseline and a plain memory copy side by side; `--dds` adds end-to-end latency over DDS and
-`--record` bag_recorder's drop counts. Speed lives here, never in tests."""
+"""
+`modal-servo bench`.
+
+Per-stage latency of servo_node's step (p50 / p99 / max, ms) by cloud size and graph size (decode,
+thin by the stride, transform camera -> graph, parametric coordinates and supports, features,
+controller, Twist), with the dense Kronecker-product reference, the Cartesian baseline and a plain
+memory copy side by side; `--dds` adds end-to-end latency over DDS and `--record` bag_recorder's
+drop counts. Speed lives here, never in tests.
+"""
+
 from __future__ import annotations
 
 import time
@@ -26,7 +31,11 @@ VARIANTS = 4  # noisy clouds cycled through, so that no stage sees the same inpu
 
 def _stats(samples_s) -> dict:
     a = 1e3 * np.asarray(samples_s)
-    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
+    return {
+        "p50": float(np.percentile(a, 50)),
+        "p99": float(np.percentile(a, 99)),
+        "max": float(a.max()),
+    }
 
 
 def _time(fn, repeats, inputs=(None,)):
@@ -41,8 +50,12 @@ def _time(fn, repeats, inputs=(None,)):
 
 
 def dense_reference_features(ex: FeatureExtractor, points: np.ndarray) -> np.ndarray:
-    """METHOD.md 3-4 written out plainly with explicit matrices, for the speed ratio and as an
-    independent check: Psi = Wn kron I3 (3l x 3n0), Phi(n_p) (3n0 x m), s = (K~ + I6)^-1 Phi^T Psi^T u."""
+    """
+    Compute the features of METHOD.md 3-4 written out plainly, with explicit matrices.
+
+    For the speed ratio and as an independent check: Psi = Wn kron I3 (3l x 3n0), Phi(n_p) (3n0 x
+    m), s = (K~ + I6)^-1 Phi^T Psi^T u.
+    """
     g, p = ex.graph, ex.params
     origin = points.mean(axis=0) - np.array([0.0, 0.0, g.shape.size[2]])
     coords = g.shape.parametric_coords(points - origin, camera_facing=p.camera_facing)  # (l, 2)
@@ -64,15 +77,24 @@ def dense_reference_features(ex: FeatureExtractor, points: np.ndarray) -> np.nda
 
 
 def cloud_message(points_cam: np.ndarray, organized_shape=None):
-    """A PointCloud2-shaped object (x y z + pad float32, 16-byte points) without rclpy."""
+    """Make a PointCloud2-shaped object (x y z + pad float32, 16-byte points) without rclpy."""
     from types import SimpleNamespace
 
     pts = points_cam.astype(np.float32)
     h, w = organized_shape or (1, len(pts))
-    fields = [SimpleNamespace(name=a, offset=4 * i, datatype=7, count=1) for i, a in enumerate("xyz")]
-    return SimpleNamespace(height=h, width=w, fields=fields, is_bigendian=False, point_step=16, row_step=16 * w,
-                           data=np.concatenate([pts, np.zeros((len(pts), 1), np.float32)], 1).tobytes(),
-                           is_dense=False)
+    fields = [
+        SimpleNamespace(name=a, offset=4 * i, datatype=7, count=1) for i, a in enumerate("xyz")
+    ]
+    return SimpleNamespace(
+        height=h,
+        width=w,
+        fields=fields,
+        is_bigendian=False,
+        point_step=16,
+        row_step=16 * w,
+        data=np.concatenate([pts, np.zeros((len(pts), 1), np.float32)], 1).tobytes(),
+        is_dense=False,
+    )
 
 
 def synthetic_sheet(count: int, rng, noise: float = 0.001, deform: float = 0.0) -> np.ndarray:
@@ -83,7 +105,7 @@ def synthetic_sheet(count: int, rng, noise: float = 0.001, deform: float = 0.0) 
 
 
 def _frames(count: int, rng, camera_to_base):
-    """VARIANTS (camera-frame points, message, pixel ids) of the current shape and the goal cloud."""
+    """Return VARIANTS (camera-frame points, message, pixel ids) of the shape and the goal."""
     base_to_camera = np.linalg.inv(camera_to_base)
     organized = (480, 640) if count == 307200 else None
     frames = []
@@ -109,20 +131,24 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
     servo.start(first, pose, camera_to_base[:3, 3])
     decoded = [decode_xyz(m)[0] for m in msgs]  # camera frame
     camera_to_graph = servo.base_to_graph @ camera_to_base
-    strided = [np.ascontiguousarray(p[::servo.stride]) for p in decoded]
+    strided = [np.ascontiguousarray(p[:: servo.stride]) for p in decoded]
     thinned = [transform_points(camera_to_graph, p) for p in strided]  # graph frame
     ex, ctl = servo.extractor, servo.controller
     s_values = [ex.features(p).s for p in thinned]
     raw = bytes(msgs[0].data)
 
-    def coords_and_supports(p):  # the weights as features() computes them: factored or the (l, n0) matrix
+    def coords_and_supports(
+        p,
+    ):  # the weights as features() computes them: factored or the (l, n0) matrix
         coords, _ = ex._coords_and_projection(p, ex.local_frame_origin(p))
         if ex.factored(ex.params.r_s_running):
             ex._lattice.factors(coords)
         else:
             ex._weights(coords, ex.params.r_s_running, ex.support_set)
 
-    def whole_step(msg):  # as servo_node: decode, servo step (thin, to the graph frame, ...), twist
+    def whole_step(
+        msg,
+    ):  # as servo_node: decode, servo step (thin, to the graph frame, ...), twist
         points, _ = decode_xyz(msg)
         out = servo.step(points, pose, points_to_base=camera_to_base)
         twist_message(out.twists[0], True, "base_link")
@@ -131,30 +157,45 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
         "points_used": int(len(thinned[0])),
         "memcpy": _stats(_time(lambda _: bytearray(raw), repeats)),
         "decode": _stats(_time(decode_xyz, repeats, msgs)),
-        "downsample": _stats(_time(lambda p: np.ascontiguousarray(p[::servo.stride]), repeats, decoded)),
-        "transform": _stats(_time(lambda p: transform_points(camera_to_graph, p), repeats, strided)),
+        "downsample": _stats(
+            _time(lambda p: np.ascontiguousarray(p[:: servo.stride]), repeats, decoded)
+        ),
+        "transform": _stats(
+            _time(lambda p: transform_points(camera_to_graph, p), repeats, strided)
+        ),
         "coords_supports": _stats(_time(coords_and_supports, repeats, thinned)),
         "features": _stats(_time(ex.features, repeats, thinned)),
         "controller": _stats(_time(ctl.step, repeats, s_values)),
-        "encode_twist": _stats(_time(lambda v: twist_message(v, True, "base_link"), repeats,
-                                     [np.full(6, 0.01)])),
+        "encode_twist": _stats(
+            _time(lambda v: twist_message(v, True, "base_link"), repeats, [np.full(6, 0.01)])
+        ),
         "whole_step": _stats(_time(whole_step, repeats, msgs)),
     }
     row["decode_vs_memcpy_p50"] = row["decode"]["p50"] / row["memcpy"]["p50"]
     if count <= 3000:
         rep = max(3, repeats // 10)
-        row["dense_reference"] = _stats(_time(lambda p: dense_reference_features(ex, p), rep, thinned))
+        row["dense_reference"] = _stats(
+            _time(lambda p: dense_reference_features(ex, p), rep, thinned)
+        )
         row["speedup_vs_dense_p50"] = row["dense_reference"]["p50"] / row["features"]["p50"]
-        cart = CartesianDiminishingRigidity(transform_points(camera_to_base, frames[0][0]), frames[0][2],
-                                            config.values)
-        row["cartesian_step"] = _stats(_time(lambda f: cart.step(transform_points(camera_to_base, f[0]), f[2], pose),
-                                             rep, frames))
-        row["whole_step_vs_cartesian_p50"] = row["whole_step"]["p50"] / row["cartesian_step"]["p50"]
+        cart = CartesianDiminishingRigidity(
+            transform_points(camera_to_base, frames[0][0]), frames[0][2], config.values
+        )
+        row["cartesian_step"] = _stats(
+            _time(
+                lambda f: cart.step(transform_points(camera_to_base, f[0]), f[2], pose),
+                rep,
+                frames,
+            )
+        )
+        row["whole_step_vs_cartesian_p50"] = (
+            row["whole_step"]["p50"] / row["cartesian_step"]["p50"]
+        )
     return row
 
 
 def rss_kb(pid="self") -> int:
-    """VmRSS of a process (kB) from /proc, 0 when it is gone (bench and soak)."""
+    """Return the VmRSS of a process (kB) from /proc, 0 when it is gone (bench and soak)."""
     try:
         with open(f"/proc/{pid}/status") as fh:
             return next(int(line.split()[1]) for line in fh if line.startswith("VmRSS:"))
@@ -198,13 +239,19 @@ def run_bench(args) -> int:
         build_graph(GraphSpec(node_count=n_nodes))
         cached = time.perf_counter() - t
         entry = {"cold_build_s": cold, "cached_load_ms": 1e3 * cached, "clouds": {}}
-        config = ServoConfig.from_values({"graph.node_count": n_nodes, "graph.fit": False,
-                                          "frames.camera_to_base": CAMERA_TO_BASE,
-                                          "gate.enabled": False})
+        config = ServoConfig.from_values(
+            {
+                "graph.node_count": n_nodes,
+                "graph.fit": False,
+                "frames.camera_to_base": CAMERA_TO_BASE,
+                "gate.enabled": False,
+            }
+        )
         for count in SIZES:
             bar(done / total, f"{n_nodes} nodes, {count} points")
-            entry["clouds"][str(count)] = bench_size(graph, config, count, repeats if count < 307200 else
-                                                     max(10, repeats // 5), rng)
+            entry["clouds"][str(count)] = bench_size(
+                graph, config, count, repeats if count < 307200 else max(10, repeats // 5), rng
+            )
             done += 1
         results["graphs"][str(n_nodes)] = entry
     bar(1.0, "done")
@@ -214,15 +261,21 @@ def run_bench(args) -> int:
         from .nodes.record_probe import measure_in_subprocess
 
         large = str(config_dir() / "fastdds_large_clouds.xml")
-        results["record"] = [measure_in_subprocess(300, 60 * args.record_minutes),
-                             measure_in_subprocess(307200, 30.0),
-                             measure_in_subprocess(307200, 30.0, fastdds_profile=large)]
+        results["record"] = [
+            measure_in_subprocess(300, 60 * args.record_minutes),
+            measure_in_subprocess(307200, 30.0),
+            measure_in_subprocess(307200, 30.0, fastdds_profile=large),
+        ]
     if args.dds:
         from .config import config_dir
         from .nodes.latency_probe import measure_in_subprocess
 
         seconds, large = (10 if args.quick else 30), str(config_dir() / "fastdds_large_clouds.xml")
-        results["dds"] = [measure_in_subprocess(n, seconds, profile) for n in (300, 3000) for profile in (None, large)]
+        results["dds"] = [
+            measure_in_subprocess(n, seconds, profile)
+            for n in (300, 3000)
+            for profile in (None, large)
+        ]
     results["rss_mb_end"] = rss_kb() / 1e3
     print_table(results)
     _write_json(args.json, results)
@@ -230,23 +283,50 @@ def run_bench(args) -> int:
 
 
 def print_table(results: dict):
-    stages = ("decode", "downsample", "transform", "coords_supports", "features", "controller", "encode_twist",
-              "whole_step")
+    stages = (
+        "decode",
+        "downsample",
+        "transform",
+        "coords_supports",
+        "features",
+        "controller",
+        "encode_twist",
+        "whole_step",
+    )
     print(f"\nlatency p50 / p99 (ms), {results['repeats']} frames per size")
-    print(f"{'nodes':>5} {'points':>7} " + " ".join(f"{s[:11]:>13}" for s in stages) +
-          f" {'dense x':>8} {'cart x':>7} {'decode/memcpy':>13}")
+    print(
+        f"{'nodes':>5} {'points':>7} "
+        + " ".join(f"{s[:11]:>13}" for s in stages)
+        + f" {'dense x':>8} {'cart x':>7} {'decode/memcpy':>13}"
+    )
     for n, entry in results["graphs"].items():
         for count, row in entry["clouds"].items():
             cells = " ".join(f"{row[s]['p50']:>6.3f}/{row[s]['p99']:<6.3f}" for s in stages)
-            print(f"{n:>5} {count:>7} {cells} {row.get('speedup_vs_dense_p50', float('nan')):>8.1f} "
-                  f"{row.get('whole_step_vs_cartesian_p50', float('nan')):>7.2f} {row['decode_vs_memcpy_p50']:>13.1f}")
-        print(f"      graph {n}: cold build {entry['cold_build_s']:.2f} s, from cache {entry['cached_load_ms']:.1f} ms")
+            print(
+                f"{n:>5} {count:>7} {cells} {row.get('speedup_vs_dense_p50', float('nan')):>8.1f} "
+                f"{row.get('whole_step_vs_cartesian_p50', float('nan')):>7.2f} "
+                f"{row['decode_vs_memcpy_p50']:>13.1f}"
+            )
+        print(
+            f"      graph {n}: cold build {entry['cold_build_s']:.2f} s, from cache "
+            f"{entry['cached_load_ms']:.1f} ms"
+        )
     for d in results.get("dds", []):
-        print(f"DDS cloud -> twist, {d['points']} points: p50 {d['p50']:.2f} ms, p99 {d['p99']:.2f} ms, max {d['max']:.2f} ms "
-              f"({d['samples']} clouds, {d['unanswered']} unanswered; {Path(d['fastdds_profile']).name})")
+        print(
+            f"DDS cloud -> twist, {d['points']} points: p50 {d['p50']:.2f} ms, p99 {d['p99']:.2f} "
+            f"ms, max {d['max']:.2f} ms "
+            f"({d['samples']} clouds, {d['unanswered']} unanswered; "
+            f"{Path(d['fastdds_profile']).name})"
+        )
     for r in results.get("record", []):
-        print(f"recording {r['points']}-point clouds at 15 Hz + poses at 100 Hz for {r['seconds']:.0f} s: "
-              f"sent {r['sent']}, recorded {r['recorded']}, dropped {r['dropped']} "
-              f"({r['bag_mb']:.0f} MB, {r['mb_per_s']:.1f} MB/s; {Path(r['fastdds_profile']).name})")
+        print(
+            f"recording {r['points']}-point clouds at 15 Hz + poses at 100 Hz for "
+            f"{r['seconds']:.0f} s: "
+            f"sent {r['sent']}, recorded {r['recorded']}, dropped {r['dropped']} "
+            f"({r['bag_mb']:.0f} MB, {r['mb_per_s']:.1f} MB/s; {Path(r['fastdds_profile']).name})"
+        )
     print(f"RSS {results['rss_mb_start']:.0f} MB at start, {results['rss_mb_end']:.0f} MB at end")
-    print("(dense x: shipped features vs the dense Kronecker reference; cart x: whole step / Cartesian baseline step)")
+    print(
+        "(dense x: shipped features vs the dense Kronecker reference; cart x: whole step / "
+        "Cartesian baseline step)"
+    )

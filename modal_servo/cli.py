@@ -1,4 +1,5 @@
 """`modal-servo`: demo, run, study, conditioning, graph, bench, soak, replay, report."""
+
 from __future__ import annotations
 
 import argparse
@@ -22,13 +23,22 @@ def cmd_graph(args) -> int:
     summary = graph.summary()
     summary["build_seconds"] = time.perf_counter() - t0
     ev = graph.eigenvalues
-    print(f"modal graph: {summary['nodes']} nodes ({summary['boundary_nodes']} boundary), {summary['tets']} tets, "
-          f"{graph.num_modes} modes {list(graph.mode_numbers)[:8]}{' ...' if graph.num_modes > 8 else ''}")
+    print(
+        f"modal graph: {summary['nodes']} nodes ({summary['boundary_nodes']} boundary), "
+        f"{summary['tets']} tets, "
+        f"{graph.num_modes} modes "
+        f"{list(graph.mode_numbers)[:8]}{' ...' if graph.num_modes > 8 else ''}"
+    )
     print(f"  size {graph.shape.size} m, squareness {graph.shape.squareness}")
-    print(f"  eigenvalues: rigid {ev[:min(6, len(ev))].max():.2e} (max), first elastic "
-          f"{graph.first_elastic_eigenvalue:.4e}, last {ev[-1]:.4e}")
+    print(
+        f"  eigenvalues: rigid {ev[:min(6, len(ev))].max():.2e} (max), first elastic "
+        f"{graph.first_elastic_eigenvalue:.4e}, last {ev[-1]:.4e}"
+    )
     print(f"  mean squared boundary edge length dbar = {graph.mean_edge_sqdist:.4f} rad^2")
-    print(f"  built in {summary['build_seconds'] * 1e3:.1f} ms ({'cache' if graph.from_cache else 'cold solve'})")
+    print(
+        f"  built in {summary['build_seconds'] * 1e3:.1f} ms "
+        f"({'cache' if graph.from_cache else 'cold solve'})"
+    )
     _write_json(args.json, summary)
     if args.png:
         from .plots import plot_graph
@@ -51,7 +61,9 @@ def cmd_run(args) -> int:
     def progress(fraction, history):
         bar(fraction, f"t={history['t'][-1]:5.1f}s CD={history['cd_mm'][-1]:6.2f}mm")
 
-    result = run_scenario(scenario, _servo_overrides(args), controller=args.controller, progress=progress)
+    result = run_scenario(
+        scenario, _servo_overrides(args), controller=args.controller, progress=progress
+    )
     bar.done()
     summary = result.summary()
     _print_summary(summary)
@@ -59,20 +71,34 @@ def cmd_run(args) -> int:
     if args.png:
         from .plots import plot_run
 
-        plot_run(result.history, args.png, f"{scenario.name} ({args.controller})", result.goal_cloud,
-                 result.final_cloud)
+        plot_run(
+            result.history,
+            args.png,
+            f"{scenario.name} ({args.controller})",
+            result.goal_cloud,
+            result.final_cloud,
+        )
         print(f"report figure: {args.png}")
     return 0
 
 
 def _print_summary(s: dict):
-    print(f"{s['scenario']}: {'converged' if s['converged'] else 'not converged'}"
-          + (f" at {s['converge_time_s']:.1f} s" if s['converged'] else ""))
-    print(f"  noise-free surface Chamfer distance {s['initial_true_cd_mm']:.2f} -> {s['final_true_cd_mm']:.2f} mm; "
-          f"camera cloud's {s['initial_cd_mm']:.2f} -> {s['final_cd_mm']:.2f} mm (per frame "
-          f"{s['final_frame_cd_mm']:.2f} mm)")
-    print(f"  grasp error {s['final_grasp_error_mm']:.2f} mm, mesh rms {s['final_mesh_rms_mm']:.2f} mm, "
-          f"max speed {1e3 * s['max_speed']:.1f} mm/s, {s['steps']} steps in {s['wall_seconds']:.1f} s")
+    print(
+        f"{s['scenario']}: {'converged' if s['converged'] else 'not converged'}"
+        + (f" at {s['converge_time_s']:.1f} s" if s["converged"] else "")
+    )
+    print(
+        f"  noise-free surface Chamfer distance {s['initial_true_cd_mm']:.2f} -> "
+        f"{s['final_true_cd_mm']:.2f} mm; "
+        f"camera cloud's {s['initial_cd_mm']:.2f} -> {s['final_cd_mm']:.2f} mm (per frame "
+        f"{s['final_frame_cd_mm']:.2f} mm)"
+    )
+    print(
+        f"  grasp error {s['final_grasp_error_mm']:.2f} mm, mesh rms {s['final_mesh_rms_mm']:.2f} "
+        "mm, "
+        f"max speed {1e3 * s['max_speed']:.1f} mm/s, {s['steps']} steps in "
+        f"{s['wall_seconds']:.1f} s"
+    )
 
 
 # ---- study ------------------------------------------------------------------------------------
@@ -94,13 +120,22 @@ def cmd_conditioning(args) -> int:
     result = measure_conditioning(scenario, _servo_overrides(args), progress=bar)
     bar.done()
     ev = result.loop_eigenvalues
-    print(f"{scenario.name}: feature Jacobian at the goal, {result.jacobian.shape[0]} features x "
-          f"{result.jacobian.shape[1]} grasp coordinates")
-    print(f"  seen per cm of grasp motion, in frames' noise (weakest last): "
-          f"{np.array2string(result.snr_per_cm, precision=2)}")
-    print(f"  weakest motion (per grasp point, base frame): {np.array2string(result.weakest_motion, precision=2)}")
-    print(f"  closed-loop rates of the paper's law, real part / largest |eigenvalue|: "
-          f"{np.array2string(ev.real / np.abs(ev).max(), precision=4)}")
+    print(
+        f"{scenario.name}: feature Jacobian at the goal, {result.jacobian.shape[0]} features x "
+        f"{result.jacobian.shape[1]} grasp coordinates"
+    )
+    print(
+        f"  seen per cm of grasp motion, in frames' noise (weakest last): "
+        f"{np.array2string(result.snr_per_cm, precision=2)}"
+    )
+    print(
+        "  weakest motion (per grasp point, base frame): "
+        f"{np.array2string(result.weakest_motion, precision=2)}"
+    )
+    print(
+        f"  closed-loop rates of the paper's law, real part / largest |eigenvalue|: "
+        f"{np.array2string(ev.real / np.abs(ev).max(), precision=4)}"
+    )
     if ev.real.min() <= 0:
         print("  a rate <= 0: the law does not converge along that direction")
     _write_json(args.json, result.summary())
@@ -121,11 +156,14 @@ def cmd_sweep(args) -> int:
 
     def progress(fraction, record):
         d = record["draw"]
-        text = (f"last: run {d['run']} {d['kind']}{d['points']} "
-                + ("error" if "error" in record else f"tail CD {record['tail_cd_mm']:.2f} mm"))
+        text = f"last: run {d['run']} {d['kind']}{d['points']} " + (
+            "error" if "error" in record else f"tail CD {record['tail_cd_mm']:.2f} mm"
+        )
         bar(fraction, text)
 
-    summary, records = run_sweep(runs, args.seed, duration, values, workers=args.workers, progress=progress)
+    summary, records = run_sweep(
+        runs, args.seed, duration, values, workers=args.workers, progress=progress
+    )
     bar.done()
     print(format_tables(summary, records))
     write_outputs(summary, records, args.json, args.png)
@@ -171,26 +209,47 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     def servo_args(sp):
-        sp.add_argument("--params", help="servo parameters YAML (servo_node: ros__parameters: ...)")
-        sp.add_argument("--set", action="append", metavar="NAME=VALUE", help="override one servo parameter")
+        sp.add_argument(
+            "--params", help="servo parameters YAML (servo_node: ros__parameters: ...)"
+        )
+        sp.add_argument(
+            "--set", action="append", metavar="NAME=VALUE", help="override one servo parameter"
+        )
 
-    sp = sub.add_parser("demo", help="closed-loop demo over DDS: sim_cell + servo_node + bag_recorder")
+    sp = sub.add_parser(
+        "demo", help="closed-loop demo over DDS: sim_cell + servo_node + bag_recorder"
+    )
     sp.add_argument("--scenario", default=DEFAULT_SCENARIO)
     sp.add_argument("--json", help="write the result JSON here")
     sp.add_argument("--png", default=None, help="report figure (default: next to the bag)")
-    sp.add_argument("--bag", default=None, help="bag folder to record (default: ./demo_<scenario>_bag)")
-    sp.add_argument("--duration", type=float, default=None, help="simulated seconds (default: scenario's)")
+    sp.add_argument(
+        "--bag", default=None, help="bag folder to record (default: ./demo_<scenario>_bag)"
+    )
+    sp.add_argument(
+        "--duration", type=float, default=None, help="simulated seconds (default: scenario's)"
+    )
     sp.add_argument("--timeout", type=float, default=None, help="wall-clock limit in seconds")
-    sp.add_argument("--full-duration", action="store_true",
-                    help="run the whole scenario (default: end 1 s after convergence)")
-    sp.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random 100-199)")
+    sp.add_argument(
+        "--full-duration",
+        action="store_true",
+        help="run the whole scenario (default: end 1 s after convergence)",
+    )
+    sp.add_argument(
+        "--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random 100-199)"
+    )
     servo_args(sp)
     sp.set_defaults(func=cmd_demo)
 
     sp = sub.add_parser("run", help="closed loop in the core (no DDS) on a simulated scenario")
     sp.add_argument("--scenario", default=DEFAULT_SCENARIO)
-    sp.add_argument("--controller", default="modal", choices=["modal", "modal_plain", "cartesian", "online_basis"])
-    sp.add_argument("--duration", type=float, default=None, help="simulated seconds (default: scenario's)")
+    sp.add_argument(
+        "--controller",
+        default="modal",
+        choices=["modal", "modal_plain", "cartesian", "online_basis"],
+    )
+    sp.add_argument(
+        "--duration", type=float, default=None, help="simulated seconds (default: scenario's)"
+    )
     sp.add_argument("--json")
     sp.add_argument("--png")
     servo_args(sp)
@@ -201,19 +260,38 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--png", default="study.png")
     sp.add_argument("--quick", action="store_true", help="shorter runs (CI)")
     sp.add_argument("--only", nargs="*", help="study ids to run (1-6)")
-    sp.add_argument("--seeds", type=int, default=1,
-                    help="run every case with this many noise and sampling seeds; the table gives the "
-                         "mean and the range (default 1: seed 0)")
-    sp.add_argument("--set", action="append", metavar="NAME=VALUE",
-                    help="override one servo parameter in every case (e.g. controller.k_s=0.5)")
+    sp.add_argument(
+        "--seeds",
+        type=int,
+        default=1,
+        help="run every case with this many noise and sampling seeds; the table gives the "
+        "mean and the range (default 1: seed 0)",
+    )
+    sp.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help="override one servo parameter in every case (e.g. controller.k_s=0.5)",
+    )
     sp.set_defaults(func=cmd_study)
 
-    sp = sub.add_parser("sweep", help="the shipped defaults on randomized simulated cells (object, camera, "
-                                      "point stream, latency, robot lag): success rate, runaways, tail CD")
-    sp.add_argument("--runs", type=int, default=None, help="number of cells (default 60; --quick: 6)")
-    sp.add_argument("--seed", type=int, default=0, help="seed of the draws (same seed, same cells)")
-    sp.add_argument("--duration", type=float, default=None, help="simulated seconds per run (default 20; "
-                                                                  "--quick: 12)")
+    sp = sub.add_parser(
+        "sweep",
+        help="the shipped defaults on randomized simulated cells (object, camera, "
+        "point stream, latency, robot lag): success rate, runaways, tail CD",
+    )
+    sp.add_argument(
+        "--runs", type=int, default=None, help="number of cells (default 60; --quick: 6)"
+    )
+    sp.add_argument(
+        "--seed", type=int, default=0, help="seed of the draws (same seed, same cells)"
+    )
+    sp.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="simulated seconds per run (default 20; " "--quick: 12)",
+    )
     sp.add_argument("--quick", action="store_true", help="6 short runs (a few minutes)")
     sp.add_argument("--workers", type=int, default=2, help="processes running cells in parallel")
     sp.add_argument("--json")
@@ -221,8 +299,11 @@ def build_parser() -> argparse.ArgumentParser:
     servo_args(sp)
     sp.set_defaults(func=cmd_sweep)
 
-    sp = sub.add_parser("conditioning", help="simulation: how well the features see the goal and how fast "
-                                             "the paper's law converges along each grasp motion")
+    sp = sub.add_parser(
+        "conditioning",
+        help="simulation: how well the features see the goal and how fast "
+        "the paper's law converges along each grasp motion",
+    )
     sp.add_argument("--scenario", default=DEFAULT_SCENARIO)
     sp.add_argument("--json")
     servo_args(sp)
@@ -239,12 +320,18 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--json")
     sp.add_argument("--quick", action="store_true")
     sp.add_argument("--dds", action="store_true", help="also measure end-to-end latency over DDS")
-    sp.add_argument("--record", action="store_true",
-                    help="also count bag_recorder's drops: 300-point clouds for --record-minutes, 640x480 for 30 s")
+    sp.add_argument(
+        "--record",
+        action="store_true",
+        help="also count bag_recorder's drops: 300-point clouds for --record-minutes, 640x480 for "
+             "30 s",
+    )
     sp.add_argument("--record-minutes", type=float, default=10.0)
     sp.set_defaults(func=cmd_bench)
 
-    sp = sub.add_parser("soak", help="the demo stack for many minutes, the scenario looping (benchmark)")
+    sp = sub.add_parser(
+        "soak", help="the demo stack for many minutes, the scenario looping (benchmark)"
+    )
     sp.add_argument("--scenario", default=DEFAULT_SCENARIO)
     sp.add_argument("--minutes", type=float, default=20.0)
     sp.add_argument("--bag", default=None, help="bag folder (default: ./soak_<scenario>_bag)")
@@ -255,10 +342,16 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("replay", help="run the servo core offline over a bag")
     sp.add_argument("bag")
     sp.add_argument("--json")
-    sp.add_argument("--compare", action="store_true", help="compare with the twists recorded in the bag")
-    sp.add_argument("--tick", choices=("auto", "status", "cloud"), default="auto",
-                    help="tick on servo_node's recorded inputs (status), once per cloud (cloud), or status "
-                         "when the bag has them (auto)")
+    sp.add_argument(
+        "--compare", action="store_true", help="compare with the twists recorded in the bag"
+    )
+    sp.add_argument(
+        "--tick",
+        choices=("auto", "status", "cloud"),
+        default="auto",
+        help="tick on servo_node's recorded inputs (status), once per cloud (cloud), or status "
+        "when the bag has them (auto)",
+    )
     servo_args(sp)
     sp.set_defaults(func=cmd_replay)
 

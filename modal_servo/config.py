@@ -1,9 +1,13 @@
-"""servo_node parameters: one table (name, default, range, description) used by the ROS node, the
-YAML files and the core loop, and the typed configuration built from it.
+"""
+servo_node parameters.
+
+One table (name, default, range, description) used by the ROS node, the YAML files and the core
+loop, and the typed configuration built from it.
 
 Names are the dotted ROS parameter names (`graph.node_count`, `controller.rate_hz`, ...). A bad
 value raises ConfigError naming the parameter.
 """
+
 from __future__ import annotations
 
 import math
@@ -45,136 +49,178 @@ class Param:
     runtime: bool = True  # may be changed while running (False: refused once started)
 
 
+# fmt: off  (one parameter per entry, wrapped by hand at 99 columns)
 PARAMETERS = [
     # graph (Section 4.1); defaults: the paper's experiment graph
-    Param("graph.size", [0.03, 0.045, 0.0025], "superquadric semi-axes a_x, a_y, a_z (m)", 1e-4, 10.0, runtime=False),
-    Param("graph.squareness", [1.0, 1.0], "superquadric squareness a1 (latitude), a2 (longitude)", 0.01, 2.0,
-          runtime=False),
+    Param("graph.size", [0.03, 0.045, 0.0025], "superquadric semi-axes a_x, a_y, a_z (m)", 1e-4,
+          10.0, runtime=False),
+    Param("graph.squareness", [1.0, 1.0], "superquadric squareness a1 (latitude), a2 (longitude)",
+          0.01, 2.0, runtime=False),
     Param("graph.node_count", 418, "number of graph nodes", 30, 20000, runtime=False),
-    Param("graph.young_modulus", 1e9, "graph Young's modulus (Pa), arbitrary", 1e-6, 1e15, runtime=False),
+    Param("graph.young_modulus", 1e9, "graph Young's modulus (Pa), arbitrary", 1e-6, 1e15,
+          runtime=False),
     Param("graph.poisson_ratio", 0.4, "graph Poisson ratio", 0.0, 0.499, runtime=False),
     Param("graph.mass", 0.05, "graph total mass (kg), arbitrary", 1e-9, 1e6, runtime=False),
-    Param("graph.num_modes", 20, "number of lowest modes used as features (m)", 1, 500, runtime=False),
-    Param("graph.mode_indices", [0], "1-based mode numbers to use instead of 1..num_modes; [0] = unset", 0, 500,
+    Param("graph.num_modes", 20, "number of lowest modes used as features (m)", 1, 500,
           runtime=False),
-    Param("graph.stiffness_scale", "normalized", "modal stiffness: 'normalized' (lambda_7 = 1) or 'paper' (raw)",
-          choices=STIFFNESS_SCALES, runtime=False),
-    Param("graph.fit", True, "fit the graph's size and squareness to the cloud at start (Section 4.1, graph "
-          "from rest-shape measurements); false: the fixed graph.size and graph.squareness", runtime=False),
-    Param("graph.pose_mode", "moments", "graph pose at t0: 'moments' (centroid + principal axes) or "
-          "'end_effector' (the experiments' rule)", choices=POSE_MODES, runtime=False),
+    Param("graph.mode_indices", [0], "1-based mode numbers to use instead of 1..num_modes; [0] = "
+          "unset", 0, 500, runtime=False),
+    Param("graph.stiffness_scale", "normalized", "modal stiffness: 'normalized' (lambda_7 = 1) or "
+          "'paper' (raw)", choices=STIFFNESS_SCALES, runtime=False),
+    Param("graph.fit", True, "fit the graph's size and squareness to the cloud at start (Section "
+          "4.1, graph from rest-shape measurements); false: the fixed graph.size and "
+          "graph.squareness", runtime=False),
+    Param("graph.pose_mode", "moments", "graph pose at t0: 'moments' (centroid + principal axes) "
+          "or 'end_effector' (the experiments' rule)", choices=POSE_MODES, runtime=False),
     # propagation (Section 4.2.1)
     Param("propagation.c", 2.0, "weight-function shape constant c", 1e-3, 100.0, runtime=False),
-    Param("propagation.r_s_initial", 2.0, "support size parameter at t0 (defines the support set N0)", 0.1, 1e3,
+    Param("propagation.r_s_initial", 2.0, "support size parameter at t0 (defines the support set "
+          "N0)", 0.1, 1e3, runtime=False),
+    Param("propagation.r_s_running", INF, "support size parameter while running (.inf allowed)",
+          0.1, INF, runtime=False),
+    Param("features.normalize", "points", "'points': divide features by l(t); 'none': the paper's "
+          "raw sum", choices=NORMALIZATIONS, runtime=False),
+    Param("features.camera_facing", True, "map visible points to the camera-facing hemisphere",
           runtime=False),
-    Param("propagation.r_s_running", INF, "support size parameter while running (.inf allowed)", 0.1, INF,
-          runtime=False),
-    Param("features.normalize", "points", "'points': divide features by l(t); 'none': the paper's raw sum",
-          choices=NORMALIZATIONS, runtime=False),
-    Param("features.camera_facing", True, "map visible points to the camera-facing hemisphere", runtime=False),
-    Param("features.factored", True, "with r_s_running = inf on a lattice graph, factor the weights (same "
-          "features to 1e-13, about 2.5x faster at 300 points); false: the (l, n0) weight matrix", runtime=False),
-    Param("features.outlier_radius", 10.0, "drop points beyond this many graph max-semi-axes", 1.0, 1e3,
-          runtime=False),
+    Param("features.factored", True, "with r_s_running = inf on a lattice graph, factor the "
+          "weights (same features to 1e-13, about 2.5x faster at 300 points); false: the (l, n0) "
+          "weight matrix", runtime=False),
+    Param("features.outlier_radius", 10.0, "drop points beyond this many graph max-semi-axes", 1.0,
+          1e3, runtime=False),
     Param("features.min_points", 10, "hold still when fewer points than this remain", 1, 100000),
-    Param("features.max_points", 3000, "larger clouds are thinned by a fixed index stride set at start "
-          "(pixel stride: keeps the camera's sampling, so the features stay those of the full cloud)", 10, 10_000_000,
-          runtime=False),
+    Param("features.max_points", 3000, "larger clouds are thinned by a fixed index stride set at "
+          "start (pixel stride: keeps the camera's sampling, so the features stay those of the "
+          "full cloud)", 10, 10_000_000, runtime=False),
     # controller (Section 5)
     Param("controller.rate_hz", 15.0, "control rate (Hz)", 0.5, 1000.0, runtime=False),
     Param("controller.k_s", GAINS.k_s, "nominal feedback gain k_s", 1e-6, 1e4),
     Param("controller.k", GAINS.k, "dynamic-extension constant k = (1 - q) / q", 0.0, 100.0),
     Param("controller.k_d", GAINS.k_d, "robust feedback gain k_d", 0.0, 1e4),
     Param("controller.gamma", GAINS.gamma, "adaptation gain Gamma", 1e-6, 1e9),
-    Param("controller.theta_min", GAINS.theta_min, "lower projection bound of theta_hat", 1e-6, 1.0),
-    Param("controller.theta_max", GAINS.theta_max, "upper projection bound of theta_hat", 1.0, 1e6),
-    Param("controller.rotation", False, "also command end-effector rotation (Section 7.3.7)", runtime=False),
-    Param("controller.tick_on_cloud", False, "tick when a cloud arrives (at most controller.rate_hz; the "
-          "timer then only holds still on stale input) instead of on the rate_hz timer", runtime=False),
+    Param("controller.theta_min", GAINS.theta_min, "lower projection bound of theta_hat", 1e-6,
+          1.0),
+    Param("controller.theta_max", GAINS.theta_max, "upper projection bound of theta_hat", 1.0,
+          1e6),
+    Param("controller.rotation", False, "also command end-effector rotation (Section 7.3.7)",
+          runtime=False),
+    Param("controller.tick_on_cloud", False, "tick when a cloud arrives (at most "
+          "controller.rate_hz; the timer then only holds still on stale input) instead of on the "
+          "rate_hz timer", runtime=False),
     Param("controller.law", "calibrated", "'calibrated': the paper's law with its gains set by "
-          "controller.time_constant and its command shrunk to zero at the measured noise floor; 'paper': the "
-          "paper's exact law (k_s, k_d as given); 'local_jacobian': the paper's law until it stalls, then "
-          "Gauss-Newton on a Jacobian measured by probing (local_jacobian.*)", choices=LAWS, runtime=False),
-    Param("controller.time_constant", CALIBRATION.time_constant, "calibrated law: nominal closed-loop time constant (s), of the model's fastest feature "
-          "motion; k_s and k_d keep their ratio", 0.05, 600.0, runtime=False),
-    Param("controller.noise_threshold", CALIBRATION.noise_threshold, "calibrated law: the command is scaled by (1 - this / rho)+, rho = "
-          "mean((z / sigma_z)^2) with sigma_z the noise of z, estimated online (rho is 1 at the noise floor)",
-          0.0, 100.0, runtime=False),
-    Param("controller.converge_noise", CALIBRATION.converge_noise, "calibrated law: converged when rho, averaged over 1 s, stays below "
-          "this for controller.converge_ticks ticks", 0.1, 1e6, runtime=False),
-    Param("controller.regions", 8, "calibrated law: > 0 also servos the means of this many regions of the goal "
-          "cloud (k-means), each manipulation point moving against the error of the regions near it "
-          "(regions.py); 0: the modal features only, as the paper", 0, 200, runtime=False),
-    Param("controller.region_time_constant", CALIBRATION.region_time_constant, "calibrated law: time constant (s) of the region-mean term",
-          0.05, 600.0, runtime=False),
-    Param("controller.modal_term", CALIBRATION.modal_term, "calibrated law with controller.regions: 'always' servo the "
-          "modal features too, 'after_regions' only while the region means are at their noise floor, "
-          "'never': region means only",
+          "controller.time_constant and its command shrunk to zero at the measured noise floor; "
+          "'paper': the paper's exact law (k_s, k_d as given); 'local_jacobian': the paper's law "
+          "until it stalls, then Gauss-Newton on a Jacobian measured by probing "
+          "(local_jacobian.*)", choices=LAWS, runtime=False),
+    Param("controller.time_constant", CALIBRATION.time_constant, "calibrated law: nominal "
+          "closed-loop time constant (s), of the model's fastest feature motion; k_s and k_d keep "
+          "their ratio", 0.05, 600.0, runtime=False),
+    Param("controller.noise_threshold", CALIBRATION.noise_threshold, "calibrated law: the command "
+          "is scaled by (1 - this / rho)+, rho = mean((z / sigma_z)^2) with sigma_z the noise of "
+          "z, estimated online (rho is 1 at the noise floor)", 0.0, 100.0, runtime=False),
+    Param("controller.converge_noise", CALIBRATION.converge_noise, "calibrated law: converged "
+          "when rho, averaged over 1 s, stays below this for controller.converge_ticks ticks", 0.1,
+          1e6, runtime=False),
+    Param("controller.regions", 8, "calibrated law: > 0 also servos the means of this many "
+          "regions of the goal cloud (k-means), each manipulation point moving against the error "
+          "of the regions near it (regions.py); 0: the modal features only, as the paper", 0, 200,
+          runtime=False),
+    Param("controller.region_time_constant", CALIBRATION.region_time_constant, "calibrated law: "
+          "time constant (s) of the region-mean term", 0.05, 600.0, runtime=False),
+    Param("controller.modal_term", CALIBRATION.modal_term, "calibrated law with "
+          "controller.regions: 'always' servo the modal features too, 'after_regions' only while "
+          "the region means are at their noise floor, 'never': region means only",
           choices=("always", "after_regions", "never"), runtime=False),
-    Param("controller.converge_rel_tol", 0.1, "converged when ||z|| < this x ||e_s(t0)|| ...", 0.0, 1.0),
-    Param("controller.converge_speed", 0.05, "... and the unsaturated command speed < this (m/s) ...", 0.0, 10.0),
+    Param("controller.converge_rel_tol", 0.1, "converged when ||z|| < this x ||e_s(t0)|| ...", 0.0,
+          1.0),
+    Param("controller.converge_speed", 0.05, "... and the unsaturated command speed < this (m/s) "
+          "...", 0.0, 10.0),
     Param("controller.converge_ticks", 15, "... for this many consecutive ticks", 1, 100000),
     Param("controller.stop_on_convergence", True, "hold still once converged ...", runtime=True),
-    Param("controller.resume_factor", 2.0, "... until ||z|| exceeds this x the convergence threshold", 1.0, 100.0),
-    # local-Jacobian refinement (controller.law = local_jacobian; not in the paper; fixed once started)
-    *[Param(f"local_jacobian.{name}", getattr(LOCAL, name), text, *limits, runtime=False) for name, text, *limits in (
-        ("probe_step", "displacement of every axis of every point at a probe pose (m)", 1e-5, 0.05),
+    Param("controller.resume_factor", 2.0, "... until ||z|| exceeds this x the convergence "
+          "threshold", 1.0, 100.0),
+    # local-Jacobian refinement (controller.law = local_jacobian; not in the paper; fixed once
+    # started)
+    *[Param(f"local_jacobian.{name}", getattr(LOCAL, name), text, *limits, runtime=False)
+      for name, text, *limits in (
+        ("probe_step", "displacement of every axis of every point at a probe pose (m)", 1e-5,
+         0.05),
         ("probe_frames", "feature vectors averaged at each probe pose", 1, 1000),
         ("step_frames", "feature vectors averaged where a Gauss-Newton step ends", 1, 1000),
         ("settle_ticks", "ticks held still at a pose before averaging", 0, 1000),
         ("position_tol", "a pose is reached when every point is this close (m)", 1e-6, 0.05),
         ("position_gain", "proportional gain moving to a pose (1/s)", 0.01, 100.0),
-        ("pose_timeout", "s before an unreached pose is measured where the points are", 0.1, 600.0),
-        ("damping", "Levenberg damping, relative to the largest singular value of the whitened J", 0.0, 10.0),
-        ("max_step", "initial and largest trust radius of a Gauss-Newton step, per point (m)", 1e-4, 1.0),
-        ("min_step", "a Gauss-Newton step shorter than this (m, per point) ends the steps: polish", 0.0, 0.1),
+        ("pose_timeout", "s before an unreached pose is measured where the points are", 0.1,
+         600.0),
+        ("damping", "Levenberg damping, relative to the largest singular value of the whitened "
+         "J", 0.0, 10.0),
+        ("max_step", "initial and largest trust radius of a Gauss-Newton step, per point (m)",
+         1e-4, 1.0),
+        ("min_step", "a Gauss-Newton step shorter than this (m, per point) ends the steps: "
+         "polish", 0.0, 0.1),
         ("stall_window", "s over which the paper's law must reduce ||z|| ...", 0.1, 600.0),
         ("stall_fraction", "... by this share, else it has stalled and probing starts", 0.0, 1.0),
-        ("polish_gain", "gain of the continuous Gauss-Newton that ends the refinement (1/s)", 1e-4, 100.0),
-        ("stall_motion", "polishing is done when no point moved this far (m, net) over stall_window ...", 0.0, 0.1),
+        ("polish_gain", "gain of the continuous Gauss-Newton that ends the refinement (1/s)",
+         1e-4, 100.0),
+        ("stall_motion", "polishing is done when no point moved this far (m, net) over "
+         "stall_window ...", 0.0, 0.1),
         ("polish_time", "... or after this long (s)", 0.0, 600.0),
         ("max_probes", "probe rounds per goal", 1, 1000),
-        ("max_travel", "no step ends further than this from where refinement began (m, per point)", 1e-3, 10.0),
-        ("whiten", "Gauss-Newton in noise-whitened features (covariance from the probe frames); false: raw"),
+        ("max_travel", "no step ends further than this from where refinement began (m, per "
+         "point)", 1e-3, 10.0),
+        ("whiten", "Gauss-Newton in noise-whitened features (covariance from the probe frames); "
+         "false: raw"),
     )],
-    # measurement gate (not in the paper: hold still on artifacts; gate.enabled false reproduces the paper)
-    Param("gate.enabled", GATE.enabled, "hold still while a cloud looks like an artifact, not a shape change"),
-    Param("gate.count_jump", GATE.count_jump, "a point-count change smaller than this share of its recent median never "
-          "flags an artifact ...", 0.01, 10.0),
-    Param("gate.count_sigma", GATE.count_sigma, "... nor one within this many robust standard deviations (1.4826 MAD) of "
-          "the recent counts", 0.0, 1000.0),
-    Param("gate.innovation", GATE.innovation, "feature change beyond this x its running mean (after the predicted one) "
-          "flags an artifact", 1.0, 1000.0),
-    Param("gate.extent_margin", GATE.extent_margin, "points beyond the recent extent grown by this fraction of its size ...",
-          0.0, 10.0),
-    Param("gate.extent_fraction", GATE.extent_fraction, "... flag an artifact when more than this share of the cloud", 0.0, 1.0),
+    # measurement gate (not in the paper: hold still on artifacts; gate.enabled false reproduces
+    # the paper)
+    Param("gate.enabled", GATE.enabled, "hold still while a cloud looks like an artifact, not a "
+          "shape change"),
+    Param("gate.count_jump", GATE.count_jump, "a point-count change smaller than this share of "
+          "its recent median never flags an artifact ...", 0.01, 10.0),
+    Param("gate.count_sigma", GATE.count_sigma, "... nor one within this many robust standard "
+          "deviations (1.4826 MAD) of the recent counts", 0.0, 1000.0),
+    Param("gate.innovation", GATE.innovation, "feature change beyond this x its running mean "
+          "(after the predicted one) flags an artifact", 1.0, 1000.0),
+    Param("gate.extent_margin", GATE.extent_margin, "points beyond the recent extent grown by "
+          "this fraction of its size ...", 0.0, 10.0),
+    Param("gate.extent_fraction", GATE.extent_fraction, "... flag an artifact when more than this "
+          "share of the cloud", 0.0, 1.0),
     Param("gate.settle_ticks", GATE.settle_ticks, "clean ticks before servoing resumes", 1, 1000),
-    Param("gate.max_hold", GATE.max_hold, "s of self-consistent gated measurements before they are accepted", 0.1, 600.0),
+    Param("gate.max_hold", GATE.max_hold, "s of self-consistent gated measurements before they "
+          "are accepted", 0.1, 600.0),
     # frames
     Param("frames.base_frame", "base_link", "frame of ee_pose and of the commanded twist"),
     Param("frames.camera_frame", "", "expected frame_id of points; empty accepts any"),
-    Param("frames.camera_to_base", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
-          "pose of the camera frame in the base frame [x, y, z, qx, qy, qz, qw]", -1e3, 1e3, runtime=False),
-    Param("frames.source", "parameter", "where camera -> base comes from: 'parameter' (frames.camera_to_base) "
-          "or 'tf' (looked up at each cloud's stamp; needs tf2_ros)", choices=("parameter", "tf"), runtime=False),
-    Param("frames.ee_frame", "", "frames.source = tf: the end-effector frame, looked up in the base frame at "
-          "each cloud's stamp instead of the ee_pose topic; empty: ee_pose", runtime=False),
-    Param("frames.grasp_offset", [0.0, 0.0, 0.0], "manipulation point in the end-effector frame (m)", -10.0, 10.0,
+    Param("frames.camera_to_base", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], "pose of the camera frame "
+          "in the base frame [x, y, z, qx, qy, qz, qw]", -1e3, 1e3, runtime=False),
+    Param("frames.source", "parameter", "where camera -> base comes from: 'parameter' "
+          "(frames.camera_to_base) or 'tf' (looked up at each cloud's stamp; needs tf2_ros)",
+          choices=("parameter", "tf"), runtime=False),
+    Param("frames.ee_frame", "", "frames.source = tf: the end-effector frame, looked up in the "
+          "base frame at each cloud's stamp instead of the ee_pose topic; empty: ee_pose",
           runtime=False),
+    Param("frames.grasp_offset", [0.0, 0.0, 0.0], "manipulation point in the end-effector frame "
+          "(m)", -10.0, 10.0, runtime=False),
     # safety
-    Param("safety.max_travel", 0.10, "hold still once a manipulation point is this far (m) from where the "
-          "servo started; 0: no limit", 0.0, 100.0),
+    Param("safety.max_travel", 0.10, "hold still once a manipulation point is this far (m) from "
+          "where the servo started; 0: no limit", 0.0, 100.0),
     Param("safety.max_linear_speed", 0.02, "hard cap on commanded linear speed (m/s)", 0.0, 1.0),
-    Param("safety.max_angular_speed", 0.2, "hard cap on commanded angular speed (rad/s)", 0.0, 3.2),
-    Param("safety.cloud_timeout", 0.5, "seconds without a fresh cloud before holding still", 0.01, 60.0),
-    Param("safety.pose_timeout", 0.2, "seconds without a fresh pose before holding still", 0.01, 60.0),
-    Param("safety.workspace_min", [-10.0, -10.0, -10.0], "lower corner of the allowed manipulation-point box "
-          "(base frame, m)", -1e3, 1e3),
-    Param("safety.workspace_max", [10.0, 10.0, 10.0], "upper corner of the allowed box (m)", -1e3, 1e3),
-    Param("twist_stamped", False, "publish TwistStamped (MoveIt Servo) instead of Twist", runtime=False),
-    Param("goal_cloud_path", "", "PLY/PCD/.npy goal cloud (base frame) loaded at start; empty: none"),
+    Param("safety.max_angular_speed", 0.2, "hard cap on commanded angular speed (rad/s)", 0.0,
+          3.2),
+    Param("safety.cloud_timeout", 0.5, "seconds without a fresh cloud before holding still", 0.01,
+          60.0),
+    Param("safety.pose_timeout", 0.2, "seconds without a fresh pose before holding still", 0.01,
+          60.0),
+    Param("safety.workspace_min", [-10.0, -10.0, -10.0], "lower corner of the allowed "
+          "manipulation-point box (base frame, m)", -1e3, 1e3),
+    Param("safety.workspace_max", [10.0, 10.0, 10.0], "upper corner of the allowed box (m)", -1e3,
+          1e3),
+    Param("twist_stamped", False, "publish TwistStamped (MoveIt Servo) instead of Twist",
+          runtime=False),
+    Param("goal_cloud_path", "", "PLY/PCD/.npy goal cloud (base frame) loaded at start; empty: "
+          "none"),
     Param("autostart", False, "start servoing as soon as a goal, a cloud and a pose are there"),
 ]
+# fmt: on
 PARAMETER_TABLE = {p.name: p for p in PARAMETERS}
 
 
@@ -188,7 +234,9 @@ def _check(p: Param, value):
         if not isinstance(value, str):
             raise ConfigError(f"parameter '{p.name}' must be a string, got {value!r}")
         if p.choices and value not in p.choices:
-            raise ConfigError(f"parameter '{p.name}' must be one of {list(p.choices)}, got {value!r}")
+            raise ConfigError(
+                f"parameter '{p.name}' must be one of {list(p.choices)}, got {value!r}"
+            )
         return value
     if isinstance(d, list):
         if not isinstance(value, (list, tuple)) or any(isinstance(v, bool) for v in value):
@@ -197,7 +245,11 @@ def _check(p: Param, value):
             raise ConfigError(f"parameter '{p.name}' must have {len(d)} values, got {len(value)}")
         out = []
         for v in value:
-            out.append(_check_number(p, v, int if isinstance(d[0], int) and not isinstance(d[0], bool) else float))
+            out.append(
+                _check_number(
+                    p, v, int if isinstance(d[0], int) and not isinstance(d[0], bool) else float
+                )
+            )
         return out
     return _check_number(p, value, int if isinstance(d, int) else float)
 
@@ -237,9 +289,13 @@ def validate(values: dict) -> dict:
         merged[name] = _check(PARAMETER_TABLE[name], value)
     lo, hi = merged["safety.workspace_min"], merged["safety.workspace_max"]
     if any(a >= b for a, b in zip(lo, hi)):
-        raise ConfigError("parameter 'safety.workspace_min' must be below 'safety.workspace_max' on every axis")
+        raise ConfigError(
+            "parameter 'safety.workspace_min' must be below 'safety.workspace_max' on every axis"
+        )
     if merged["controller.theta_min"] > 1.0 or merged["controller.theta_max"] < 1.0:
-        raise ConfigError("parameters 'controller.theta_min' <= 1 <= 'controller.theta_max' required")
+        raise ConfigError(
+            "parameters 'controller.theta_min' <= 1 <= 'controller.theta_max' required"
+        )
     return merged
 
 
@@ -253,7 +309,9 @@ class ServoConfig:
     values: dict = field(default_factory=lambda: validate({}))
     gate: GateParams = field(default_factory=GateParams)
     local_jacobian: LocalJacobianParams = field(default_factory=LocalJacobianParams)
-    calibration: LoopCalibration | None = field(default_factory=LoopCalibration)  # None unless law calibrated
+    calibration: LoopCalibration | None = field(
+        default_factory=LoopCalibration
+    )  # None unless law calibrated
 
     @property
     def rate_hz(self) -> float:
@@ -264,48 +322,91 @@ class ServoConfig:
         v = validate(flatten(values or {}))
         mode_indices = [i for i in v["graph.mode_indices"] if i > 0] or None
         try:
-            graph = GraphSpec(size=tuple(v["graph.size"]), squareness=tuple(v["graph.squareness"]),
-                              node_count=v["graph.node_count"], young_modulus=v["graph.young_modulus"],
-                              poisson_ratio=v["graph.poisson_ratio"], mass=v["graph.mass"],
-                              num_modes=v["graph.num_modes"],
-                              mode_indices=tuple(mode_indices) if mode_indices else None)
-            prop = PropagationParams(c=v["propagation.c"], r_s_initial=v["propagation.r_s_initial"],
-                                     r_s_running=v["propagation.r_s_running"], normalize=v["features.normalize"],
-                                     camera_facing=v["features.camera_facing"], factored=v["features.factored"],
-                                     outlier_radius=v["features.outlier_radius"])
-            gains = ControllerGains(k_s=v["controller.k_s"], k=v["controller.k"], k_d=v["controller.k_d"],
-                                    gamma=v["controller.gamma"], theta_min=v["controller.theta_min"],
-                                    theta_max=v["controller.theta_max"])
+            graph = GraphSpec(
+                size=tuple(v["graph.size"]),
+                squareness=tuple(v["graph.squareness"]),
+                node_count=v["graph.node_count"],
+                young_modulus=v["graph.young_modulus"],
+                poisson_ratio=v["graph.poisson_ratio"],
+                mass=v["graph.mass"],
+                num_modes=v["graph.num_modes"],
+                mode_indices=tuple(mode_indices) if mode_indices else None,
+            )
+            prop = PropagationParams(
+                c=v["propagation.c"],
+                r_s_initial=v["propagation.r_s_initial"],
+                r_s_running=v["propagation.r_s_running"],
+                normalize=v["features.normalize"],
+                camera_facing=v["features.camera_facing"],
+                factored=v["features.factored"],
+                outlier_radius=v["features.outlier_radius"],
+            )
+            gains = ControllerGains(
+                k_s=v["controller.k_s"],
+                k=v["controller.k"],
+                k_d=v["controller.k_d"],
+                gamma=v["controller.gamma"],
+                theta_min=v["controller.theta_min"],
+                theta_max=v["controller.theta_max"],
+            )
         except ValueError as exc:
             raise ConfigError(str(exc)) from exc
-        gate = GateParams(enabled=v["gate.enabled"], count_jump=v["gate.count_jump"], count_sigma=v["gate.count_sigma"],
-                          innovation=v["gate.innovation"], extent_margin=v["gate.extent_margin"],
-                          extent_fraction=v["gate.extent_fraction"], settle_ticks=v["gate.settle_ticks"],
-                          max_hold=v["gate.max_hold"])
-        local = LocalJacobianParams(**{name.split(".", 1)[1]: value for name, value in v.items()
-                                       if name.startswith("local_jacobian.")})
+        gate = GateParams(
+            enabled=v["gate.enabled"],
+            count_jump=v["gate.count_jump"],
+            count_sigma=v["gate.count_sigma"],
+            innovation=v["gate.innovation"],
+            extent_margin=v["gate.extent_margin"],
+            extent_fraction=v["gate.extent_fraction"],
+            settle_ticks=v["gate.settle_ticks"],
+            max_hold=v["gate.max_hold"],
+        )
+        local = LocalJacobianParams(
+            **{
+                name.split(".", 1)[1]: value
+                for name, value in v.items()
+                if name.startswith("local_jacobian.")
+            }
+        )
         calibration = None
         if v["controller.law"] == "calibrated":
-            calibration = LoopCalibration(time_constant=v["controller.time_constant"],
-                                          noise_threshold=v["controller.noise_threshold"],
-                                          converge_noise=v["controller.converge_noise"],
-                                          region_time_constant=v["controller.region_time_constant"],
-                                          modal_term=v["controller.modal_term"])
-        return cls(graph, v["graph.stiffness_scale"], v["graph.pose_mode"], prop, gains, v, gate, local, calibration)
+            calibration = LoopCalibration(
+                time_constant=v["controller.time_constant"],
+                noise_threshold=v["controller.noise_threshold"],
+                converge_noise=v["controller.converge_noise"],
+                region_time_constant=v["controller.region_time_constant"],
+                modal_term=v["controller.modal_term"],
+            )
+        return cls(
+            graph,
+            v["graph.stiffness_scale"],
+            v["graph.pose_mode"],
+            prop,
+            gains,
+            v,
+            gate,
+            local,
+            calibration,
+        )
 
 
 def config_dir() -> Path:
     """config/ of a source checkout, else the installed share/modal_servo/config."""
     import sys
 
-    for c in (Path(__file__).resolve().parents[1] / "config", Path(sys.prefix) / "share" / "modal_servo" / "config"):
+    for c in (
+        Path(__file__).resolve().parents[1] / "config",
+        Path(sys.prefix) / "share" / "modal_servo" / "config",
+    ):
         if c.is_dir():
             return c
-    raise FileNotFoundError("modal_servo config/ not found (neither a source checkout nor an install)")
+    raise FileNotFoundError(
+        "modal_servo config/ not found (neither a source checkout nor an install)"
+    )
 
 
 def dump_yaml(values: dict, node_name: str = NODE_NAME) -> str:
-    """A ROS params file (nested maps) for flat values."""
+    """Write flat values as a ROS params file (nested maps)."""
     import yaml
 
     tree: dict = {}
@@ -315,16 +416,22 @@ def dump_yaml(values: dict, node_name: str = NODE_NAME) -> str:
         for g in groups:
             d = d.setdefault(g, {})
         d[leaf] = value
+
     class Dumper(yaml.SafeDumper):
         pass
 
-    Dumper.add_representer(list, lambda d, v: d.represent_sequence("tag:yaml.org,2002:seq", v, flow_style=True))
+    Dumper.add_representer(
+        list, lambda d, v: d.represent_sequence("tag:yaml.org,2002:seq", v, flow_style=True)
+    )
     return yaml.dump({node_name: {"ros__parameters": tree}}, Dumper=Dumper, sort_keys=False)
 
 
 def load_yaml(path, node_name: str = NODE_NAME) -> dict:
-    """Flat parameter values from a ROS params file (`node: ros__parameters: ...`) or a plain map;
-    the node key may also be the name before 0.2 (servo_node) or /**."""
+    """
+    Flat parameter values from a ROS params file (`node: ros__parameters: ...`) or a plain map.
+
+    The node key may also be the name before 0.2 (servo_node) or /**.
+    """
     import yaml
 
     try:

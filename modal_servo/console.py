@@ -1,5 +1,10 @@
-"""Console helpers shared by the command line and the tools it runs: a progress bar, JSON output,
-servo parameter overrides from --params / --set. No argparse here, so tools need not import the CLI."""
+"""
+Console helpers shared by the command line and the tools it runs.
+
+A progress bar, JSON output, servo parameter overrides from --params / --set. No argparse here, so
+tools need not import the CLI.
+"""
+
 from __future__ import annotations
 
 import json
@@ -9,7 +14,7 @@ from pathlib import Path
 
 
 class Progress:
-    """A one-line progress bar on stderr (quiet when stderr is not a terminal, except every 10 %)."""
+    """One-line progress bar on stderr (off a terminal: a line every 10 % only)."""
 
     def __init__(self, label: str, width: int = 30):
         self.label, self.width = label, width
@@ -40,7 +45,7 @@ def write_json(path, data):
 
 
 def servo_overrides(args) -> dict:
-    """Flat servo values from args.params (a YAML file) then args.set (NAME=VALUE items), if present."""
+    """Return flat servo values from args.params (YAML) then args.set (NAME=VALUE), if given."""
     values = {}
     if getattr(args, "params", None):
         from .config import load_yaml

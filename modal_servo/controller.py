@@ -1,12 +1,12 @@
-"""Adaptive robust (ISS) shape-servo controller (paper Section 5, METHOD.md 6).
+"""
+Adaptive robust (ISS) shape-servo controller (paper Section 5, METHOD.md 6).
 
-Discrete at rate f with one tick dt = 1/f seconds:
-    z      <- (1 - q) z + q e_s                     (backward Euler of z = -k zdot + e_s, q = 1/(1+k))
-    v      =  -k_s H W^T z - k_d H W^T e_s          (W = diag(theta) A^-1)
-    theta  <- Proj[theta - dt Gamma^-1 Y^T e_s],    Y = diag(A^-1 H^T (-v_applied))
-The regressor uses the velocity actually applied after saturation, so a saturated command adapts
-only by what the robot really did (no wind-up), and theta is projected onto [theta_min, theta_max]
-so that no mode's command can flip sign.
+Discrete at rate f with one tick dt = 1/f seconds: z      <- (1 - q) z + q e_s
+(backward Euler of z = -k zdot + e_s, q = 1/(1+k)) v      =  -k_s H W^T z - k_d H W^T e_s
+(W = diag(theta) A^-1) theta  <- Proj[theta - dt Gamma^-1 Y^T e_s],    Y = diag(A^-1 H^T
+(-v_applied)) The regressor uses the velocity actually applied after saturation, so a saturated
+command adapts only by what the robot really did (no wind-up), and theta is projected onto
+[theta_min, theta_max] so that no mode's command can flip sign.
 
 controller.law = calibrated (the default; `LoopCalibration`, not in the paper) keeps this law and
 changes what a user's cell needs:
@@ -24,6 +24,7 @@ changes what a user's cell needs:
   noise factor. The modal term then runs always, never, or only while the regions' own rho,
   averaged, is at most converge_noise (off again above twice that): modal_term.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -47,7 +48,9 @@ class ControllerGains:
     def __post_init__(self):
         for name in ("k_s", "gamma"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
-                raise ValueError(f"controller.{name} must be positive and finite, got {getattr(self, name)}")
+                raise ValueError(
+                    f"controller.{name} must be positive and finite, got {getattr(self, name)}"
+                )
         if not (np.isfinite(self.k) and self.k >= 0):
             raise ValueError(f"controller.k must be >= 0 (q = 1/(1+k) in (0, 1]), got {self.k}")
         if not (np.isfinite(self.k_d) and self.k_d >= 0):
@@ -65,19 +68,31 @@ class ControllerGains:
 
 @dataclass(frozen=True)
 class LoopCalibration:
-    """controller.law = calibrated: gains from a time constant, command and convergence at the noise floor."""
+    """
+    controller.law = calibrated.
 
-    time_constant: float = 0.1  # s, of the model's fastest feature motion (the realised loop is slower)
+    Gains from a time constant, command and convergence at the noise floor.
+    """
+
+    time_constant: float = (
+        0.1  # s, of the model's fastest feature motion (the realised loop is slower)
+    )
     noise_threshold: float = 1.0  # c of the command factor (1 - c / mean((z / sigma_z)^2))+
     converge_noise: float = 1.5  # converged when rho, averaged over average_time, stays <= this
     average_time: float = 1.0  # s
     noise_window: int = 60  # ticks of second differences behind the noise estimate
-    region_time_constant: float = 0.15  # s, of the region-mean term (when the law has region weights)
-    modal_term: str = "never"  # with regions: 'always', 'after_regions' (once they settle) or 'never'
+    region_time_constant: float = (
+        0.15  # s, of the region-mean term (when the law has region weights)
+    )
+    modal_term: str = (
+        "never"  # with regions: 'always', 'after_regions' (once they settle) or 'never'
+    )
 
     def __post_init__(self):
         if not (np.isfinite(self.time_constant) and self.time_constant > 0):
-            raise ValueError(f"controller.time_constant must be positive, got {self.time_constant}")
+            raise ValueError(
+                f"controller.time_constant must be positive, got {self.time_constant}"
+            )
 
 
 @dataclass
@@ -90,14 +105,22 @@ class ControllerState:
     v: np.ndarray  # (3k,) or (6k,) applied command (graph frame)
     saturation: float = 1.0  # factor applied to the raw command (1: not saturated)
     converged: bool = False
-    noise_ratio: float = float("nan")  # calibrated law: mean((z / sigma_z)^2), 1 at the noise floor
-    phase: str = "paper"  # controller.law = local_jacobian: 'paper' | 'probe' | 'step' | 'polish' | 'done'
+    noise_ratio: float = float(
+        "nan"
+    )  # calibrated law: mean((z / sigma_z)^2), 1 at the noise floor
+    phase: str = (
+        "paper"  # controller.law = local_jacobian: 'paper' | 'probe' | 'step' | 'polish' | 'done'
+    )
 
 
 @dataclass
 class ConvergenceRule:
-    """Converged when the filtered error ||z|| < rel_tol ||e_s(t0)|| (or < abs_tol) and the raw
-    command speed is below speed_tol, for `hold_ticks` consecutive ticks."""
+    """
+    Convergence of the paper's law.
+
+    Converged when the filtered error ||z|| < rel_tol ||e_s(t0)|| (or < abs_tol) and the raw
+    command speed is below speed_tol, for `hold_ticks` consecutive ticks.
+    """
 
     rel_tol: float = 0.1
     abs_tol: float = 0.0
@@ -110,7 +133,11 @@ class ConvergenceRule:
         return self.count(small and speed <= self.speed_tol)
 
     def count(self, small: bool) -> bool:
-        """One tick whose error is small (or not); converged after hold_ticks small ones in a row."""
+        """
+        One tick whose error is small (or not).
+
+        Converged after hold_ticks small ones in a row.
+        """
         self._count = self._count + 1 if small else 0
         return self._count >= self.hold_ticks
 
@@ -119,17 +146,28 @@ class ConvergenceRule:
 
 
 class AdaptiveRobustController:
-    """Velocity of the k manipulation points from feature errors.
+    """
+    Velocity of the k manipulation points from feature errors.
 
-    H: (3k, m), or (6k, m) with rotation=True, feature inversion; A: (m,) diagonal of K~ + I6; rate_hz: control rate.
-    speed limits apply per manipulation point (linear m/s, angular rad/s); the whole command is
-    scaled by one factor so its direction is kept.
+    H: (3k, m), or (6k, m) with rotation=True, feature inversion; A: (m,) diagonal of K~ + I6;
+    rate_hz: control rate. speed limits apply per manipulation point (linear m/s, angular rad/s);
+    the whole command is scaled by one factor so its direction is kept.
     """
 
-    def __init__(self, H: np.ndarray, A: np.ndarray, s_star: np.ndarray, gains: ControllerGains,
-                 rate_hz: float, max_linear_speed: float = 0.02, max_angular_speed: float = 0.2,
-                 convergence: ConvergenceRule | None = None, rotation: bool = False,
-                 calibration: LoopCalibration | None = None, region_weights: np.ndarray | None = None):
+    def __init__(
+        self,
+        H: np.ndarray,
+        A: np.ndarray,
+        s_star: np.ndarray,
+        gains: ControllerGains,
+        rate_hz: float,
+        max_linear_speed: float = 0.02,
+        max_angular_speed: float = 0.2,
+        convergence: ConvergenceRule | None = None,
+        rotation: bool = False,
+        calibration: LoopCalibration | None = None,
+        region_weights: np.ndarray | None = None,
+    ):
         H = np.asarray(H, dtype=float)
         if H.ndim != 2 or H.shape[1] != len(A) or H.shape[0] % 3:
             raise ValueError(f"H must be (3k or 6k, m) with m = {len(A)}, got {H.shape}")
@@ -147,13 +185,20 @@ class AdaptiveRobustController:
             raise ValueError(f"H has {H.shape[0]} rows, not a multiple of {self.rows_per_point}")
         self.calibration = calibration
         if region_weights is not None and calibration is None:
-            raise ValueError("region features need the calibrated law (controller.law = calibrated)")
-        self.region_weights = None if region_weights is None else np.asarray(region_weights, float)  # (k, K)
+            raise ValueError(
+                "region features need the calibrated law (controller.law = calibrated)"
+            )
+        self.region_weights = (
+            None if region_weights is None else np.asarray(region_weights, float)
+        )  # (k, K)
         self.modal_term = "always" if calibration is None else calibration.modal_term
         self.s_star = np.asarray(s_star, dtype=float).copy()
         if len(self.s_star) != self.feature_count:
-            raise ValueError(f"s_star has {len(self.s_star)} entries, expected {self.feature_count}")
-        # sigma_max(H A^-1)^2 over the translation rows: the model's fastest rate, 1/s per unit gain
+            raise ValueError(
+                f"s_star has {len(self.s_star)} entries, expected {self.feature_count}"
+            )
+        # sigma_max(H A^-1)^2 over the translation rows: the model's fastest rate, 1/s per unit
+        # gain
         linear = H.reshape(-1, self.rows_per_point, H.shape[1])[:, :3].reshape(-1, H.shape[1])
         self.fastest_rate = np.linalg.norm(linear / self.A, 2) ** 2
         self.noise = FeatureNoise(calibration.noise_window) if calibration is not None else None
@@ -162,7 +207,9 @@ class AdaptiveRobustController:
     @property
     def feature_count(self) -> int:
         """Length of s: the m modal features, then 3K region means if any."""
-        return len(self.A) + (0 if self.region_weights is None else 3 * self.region_weights.shape[1])
+        return len(self.A) + (
+            0 if self.region_weights is None else 3 * self.region_weights.shape[1]
+        )
 
     def reset(self):
         m = len(self.A)
@@ -173,8 +220,12 @@ class AdaptiveRobustController:
         self.state = None
         self.noise_ratio = float("nan")  # calibrated: rho = mean((z / sigma_z)^2)
         self.average_ratio = float("nan")  # calibrated: rho averaged over average_time
-        self.region_ratio = float("nan")  # calibrated with regions: rho of the region means, averaged
-        self.modal_on = False  # modal_term = after_regions: the modal term is on (the regions have settled)
+        self.region_ratio = float(
+            "nan"
+        )  # calibrated with regions: rho of the region means, averaged
+        self.modal_on = (
+            False  # modal_term = after_regions: the modal term is on (the regions have settled)
+        )
 
     def set_goal(self, s_star: np.ndarray):
         self.s_star = np.asarray(s_star, dtype=float).copy()
@@ -186,19 +237,29 @@ class AdaptiveRobustController:
 
     @property
     def gain_scale(self) -> float:
-        """Factor on k_s and k_d: 1 (paper), or what makes the fastest model rate 1 / time_constant."""
+        """
+        Factor on k_s and k_d.
+
+        1 (paper), or what makes the fastest model rate 1 / time_constant.
+        """
         if self.calibration is None:
             return 1.0
         g = self.gains
-        return 1.0 / (self.calibration.time_constant * (g.k_s + (g.k_d if g.robust else 0.0))
-                      * max(self.fastest_rate, 1e-300))
+        return 1.0 / (
+            self.calibration.time_constant
+            * (g.k_s + (g.k_d if g.robust else 0.0))
+            * max(self.fastest_rate, 1e-300)
+        )
 
     def disturbed(self, resume_factor: float) -> bool:
-        """After convergence: has the error grown enough to servo again? Paper: ||z|| beyond
-        resume_factor x the convergence threshold; calibrated: rho averaged over average_time
-        beyond resume_factor^2 x converge_noise."""
+        """
+        Tell whether, after convergence, the error has grown enough to servo again.
+
+        Paper: ||z|| beyond resume_factor x the convergence threshold; calibrated: rho averaged
+        over average_time beyond resume_factor^2 x converge_noise.
+        """
         if self.calibration is not None and np.isfinite(self.average_ratio):
-            return self.average_ratio > resume_factor ** 2 * self.calibration.converge_noise
+            return self.average_ratio > resume_factor**2 * self.calibration.converge_noise
         return float(np.linalg.norm(self.z)) > resume_factor * self.resume_threshold()
 
     def resume(self):
@@ -210,7 +271,11 @@ class AdaptiveRobustController:
         return self.theta / self.A * (self.H.T @ v)
 
     def _update_z(self, e: np.ndarray):
-        """The dynamic extension z <- (1 - q) z + q e; z = e at the first tick and without the robust terms."""
+        """
+        Update the dynamic extension z <- (1 - q) z + q e.
+
+        z = e at the first tick and without the robust terms.
+        """
         if self.z is None or not self.gains.robust:
             self.z = e.copy()
         else:
@@ -228,9 +293,14 @@ class AdaptiveRobustController:
                 factor = self.max_angular_speed / ang
         return v * factor, factor
 
-    def step(self, s: np.ndarray, adapt: bool = True, grasp: np.ndarray | None = None) -> ControllerState:
-        """One control tick with features s (m,); returns the state with the applied command v.
-        grasp: (3k,) manipulation points in the graph frame, unused by the paper's law."""
+    def step(
+        self, s: np.ndarray, adapt: bool = True, grasp: np.ndarray | None = None
+    ) -> ControllerState:
+        """
+        One control tick with features s (m,); returns the state with the applied command v.
+
+        grasp: (3k,) manipulation points in the graph frame, unused by the paper's law.
+        """
         s = np.asarray(s, dtype=float)
         e = s - self.s_star
         g = self.gains
@@ -241,42 +311,74 @@ class AdaptiveRobustController:
         factor_noise = self._at_noise_floor(s)
         m = len(self.A)
         z_modal, e_modal = self.z[:m], e[:m]
-        modal = self.region_weights is None or self.modal_term == "always" or \
-            self.modal_term == "after_regions" and self.modal_on
-        feedback = modal * factor_noise * self.gain_scale * (g.k_s * wt * z_modal
-                                                             + (g.k_d * wt * e_modal if g.robust else 0.0))
+        modal = (
+            self.region_weights is None
+            or self.modal_term == "always"
+            or self.modal_term == "after_regions"
+            and self.modal_on
+        )
+        feedback = (
+            modal
+            * factor_noise
+            * self.gain_scale
+            * (g.k_s * wt * z_modal + (g.k_d * wt * e_modal if g.robust else 0.0))
+        )
         v_raw = -self.H @ feedback
-        if self.region_weights is not None:  # each point moves against the error of the regions near it
+        if (
+            self.region_weights is not None
+        ):  # each point moves against the error of the regions near it
             per = v_raw.reshape(-1, self.rows_per_point)
-            per[:, :3] -= factor_noise / self.calibration.region_time_constant * (
-                self.region_weights @ self.z[m:].reshape(-1, 3))
+            per[:, :3] -= (
+                factor_noise
+                / self.calibration.region_time_constant
+                * (self.region_weights @ self.z[m:].reshape(-1, 3))
+            )
         if not np.all(np.isfinite(v_raw)):
             v_raw = np.zeros_like(v_raw)
         v, factor = self._saturate(v_raw)
         if adapt and g.adaptive:
             Y = (self.H.T @ (-v)) / self.A  # diagonal of the regressor
-            self.theta = np.clip(self.theta - self.dt / g.gamma * Y * e_modal, g.theta_min, g.theta_max)
+            self.theta = np.clip(
+                self.theta - self.dt / g.gamma * Y * e_modal, g.theta_min, g.theta_max
+            )
         speed = float(np.linalg.norm(v_raw.reshape(-1, self.rows_per_point)[:, :3], axis=1).max())
         if self.calibration is None:
             converged = self.convergence.update(float(np.linalg.norm(self.z)), self.e0_norm, speed)
         else:
-            converged = self.convergence.count(self.average_ratio <= self.calibration.converge_noise)
-        self.state = ControllerState(s, self.s_star, e, self.z.copy(), self.theta.copy(), v, factor, converged,
-                                     self.noise_ratio)
+            converged = self.convergence.count(
+                self.average_ratio <= self.calibration.converge_noise
+            )
+        self.state = ControllerState(
+            s,
+            self.s_star,
+            e,
+            self.z.copy(),
+            self.theta.copy(),
+            v,
+            factor,
+            converged,
+            self.noise_ratio,
+        )
         return self.state
 
     def _at_noise_floor(self, s: np.ndarray) -> float:
-        """Factor on the command: 1 (paper), or the positive-part James-Stein factor (1 - c / rho)+ of
-        the filtered error, rho = mean((z / sigma_z)^2) over every feature servoed or not (calibrated:
-        no motion where z is noise). Also updates rho's average over average_time (convergence) and,
-        with regions, that of the region means alone (modal_term = after_regions switches on it)."""
+        """
+        Factor on the command.
+
+        1 (paper), or the positive-part James-Stein factor (1 - c / rho)+ of the filtered error,
+        rho = mean((z / sigma_z)^2) over every feature servoed or not (calibrated: no motion where
+        z is noise). Also updates rho's average over average_time (convergence) and, with regions,
+        that of the region means alone (modal_term = after_regions switches on it).
+        """
         if self.noise is None:
             return 1.0
         sigma = self.noise.update(s)
         if sigma is None:  # the noise is not known yet
             return 1.0
         q = self.gains.q if self.gains.robust else 1.0
-        ratio = (self.z / (sigma * np.sqrt(q / (2.0 - q)))) ** 2  # sigma_z: stationary noise of the filter z
+        ratio = (
+            self.z / (sigma * np.sqrt(q / (2.0 - q)))
+        ) ** 2  # sigma_z: stationary noise of the filter z
         self.noise_ratio = float(np.mean(ratio))
         a = min(1.0, self.dt / self.calibration.average_time)
         self.average_ratio = _average(self.average_ratio, self.noise_ratio, a)

@@ -1,5 +1,10 @@
-"""`modal-servo demo`: sim_cell, servo_node and bag_recorder as separate processes over
-localhost-only DDS; makes the goal, starts the servo, follows it to convergence, writes the result."""
+"""
+`modal-servo demo`.
+
+Runs sim_cell, servo_node and bag_recorder as separate processes over localhost-only DDS; makes the
+goal, starts the servo, follows it to convergence, writes the result.
+"""
+
 from __future__ import annotations
 
 import os
@@ -15,7 +20,14 @@ from pathlib import Path
 from .config import NODE_NAME, config_dir, dump_yaml, load_yaml, validate
 from .frames import quaternion_xyzw
 
-RECORDED = ["points", "ee_pose", "twist_cmd", "goal_points", f"/{NODE_NAME}/status", "/sim_cell/metrics"]
+RECORDED = [
+    "points",
+    "ee_pose",
+    "twist_cmd",
+    "goal_points",
+    f"/{NODE_NAME}/status",
+    "/sim_cell/metrics",
+]
 
 
 def dds_env(domain_id: int | None = None) -> dict:
@@ -28,8 +40,11 @@ def dds_env(domain_id: int | None = None) -> dict:
 
 
 def use_localhost_dds(domain_id: int | None = None, keep_existing: bool = False) -> dict:
-    """dds_env, applied to this process too (its own rclpy node joins the same domain). With
-    keep_existing, an ROS_DOMAIN_ID already set wins over domain_id."""
+    """
+    dds_env, applied to this process too (its own rclpy node joins the same domain).
+
+    With keep_existing, an ROS_DOMAIN_ID already set wins over domain_id.
+    """
     if keep_existing and os.environ.get("ROS_DOMAIN_ID"):
         domain_id = int(os.environ["ROS_DOMAIN_ID"])
     env = dds_env(domain_id)
@@ -38,7 +53,7 @@ def use_localhost_dds(domain_id: int | None = None, keep_existing: bool = False)
 
 
 def servo_params_file(scenario, overrides: dict, directory: Path) -> Path:
-    """servo.yaml + the scenario's servo overrides + the simulated camera extrinsic, as a params file."""
+    """Write servo.yaml + the scenario's overrides + the simulated camera's extrinsic."""
     values = load_yaml(config_dir() / "servo.yaml")
     values.update(scenario.servo)
     values.update(overrides)
@@ -59,8 +74,13 @@ class Processes:
 
     def start(self, name: str, module: str, *args: str):
         log = open(self.log_dir / f"{name}.log", "w")
-        proc = subprocess.Popen([sys.executable, "-m", module, *args], env=self.env, stdout=log,
-                                stderr=subprocess.STDOUT, start_new_session=True)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", module, *args],
+            env=self.env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
         self.procs.append((name, proc, log))
         return proc
 
@@ -85,14 +105,26 @@ class Processes:
 
 
 def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_id=None):
-    """sim_cell, servo_node and bag_recorder as processes on localhost DDS -> (Processes, params file)."""
+    """
+    Start sim_cell, servo_node and bag_recorder as processes on localhost DDS.
+
+    Returns (Processes, the servo's params file).
+    """
     work = Path(tempfile.mkdtemp(prefix="modal_servo_demo_"))
     env = use_localhost_dds(domain_id)
     params = servo_params_file(scenario, overrides, work)
     print(f"  DDS localhost only, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}; logs in {work}")
     procs = Processes(env, work)
-    procs.start("sim_cell", "modal_servo.nodes.sim_cell_node", "--ros-args", "-p", f"scenario:={scenario_arg}")
-    procs.start("servo_node", "modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
+    procs.start(
+        "sim_cell",
+        "modal_servo.nodes.sim_cell_node",
+        "--ros-args",
+        "-p",
+        f"scenario:={scenario_arg}",
+    )
+    procs.start(
+        "servo_node", "modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params)
+    )
     procs.start("bag_recorder", "modal_servo.nodes.bag_recorder", "-o", str(bag), *RECORDED)
     return procs, params
 
@@ -110,12 +142,19 @@ def run_demo(args) -> int:
 
         shutil.rmtree(bag)
     print(f"demo: {scenario.name} - {scenario.description}")
-    procs, params = start_stack(scenario, args.scenario, _servo_overrides(args), bag, args.domain_id)
+    procs, params = start_stack(
+        scenario, args.scenario, _servo_overrides(args), bag, args.domain_id
+    )
     try:
         from .nodes.demo_driver import drive
 
-        result, history = drive(scenario, procs, args.timeout or 3.0 * scenario.duration + 60.0, Progress,
-                                stop_when_converged=not args.full_duration)
+        result, history = drive(
+            scenario,
+            procs,
+            args.timeout or 3.0 * scenario.duration + 60.0,
+            Progress,
+            stop_when_converged=not args.full_duration,
+        )
     finally:
         procs.stop()
     if bag.is_dir():  # the parameters the run used, for `modal-servo replay` and `report`
@@ -123,12 +162,19 @@ def run_demo(args) -> int:
 
         shutil.copy(params, bag / "servo_params.yaml")
     result["bag"] = str(bag)
-    print(f"{scenario.name}: {'converged' if result['converged'] else 'not converged'} after "
-          f"{result['sim_time_s']:.1f} s simulated ({result['steps']} control steps)")
-    print(f"  noise-free surface Chamfer distance {result['initial_true_cd_mm']:.2f} -> "
-          f"{result['final_true_cd_mm']:.2f} mm; grasp error {result['final_grasp_error_mm']:.2f} mm")
-    print(f"  camera cloud's Chamfer distance {result['initial_cd_mm']:.2f} -> {result['final_cd_mm']:.2f} mm "
-          f"(per-pixel mean of the last frames; per frame {result['final_frame_cd_mm']:.2f} mm)")
+    print(
+        f"{scenario.name}: {'converged' if result['converged'] else 'not converged'} after "
+        f"{result['sim_time_s']:.1f} s simulated ({result['steps']} control steps)"
+    )
+    print(
+        f"  noise-free surface Chamfer distance {result['initial_true_cd_mm']:.2f} -> "
+        f"{result['final_true_cd_mm']:.2f} mm; grasp error {result['final_grasp_error_mm']:.2f} mm"
+    )
+    print(
+        f"  camera cloud's Chamfer distance {result['initial_cd_mm']:.2f} -> "
+        f"{result['final_cd_mm']:.2f} mm "
+        f"(per-pixel mean of the last frames; per frame {result['final_frame_cd_mm']:.2f} mm)"
+    )
     print(f"  bag: {bag}")
     png = args.png or str(bag) + "_report.png"
     if history["t"]:

@@ -1,9 +1,11 @@
-"""Correspondence-free modal features (paper Sections 4.2-4.4, METHOD.md 2-5).
+"""
+Correspondence-free modal features (paper Sections 4.2-4.4, METHOD.md 2-5).
 
 All points are (l, 3) metres in the graph frame {g}. The point-cloud frame {p}(t) has the axes of
 {g} and its origin at the cloud centroid offset by a_z along -z (the measured, camera-facing
 surface lies on the graph's upper surface; graph +z points toward the camera).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -28,7 +30,9 @@ class PropagationParams:
     normalize: str = "points"  # 'points': divide by l(t); 'none': the paper's raw sum
     camera_facing: bool = True  # map visible points to the camera-facing hemisphere
     outlier_radius: float = 10.0  # drop points farther than this many graph max-semi-axes from {p}
-    factored: bool = True  # r_s = inf on a lattice graph: factored weights (same features, about 2.5x faster)
+    factored: bool = (
+        True  # r_s = inf on a lattice graph: factored weights (same features, about 2.5x faster)
+    )
 
     def __post_init__(self):
         if not (np.isfinite(self.c) and self.c > 0):
@@ -38,16 +42,25 @@ class PropagationParams:
             if np.isnan(value) or value <= 0:
                 raise ValueError(f"propagation.{name} must be > 0 (.inf allowed), got {value}")
         if not np.isfinite(self.r_s_initial):
-            raise ValueError("propagation.r_s_initial must be finite: it defines the t0 support set")
+            raise ValueError(
+                "propagation.r_s_initial must be finite: it defines the t0 support set"
+            )
         if self.normalize not in NORMALIZATIONS:
-            raise ValueError(f"features.normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
+            raise ValueError(
+                f"features.normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}"
+            )
         if not (self.outlier_radius > 0):
             raise ValueError(f"features.outlier_radius must be > 0, got {self.outlier_radius}")
 
 
-def propagation_weights(sqdist: np.ndarray, support_sqdist: float, c: float, overwrite: bool = False) -> np.ndarray:
-    """Eq. (weight): (l, n) squared parametric distances -> (l, n) weights in [0, 1], w(0) = 1.
-    overwrite: compute in sqdist's buffer (no (l, n) temporaries)."""
+def propagation_weights(
+    sqdist: np.ndarray, support_sqdist: float, c: float, overwrite: bool = False
+) -> np.ndarray:
+    """
+    Eq. (weight): (l, n) squared parametric distances -> (l, n) weights in [0, 1], w(0) = 1.
+
+    overwrite: compute in sqdist's buffer (no (l, n) temporaries).
+    """
     w = sqdist if overwrite else sqdist.copy()
     outside = None if np.isinf(support_sqdist) else sqdist > support_sqdist
     w *= -1.0 / c**2
@@ -61,7 +74,11 @@ def propagation_weights(sqdist: np.ndarray, support_sqdist: float, c: float, ove
 
 
 def shepard(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rows normalised to sum 1; returns (weights (l', n), kept-row mask (l,)); empty rows dropped."""
+    """
+    Rows normalised to sum 1.
+
+    Returns (weights (l', n), kept-row mask (l,)); empty rows dropped.
+    """
     total = weights.sum(axis=1)
     keep = total > 0
     return weights[keep] / total[keep, None], keep
@@ -69,9 +86,14 @@ def shepard(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True)
 class SupportLattice:
-    """N0 on the mesh's (zeta, sigma) lattice: with r_s = inf the weight exp(-(dz^2 + ds^2) / c^2)
-    factors into exp(-dz^2 / c^2) exp(-ds^2 / c^2), so the (l, n0) weights are never formed (the
-    418-node graph's 255 boundary nodes sit on 13 latitudes x 24 longitudes)."""
+    """
+    N0 on the mesh's (zeta, sigma) lattice.
+
+    With r_s = inf the weight exp(-(dz^2 + ds^2) / c^2) factors into exp(-dz^2 / c^2) exp(-ds^2 /
+    c^2), so the (l, n0) weights are never formed (the 418-node graph's 255 boundary nodes sit on
+    13 latitudes x 24 longitudes).
+    """
+
     zeta: np.ndarray  # (nz,) distinct latitudes of N0, rad
     sigma: np.ndarray  # (ns,) distinct longitudes of N0, rad
     zeta_index: np.ndarray  # (n0,) into zeta
@@ -80,7 +102,9 @@ class SupportLattice:
     column: np.ndarray  # (nz + ns,) 0 for the latitude rows, 1 for the longitude rows
     angle: np.ndarray  # (nz + ns, 1) [zeta; sigma]
     c: float  # weight-function shape constant, rad
-    positive: bool  # every weight > 0: |dz|, |ds| <= pi, so w >= exp(-2 pi^2 / c^2) does not underflow
+    positive: (
+        bool  # every weight > 0: |dz|, |ds| <= pi, so w >= exp(-2 pi^2 / c^2) does not underflow
+    )
 
     @classmethod
     def of(cls, coords: np.ndarray, c: float, decimals: int = 12) -> "SupportLattice | None":
@@ -91,12 +115,24 @@ class SupportLattice:
             return None
         occupancy = np.zeros((len(zeta), len(sigma)))
         occupancy[zi, si] = 1.0
-        return cls(zeta, sigma, zi.ravel(), si.ravel(), occupancy, np.repeat([0, 1], [len(zeta), len(sigma)]),
-                   np.concatenate([zeta, sigma])[:, None], c, 2 * np.pi**2 / c**2 < 700.0)
+        return cls(
+            zeta,
+            sigma,
+            zi.ravel(),
+            si.ravel(),
+            occupancy,
+            np.repeat([0, 1], [len(zeta), len(sigma)]),
+            np.concatenate([zeta, sigma])[:, None],
+            c,
+            2 * np.pi**2 / c**2 < 700.0,
+        )
 
     def factors(self, coords: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(nz, l) exp(-dz^2 / c^2) and (ns, l) exp(-ds^2 / c^2), ds wrapped to [-pi, pi); one
-        (nz + ns, l) buffer, point index last (contiguous for the sums)."""
+        """
+        (nz, l) exp(-dz^2 / c^2) and (ns, l) exp(-ds^2 / c^2), ds wrapped to [-pi, pi).
+
+        One (nz + ns, l) buffer, point index last (contiguous for the sums).
+        """
         nz = len(self.zeta)
         d = coords.T[self.column]  # (nz + ns, l)
         d -= self.angle
@@ -111,17 +147,22 @@ class SupportLattice:
         return d[:nz], ds
 
     def weighted_sums(self, ez: np.ndarray, es: np.ndarray, u: np.ndarray):
-        """-> (row sums of W (l,), W^T u (n0, 3), nodes of N0 with a non-zero weight (n0,) bool),
-        W_ij = ez[zeta_index[j], i] es[sigma_index[j], i] and u: (l, 3)."""
+        """
+        -> (row sums of W (l,), W^T u (n0, 3), nodes of N0 with a non-zero weight (n0,) bool).
+
+        W_ij = ez[zeta_index[j], i] es[sigma_index[j], i] and u: (l, 3).
+        """
         total = np.einsum("bi,bi->i", self.occupancy.T @ ez, es)
         if self.positive:
             inv_total, reached = 1.0 / total, np.ones(len(self.zeta_index), bool)
         else:  # a tiny c: weights may underflow to 0
             inv_total = np.divide(1.0, total, out=np.zeros_like(total), where=total > 0)
-            reached = (((ez > 0).astype(float) @ (es > 0).T) > 0)[self.zeta_index, self.sigma_index]
+            reached = (((ez > 0).astype(float) @ (es > 0).T) > 0)[
+                self.zeta_index, self.sigma_index
+            ]
         v = np.multiply(u.T, inv_total, order="C")  # (3, l)
-        nz, l = ez.shape
-        t = (v[:, None, :] * ez[None]).reshape(3 * nz, l) @ es.T  # (3 nz, ns)
+        nz, n_points = ez.shape
+        t = (v[:, None, :] * ez[None]).reshape(3 * nz, n_points) @ es.T  # (3 nz, ns)
         return total, t.reshape(3, nz, -1)[:, self.zeta_index, self.sigma_index].T, reached
 
 
@@ -138,8 +179,12 @@ class FeatureResult:
 class FeatureExtractor:
     """s(t) = A^-1 Phi(n_p)^T Psi^T u_gamma(p) for raw clouds; H for manipulation points."""
 
-    def __init__(self, graph: ModalGraph, params: PropagationParams = PropagationParams(),
-                 stiffness_scale: str = "normalized"):
+    def __init__(
+        self,
+        graph: ModalGraph,
+        params: PropagationParams = PropagationParams(),
+        stiffness_scale: str = "normalized",
+    ):
         self.graph = graph
         self.params = params
         self.stiffness_scale = stiffness_scale
@@ -161,7 +206,12 @@ class FeatureExtractor:
         return points.mean(axis=0) - self._offset
 
     def _clean(self, points) -> tuple[np.ndarray, np.ndarray, int, int]:
-        """-> (finite inliers (l', 3), their {p} origin (3,), non-finite dropped, outliers dropped)."""
+        """
+        Drop non-finite points and outliers.
+
+        Returns (finite inliers (l', 3), their {p} origin (3,), non-finite dropped, outliers
+        dropped).
+        """
         pts = np.asarray(points, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise FeatureError(f"cloud must have shape (l, 3), got {pts.shape}")
@@ -170,7 +220,9 @@ class FeatureExtractor:
         if n_nonfinite:
             pts = pts[finite]
         if len(pts) == 0:
-            raise FeatureError("cloud is empty" if n_nonfinite == 0 else "cloud has no finite points")
+            raise FeatureError(
+                "cloud is empty" if n_nonfinite == 0 else "cloud has no finite points"
+            )
         origin = self.local_frame_origin(pts)
         d = pts - origin
         inlier = np.einsum("ij,ij->i", d, d) <= (self.params.outlier_radius * self._max_axis) ** 2
@@ -186,13 +238,17 @@ class FeatureExtractor:
         return pts, origin, n_nonfinite, n_outliers
 
     def _coords_and_projection(self, points: np.ndarray, origin: np.ndarray):
-        coords, gamma = self.graph.shape.coords_and_surface(points - origin, camera_facing=self.params.camera_facing)
+        coords, gamma = self.graph.shape.coords_and_surface(
+            points - origin, camera_facing=self.params.camera_facing
+        )
         return coords, np.subtract(points, gamma, out=gamma)  # (l, 2), u_gamma (l, 3), graph frame
 
     def _weights(self, coords: np.ndarray, r_s: float, columns: np.ndarray | None):
         cols = np.arange(len(self._b_nodes)) if columns is None else columns
         d = wrapped_parametric_sqdist(coords, self._b_coords[cols])
-        w = propagation_weights(d, r_s * self.graph.mean_edge_sqdist, self.params.c, overwrite=True)
+        w = propagation_weights(
+            d, r_s * self.graph.mean_edge_sqdist, self.params.c, overwrite=True
+        )
         return w, cols
 
     # ---- t0 ------------------------------------------------------------------------------
@@ -206,11 +262,15 @@ class FeatureExtractor:
             raise FeatureError("no graph node supports the initial cloud")
         self.support_set = support
         self._support_modes = self._b_modes[support].reshape(-1, self.graph.num_modes)  # (3 n0, m)
-        self._lattice = SupportLattice.of(self._b_coords[support], self.params.c) if self.params.factored else None
+        self._lattice = (
+            SupportLattice.of(self._b_coords[support], self.params.c)
+            if self.params.factored
+            else None
+        )
         return self._b_nodes[support]
 
     def factored(self, r_s: float) -> bool:
-        """Do features at support size r_s take the factored lattice path (else the weight matrix)?"""
+        """Tell whether features at support size r_s take the factored lattice path."""
         return self._lattice is not None and r_s == np.inf
 
     # ---- features ------------------------------------------------------------------------
@@ -224,41 +284,54 @@ class FeatureExtractor:
         cols = self.support_set
         if self.factored(r_s):
             # Shepard normalisation folded into the point side: W^T (u / total)
-            total, nodal_force, reached = self._lattice.weighted_sums(*self._lattice.factors(coords), u_gamma)
+            total, nodal_force, reached = self._lattice.weighted_sums(
+                *self._lattice.factors(coords), u_gamma
+            )
         else:
             w, _ = self._weights(coords, r_s, cols)
             total = w.sum(axis=1)
             inv_total = np.divide(1.0, total, out=np.zeros_like(total), where=total > 0)
-            nodal_force = w.T @ (u_gamma * inv_total[:, None])  # (n0, 3) = Psi^T u with Shepard rows
+            nodal_force = w.T @ (
+                u_gamma * inv_total[:, None]
+            )  # (n0, 3) = Psi^T u with Shepard rows
             reached = w.max(axis=0) > 0
-        l = int(np.count_nonzero(total))  # weights are >= 0: a zero sum means no support
+        # l: weights are >= 0, so a zero sum means no support
+        supported = int(np.count_nonzero(total))
         m = self.graph.num_modes
-        used_nodes = cols if reached.all() else cols[reached] if l else cols[:0]
-        if l == 0:
+        used_nodes = cols if reached.all() else cols[reached] if supported else cols[:0]
+        if supported == 0:
             raise FeatureError(f"none of {len(pts)} points has a supporting node (r_s={r_s})")
-        if m > 3 * l or m > 3 * len(used_nodes):
+        if m > 3 * supported or m > 3 * len(used_nodes):
             raise FeatureError(
-                f"rank condition m <= min(3l, 3n) fails: m={m}, l={l} points, n={len(used_nodes)} nodes; "
+                f"rank condition m <= min(3l, 3n) fails: m={m}, l={supported} points, "
+                f"n={len(used_nodes)} nodes; "
                 f"need at least {int(np.ceil(m / 3))} points"
             )
         s = (nodal_force.ravel() @ self._support_modes) / self.A
         if self.params.normalize == "points":
-            s = s / l
-        return FeatureResult(s, l, n_nonfinite, n_outliers, len(total) - l, self._b_nodes[used_nodes])
+            s = s / supported
+        unsupported = len(total) - supported
+        return FeatureResult(
+            s, supported, n_nonfinite, n_outliers, unsupported, self._b_nodes[used_nodes]
+        )
 
     # ---- inversion -----------------------------------------------------------------------
     def inversion(self, grasp_points0, points0, rotation: bool = False) -> np.ndarray:
-        """H = Psi(r, n_r) Phi(n_r): (3k, m), or Hbar = [Psi Phi; Psi Phi_w] (6k, m) with rotation.
+        """
+        H = Psi(r, n_r) Phi(n_r): (3k, m), or Hbar = [Psi Phi; Psi Phi_w] (6k, m) with rotation.
 
         grasp_points0: (k, 3) manipulation points at t0 (graph frame); points0: the cloud at t0.
         Rows are ordered point by point: [x1 y1 z1 (wx1 wy1 wz1) x2 ...].
         """
         _, origin, _, _ = self._clean(points0)
         r = np.atleast_2d(np.asarray(grasp_points0, dtype=float))
-        coords = self.graph.shape.parametric_coords(r - origin,
-                                                     camera_facing=self.params.camera_facing)
+        coords = self.graph.shape.parametric_coords(
+            r - origin, camera_facing=self.params.camera_facing
+        )
         w, cols = self._weights(coords, self.params.r_s_initial, None)
-        if (w.sum(axis=1) <= 0).any():  # a grasp point beyond every support: fall back to r_s = inf
+        if (
+            w.sum(axis=1) <= 0
+        ).any():  # a grasp point beyond every support: fall back to r_s = inf
             w, cols = self._weights(coords, float("inf"), None)
         wn, _ = shepard(w)
         H = np.einsum("kn,njm->kjm", wn, self._b_modes[cols])  # (k, 3, m)

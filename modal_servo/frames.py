@@ -1,8 +1,10 @@
-"""Rigid transforms and the graph-frame rules (paper Section 7.1, METHOD.md 2).
+"""
+Rigid transforms and the graph-frame rules (paper Section 7.1, METHOD.md 2).
 
 Poses are 4x4 homogeneous matrices T_a_b (frame b expressed in frame a); quaternions are ROS order
 [x, y, z, w]. The graph frame {g} is fixed at t0 with +z toward the camera.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -68,7 +70,11 @@ def _face_camera(R: np.ndarray, centroid: np.ndarray, camera_position: np.ndarra
 
 
 def graph_pose_end_effector(ee_rotation, points, a_z, camera_position) -> np.ndarray:
-    """Experiments' rule: R = end-effector rotation at t0 (z toward the camera), origin = centroid - a_z z."""
+    """
+    Experiments' rule.
+
+    R = end-effector rotation at t0 (z toward the camera), origin = centroid - a_z z.
+    """
     centroid = np.asarray(points).mean(axis=0)
     R = _face_camera(np.asarray(ee_rotation, float), centroid, np.asarray(camera_position, float))
     T = np.eye(4)
@@ -78,9 +84,13 @@ def graph_pose_end_effector(ee_rotation, points, a_z, camera_position) -> np.nda
 
 
 def graph_pose_moments(points, graph_size, camera_position) -> np.ndarray:
-    """Moment rule (Pentland): centroid and principal axes; the largest-variance axis goes to the
-    graph's largest semi-axis, and so on; z toward the camera; origin offset by a_z like the
-    experiments' rule so the measured surface lies on the graph's upper surface."""
+    """
+    Moment rule (Pentland): centroid and principal axes.
+
+    The largest-variance axis goes to the graph's largest semi-axis, and so on; z toward the
+    camera; origin offset by a_z like the experiments' rule so the measured surface lies on the
+    graph's upper surface.
+    """
     points = np.asarray(points, float)
     centroid = points.mean(axis=0)
     evals, evecs = np.linalg.eigh(np.cov((points - centroid).T))

@@ -1,4 +1,5 @@
-"""Measurement gate: hold still instead of chasing an artifact (occlusion, leak, dropped frame).
+"""
+Measurement gate: hold still instead of chasing an artifact (occlusion, leak, dropped frame).
 
 Not in the paper (its error curves show bumps at occlusions). Three tests on every cloud:
 - point count: l(t) differs from the median of the recent clean counts by more than `count_jump`
@@ -13,6 +14,7 @@ While gated the servo holds still and the controller (z, theta) is frozen at the
 It resumes after `settle_ticks` consecutive clean ticks; after `max_hold` s of self-consistent
 measurements it accepts them as the new truth (e.g. a permanent change of the object).
 """
+
 from __future__ import annotations
 
 from collections import deque
@@ -64,30 +66,42 @@ class MeasurementGate:
     def _problems(self, points, s, predicted_ds) -> list[str]:
         p = self.p
         out = []
-        l = len(points)
+        count = len(points)
         if len(self.counts) >= p.learn_ticks:
             counts = np.asarray(self.counts, float)
             median = float(np.median(counts))
             spread = MAD_TO_SIGMA * float(np.median(np.abs(counts - median)))
-            if abs(l - median) > max(p.count_jump * median, p.count_sigma * spread):
-                out.append(f"point count jumped from ~{median:.0f} to {l} (limit +-"
-                           f"{max(p.count_jump * median, p.count_sigma * spread):.0f})")
+            if abs(count - median) > max(p.count_jump * median, p.count_sigma * spread):
+                out.append(
+                    f"point count jumped from ~{median:.0f} to {count} (limit +-"
+                    f"{max(p.count_jump * median, p.count_sigma * spread):.0f})"
+                )
         lo, hi = self.box
         grow = p.extent_margin * (hi - lo) + 0.005
         outside = np.any((points < lo - grow) | (points > hi + grow), axis=1).mean()
         if outside > p.extent_fraction:
-            out.append(f"{100 * outside:.0f}% of the points lie outside the object's recent extent")
+            out.append(
+                f"{100 * outside:.0f}% of the points lie outside the object's recent extent"
+            )
         if self.innovation_scale is not None and self.clean_ticks >= p.learn_ticks:
             expected = self.s_good + (predicted_ds if not self.gated else 0.0)
             innovation = float(np.linalg.norm(s - expected))
-            limit = p.innovation * self.innovation_scale + 0.5 * float(np.linalg.norm(predicted_ds))
+            limit = p.innovation * self.innovation_scale + 0.5 * float(
+                np.linalg.norm(predicted_ds)
+            )
             if innovation > limit:
-                out.append(f"feature change {innovation:.2g} not explained by the commanded motion (limit {limit:.2g})")
+                out.append(
+                    f"feature change {innovation:.2g} not explained by the commanded motion "
+                    f"(limit {limit:.2g})"
+                )
         return out
 
     def check(self, points: np.ndarray, s: np.ndarray, predicted_ds: np.ndarray) -> str:
-        """points: (l, 3) graph frame; s: (m,); predicted_ds: (m,) W H^T v dt of the last command.
-        Returns '' when the measurement may drive the robot, else why it may not."""
+        """
+        points: (l, 3) graph frame; s: (m,); predicted_ds: (m,) W H^T v dt of the last command.
+
+        Returns '' when the measurement may drive the robot, else why it may not.
+        """
         if not self.p.enabled:
             return ""
         if self.s_good is None:
@@ -100,8 +114,12 @@ class MeasurementGate:
             # before any clean innovation was learnt (gated from the second tick on), the gated
             # ticks' own mean change is the scale: still self-consistent, never stuck
             a = self.p.smoothing
-            self.gated_change = change if self.gated_change is None else (1 - a) * self.gated_change + a * change
-            scale = self.innovation_scale if self.innovation_scale is not None else self.gated_change
+            self.gated_change = (
+                change if self.gated_change is None else (1 - a) * self.gated_change + a * change
+            )
+            scale = (
+                self.innovation_scale if self.innovation_scale is not None else self.gated_change
+            )
             stable = change <= self.p.innovation * scale
         self.s_previous = s.copy()
         if not problems:
@@ -116,9 +134,14 @@ class MeasurementGate:
             self.clean_streak = 0
             self.gated_ticks += 1
             self.stable_ticks = self.stable_ticks + 1 if stable else 0
-            if self.gated_ticks * self.dt >= self.p.max_hold and self.stable_ticks >= self.p.settle_ticks:
+            if (
+                self.gated_ticks * self.dt >= self.p.max_hold
+                and self.stable_ticks >= self.p.settle_ticks
+            ):
                 self.reason = ""
-                self._accept(points, s, predicted_ds, first=True)  # a lasting change: the new truth
+                self._accept(
+                    points, s, predicted_ds, first=True
+                )  # a lasting change: the new truth
                 return ""
             return self.reason
         self.reason = "; ".join(problems)
@@ -134,8 +157,11 @@ class MeasurementGate:
         self.counts.append(len(points))
         if not first:
             innovation = float(np.linalg.norm(s - self.s_good - predicted_ds))
-            self.innovation_scale = innovation if self.innovation_scale is None else \
-                (1 - a) * self.innovation_scale + a * innovation
+            self.innovation_scale = (
+                innovation
+                if self.innovation_scale is None
+                else (1 - a) * self.innovation_scale + a * innovation
+            )
             self.clean_ticks += 1
         if first:
             self.clean_ticks = 0 if self.innovation_scale is None else self.clean_ticks

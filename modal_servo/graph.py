@@ -1,10 +1,12 @@
-"""The modal graph (paper Section 4.1, METHOD.md 1): nodes, boundary coordinates, low-frequency modes.
+"""
+The modal graph (paper Section 4.1, METHOD.md 1): nodes, boundary coordinates, low-frequency modes.
 
 Modes are M-orthonormal solutions of K phi = lambda M phi for a linear-elastic P1 FEM model of a
 superquadric solid with arbitrary material. The six rigid modes are replaced by an explicit
 M-orthonormal basis (translations x, y, z, then rotations about the graph centre) so that the first
 six features read as rigid motion and every build gives the same graph.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -27,7 +29,11 @@ STIFFNESS_SCALES = ("normalized", "paper")
 
 @dataclass(frozen=True)
 class GraphSpec:
-    """Everything that determines a graph; the cache key. Defaults: the paper's experiment graph."""
+    """
+    Everything that determines a graph; the cache key.
+
+    Defaults: the paper's experiment graph.
+    """
 
     size: tuple = (0.03, 0.045, 0.0025)  # m
     squareness: tuple = (1.0, 1.0)
@@ -49,7 +55,10 @@ class GraphSpec:
         if self.mode_indices is not None:
             idx = tuple(int(i) for i in self.mode_indices)
             if not idx or min(idx) < 1 or len(set(idx)) != len(idx):
-                raise ValueError(f"graph.mode_indices must be distinct 1-based mode numbers, got {self.mode_indices}")
+                raise ValueError(
+                    "graph.mode_indices must be distinct 1-based mode numbers, got "
+                    f"{self.mode_indices}"
+                )
             object.__setattr__(self, "mode_indices", idx)
         elif int(self.num_modes) < 1:
             raise ValueError(f"graph.num_modes must be >= 1, got {self.num_modes}")
@@ -59,7 +68,11 @@ class GraphSpec:
     @property
     def mode_numbers(self) -> tuple:
         """1-based numbers of the modes the features use."""
-        return self.mode_indices if self.mode_indices is not None else tuple(range(1, int(self.num_modes) + 1))
+        return (
+            self.mode_indices
+            if self.mode_indices is not None
+            else tuple(range(1, int(self.num_modes) + 1))
+        )
 
     def solve_key(self) -> str:
         """Hash of what the eigensolve depends on (mode selection only sets how many to solve)."""
@@ -95,7 +108,9 @@ class ModalGraph:
     def modal_stiffness_plus_rigid(self, stiffness_scale: str = "normalized") -> np.ndarray:
         """Diagonal of A = K~ + I6, (m,). 'paper': raw K~; 'normalized': K~ / lambda_7."""
         if stiffness_scale not in STIFFNESS_SCALES:
-            raise ValueError(f"graph.stiffness_scale must be one of {STIFFNESS_SCALES}, got {stiffness_scale!r}")
+            raise ValueError(
+                f"graph.stiffness_scale must be one of {STIFFNESS_SCALES}, got {stiffness_scale!r}"
+            )
         lam = np.clip(self.eigenvalues, 0.0, None)
         if stiffness_scale == "normalized":
             lam = lam / self.first_elastic_eigenvalue
@@ -120,17 +135,27 @@ class ModalGraph:
 # ---------------------------------------------------------------------------------------------
 # FEM and modal analysis
 
+
 def preload_solver():
-    """Import scikit-fem now (servo_node's start worker, at start-up): its first import takes
-    about 0.15 s, which the first start need not wait for."""
+    """
+    Import scikit-fem now (servo_node's start worker, at start-up).
+
+    Its first import takes about 0.15 s, which the first start need not wait for.
+    """
     import importlib
 
     for module in ("skfem", "skfem.helpers", "skfem.models.elasticity"):
         importlib.import_module(module)
 
 
-def assemble_stiffness_mass(mesh: TetMesh, young_modulus: float, poisson_ratio: float, mass: float):
-    """Linear-elastic P1 stiffness K and consistent mass M, (3N, 3N) CSR, dof 3*i+j (scikit-fem)."""
+def assemble_stiffness_mass(
+    mesh: TetMesh, young_modulus: float, poisson_ratio: float, mass: float
+):
+    """
+    Linear-elastic P1 stiffness K and consistent mass M.
+
+    (3N, 3N) CSR, dof 3*i+j (scikit-fem).
+    """
     from skfem import Basis, BilinearForm, ElementTetP1, ElementVector, MeshTet, asm
     from skfem.helpers import dot
     from skfem.models.elasticity import lame_parameters, linear_elasticity
@@ -148,7 +173,9 @@ def assemble_stiffness_mass(mesh: TetMesh, young_modulus: float, poisson_ratio: 
     M = asm(mass_form, basis)
     # reorder scikit-fem's dofs to node-major 3*i+j
     perm = basis.nodal_dofs.T.ravel()  # perm[3i+j] = skfem dof of node i, component j
-    P = sp.csr_matrix((np.ones(len(perm)), (np.arange(len(perm)), perm)), shape=(len(perm), len(perm)))
+    P = sp.csr_matrix(
+        (np.ones(len(perm)), (np.arange(len(perm)), perm)), shape=(len(perm), len(perm))
+    )
     return (P @ K @ P.T).tocsr(), (P @ M @ P.T).tocsr()
 
 
@@ -166,7 +193,9 @@ def rigid_basis(nodes: np.ndarray, M: sp.spmatrix) -> np.ndarray:
     return _m_gram_schmidt(vecs.reshape(3 * n, 6), M)
 
 
-def _m_gram_schmidt(vecs: np.ndarray, M: sp.spmatrix, against: np.ndarray | None = None) -> np.ndarray:
+def _m_gram_schmidt(
+    vecs: np.ndarray, M: sp.spmatrix, against: np.ndarray | None = None
+) -> np.ndarray:
     """M-orthonormalise the columns of vecs (in order), first removing the span of `against`."""
     out = vecs.copy()
     for j in range(out.shape[1]):
@@ -181,7 +210,8 @@ def _m_gram_schmidt(vecs: np.ndarray, M: sp.spmatrix, against: np.ndarray | None
 
 
 def solve_modes(K, M, nodes: np.ndarray, count: int, shift_scale: float):
-    """Lowest `count` M-orthonormal modes (3N, count) and eigenvalues, rigid block explicit.
+    """
+    Lowest `count` M-orthonormal modes (3N, count) and eigenvalues, rigid block explicit.
 
     shift_scale: an estimate of the first elastic eigenvalue (E / (rho L^2)); the shift-invert
     shift is -1e-2 of it, which resolves the elastic eigenvalues reproducibly (METHOD.md 1).
@@ -195,7 +225,9 @@ def solve_modes(K, M, nodes: np.ndarray, count: int, shift_scale: float):
         if 6 + n_elastic >= n_dof:
             raise ValueError(f"graph has {n_dof} dofs, too few for {count} modes")
         v0 = np.random.default_rng(0).standard_normal(n_dof)
-        vals, vecs = eigsh(K, k=6 + n_elastic, M=M, sigma=-1e-2 * shift_scale, which="LM", v0=v0, tol=1e-12)
+        vals, vecs = eigsh(
+            K, k=6 + n_elastic, M=M, sigma=-1e-2 * shift_scale, which="LM", v0=v0, tol=1e-12
+        )
         order = np.argsort(vals)
         elastic = _m_gram_schmidt(vecs[:, order[6:]], M, against=rigid)
         phi = np.concatenate([rigid, elastic], axis=1)
@@ -208,14 +240,17 @@ def solve_modes(K, M, nodes: np.ndarray, count: int, shift_scale: float):
 
 
 def rotation_fields(nodes: np.ndarray, tets: np.ndarray, modes: np.ndarray) -> np.ndarray:
-    """Per-node modal rotations 1/2 curl(phi) (Choi & Ko 2005), volume-weighted over adjacent tets.
+    """
+    Per-node modal rotations 1/2 curl(phi) (Choi & Ko 2005), volume-weighted over adjacent tets.
 
     modes: (N, 3, m) -> (N, 3, m) rad per unit modal coordinate.
     """
     grads = shape_function_gradients(nodes, tets)  # (E, 4, 3)
     # displacement gradient G[e, i, j, m] = d u_i / d x_j
     G = np.einsum("eaim,eaj->eijm", modes[tets], grads)
-    curl = np.stack([G[:, 2, 1] - G[:, 1, 2], G[:, 0, 2] - G[:, 2, 0], G[:, 1, 0] - G[:, 0, 1]], axis=1)
+    curl = np.stack(
+        [G[:, 2, 1] - G[:, 1, 2], G[:, 0, 2] - G[:, 2, 0], G[:, 1, 0] - G[:, 0, 1]], axis=1
+    )
     vol = tet_volumes(nodes, tets)
     acc = np.zeros((len(nodes), 3, modes.shape[2]))
     wsum = np.zeros(len(nodes))
@@ -229,12 +264,18 @@ def rotation_fields(nodes: np.ndarray, tets: np.ndarray, modes: np.ndarray) -> n
 # ---------------------------------------------------------------------------------------------
 # Construction and caching
 
+
 def default_cache_dir() -> Path:
-    return Path(os.environ.get("MODAL_SERVO_CACHE", Path.home() / ".cache" / "modal_servo")) / "graphs"
+    return (
+        Path(os.environ.get("MODAL_SERVO_CACHE", Path.home() / ".cache" / "modal_servo"))
+        / "graphs"
+    )
 
 
-def build_graph(spec: GraphSpec, cache_dir: Path | str | None = None, use_cache: bool = True) -> ModalGraph:
-    """ModalGraph for `spec`; loads the solved modes from the on-disk cache when present."""
+def build_graph(
+    spec: GraphSpec, cache_dir: Path | str | None = None, use_cache: bool = True
+) -> ModalGraph:
+    """Build the ModalGraph of `spec`, from the on-disk cache of solved modes when present."""
     t_start = time.perf_counter()
     shape = Superquadric(spec.size, spec.squareness)
     cache_path = Path(cache_dir or default_cache_dir()) / f"graph_{spec.solve_key()}.npz"
@@ -254,7 +295,11 @@ def build_graph(spec: GraphSpec, cache_dir: Path | str | None = None, use_cache:
             np.savez(tmp, **arrays)
             os.replace(tmp, cache_path)
     mesh = TetMesh(
-        arrays["nodes"], arrays["tets"], arrays["boundary"], arrays["boundary_coords"], arrays["boundary_edges"]
+        arrays["nodes"],
+        arrays["tets"],
+        arrays["boundary"],
+        arrays["boundary_coords"],
+        arrays["boundary_edges"],
     )
     sel = np.asarray(spec.mode_numbers) - 1
     return ModalGraph(

@@ -1,4 +1,5 @@
-"""Local-Jacobian refinement: controller.law = local_jacobian (not in the paper).
+"""
+Local-Jacobian refinement: controller.law = local_jacobian (not in the paper).
 
 The paper's law converges at the rates eig(H W^T J), J the true feature Jacobian. With several
 grasp points some of those rates are 1e-4 of the fastest (DECISIONS, Known limits), and the loop
@@ -24,6 +25,7 @@ Every move is position control towards a target, at most safety.max_linear_speed
 further than max_travel from where refinement began (probe poses add up to sqrt(3) probe_step).
 A disturbance that resumes the servo after it is done starts over with the paper's law.
 """
+
 from __future__ import annotations
 
 from collections import deque
@@ -50,20 +52,28 @@ class LocalJacobianParams:
     polish_gain: float = 0.5  # 1/s, gain of the continuous Gauss-Newton that ends the refinement
     stall_window: float = 2.0  # s, the paper's law has stalled when ||z|| fell ...
     stall_fraction: float = 0.05  # ... by less than this share over stall_window
-    stall_motion: float = 5e-4  # m, polishing is done when no point moved this far over stall_window ...
+    stall_motion: float = (
+        5e-4  # m, polishing is done when no point moved this far over stall_window ...
+    )
     polish_time: float = 8.0  # s, ... or after this long
     max_probes: int = 2  # probe rounds per goal
     max_travel: float = 0.03  # m, no step ends further than this from where refinement began
-    whiten: bool = True  # Gauss-Newton in noise-whitened features (covariance from the probe frames)
+    whiten: bool = (
+        True  # Gauss-Newton in noise-whitened features (covariance from the probe frames)
+    )
 
 
 def probe_design(n: int) -> np.ndarray:
-    """(N, n) probe offsets in units of probe_step: n columns of a Sylvester Hadamard matrix of order
-    N, the next power of two above n (the all-ones column left out). Every pose moves every axis by
-    +-1, the columns are orthogonal, and each column of J is estimated from all N poses (N / 2 times
-    the averaging of +-1 per axis in turn). Rows are ordered greedily by travel, nearest first."""
+    """
+    (N, n) probe offsets in units of probe_step.
+
+    N columns of a Sylvester Hadamard matrix of order N, the next power of two above n (the
+    all-ones column left out). Every pose moves every axis by +-1, the columns are orthogonal, and
+    each column of J is estimated from all N poses (N / 2 times the averaging of +-1 per axis in
+    turn). Rows are ordered greedily by travel, nearest first.
+    """
     N = 1 << n.bit_length()
-    rows = hadamard(N)[:, 1:n + 1].astype(float)
+    rows = hadamard(N)[:, 1:][:, :n].astype(float)
     order = [0]
     left = set(range(1, N))
     while left:
@@ -75,9 +85,13 @@ def probe_design(n: int) -> np.ndarray:
 
 
 def damped_least_squares(J: np.ndarray, e: np.ndarray, damping: float) -> np.ndarray:
-    """The (n,) step d = -(J^T J + lam^2 I)^-1 J^T e, lam = damping sigma_max(J), for J (m, n) and
-    e (m,); as a stacked least-squares problem, so that a J without rank (an arm that did not move
-    while probing) gives the least-norm step instead of an error."""
+    """
+    Return the damped least-squares step d (n,) = -(J^T J + lam^2 I)^-1 J^T e.
+
+    lam = damping sigma_max(J), for J (m, n) and e (m,); solved as a stacked least-squares
+    problem, so that a J without rank (an arm that did not move while probing) gives the
+    least-norm step instead of an error.
+    """
     n = J.shape[1]
     lam = damping * np.linalg.norm(J, 2)
     A = np.vstack([J, lam * np.eye(n)])
@@ -90,14 +104,21 @@ def per_point(d: np.ndarray) -> float:
 
 
 class LocalJacobianController(AdaptiveRobustController):
-    """The paper's controller, then trust-region Gauss-Newton on a probed Jacobian. Needs the
-    manipulation-point positions (3k,) in the graph frame at every step; translation only."""
+    """
+    The paper's controller, then trust-region Gauss-Newton on a probed Jacobian.
+
+    Needs the manipulation-point positions (3k,) in the graph frame at every step; translation
+    only.
+    """
 
     def __init__(self, *args, params: LocalJacobianParams = LocalJacobianParams(), **kwargs):
         self.params = params
         super().__init__(*args, **kwargs)
         if self.rows_per_point != 3:
-            raise ValueError("controller.law = local_jacobian probes translations only: set controller.rotation false")
+            raise ValueError(
+                "controller.law = local_jacobian probes translations only: set "
+                "controller.rotation false"
+            )
 
     def reset(self):
         super().reset()
@@ -112,14 +133,19 @@ class LocalJacobianController(AdaptiveRobustController):
         self.base_cost = np.inf  # noise-corrected whitened error there
         self.radius = self.params.max_step
         self._z_norms = deque(maxlen=max(2, int(round(self.params.stall_window / self.dt))))
-        self.z_done = 0.0  # largest ||z|| over the stall_window before done: the noise it holds against
+        self.z_done = (
+            0.0  # largest ||z|| over the stall_window before done: the noise it holds against
+        )
 
     def resume_threshold(self) -> float:
         return max(super().resume_threshold(), self.z_done)
 
     def resume(self):
-        """A disturbance after convergence: start over with the paper's law (theta, z and the
-        features' noise kept)."""
+        """
+        Handle a disturbance after convergence.
+
+        Start over with the paper's law (theta, z and the features' noise kept).
+        """
         super().resume()
         keep = self._noise_sum, self._noise_dof
         theta, z, e0 = self.theta, self.z, self.e0_norm
@@ -132,17 +158,26 @@ class LocalJacobianController(AdaptiveRobustController):
             return super().predicted_rate(v)
         return self.J @ v
 
-    # ---- moving to a pose and measuring there ------------------------------------------------------
+    # ---- moving to a pose and measuring there
+    # ------------------------------------------------------
     def _go(self, target: np.ndarray, frames: int, kind: str):
         self._target, self._frames_wanted, self._pose_kind = target, frames, kind
         self._pose_ticks, self._still_ticks, self._frames = 0, 0, []
 
     def _pose_command(self, s: np.ndarray, grasp: np.ndarray):
-        """Command towards the current target; (v (3k,), measured (x (3k,), frames (f, m)) or None)."""
+        """
+        Command towards the current target.
+
+        (v (3k,), measured (x (3k,), frames (f, m)) or None).
+        """
         p = self.params
         error = self._target - grasp
         self._pose_ticks += 1
-        if per_point(error) > p.position_tol and self._pose_ticks * self.dt < p.pose_timeout and not self._frames:
+        if (
+            per_point(error) > p.position_tol
+            and self._pose_ticks * self.dt < p.pose_timeout
+            and not self._frames
+        ):
             return p.position_gain * error, None
         self._still_ticks += 1
         if self._still_ticks > p.settle_ticks:
@@ -152,7 +187,8 @@ class LocalJacobianController(AdaptiveRobustController):
         xs, ss = zip(*self._frames)
         return np.zeros_like(grasp), (np.mean(xs, axis=0), np.asarray(ss))
 
-    # ---- the refinement ----------------------------------------------------------------------------
+    # ---- the refinement
+    # ----------------------------------------------------------------------------
     def _start_probe(self, grasp: np.ndarray):
         """Probe around grasp: first its own error (step_frames), then the design's poses."""
         self.phase = "probe"
@@ -171,9 +207,13 @@ class LocalJacobianController(AdaptiveRobustController):
         self._noise_dof += len(frames) - 1
 
     def _whitening(self) -> np.ndarray:
-        """(m, m) L^-1 with L L^T the features' noise covariance, pooled from the scatter of the
-        frames at every pose so far and shrunk towards its mean variance (weight m / (m + dof), so
-        that fewer frames than features still give a definite matrix). Identity without it."""
+        """
+        Return the (m, m) whitening L^-1, with L L^T the features' noise covariance.
+
+        The covariance is pooled from the scatter of the frames at every pose so far and shrunk
+        towards its mean variance (weight m / (m + dof), so that fewer frames than features still
+        give a definite matrix). Identity without it.
+        """
         m = len(self.A)
         if not self.params.whiten or self._noise_dof == 0:
             return np.eye(m)
@@ -185,8 +225,11 @@ class LocalJacobianController(AdaptiveRobustController):
         return np.linalg.inv(np.linalg.cholesky(cov))
 
     def _cost(self, s_mean: np.ndarray, frames: int) -> float:
-        """Whitened squared error of a mean of `frames` feature vectors, less its expected noise
-        (tr(L^-1 C L^-T) / frames, C the pooled sample covariance)."""
+        """
+        Return the whitened squared error of a mean of `frames` feature vectors.
+
+        Less its expected noise (tr(L^-1 C L^-T) / frames, C the pooled sample covariance).
+        """
         noise = 0.0
         if self._noise_dof:
             W = self.whitening
@@ -194,14 +237,22 @@ class LocalJacobianController(AdaptiveRobustController):
         return float(np.sum((self.whitening @ (s_mean - self.s_star)) ** 2)) - noise
 
     def _margin(self, frames: int) -> float:
-        """One standard deviation of the difference of two such costs, each a mean of `frames`
-        whitened vectors (var ||mu + n||^2 = 2 m / N^2 + 4 ||mu||^2 / N): a step must gain more."""
+        """
+        Return one standard deviation of the difference of two such costs.
+
+        Each a mean of `frames` whitened vectors (var ||mu + n||^2 = 2 m / N^2 + 4 ||mu||^2 / N): a
+        step must gain more.
+        """
         m = len(self.A)
-        return np.sqrt(2.0 * (2.0 * m / frames ** 2 + 4.0 * max(self.base_cost, 0.0) / frames))
+        return np.sqrt(2.0 * (2.0 * m / frames**2 + 4.0 * max(self.base_cost, 0.0) / frames))
 
     def _finish_probe(self):
-        """J from the design's poses, centred on their mean (a two-level design's curvature bias
-        is the same at every pose and drops out); the error at the base from its own frames."""
+        """
+        Estimate J from the design's poses.
+
+        Centred on their mean (a two-level design's curvature bias is the same at every pose and
+        drops out); the error at the base from its own frames.
+        """
         X = np.asarray([x for x, _ in self._samples])
         S = np.asarray([f.mean(axis=0) for _, f in self._samples])
         self.J = np.linalg.lstsq(X - X.mean(axis=0), S - S.mean(axis=0), rcond=None)[0].T
@@ -241,9 +292,12 @@ class LocalJacobianController(AdaptiveRobustController):
         self._polish_ticks = 0
 
     def _polish_command(self, grasp: np.ndarray) -> np.ndarray:
-        """Continuous damped Gauss-Newton on the last J (averages the noise over time, which the
-        accept test of single steps cannot), kept within max_step of the base and max_travel of
-        where refinement began."""
+        """
+        Command a continuous damped Gauss-Newton on the last J.
+
+        It averages the noise over time, which the accept test of single steps cannot; kept within
+        max_step of the base and max_travel of where refinement began.
+        """
         p = self.params
         J, z = self.whitening @ self.J, self.whitening @ self.z
         v = p.polish_gain * damped_least_squares(J, z, p.damping)
@@ -287,15 +341,21 @@ class LocalJacobianController(AdaptiveRobustController):
             self.radius = 0.5 * per_point(self._step)
             self._try_step()
 
-    def step(self, s: np.ndarray, adapt: bool = True, grasp: np.ndarray | None = None) -> ControllerState:
+    def step(
+        self, s: np.ndarray, adapt: bool = True, grasp: np.ndarray | None = None
+    ) -> ControllerState:
         if grasp is None:
-            raise ValueError("controller.law = local_jacobian needs the manipulation-point positions")
+            raise ValueError(
+                "controller.law = local_jacobian needs the manipulation-point positions"
+            )
         grasp = np.asarray(grasp, dtype=float).ravel()
         if self.phase == "paper":
             state = super().step(s, adapt)
             self._z_norms.append(float(np.linalg.norm(self.z)))
-            stalled = (len(self._z_norms) == self._z_norms.maxlen and
-                       self._z_norms[-1] > (1.0 - self.params.stall_fraction) * self._z_norms[0])
+            stalled = (
+                len(self._z_norms) == self._z_norms.maxlen
+                and self._z_norms[-1] > (1.0 - self.params.stall_fraction) * self._z_norms[0]
+            )
             if stalled or state.converged:
                 self._start_probe(grasp)
                 state.converged = False  # the paper's law is done; this law is not
@@ -308,10 +368,15 @@ class LocalJacobianController(AdaptiveRobustController):
         if self.phase == "polish":
             self._recent_grasp.append(grasp)
             self._polish_ticks += 1
-            if (len(self._recent_grasp) == self._recent_grasp.maxlen and
-                    per_point(grasp - self._recent_grasp[0]) < self.params.stall_motion
-                    or self._polish_ticks * self.dt >= self.params.polish_time):
-                if per_point(grasp - self.base) > self.params.probe_step and self.probe_rounds < self.params.max_probes:
+            if (
+                len(self._recent_grasp) == self._recent_grasp.maxlen
+                and per_point(grasp - self._recent_grasp[0]) < self.params.stall_motion
+                or self._polish_ticks * self.dt >= self.params.polish_time
+            ):
+                if (
+                    per_point(grasp - self.base) > self.params.probe_step
+                    and self.probe_rounds < self.params.max_probes
+                ):
                     self._start_probe(grasp)  # polishing went somewhere else: measure J there
                 else:
                     self._finish(grasp)
@@ -327,6 +392,15 @@ class LocalJacobianController(AdaptiveRobustController):
         if not np.all(np.isfinite(v_raw)):
             v_raw = np.zeros_like(v_raw)
         v, factor = self._saturate(v_raw)
-        self.state = ControllerState(s, self.s_star, e, self.z.copy(), self.theta.copy(), v, factor,
-                                     self.phase == "done", phase=self.phase)
+        self.state = ControllerState(
+            s,
+            self.s_star,
+            e,
+            self.z.copy(),
+            self.theta.copy(),
+            v,
+            factor,
+            self.phase == "done",
+            phase=self.phase,
+        )
         return self.state

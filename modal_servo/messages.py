@@ -1,5 +1,10 @@
-"""ROS message helpers without rclpy: header stamps, and geometry_msgs/Twist or TwistStamped from a
-(6,) [vx vy vz wx wy wz] command (message classes are imported lazily so the core stays ROS-free)."""
+"""
+ROS message helpers without rclpy.
+
+Header stamps, and geometry_msgs/Twist or TwistStamped from a (6,) [vx vy vz wx wy wz] command
+(message classes are imported lazily so the core stays ROS-free).
+"""
+
 from __future__ import annotations
 
 import numpy as np
@@ -23,7 +28,7 @@ def twist_message(v: np.ndarray, stamped: bool = False, frame_id: str = "", stam
 
 
 def stamp_ns(header) -> int:
-    """A std_msgs/Header's stamp in integer nanoseconds."""
+    """Return a std_msgs/Header's stamp in integer nanoseconds."""
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 

@@ -1,4 +1,5 @@
 """Evaluation metrics (METHOD.md 7)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -21,7 +22,7 @@ def mesh_error(nodes: np.ndarray, desired_nodes: np.ndarray) -> float:
 
 
 def oscillation_amplitude(series, tail: float = 0.2) -> float:
-    """Peak-to-peak amplitude of the last `tail` fraction of a series, after removing its linear trend."""
+    """Return the peak-to-peak amplitude of a series' last `tail` fraction, less its trend."""
     y = np.asarray(series, dtype=float)
     y = y[np.isfinite(y)]
     n = max(3, int(len(y) * tail))

@@ -1,4 +1,9 @@
-"""Figures people would rather look at than read: graphs with mode shapes, run curves, study curves."""
+"""
+Figures people would rather look at than read.
+
+Graphs with mode shapes, run curves, study curves.
+"""
+
 from __future__ import annotations
 
 import numpy as np
@@ -14,7 +19,11 @@ def _pyplot():
 
 
 def plot_graph(graph, path, modes=(7, 8, 9, 10, 11)):
-    """Graph nodes (boundary coloured by latitude) and a few elastic mode shapes, top and side view."""
+    """
+    Graph nodes (boundary coloured by latitude) and a few elastic mode shapes.
+
+    Top and side view.
+    """
     plt = _pyplot()
     modes = [m for m in modes if m in graph.mode_numbers][:5]
     fig, axes = plt.subplots(2, 1 + len(modes), figsize=(3.2 * (1 + len(modes)), 6), squeeze=False)
@@ -33,7 +42,13 @@ def plot_graph(graph, path, modes=(7, 8, 9, 10, 11)):
             u = u / np.abs(u).max() * 0.3 * span
             ax = axes[row, col]
             ax.scatter(x[:, i], x[:, j], s=2, c="0.85")
-            ax.scatter(x[:, i] + u[:, i], x[:, j] + u[:, j], s=3, c=np.linalg.norm(u, axis=1), cmap="viridis")
+            ax.scatter(
+                x[:, i] + u[:, i],
+                x[:, j] + u[:, j],
+                s=3,
+                c=np.linalg.norm(u, axis=1),
+                cmap="viridis",
+            )
             ax.set_title(f"mode {number}, lambda={graph.eigenvalues[k]:.3g}", fontsize=9)
             ax.set_aspect("equal")
     fig.colorbar(sc, ax=axes[0, 0], label="latitude (rad)", shrink=0.6)
@@ -54,14 +69,24 @@ def _shade_phases(ax, t: np.ndarray, phases: list):
             colour = PHASE_COLOURS.get(phases[start])
             if colour:
                 end = t[i] if i < len(t) else t[-1]
-                ax.axvspan(t[start], end, color=colour, alpha=0.12, lw=0,
-                           label=None if phases[start] in labelled else phases[start])
+                ax.axvspan(
+                    t[start],
+                    end,
+                    color=colour,
+                    alpha=0.12,
+                    lw=0,
+                    label=None if phases[start] in labelled else phases[start],
+                )
                 labelled.add(phases[start])
             start = i
 
 
 def plot_run(history: dict, path, title: str = "", goal_cloud=None, final_cloud=None):
-    """The paper's figures for one run: feature error, CD, mesh and grasp error, front/side point views."""
+    """
+    Plot the paper's figures for one run.
+
+    Feature error, CD, mesh and grasp error, front/side point views.
+    """
     plt = _pyplot()
     t = np.asarray(history["t"])
     fig, axes = plt.subplots(2, 3, figsize=(14, 7.5))
@@ -95,7 +120,9 @@ def plot_run(history: dict, path, title: str = "", goal_cloud=None, final_cloud=
         if goal_cloud is not None:
             ax.scatter(goal_cloud[:, i], goal_cloud[:, j], s=6, c="tab:green", label="desired")
         if final_cloud is not None:
-            ax.scatter(final_cloud[:, i], final_cloud[:, j], s=4, c="tab:red", label="measured (final)")
+            ax.scatter(
+                final_cloud[:, i], final_cloud[:, j], s=4, c="tab:red", label="measured (final)"
+            )
         ax.set_aspect("equal")
         ax.set_title(name)
         ax.legend(fontsize=8)
@@ -128,7 +155,7 @@ def plot_study(studies: list, path):
 
 
 def plot_sweep(records: list, summary: dict, path):
-    """Sweep: each run's noise-free tail CD (mm) by object and grasp points, and success by condition."""
+    """Plot a sweep: tail CD (mm) by object and grasp points, and success by condition."""
     plt = _pyplot()
     from .sweep import SUCCESS_CD_MM, by_condition
 
@@ -137,15 +164,23 @@ def plot_sweep(records: list, summary: dict, path):
     kinds = sorted({r["draw"]["kind"] for r in ok})
     for r in ok:
         d = r["draw"]
-        x = kinds.index(d["kind"]) + 0.25 * (d["points"] - 2) + np.random.default_rng(d["run"]).uniform(-0.06, 0.06)
-        ax.scatter(x, r["tail_cd_mm"], c=f"C{d['points'] - 1}", marker="x" if r["runaway"] else "o", s=22)
+        x = (
+            kinds.index(d["kind"])
+            + 0.25 * (d["points"] - 2)
+            + np.random.default_rng(d["run"]).uniform(-0.06, 0.06)
+        )
+        ax.scatter(
+            x, r["tail_cd_mm"], c=f"C{d['points'] - 1}", marker="x" if r["runaway"] else "o", s=22
+        )
     for k in (1, 2, 3):
         ax.scatter([], [], c=f"C{k - 1}", label=f"{k} grasp point{'s' if k > 1 else ''}")
     ax.axhline(SUCCESS_CD_MM, color="k", lw=0.8, ls="--")
     ax.set_xticks(range(len(kinds)), kinds)
     ax.set_yscale("log")
     ax.set_ylabel("tail noise-free surface CD (mm)")
-    ax.set_title(f"{summary['runs']} randomized cells: success {100 * summary['success_rate']:.0f}%")
+    ax.set_title(
+        f"{summary['runs']} randomized cells: success {100 * summary['success_rate']:.0f}%"
+    )
     ax.legend(fontsize=8)
     rows = by_condition(records)
     labels = [f"{name}: {value} ({n})" for name, value, n, _, _ in rows]

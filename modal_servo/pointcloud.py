@@ -1,9 +1,11 @@
-"""sensor_msgs/PointCloud2 <-> numpy without rclpy (works on any object with the message's fields).
+"""
+sensor_msgs/PointCloud2 <-> numpy without rclpy (works on any object with the message's fields).
 
 decode_xyz handles what real drivers send: row_step padding, organized clouds, NaNs in clouds
 marked dense, big-endian data, fields with count > 1, xyz float32 or float64 mixed with other
 fields (packed rgb, intensity, ...). It never raises on a bad message: it returns a problem string.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -16,8 +18,12 @@ MAX_POINTS = 20_000_000  # refuse clouds declaring more points than this
 
 
 def decode_xyz(msg, organized: bool = False):
-    """-> (points, problem). points: (l, 3) float64 with non-finite points dropped, or (h, w, 3) with
-    NaNs kept when organized=True; problem: '' or a message naming the bad field."""
+    """
+    -> (points, problem).
+
+    points: (l, 3) float64 with non-finite points dropped, or (h, w, 3) with NaNs kept when
+    organized=True; problem: '' or a message naming the bad field.
+    """
     empty = np.empty((0, 3))
     try:
         height, width = int(msg.height), int(msg.width)
@@ -32,7 +38,10 @@ def decode_xyz(msg, organized: bool = False):
     if n == 0:
         return empty, "cloud has zero points (height or width is 0)"
     if n > MAX_POINTS:
-        return empty, f"cloud declares {n} points (height {height} x width {width}), more than {MAX_POINTS}"
+        return (
+            empty,
+            f"cloud declares {n} points (height {height} x width {width}), more than {MAX_POINTS}",
+        )
     missing = [a for a in "xyz" if a not in fields]
     if missing:
         return empty, f"missing field(s) {', '.join(missing)} (has: {', '.join(fields) or 'none'})"
@@ -41,23 +50,43 @@ def decode_xyz(msg, organized: bool = False):
     for a in "xyz":
         f = fields[a]
         if f.datatype not in _FLOATS:
-            return empty, f"field '{a}' has datatype {f.datatype}, expected FLOAT32 (7) or FLOAT64 (8)"
+            return (
+                empty,
+                f"field '{a}' has datatype {f.datatype}, expected FLOAT32 (7) or FLOAT64 (8)",
+            )
         if f.offset < 0 or f.offset + _SIZES[f.datatype] > point_step:
-            return empty, f"field '{a}' (offset {f.offset}) does not fit in point_step {point_step}"
+            return (
+                empty,
+                f"field '{a}' (offset {f.offset}) does not fit in point_step {point_step}",
+            )
     if row_step < width * point_step:
         return empty, f"row_step {row_step} is less than width * point_step = {width * point_step}"
     buf = memoryview(data).cast("B") if not isinstance(data, (bytes, bytearray)) else data
     needed = (height - 1) * row_step + width * point_step
     if len(buf) < needed:
-        return empty, f"data has {len(buf)} bytes, header needs {needed} (height {height}, row_step {row_step})"
+        return (
+            empty,
+            f"data has {len(buf)} bytes, header needs {needed} (height {height}, row_step "
+            f"{row_step})",
+        )
     endian = ">" if bool(msg.is_bigendian) else "<"
     offsets = [int(fields[a].offset) for a in "xyz"]
-    if (not organized and row_step == width * point_step and point_step % 4 == 0 and endian == "<"
-            and all(fields[a].datatype == FLOAT32 and int(fields[a].offset) % 4 == 0 for a in "xyz")):
-        # the common case (little-endian float32 xyz, no row padding): one strided gather of the 3 columns
-        table = np.frombuffer(buf, dtype="<f4", count=n * point_step // 4).reshape(n, point_step // 4)
+    if (
+        not organized
+        and row_step == width * point_step
+        and point_step % 4 == 0
+        and endian == "<"
+        and all(fields[a].datatype == FLOAT32 and int(fields[a].offset) % 4 == 0 for a in "xyz")
+    ):
+        # the common case (little-endian float32 xyz, no row padding): one strided gather of the 3
+        # columns
+        table = np.frombuffer(buf, dtype="<f4", count=n * point_step // 4).reshape(
+            n, point_step // 4
+        )
         c = [o // 4 for o in offsets]
-        xyz = table[:, c[0]:c[0] + 3] if c == [c[0], c[0] + 1, c[0] + 2] else table[:, c]  # view when x, y, z adjoin
+        xyz = (
+            table[:, c[0]:][:, :3] if c == [c[0], c[0] + 1, c[0] + 2] else table[:, c]
+        )  # view when x, y, z adjoin
         with np.errstate(invalid="ignore", over="ignore"):
             total = xyz[:, 0] + xyz[:, 1]
             total += xyz[:, 2]
@@ -65,17 +94,24 @@ def decode_xyz(msg, organized: bool = False):
         if not finite.any():
             return empty, "cloud has no finite points"
         return np.compress(finite, xyz, axis=0).astype(np.float64), ""
-    dtype = np.dtype({"names": list("xyz"),
-                      "formats": [endian + _FLOATS[fields[a].datatype] for a in "xyz"],
-                      "offsets": offsets, "itemsize": point_step})
+    dtype = np.dtype(
+        {
+            "names": list("xyz"),
+            "formats": [endian + _FLOATS[fields[a].datatype] for a in "xyz"],
+            "offsets": offsets,
+            "itemsize": point_step,
+        }
+    )
     raw = np.frombuffer(buf, dtype=np.uint8, count=needed)
     if row_step == width * point_step:
         rows = raw
     else:  # drop the padding at the end of each row
         padded = np.frombuffer(buf, dtype=np.uint8, count=min(len(buf), height * row_step))
         padded = np.concatenate([padded, np.zeros(height * row_step - len(padded), np.uint8)])
-        rows = np.ascontiguousarray(padded.reshape(height, row_step)[:, :width * point_step])
-    rec = rows.view(dtype).reshape(height, width) if rows.size else np.empty((height, width), dtype)
+        rows = np.ascontiguousarray(padded.reshape(height, row_step)[:, : width * point_step])
+    rec = (
+        rows.view(dtype).reshape(height, width) if rows.size else np.empty((height, width), dtype)
+    )
     pts = np.stack([rec["x"], rec["y"], rec["z"]], axis=-1).astype(np.float64)
     if organized:
         return pts, ""
@@ -89,8 +125,12 @@ def decode_xyz(msg, organized: bool = False):
 
 
 def encode_xyz(points, frame_id: str = "", stamp=None, msg_type=None):
-    """(l, 3) -> PointCloud2 with x, y, z FLOAT32 fields, height 1. msg_type: the message class
-    (sensor_msgs.msg.PointCloud2); imported lazily so the core stays ROS-free."""
+    """
+    (l, 3) -> PointCloud2 with x, y, z FLOAT32 fields, height 1.
+
+    msg_type: the message class (sensor_msgs.msg.PointCloud2); imported lazily so the core stays
+    ROS-free.
+    """
     if msg_type is None:
         from sensor_msgs.msg import PointCloud2 as msg_type  # noqa: N813
     from sensor_msgs.msg import PointField
@@ -101,7 +141,9 @@ def encode_xyz(points, frame_id: str = "", stamp=None, msg_type=None):
     if stamp is not None:
         msg.header.stamp = stamp
     msg.height, msg.width = 1, len(pts)
-    msg.fields = [PointField(name=a, offset=4 * i, datatype=FLOAT32, count=1) for i, a in enumerate("xyz")]
+    msg.fields = [
+        PointField(name=a, offset=4 * i, datatype=FLOAT32, count=1) for i, a in enumerate("xyz")
+    ]
     msg.is_bigendian = False
     msg.point_step, msg.row_step = 12, 12 * len(pts)
     msg.is_dense = bool(np.isfinite(pts).all())

@@ -1,4 +1,5 @@
-"""Goal-region means: coarse, correspondence-free position features (not in the paper).
+"""
+Goal-region means: coarse, correspondence-free position features (not in the paper).
 
 The modal features are few, global and low-order: on some cells they fall along a path that
 leads the grasp away from the goal, or stop falling millimetres short of it (DECISIONS:
@@ -16,6 +17,7 @@ Randomized cells). Region means are local and many:
 `weights` ties each manipulation point to the regions near it (diminishing rigidity,
 exp(-distance / length)), which is how `AdaptiveRobustController` turns region errors into motion.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -32,7 +34,9 @@ class RegionMeans:
         centres, _ = kmeans2(pts, count, minit="++", seed=np.random.default_rng(seed))
         self.tree = cKDTree(centres)
         self.count = count
-        self.length = float(np.sqrt(((pts - pts.mean(axis=0)) ** 2).sum(axis=1).mean()))  # m, RMS radius
+        self.length = float(
+            np.sqrt(((pts - pts.mean(axis=0)) ** 2).sum(axis=1).mean())
+        )  # m, RMS radius
         distance, label = self.tree.query(pts)
         radius = np.zeros(count)
         np.maximum.at(radius, label, distance)
@@ -44,7 +48,9 @@ class RegionMeans:
         near = distance <= self.reach[label]
         pts, label = pts[near], label[near]
         counts = np.bincount(label, minlength=self.count)
-        sums = np.stack([np.bincount(label, weights=pts[:, a], minlength=self.count) for a in range(3)], axis=1)
+        sums = np.stack(
+            [np.bincount(label, weights=pts[:, a], minlength=self.count) for a in range(3)], axis=1
+        )
         means = fallback.copy()
         seen = counts > 0
         means[seen] = sums[seen] / counts[seen, None]
@@ -56,6 +62,8 @@ class RegionMeans:
 
     def weights(self, grasp_points: np.ndarray) -> np.ndarray:
         """(k, K), rows summing to 1: exp(-|goal mean - grasp| / RMS radius of the goal)."""
-        d = np.linalg.norm(np.asarray(grasp_points, float)[:, None, :] - self.goal_means[None], axis=2)
+        d = np.linalg.norm(
+            np.asarray(grasp_points, float)[:, None, :] - self.goal_means[None], axis=2
+        )
         w = np.exp(-(d - d.min(axis=1, keepdims=True)) / max(self.length, 1e-9))
         return w / w.sum(axis=1, keepdims=True)

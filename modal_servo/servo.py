@@ -1,8 +1,11 @@
-"""ShapeServo: the whole servo computation (Algorithm 1) on numpy data, no ROS.
+"""
+ShapeServo: the whole servo computation (Algorithm 1) on numpy data, no ROS.
 
 Inputs per tick: the segmented cloud (l, 3) and the k end-effector poses (4x4), both in the base
-frame. Output: k end-effector twists [v, w] in the base frame, or zeros with the reason for holding.
+frame. Output: k end-effector twists [v, w] in the base frame, or zeros with the reason for
+holding.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -31,6 +34,7 @@ class ServoOutput:
 @dataclass
 class StartPlan:
     """Everything `ShapeServo.start` computes, made current by `commit_start`."""
+
     graph: ModalGraph
     stride: int
     graph_to_base: np.ndarray  # (4, 4)
@@ -54,9 +58,15 @@ class ShapeServo:
         self.converged = False
         self.gate = MeasurementGate(config.gate, config.rate_hz)
         self._last_v = None  # (3k,) or (6k,) graph-frame command actually sent last tick
-        self.travel_origin = None  # (k, 3) base frame, where the manipulation points were at the first tick
-        self.stride = 1  # index stride thinning clouds to about features.max_points, fixed at start
-        self.regions: RegionMeans | None = None  # goal regions, graph frame (controller.regions > 0)
+        self.travel_origin = (
+            None  # (k, 3) base frame, where the manipulation points were at the first tick
+        )
+        self.stride = (
+            1  # index stride thinning clouds to about features.max_points, fixed at start
+        )
+        self.regions: RegionMeans | None = (
+            None  # goal regions, graph frame (controller.regions > 0)
+        )
         self.grasp0 = None  # (k, 3) graph frame, the manipulation points at start
 
     def _stride_for(self, count: int) -> int:
@@ -71,13 +81,15 @@ class ShapeServo:
         pts = pts[np.isfinite(pts).all(axis=1)] if pts.ndim == 2 and pts.shape[1] == 3 else None
         if pts is None or len(pts) == 0:
             raise FeatureError("goal cloud is empty or has no finite (l, 3) points")
-        self.goal_points = pts[::self._stride_for(len(pts))]
+        self.goal_points = pts[:: self._stride_for(len(pts))]
         if self.started:  # new goal while running: re-target without re-initialising the graph
             goal_g = transform_points(self.base_to_graph, self.goal_points)
             if self.regions is not None:
                 self.regions = self.make_regions(goal_g)
                 self.controller.region_weights = self.regions.weights(self.grasp0)
-            self.controller.set_goal(servoed(self.extractor.features(goal_g), goal_g, self.regions))
+            self.controller.set_goal(
+                servoed(self.extractor.features(goal_g), goal_g, self.regions)
+            )
             self.converged = False
 
     def manipulation_points(self, ee_poses: np.ndarray) -> np.ndarray:
@@ -85,17 +97,35 @@ class ShapeServo:
         offset = np.asarray(self.config.values["frames.grasp_offset"], float)
         return np.einsum("kij,j->ki", ee_poses[:, :3, :3], offset) + ee_poses[:, :3, 3]
 
-    def start(self, points: np.ndarray, ee_poses: np.ndarray, camera_position_base: np.ndarray,
-              points_to_base: np.ndarray | None = None):
-        """t0 of Algorithm 1: graph pose, support set N0, H, s*; raises FeatureError when impossible.
-        points: (l, 3) in the base frame, or in the frame that the 4x4 points_to_base maps to it."""
-        self.commit_start(self.prepare_start(points, ee_poses, camera_position_base, points_to_base))
+    def start(
+        self,
+        points: np.ndarray,
+        ee_poses: np.ndarray,
+        camera_position_base: np.ndarray,
+        points_to_base: np.ndarray | None = None,
+    ):
+        """
+        t0 of Algorithm 1: graph pose, support set N0, H, s*; raises FeatureError when impossible.
 
-    def prepare_start(self, points: np.ndarray, ee_poses: np.ndarray, camera_position_base: np.ndarray,
-                      points_to_base: np.ndarray | None = None) -> StartPlan:
-        """The work of `start` (graph fit and build, support set, H) without changing this servo, so
-        that it can run elsewhere (servo_node: a worker process on a pickled copy) while ticks go
-        on; `commit_start` makes it current."""
+        points: (l, 3) in the base frame, or in the frame that the 4x4 points_to_base maps to it.
+        """
+        self.commit_start(
+            self.prepare_start(points, ee_poses, camera_position_base, points_to_base)
+        )
+
+    def prepare_start(
+        self,
+        points: np.ndarray,
+        ee_poses: np.ndarray,
+        camera_position_base: np.ndarray,
+        points_to_base: np.ndarray | None = None,
+    ) -> StartPlan:
+        """
+        Do the work of `start` (graph fit and build, support set, H) without changing this servo.
+
+        So that it can run elsewhere (servo_node: a worker process on a pickled copy) while ticks
+        go on; `commit_start` makes it current.
+        """
         goal = self.goal_points
         if goal is None:
             raise FeatureError("no goal: capture or load a goal cloud before starting")
@@ -105,16 +135,24 @@ class ShapeServo:
         pts = np.asarray(points, float)
         pts = pts[np.isfinite(pts).all(axis=1)]
         if len(pts) < v["features.min_points"]:
-            raise FeatureError(f"only {len(pts)} valid points at start (features.min_points = "
-                               f"{v['features.min_points']})")
+            raise FeatureError(
+                f"only {len(pts)} valid points at start (features.min_points = "
+                f"{v['features.min_points']})"
+            )
         stride = self._stride_for(len(pts))
-        pts = pts[::stride] if points_to_base is None else transform_points(points_to_base, pts[::stride])
+        pts = (
+            pts[::stride]
+            if points_to_base is None
+            else transform_points(points_to_base, pts[::stride])
+        )
         graph = self.graph
         if v["graph.fit"]:
             try:
                 graph = build_graph(fitted_graph_spec(pts, config.graph))
             except ValueError as exc:
-                raise FeatureError(f"graph.fit: the start cloud could not be fitted ({exc})") from exc
+                raise FeatureError(
+                    f"graph.fit: the start cloud could not be fitted ({exc})"
+                ) from exc
         size = graph.shape.size
         if config.pose_mode == "end_effector":
             T = graph_pose_end_effector(ee_poses[0, :3, :3], pts, size[2], camera_position_base)
@@ -127,19 +165,45 @@ class ShapeServo:
         goal_g = transform_points(base_to_graph, goal)
         grasp_g = transform_points(base_to_graph, self.manipulation_points(ee_poses))
         # region means need the calibrated law (config.calibration is set for it alone)
-        regions = self.make_regions(goal_g) if v["controller.regions"] and config.calibration is not None else None
+        regions = (
+            self.make_regions(goal_g)
+            if v["controller.regions"] and config.calibration is not None
+            else None
+        )
         s_star = servoed(ex.features(goal_g), goal_g, regions)
         rotation = bool(v["controller.rotation"])
         H = ex.inversion(grasp_g, pts_g, rotation=rotation)
-        rule = ConvergenceRule(rel_tol=v["controller.converge_rel_tol"], speed_tol=v["controller.converge_speed"],
-                               hold_ticks=v["controller.converge_ticks"])
-        law = LocalJacobianController if v["controller.law"] == "local_jacobian" else AdaptiveRobustController
-        extra = {"params": config.local_jacobian} if law is LocalJacobianController else \
-            {"calibration": config.calibration,
-             "region_weights": None if regions is None else regions.weights(grasp_g)}
+        rule = ConvergenceRule(
+            rel_tol=v["controller.converge_rel_tol"],
+            speed_tol=v["controller.converge_speed"],
+            hold_ticks=v["controller.converge_ticks"],
+        )
+        law = (
+            LocalJacobianController
+            if v["controller.law"] == "local_jacobian"
+            else AdaptiveRobustController
+        )
+        extra = (
+            {"params": config.local_jacobian}
+            if law is LocalJacobianController
+            else {
+                "calibration": config.calibration,
+                "region_weights": None if regions is None else regions.weights(grasp_g),
+            }
+        )
         try:
-            controller = law(H, ex.A, s_star, config.gains, v["controller.rate_hz"], v["safety.max_linear_speed"],
-                             v["safety.max_angular_speed"], rule, rotation=rotation, **extra)
+            controller = law(
+                H,
+                ex.A,
+                s_star,
+                config.gains,
+                v["controller.rate_hz"],
+                v["safety.max_linear_speed"],
+                v["safety.max_angular_speed"],
+                rule,
+                rotation=rotation,
+                **extra,
+            )
         except ValueError as exc:
             raise FeatureError(str(exc)) from exc
         return StartPlan(graph, stride, T, base_to_graph, ex, controller, goal, regions, grasp_g)
@@ -158,7 +222,7 @@ class ShapeServo:
             self.set_goal(self.goal_points)
 
     def apply_runtime_config(self, config: ServoConfig):
-        """New gains, limits and gate settings while running (the graph and features stay)."""
+        """Apply new gains, limits and gate settings while running (graph and features stay)."""
         self.config = config
         self.gate.p = config.gate
         if self.controller is not None:
@@ -177,7 +241,9 @@ class ShapeServo:
 
     def features(self, points_base: np.ndarray) -> np.ndarray:
         """(m,) features of a base-frame cloud, thinned by the stride fixed at start."""
-        return self.extractor.features(transform_points(self.base_to_graph, points_base[::self.stride])).s
+        return self.extractor.features(
+            transform_points(self.base_to_graph, points_base[:: self.stride])
+        ).s
 
     def hold_still(self, k: int, why: str, state=None, points_used: int = 0) -> ServoOutput:
         """Zero twist for k end effectors, with the reason."""
@@ -185,10 +251,19 @@ class ShapeServo:
             self._last_v = np.zeros_like(self._last_v)
         return ServoOutput(np.zeros((k, 6)), why, state, points_used)
 
-    def step(self, points: np.ndarray, ee_poses: np.ndarray, adapt: bool = True,
-             points_to_base: np.ndarray | None = None) -> ServoOutput:
-        """One control tick. Never raises on bad data: holds still and says why. points: (l, 3) in
-        the base frame, or in the frame points_to_base maps to it (transformed after thinning)."""
+    def step(
+        self,
+        points: np.ndarray,
+        ee_poses: np.ndarray,
+        adapt: bool = True,
+        points_to_base: np.ndarray | None = None,
+    ) -> ServoOutput:
+        """
+        One control tick. Never raises on bad data: holds still and says why.
+
+        points: (l, 3) in the base frame, or in the frame points_to_base maps to it (transformed
+        after thinning).
+        """
         ee_poses = np.asarray(ee_poses, float).reshape(-1, 4, 4)
         k = len(ee_poses)
         if not self.started:
@@ -196,19 +271,31 @@ class ShapeServo:
         v = self.config.values
         rows = 6 if v["controller.rotation"] else 3
         if k * rows != self.controller.H.shape[0]:
-            return self.hold_still(k, f"got {k} end-effector poses for {self.controller.H.shape[0] // rows} "
-                                f"manipulation points")
+            return self.hold_still(
+                k,
+                f"got {k} end-effector poses for {self.controller.H.shape[0] // rows} "
+                f"manipulation points",
+            )
         try:
-            to_graph = self.base_to_graph if points_to_base is None else self.base_to_graph @ points_to_base
-            pts_g = transform_points(to_graph, np.asarray(points, float)[::self.stride])
+            to_graph = (
+                self.base_to_graph
+                if points_to_base is None
+                else self.base_to_graph @ points_to_base
+            )
+            pts_g = transform_points(to_graph, np.asarray(points, float)[:: self.stride])
             finite = pts_g[np.isfinite(pts_g).all(axis=1)]
             if len(finite) < v["features.min_points"]:
-                raise FeatureError(f"fewer than features.min_points = {v['features.min_points']} valid points")
+                raise FeatureError(
+                    f"fewer than features.min_points = {v['features.min_points']} valid points"
+                )
             reach = v["features.outlier_radius"] * max(self.graph.shape.size)
             offset = float(np.linalg.norm(finite.mean(axis=0)))
             if not offset <= reach:  # also catches inf from absurd coordinates
-                raise FeatureError(f"cloud centroid is {offset:.3g} m from the graph, beyond features.outlier_radius "
-                                   f"({reach:.3f} m)")
+                raise FeatureError(
+                    f"cloud centroid is {offset:.3g} m from the graph, beyond "
+                    "features.outlier_radius "
+                    f"({reach:.3f} m)"
+                )
             result = self.extractor.features(pts_g)
         except FeatureError as exc:
             return self.hold_still(k, f"cloud rejected: {exc}")
@@ -227,13 +314,20 @@ class ShapeServo:
         stop_when_done = v["controller.stop_on_convergence"]
         # theta adapts only from motion that is really applied
         grasp_g = transform_points(self.base_to_graph, r).ravel()
-        state = self.controller.step(servoed(result, finite, self.regions), adapt=adapt and not (outside or too_far)
-                                     and not (self.converged and stop_when_done), grasp=grasp_g)
+        state = self.controller.step(
+            servoed(result, finite, self.regions),
+            adapt=adapt and not (outside or too_far) and not (self.converged and stop_when_done),
+            grasp=grasp_g,
+        )
         if outside:
             return self.hold_still(k, "manipulation point outside safety.workspace bounds", state)
         if too_far:
-            return self.hold_still(k, f"travel limit: a manipulation point is {travel:.3f} m from where the servo "
-                                      f"started (safety.max_travel = {v['safety.max_travel']} m)", state)
+            return self.hold_still(
+                k,
+                f"travel limit: a manipulation point is {travel:.3f} m from where the servo "
+                f"started (safety.max_travel = {v['safety.max_travel']} m)",
+                state,
+            )
         if stop_when_done:
             if state.converged:
                 self.converged = True
@@ -252,27 +346,49 @@ class ShapeServo:
         if not np.isfinite(twists).all():
             return self.hold_still(k, "non-finite command suppressed", state)
         self._last_v = state.v.copy()
-        return ServoOutput(clamp_twists(twists, v["safety.max_linear_speed"], v["safety.max_angular_speed"]),
-                           "", state, result.points_used)
+        return ServoOutput(
+            clamp_twists(twists, v["safety.max_linear_speed"], v["safety.max_angular_speed"]),
+            "",
+            state,
+            result.points_used,
+        )
 
 
 def servoed(result, points_graph: np.ndarray, regions: RegionMeans | None) -> np.ndarray:
-    """The vector the law servos: the m modal features of `result`, then, with regions, the (K, 3)
-    region means of the same cloud (l, 3, graph frame) flattened; s* is this of the goal cloud."""
-    return result.s if regions is None else np.concatenate([result.s, regions.means(points_graph).ravel()])
+    """
+    Return the vector the law servos.
+
+    The m modal features of `result`, then, with regions, the (K, 3) region means of the same cloud
+    (l, 3, graph frame) flattened; s* is this of the goal cloud.
+    """
+    return (
+        result.s
+        if regions is None
+        else np.concatenate([result.s, regions.means(points_graph).ravel()])
+    )
 
 
 def clamp_twists(twists: np.ndarray, max_linear: float, max_angular: float) -> np.ndarray:
-    """Scale each (6,) twist so that |v| <= max_linear and |w| <= max_angular, direction kept.
-    Norms by hypot: no underflow or overflow of the squares with absurd limits or commands."""
+    """
+    Scale each (6,) twist so that |v| <= max_linear and |w| <= max_angular, direction kept.
+
+    Norms by hypot: no underflow or overflow of the squares with absurd limits or commands.
+    """
     lin = np.hypot.reduce(twists[:, :3], axis=1)
     ang = np.hypot.reduce(twists[:, 3:], axis=1)
-    factor = np.minimum(1.0, np.minimum(max_linear / np.maximum(lin, 1e-300), max_angular / np.maximum(ang, 1e-300)))
+    factor = np.minimum(
+        1.0,
+        np.minimum(max_linear / np.maximum(lin, 1e-300), max_angular / np.maximum(ang, 1e-300)),
+    )
     return twists * factor[:, None]
 
 
 def cloud_tick_due(stamp: int, last: int | None, rate_hz: float) -> bool:
-    """controller.tick_on_cloud: does a cloud stamped `stamp` (ns) tick, after one that ticked at
-    `last`? At most rate_hz by the camera's own stamps, so a burst after a delay ticks as it would
-    have on time (and `modal-servo replay` decides the same)."""
+    """
+    controller.tick_on_cloud.
+
+    Does a cloud stamped `stamp` (ns) tick, after one that ticked at `last`? At most rate_hz by the
+    camera's own stamps, so a burst after a delay ticks as it would have on time (and `modal-servo
+    replay` decides the same).
+    """
     return last is None or stamp - last >= 0.75e9 / rate_hz

@@ -1,6 +1,10 @@
-"""`modal-servo soak`: the closed-loop demo stack for many minutes, the scenario looping; reports
-missed control ticks, RSS growth of each process and messages the recorder dropped. A benchmark,
-not a test."""
+"""
+`modal-servo soak`: the closed-loop demo stack for many minutes, the scenario looping.
+
+Reports missed control ticks, RSS growth of each process and messages the recorder dropped. A
+benchmark, not a test.
+"""
+
 from __future__ import annotations
 
 import json
@@ -25,14 +29,22 @@ def recorded_ticks(bag: Path) -> tuple[list, str]:
 
 
 def rss_trend(series: dict, warmup_s: float) -> dict:
-    """Per process: growth (%) of the median RSS over the last fifth of the cycles against the
-    first fifth after warm-up; single samples swing by a few % with the allocator and the GC."""
+    """
+    Per process.
+
+    Growth (%) of the median RSS over the last fifth of the cycles against the first fifth after
+    warm-up; single samples swing by a few % with the allocator and the GC.
+    """
     rows = np.array([r for r in series["rows"] if r[0] >= warmup_s], dtype=float)
     if len(rows) < 5:
         return {}
     fifth = max(1, len(rows) // 5)
     first, last = np.median(rows[:fifth, 1:], axis=0), np.median(rows[-fifth:, 1:], axis=0)
-    return {name: float((b / a - 1.0) * 100) for name, a, b in zip(series["columns"][1:], first, last) if a}
+    return {
+        name: float((b / a - 1.0) * 100)
+        for name, a, b in zip(series["columns"][1:], first, last)
+        if a
+    }
 
 
 def run_soak(args) -> int:
@@ -57,23 +69,46 @@ def run_soak(args) -> int:
     result["missed_ticks_over_2_periods"] = int((gaps > 2 * period).sum())
     ticks, problem = recorded_ticks(bag)
     steps = np.diff(ticks) if len(ticks) > 1 else np.zeros(0, int)
-    result.update(recorded_statuses=len(ticks), recorded_tick_span=int(ticks[-1] - ticks[0] + 1) if ticks else 0,
-                  dropped_recorded_statuses=int((steps - 1).clip(0).sum()), bag_problem=problem, bag=str(bag))
-    growth = {n: (result["rss_kb"]["end"][n] / result["rss_kb"]["start"][n] - 1.0) * 100
-              for n in result["rss_kb"].get("start", {}) if result["rss_kb"]["start"][n]}
+    result.update(
+        recorded_statuses=len(ticks),
+        recorded_tick_span=int(ticks[-1] - ticks[0] + 1) if ticks else 0,
+        dropped_recorded_statuses=int((steps - 1).clip(0).sum()),
+        bag_problem=problem,
+        bag=str(bag),
+    )
+    growth = {
+        n: (result["rss_kb"]["end"][n] / result["rss_kb"]["start"][n] - 1.0) * 100
+        for n in result["rss_kb"].get("start", {})
+        if result["rss_kb"]["start"][n]
+    }
     result["rss_growth_percent"] = growth
     trend = rss_trend(result["rss_series"], warmup_s)
     result["rss_trend_percent"] = trend
-    print(f"{result['cycles']} cycles ({result['converged_cycles']} converged), {result['twists_received']} twists; "
-          f"largest gap {result['max_gap_s'] * 1e3:.0f} ms, {result['missed_ticks_over_2_periods']} gaps over two periods "
-          f"as received; servo_node's own count: {result['servo_node_late_twists']} late twists, largest gap "
-          f"{result['servo_node_max_twist_gap_ms']} ms")
-    print("RSS after warm-up -> end: " + ", ".join(
-        f"{n} {result['rss_kb']['start'][n] / 1e3:.0f} -> {result['rss_kb']['end'][n] / 1e3:.0f} MB ({g:+.1f} %)"
-        for n, g in growth.items()))
-    print("RSS trend (median of the last fifth of cycles vs the first fifth after warm-up): " +
-          ", ".join(f"{n} {g:+.1f} %" for n, g in trend.items()))
-    print(f"recorder: {result['recorded_statuses']} of {result['recorded_tick_span']} status messages "
-          f"({result['dropped_recorded_statuses']} dropped){'; ' + problem if problem else ''}")
+    print(
+        f"{result['cycles']} cycles ({result['converged_cycles']} converged), "
+        f"{result['twists_received']} twists; "
+        f"largest gap {result['max_gap_s'] * 1e3:.0f} ms, {result['missed_ticks_over_2_periods']} "
+        "gaps over two periods "
+        f"as received; servo_node's own count: {result['servo_node_late_twists']} late twists, "
+        "largest gap "
+        f"{result['servo_node_max_twist_gap_ms']} ms"
+    )
+    print(
+        "RSS after warm-up -> end: "
+        + ", ".join(
+            f"{n} {result['rss_kb']['start'][n] / 1e3:.0f} -> "
+            f"{result['rss_kb']['end'][n] / 1e3:.0f} MB ({g:+.1f} %)"
+            for n, g in growth.items()
+        )
+    )
+    print(
+        "RSS trend (median of the last fifth of cycles vs the first fifth after warm-up): "
+        + ", ".join(f"{n} {g:+.1f} %" for n, g in trend.items())
+    )
+    print(
+        f"recorder: {result['recorded_statuses']} of {result['recorded_tick_span']} status "
+        "messages "
+        f"({result['dropped_recorded_statuses']} dropped){'; ' + problem if problem else ''}"
+    )
     _write_json(args.json, result)
     return 0

@@ -1,5 +1,10 @@
-"""`modal-servo study`: the paper's simulation studies (Section 6, METHOD.md 8) on the liver-like
-object, with l points randomly sampled each frame from about 30 front-surface lattice points."""
+"""
+`modal-servo study`.
+
+The paper's simulation studies (Section 6, METHOD.md 8) on the liver-like object, with l points
+randomly sampled each frame from about 30 front-surface lattice points.
+"""
+
 from __future__ import annotations
 
 import math
@@ -13,49 +18,111 @@ from .sim.loop import run_scenario
 from .sim.scenario import load_scenario
 
 # the paper's simulation graph: 210 nodes, E = 50, nu = 0.45, M = 1, moment-based pose
-SIM_GRAPH = {"graph.fit": False, "graph.node_count": 210, "graph.young_modulus": 50.0, "graph.poisson_ratio": 0.45,
-             "graph.mass": 1.0,
-             "graph.size": [0.065, 0.045, 0.02], "graph.pose_mode": "moments", "features.camera_facing": True,
-             "gate.enabled": False,  # the paper's loop, without this package's measurement gate
-             "controller.law": "paper", "propagation.c": 2.0,  # whatever a scenario tunes for itself
-             # loop gain scales with 1/M (M-orthonormal modes): 5x the 0.05 kg default graph's gains
-             # (the gains measured in docs/DECISIONS.md, the table of the paper's studies)
-             "controller.k_s": 0.5, "controller.k_d": 0.5}
-SAMPLING_CAMERA = {"stride": 23, "dropout": 0.0, "depth_noise": 0.0005}  # about 30 front-surface points
+SIM_GRAPH = {
+    "graph.fit": False,
+    "graph.node_count": 210,
+    "graph.young_modulus": 50.0,
+    "graph.poisson_ratio": 0.45,
+    "graph.mass": 1.0,
+    "graph.size": [0.065, 0.045, 0.02],
+    "graph.pose_mode": "moments",
+    "features.camera_facing": True,
+    "gate.enabled": False,  # the paper's loop, without this package's measurement gate
+    "controller.law": "paper",
+    "propagation.c": 2.0,  # whatever a scenario tunes for itself
+    # loop gain scales with 1/M (M-orthonormal modes): 5x the 0.05 kg default graph's gains
+    # (the gains measured in docs/DECISIONS.md, the table of the paper's studies)
+    "controller.k_s": 0.5,
+    "controller.k_d": 0.5,
+}
+SAMPLING_CAMERA = {
+    "stride": 23,
+    "dropout": 0.0,
+    "depth_noise": 0.0005,
+}  # about 30 front-surface points
 
 
-def _case(study, label, scenario, controller="modal", l=20, servo=None, duration=20.0):
-    return {"study": study, "label": label, "scenario": scenario, "controller": controller, "l": l,
-            "servo": {**SIM_GRAPH, **(servo or {})}, "duration": duration}
+def _case(study, label, scenario, controller="modal", points=20, servo=None, duration=20.0):
+    return {
+        "study": study,
+        "label": label,
+        "scenario": scenario,
+        "controller": controller,
+        "l": points,
+        "servo": {**SIM_GRAPH, **(servo or {})},
+        "duration": duration,
+    }
 
 
 def study_cases() -> dict:
-    """id -> (title, finding the paper reports, cases)."""
+    """Map each study id to (title, finding the paper reports, cases)."""
     return {
-        "1": ("6.2.1 modal graph vs the previous method with online basis recomputation (1 point, l=20, m=20)",
-              "the previous method fails to minimise e_x; its features change more drastically",
-              [_case("1", "modal graph", "liver_1point"),
-               _case("1", "previous method, basis re-projected each frame", "liver_1point",
-                     controller="online_basis")]),
-        "2": ("6.2.2 modal-graph vs Cartesian features (1 grasp point, l=20, m=20)",
-              "Cartesian oscillates near the target; modal converges",
-              [_case("2", "modal graph", "liver_1point"),
-               _case("2", "Cartesian + diminishing rigidity", "liver_1point", controller="cartesian")]),
-        "3": ("6.2.3 with vs without the adaptive robust terms (1 point, l=20, m=20)",
-              "without them e_x does not reach a small bounded region",
-              [_case("3", "adaptive robust", "liver_1point"),
-               _case("3", "no adaptation, no robust term, no dynamic extension", "liver_1point",
-                     controller="modal_plain")]),
-        "4": ("6.3.1 support size r_s (2 points, l=20, m=30)",
-              "larger r_s: smaller oscillation and steady-state error",
-              [_case("4", f"r_s={rs}", "liver_2point", servo={"propagation.r_s_running": rs, "graph.num_modes": 30})
-               for rs in (1.0, 3.0, math.inf)]),
-        "5": ("6.3.2 number of sampled points l of 30 (2 points, m=30)",
-              "more points: smaller oscillation and steady-state error",
-              [_case("5", f"l={l}", "liver_2point", l=l, servo={"graph.num_modes": 30}) for l in (28, 25, 20, 10)]),
-        "6": ("6.3.3 feature dimension m (3 points, l=20)",
-              "m = 3k converges fastest and to the smallest error",
-              [_case("6", f"m={m}", "liver_3point", servo={"graph.num_modes": m}) for m in (9, 15, 30, 60)]),
+        "1": (
+            "6.2.1 modal graph vs the previous method with online basis recomputation (1 point, "
+            "l=20, m=20)",
+            "the previous method fails to minimise e_x; its features change more drastically",
+            [
+                _case("1", "modal graph", "liver_1point"),
+                _case(
+                    "1",
+                    "previous method, basis re-projected each frame",
+                    "liver_1point",
+                    controller="online_basis",
+                ),
+            ],
+        ),
+        "2": (
+            "6.2.2 modal-graph vs Cartesian features (1 grasp point, l=20, m=20)",
+            "Cartesian oscillates near the target; modal converges",
+            [
+                _case("2", "modal graph", "liver_1point"),
+                _case(
+                    "2", "Cartesian + diminishing rigidity", "liver_1point", controller="cartesian"
+                ),
+            ],
+        ),
+        "3": (
+            "6.2.3 with vs without the adaptive robust terms (1 point, l=20, m=20)",
+            "without them e_x does not reach a small bounded region",
+            [
+                _case("3", "adaptive robust", "liver_1point"),
+                _case(
+                    "3",
+                    "no adaptation, no robust term, no dynamic extension",
+                    "liver_1point",
+                    controller="modal_plain",
+                ),
+            ],
+        ),
+        "4": (
+            "6.3.1 support size r_s (2 points, l=20, m=30)",
+            "larger r_s: smaller oscillation and steady-state error",
+            [
+                _case(
+                    "4",
+                    f"r_s={rs}",
+                    "liver_2point",
+                    servo={"propagation.r_s_running": rs, "graph.num_modes": 30},
+                )
+                for rs in (1.0, 3.0, math.inf)
+            ],
+        ),
+        "5": (
+            "6.3.2 number of sampled points l of 30 (2 points, m=30)",
+            "more points: smaller oscillation and steady-state error",
+            [
+                _case("5", f"l={n}", "liver_2point", points=n, servo={"graph.num_modes": 30})
+                for n in (28, 25, 20, 10)
+            ],
+        ),
+        "6": (
+            "6.3.3 feature dimension m (3 points, l=20)",
+            "m = 3k converges fastest and to the smallest error",
+            [
+                _case("6", f"m={m}", "liver_3point", servo={"graph.num_modes": m})
+                for m in (9, 15, 30, 60)
+            ],
+        ),
     }
 
 
@@ -72,21 +139,35 @@ def run_case(case: dict, seed: int = 0) -> dict:
     e_x = np.asarray(h["mesh_rms_mm"])
     band = 1.2 * float(np.median(e_x[-tail:]))
     outside = np.flatnonzero(e_x > band)
-    settle = float(h["t"][outside[-1] + 1]) if len(outside) and outside[-1] + 1 < len(h["t"]) else (
-        0.0 if not len(outside) else float("nan"))
-    return {**{k: case[k] for k in ("study", "label", "scenario", "controller", "l")},
-            "final_cd_mm": s["final_cd_mm"], "final_mesh_error": s["final_mesh_error"],
-            "final_mesh_rms_mm": s["final_mesh_rms_mm"],
-            "oscillation_mm": oscillation_amplitude(h["mesh_rms_mm"]),
-            "time_to_converge_s": settle, "wall_seconds": s["wall_seconds"],
-            "t": h["t"], "mesh_rms_mm": h["mesh_rms_mm"]}
+    settle = (
+        float(h["t"][outside[-1] + 1])
+        if len(outside) and outside[-1] + 1 < len(h["t"])
+        else (0.0 if not len(outside) else float("nan"))
+    )
+    return {
+        **{k: case[k] for k in ("study", "label", "scenario", "controller", "l")},
+        "final_cd_mm": s["final_cd_mm"],
+        "final_mesh_error": s["final_mesh_error"],
+        "final_mesh_rms_mm": s["final_mesh_rms_mm"],
+        "oscillation_mm": oscillation_amplitude(h["mesh_rms_mm"]),
+        "time_to_converge_s": settle,
+        "wall_seconds": s["wall_seconds"],
+        "t": h["t"],
+        "mesh_rms_mm": h["mesh_rms_mm"],
+    }
 
 
-SEED_AVERAGED = ("final_cd_mm", "final_mesh_error", "final_mesh_rms_mm", "oscillation_mm", "time_to_converge_s")
+SEED_AVERAGED = (
+    "final_cd_mm",
+    "final_mesh_error",
+    "final_mesh_rms_mm",
+    "oscillation_mm",
+    "time_to_converge_s",
+)
 
 
 def over_seeds(runs: list) -> dict:
-    """The seed-0 run (its curves) with each metric's mean over the seeds and its [min, max]."""
+    """Return the seed-0 run (its curves) with each metric's mean and [min, max] over seeds."""
     row = dict(runs[0])
     for key in SEED_AVERAGED:
         values = np.array([r[key] for r in runs], dtype=float)
@@ -97,7 +178,7 @@ def over_seeds(runs: list) -> dict:
 
 
 def run_studies(args, overrides: dict | None = None) -> int:
-    """overrides: servo parameters applied on top of every case's (`--set`)."""
+    """Run the studies; overrides: servo parameters on top of every case's (`--set`)."""
     from .console import Progress, write_json as _write_json
     from .plots import plot_study
 
@@ -112,10 +193,18 @@ def run_studies(args, overrides: dict | None = None) -> int:
                 case["duration"] = 12.0
             case["servo"].update(overrides or {})
             cases.append(case)
+
     # studies 1-3 share their modal-graph run: simulate each distinct setting once
     def setting(case):
-        return repr((case["scenario"], case["controller"], case["l"], sorted(case["servo"].items()),
-                     case["duration"]))
+        return repr(
+            (
+                case["scenario"],
+                case["controller"],
+                case["l"],
+                sorted(case["servo"].items()),
+                case["duration"],
+            )
+        )
 
     unique = list({setting(c): c for c in cases}.values())
     seeds = int(args.seeds)
@@ -129,11 +218,16 @@ def run_studies(args, overrides: dict | None = None) -> int:
             runs.setdefault(setting(case), []).append(res)
             bar((i + 1) / len(tasks), f"{res['study']}: {res['label']}")
     bar.done()
-    results = [{**over_seeds(runs[setting(c)]), "study": c["study"], "label": c["label"]} for c in cases]
+    results = [
+        {**over_seeds(runs[setting(c)]), "study": c["study"], "label": c["label"]} for c in cases
+    ]
     rows, figure = [], []
     spread = f"{'CD range':>14}" if seeds > 1 else ""
-    print(f"\n{'study':<6}{'case':<52}{'CD mm':>8}{spread}{'e_x m^2':>11}{'rms mm':>8}{'osc mm':>8}{'t_conv s':>9}"
-          + (f"   (means over {seeds} seeds)" if seeds > 1 else ""))
+    print(
+        f"\n{'study':<6}{'case':<52}{'CD mm':>8}{spread}{'e_x m^2':>11}"
+        f"{'rms mm':>8}{'osc mm':>8}{'t_conv s':>9}"
+        + (f"   (means over {seeds} seeds)" if seeds > 1 else "")
+    )
     for sid in ids:
         title, finding, _ = studies[sid]
         mine = [r for r in results if r["study"] == sid]
@@ -141,16 +235,33 @@ def run_studies(args, overrides: dict | None = None) -> int:
         for r in mine:
             low, high = r["final_cd_mm_range"]
             cd_range = f"{f'{low:.2f}-{high:.2f}':>14}" if seeds > 1 else ""
-            print(f"{sid:<6}{r['label'][:51]:<52}{r['final_cd_mm']:8.2f}{cd_range}{r['final_mesh_error']:11.2e}"
-                  f"{r['final_mesh_rms_mm']:8.2f}{r['oscillation_mm']:8.2f}{r['time_to_converge_s']:9.1f}")
-        figure.append({"title": title, "cases": [{"label": r["label"], "t": r["t"], "mesh_rms_mm": r["mesh_rms_mm"]}
-                                                for r in mine]})
+            print(
+                f"{sid:<6}{r['label'][:51]:<52}{r['final_cd_mm']:8.2f}{cd_range}"
+                f"{r['final_mesh_error']:11.2e}{r['final_mesh_rms_mm']:8.2f}"
+                f"{r['oscillation_mm']:8.2f}{r['time_to_converge_s']:9.1f}"
+            )
+        figure.append(
+            {
+                "title": title,
+                "cases": [
+                    {"label": r["label"], "t": r["t"], "mesh_rms_mm": r["mesh_rms_mm"]}
+                    for r in mine
+                ],
+            }
+        )
         rows.extend({k: v for k, v in r.items() if k not in ("t", "mesh_rms_mm")} for r in mine)
-    _write_json(args.json, {"studies": {sid: {"title": studies[sid][0], "paper_finding": studies[sid][1]}
-                                        for sid in ids}, "overrides": overrides or {}, "seeds": seeds, "rows": rows})
+    _write_json(
+        args.json,
+        {
+            "studies": {
+                sid: {"title": studies[sid][0], "paper_finding": studies[sid][1]} for sid in ids
+            },
+            "overrides": overrides or {},
+            "seeds": seeds,
+            "rows": rows,
+        },
+    )
     if args.png:
         plot_study(figure, args.png)
         print(f"\nfigure: {args.png}")
     return 0
-
-

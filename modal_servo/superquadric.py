@@ -1,8 +1,10 @@
-"""Superquadric primitive (paper Eq. global_elip, METHOD.md 1-2).
+"""
+Superquadric primitive (paper Eq. global_elip, METHOD.md 1-2).
 
 gamma(zeta, sigma) = [a_x C(zeta)^a1 C(sigma)^a2, a_y C(zeta)^a1 S(sigma)^a2, a_z S(zeta)^a1]
 with signed powers. Latitude zeta in [-pi/2, pi/2], longitude sigma in [-pi, pi).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -29,10 +31,13 @@ class Superquadric:
         size = tuple(float(v) for v in self.size)
         sq = tuple(float(v) for v in self.squareness)
         if len(size) != 3 or not all(np.isfinite(size)) or min(size) <= 0.0:
-            raise ValueError(f"graph.size must be three positive finite semi-axes in metres, got {self.size}")
+            raise ValueError(
+                f"graph.size must be three positive finite semi-axes in metres, got {self.size}"
+            )
         if len(sq) != 2 or not all(np.isfinite(sq)) or min(sq) <= 0.0 or max(sq) > 2.0:
             raise ValueError(
-                f"graph.squareness must be two values in (0, 2] (convex superquadric), got {self.squareness}"
+                "graph.squareness must be two values in (0, 2] (convex superquadric), got "
+                f"{self.squareness}"
             )
         object.__setattr__(self, "size", size)
         object.__setattr__(self, "squareness", sq)
@@ -57,15 +62,21 @@ class Superquadric:
         )
 
     def parametric_coords(self, local_points, camera_facing: bool = False) -> np.ndarray:
-        """Inverse parametrisation (METHOD.md 2): (l, 3) m in the object frame -> (l, 2) (zeta, sigma).
+        """
+        Inverse parametrisation (METHOD.md 2).
+
+        (l, 3) m in the object frame -> (l, 2) (zeta, sigma).
 
         With camera_facing, every point maps to the +z (camera-facing) hemisphere.
         """
         a1, a2 = self.squareness
         p = np.asarray(local_points, dtype=float) / self.a
         sigma = np.arctan2(spow(p[:, 1], 1.0 / a2), spow(p[:, 0], 1.0 / a2))
-        rho = np.hypot(p[:, 0], p[:, 1]) if a2 == 1.0 else \
-            (np.abs(p[:, 0]) ** (2.0 / a2) + np.abs(p[:, 1]) ** (2.0 / a2)) ** (a2 / 2.0)
+        rho = (
+            np.hypot(p[:, 0], p[:, 1])
+            if a2 == 1.0
+            else (np.abs(p[:, 0]) ** (2.0 / a2) + np.abs(p[:, 1]) ** (2.0 / a2)) ** (a2 / 2.0)
+        )
         zeta = np.arctan2(spow(p[:, 2], 1.0 / a1), rho if a1 == 1.0 else rho ** (1.0 / a1))
         if camera_facing:
             zeta = np.abs(zeta)
@@ -73,9 +84,12 @@ class Superquadric:
         return np.stack([zeta, sigma], axis=-1)
 
     def coords_and_surface(self, local_points, camera_facing: bool = False):
-        """-> ((l, 2) parametric_coords, (l, 3) surface points gamma at them). For an ellipsoid
-        (squareness 1, 1) gamma is the radial projection a q / |q| of q = p / a (z mirrored to
-        the camera-facing side), computed with the coordinates: no trigonometry back."""
+        """
+        -> ((l, 2) parametric_coords, (l, 3) surface points gamma at them).
+
+        For an ellipsoid (squareness 1, 1) gamma is the radial projection a q / |q| of q = p / a (z
+        mirrored to the camera-facing side), computed with the coordinates: no trigonometry back.
+        """
         if self.squareness != (1.0, 1.0):
             coords = self.parametric_coords(local_points, camera_facing)
             return coords, self.surface(coords[:, 0], coords[:, 1])
@@ -96,7 +110,8 @@ class Superquadric:
 
 
 def wrapped_parametric_sqdist(coords_a, coords_b) -> np.ndarray:
-    """Squared parametric distance with the longitude difference wrapped to [-pi, pi).
+    """
+    Squared parametric distance with the longitude difference wrapped to [-pi, pi).
 
     coords_a: (l, 2), coords_b: (n, 2), longitudes in [-pi, pi) -> (l, n). One (l, n) buffer,
     updated in place (this is the hot loop of the feature extraction).

@@ -1,10 +1,12 @@
-"""`modal-servo sweep`: the shipped servo defaults on randomized simulated cells.
+"""
+`modal-servo sweep`: the shipped servo defaults on randomized simulated cells.
 
 Each run draws a cell (modal_servo.sim.random_cell), makes a reachable goal the paper's way, and
 runs the core loop with config/servo.yaml as shipped, changing only what a user sets for a cell:
 the frames (here the camera pose, known exactly), the rate and the speed cap. The score of a run
 is the noise-free surface Chamfer distance (simulation truth), never the noisy cloud's.
 """
+
 from __future__ import annotations
 
 import time
@@ -18,7 +20,7 @@ POINT_SHARES = (0.5, 0.25, 0.25)  # share of runs with 1, 2, 3 grasp points
 
 
 def plan_draws(runs: int, seed: int, duration: float) -> list[dict]:
-    """`runs` cells from one seed; grasp-point counts in POINT_SHARES, interleaved."""
+    """Draw `runs` cells from one seed; grasp-point counts in POINT_SHARES, interleaved."""
     from .sim.random_cell import draw_cell
 
     rng = np.random.default_rng(seed)
@@ -29,7 +31,11 @@ def plan_draws(runs: int, seed: int, duration: float) -> list[dict]:
 
 
 def run_one(draw: dict, servo_values: dict) -> dict:
-    """One sweep run: the draw's cell with `servo_values`; returns the run's record (JSON-ready)."""
+    """
+    One sweep run: the draw's cell with `servo_values`.
+
+    Returns the run's record (JSON-ready).
+    """
     from .features import FeatureError
     from .sim.fem import InversionError
     from .sim.loop import run_scenario
@@ -49,7 +55,9 @@ def run_one(draw: dict, servo_values: dict) -> dict:
             draw["goal_translation"] = (0.6 * np.asarray(draw["goal_translation"])).tolist()
         except FeatureError as exc:  # e.g. the camera sees too little of the object to start
             return {"draw": draw, "error": f"servo could not start: {exc}"}
-        except Exception as exc:  # noqa: BLE001 - one broken cell must not end a long sweep; it is reported
+        except (
+            Exception
+        ) as exc:  # noqa: BLE001 - one broken cell must not end a long sweep; it is reported
             return {"draw": draw, "error": f"{type(exc).__name__}: {exc}"}
     else:
         return {"draw": draw, "error": "goal not reachable without inverting the mesh"}
@@ -80,7 +88,9 @@ def score_run(result) -> dict:
         "max_excess_distance_mm": float(excess),
         "gated_fraction": float(np.mean([str(w).startswith("gated") for w in holding])),
         "tail_median_speed_mm_s": float(1e3 * np.median(speed[tail])),
-        "tail_grasp_drift_mm": float(1e3 * np.linalg.norm(grasp[-1] - grasp[i_tail], axis=1).max()),
+        "tail_grasp_drift_mm": float(
+            1e3 * np.linalg.norm(grasp[-1] - grasp[i_tail], axis=1).max()
+        ),
         "final_grasp_error_mm": float(1e3 * dist[-1].max()),
         "converged": bool(result.converged),
         "holding_last": str(holding[-1]),
@@ -102,8 +112,9 @@ def summarize(records: list[dict]) -> dict:
         "p90_tail_cd_mm": float(np.percentile([r["tail_cd_mm"] for r in ok], 90)) if ok else None,
         "median_tail_cd_mm": float(np.median([r["tail_cd_mm"] for r in ok])) if ok else None,
         "gated_fraction_clean": float(np.mean([r["gated_fraction"] for r in ok])) if ok else None,
-        "median_tail_speed_success_mm_s": float(np.median([r["tail_median_speed_mm_s"] for r in winners]))
-        if winners else None,
+        "median_tail_speed_success_mm_s": (
+            float(np.median([r["tail_median_speed_mm_s"] for r in winners])) if winners else None
+        ),
         "errors": len(records) - len(ok),
     }
 
@@ -126,25 +137,37 @@ def by_condition(records: list[dict]) -> list[tuple[str, str, int, float, float]
             groups.setdefault(key(r["draw"]), []).append(r)
         for value in sorted(groups):
             g = groups[value]
-            rows.append((name, value, len(g), float(np.mean([r["success"] for r in g])),
-                         float(np.median([r["tail_cd_mm"] for r in g]))))
+            rows.append(
+                (
+                    name,
+                    value,
+                    len(g),
+                    float(np.mean([r["success"] for r in g])),
+                    float(np.median([r["tail_cd_mm"] for r in g])),
+                )
+            )
     return rows
 
 
 def format_tables(summary: dict, records: list[dict]) -> str:
-    lines = ["run  object  k  stream   lat  lag_ms  scale  stiff  tail_CD_mm  2mm_at_s  gated  "
-             "speed_mm_s  drift_mm  result"]
+    lines = [
+        "run  object  k  stream   lat  lag_ms  scale  stiff  tail_CD_mm  2mm_at_s  gated  "
+        "speed_mm_s  drift_mm  result"
+    ]
     for r in records:
         d = r["draw"]
         if "error" in r:
             lines.append(f"{d['run']:3d}  {d['kind']:6s}  {d['points']}  error: {r['error']}")
             continue
         t2 = f"{r['time_to_2mm_s']:.1f}" if r["time_to_2mm_s"] is not None else "-"
-        lines.append(f"{d['run']:3d}  {d['kind']:6s}  {d['points']}  {d['stream']:7s}  {d['latency_ticks']:3d}  "
-                     f"{1e3 * d['robot_lag']:6.0f}  {d['scale']:5.2f}  {d['stiffness']:5.2f}  "
-                     f"{r['tail_cd_mm']:10.2f}  {t2:>8s}  {r['gated_fraction']:5.2f}  "
-                     f"{r['tail_median_speed_mm_s']:10.2f}  {r['tail_grasp_drift_mm']:8.2f}  "
-                     f"{'ok' if r['success'] else 'FAIL'}{' RUNAWAY' if r['runaway'] else ''}")
+        lines.append(
+            f"{d['run']:3d}  {d['kind']:6s}  {d['points']}  {d['stream']:7s}  "
+            f"{d['latency_ticks']:3d}  "
+            f"{1e3 * d['robot_lag']:6.0f}  {d['scale']:5.2f}  {d['stiffness']:5.2f}  "
+            f"{r['tail_cd_mm']:10.2f}  {t2:>8s}  {r['gated_fraction']:5.2f}  "
+            f"{r['tail_median_speed_mm_s']:10.2f}  {r['tail_grasp_drift_mm']:8.2f}  "
+            f"{'ok' if r['success'] else 'FAIL'}{' RUNAWAY' if r['runaway'] else ''}"
+        )
     lines.append("")
     lines.append("condition  value      runs  success  median_tail_CD_mm")
     for name, value, n, rate, cd in by_condition(records):
@@ -152,11 +175,14 @@ def format_tables(summary: dict, records: list[dict]) -> str:
     s = summary
     bp = s["success_rate_by_points"]
     lines.append("")
-    lines.append(f"success {100 * s['success_rate']:.0f}% of {s['runs']} (1 point: {_pct(bp['1'])}, 2: "
-                 f"{_pct(bp['2'])}, 3: {_pct(bp['3'])}); runaways {s['runaways']}; tail CD (noise-free) median "
-                 f"{_num(s['median_tail_cd_mm'])} mm, p90 {_num(s['p90_tail_cd_mm'])} mm; gated "
-                 f"{100 * (s['gated_fraction_clean'] or 0):.1f}% of ticks; tail speed of successful runs "
-                 f"{_num(s['median_tail_speed_success_mm_s'])} mm/s")
+    lines.append(
+        f"success {100 * s['success_rate']:.0f}% of {s['runs']} (1 point: {_pct(bp['1'])}, 2: "
+        f"{_pct(bp['2'])}, 3: {_pct(bp['3'])}); runaways {s['runaways']}; tail CD (noise-free) "
+        "median "
+        f"{_num(s['median_tail_cd_mm'])} mm, p90 {_num(s['p90_tail_cd_mm'])} mm; gated "
+        f"{100 * (s['gated_fraction_clean'] or 0):.1f}% of ticks; tail speed of successful runs "
+        f"{_num(s['median_tail_speed_success_mm_s'])} mm/s"
+    )
     return "\n".join(lines)
 
 
@@ -173,8 +199,9 @@ def _worker(job):
     return run_one(draw, values)
 
 
-def run_sweep(runs: int, seed: int, duration: float, servo_values: dict, workers: int = 2,
-              progress=None) -> tuple[dict, list[dict]]:
+def run_sweep(
+    runs: int, seed: int, duration: float, servo_values: dict, workers: int = 2, progress=None
+) -> tuple[dict, list[dict]]:
     """Run `runs` randomized cells (in `workers` processes); returns (summary, records by run)."""
     draws = plan_draws(runs, seed, duration)
     jobs = [(d, servo_values) for d in draws]

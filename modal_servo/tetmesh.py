@@ -1,10 +1,12 @@
-"""Tetrahedral discretisation of a superquadric solid (METHOD.md 1).
+"""
+Tetrahedral discretisation of a superquadric solid (METHOD.md 1).
 
 Boundary nodes sit on a latitude/longitude grid (so each carries its parametric coordinates);
 interior nodes fill nested inner shells on golden-spiral directions so that the node count hits
 the requested target exactly. Tetrahedra come from a Delaunay triangulation in the normalised
 (unit) space of the superquadric, which an affine scaling maps to a valid mesh of the solid.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -51,12 +53,18 @@ def superquadric_tetmesh(shape: Superquadric, node_count: int) -> TetMesh:
     sigma = -np.pi + 2 * np.pi * np.arange(n_lon) / n_lon
     zz, ss = np.meshgrid(zeta, sigma, indexing="ij")
     coords = np.concatenate(
-        [np.array([[-np.pi / 2, 0.0]]), np.stack([zz.ravel(), ss.ravel()], 1), np.array([[np.pi / 2, 0.0]])]
+        [
+            np.array([[-np.pi / 2, 0.0]]),
+            np.stack([zz.ravel(), ss.ravel()], 1),
+            np.array([[np.pi / 2, 0.0]]),
+        ]
     )
     surface = shape.surface(coords[:, 0], coords[:, 1])
     n_interior = node_count - len(coords)
     if n_interior < 1:
-        raise ValueError(f"graph.node_count {node_count} too small for a surface grid of {len(coords)} nodes")
+        raise ValueError(
+            f"graph.node_count {node_count} too small for a surface grid of {len(coords)} nodes"
+        )
 
     # interior: centre plus shells at radii 1/(S+1) .. S/(S+1), counts ~ radius^2
     n_shells = max(1, int(round((n_interior / max(n_lat * n_lon, 1)) ** 0.5 * 1.5)))
@@ -96,7 +104,10 @@ def _surface_grid_edges(n_lat: int, n_lon: int) -> np.ndarray:
 def _signed_volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
     """(E,) signed tet volumes, m^3."""
     x = nodes[tets]
-    return np.einsum("ij,ij->i", np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]), x[:, 3] - x[:, 0]) / 6.0
+    return (
+        np.einsum("ij,ij->i", np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]), x[:, 3] - x[:, 0])
+        / 6.0
+    )
 
 
 def tet_volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
@@ -107,7 +118,9 @@ def tet_volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
 def shape_function_gradients(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
     """(E, 4, 3) gradients of the four P1 shape functions of each tet, 1/m."""
     x = nodes[tets]
-    jac = np.stack([x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]], axis=1)  # (E,3,3) rows
+    jac = np.stack(
+        [x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]], axis=1
+    )  # (E,3,3) rows
     inv = np.linalg.inv(jac)  # columns: gradients of N1..N3
     g123 = np.transpose(inv, (0, 2, 1))
     g0 = -g123.sum(axis=1, keepdims=True)
@@ -116,7 +129,9 @@ def shape_function_gradients(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
 
 def boundary_faces(tets: np.ndarray) -> np.ndarray:
     """(F, 3) triangles that belong to exactly one tet, outward oriented for positive tets."""
-    faces = np.concatenate([tets[:, [1, 2, 3]], tets[:, [0, 3, 2]], tets[:, [0, 1, 3]], tets[:, [0, 2, 1]]])
+    faces = np.concatenate(
+        [tets[:, [1, 2, 3]], tets[:, [0, 3, 2]], tets[:, [0, 1, 3]], tets[:, [0, 2, 1]]]
+    )
     key = np.sort(faces, axis=1)
     _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
     return faces[counts[inverse.ravel()] == 1]

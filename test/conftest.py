@@ -1,12 +1,21 @@
-"""Shared fixtures: graphs are built once per session into a temporary cache."""
+"""
+Shared fixtures: graphs built once per session into a temporary cache, and the DDS test node.
+
+DDS stays on this host with a domain id of this test process (dds.py).
+"""
+
 import os
+import sys
 import tempfile
 
 import numpy as np
 import pytest
 
 os.environ.setdefault("MODAL_SERVO_CACHE", tempfile.mkdtemp(prefix="modal_servo_test_cache_"))
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+sys.path.insert(0, os.path.dirname(__file__))
+from dds import dds_env  # noqa: E402  (the tests' own helper module)
+
+os.environ.update({k: v for k, v in dds_env().items() if k.startswith("ROS_")})
 
 
 @pytest.fixture(scope="session")
@@ -24,9 +33,26 @@ def small_graph():
 
 
 def top_surface_cloud(graph, n, rng, bump=0.0):
-    """n points on the camera-facing half of the graph's surface (graph frame), with an optional bump."""
+    """Sample n points on the camera-facing half of the graph's surface (graph frame), bumped."""
     zeta = np.arcsin(rng.uniform(0.05, 1.0, n))
     sigma = rng.uniform(-np.pi, np.pi, n)
     pts = graph.shape.surface(zeta, sigma)
     pts[:, 2] += bump * np.cos(pts[:, 0] / graph.shape.size[0] * np.pi / 2)
     return pts
+
+
+@pytest.fixture(scope="module")
+def ros():
+    """(node, executor) of an rclpy test node in its own context, for one test module."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("modal_servo_test", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    yield node, executor
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.shutdown(context=context)

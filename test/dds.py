@@ -1,10 +1,15 @@
-"""Helpers for tests over real DDS: localhost only, a domain id per test process."""
+"""
+Helpers for tests over real DDS.
+
+Localhost only, a domain id per test process (conftest.py puts both in the environment; the `ros`
+fixture is there too).
+"""
+
 import os
 import subprocess
 import sys
 import time
 
-import pytest
 
 DOMAIN_ID = str(100 + os.getpid() % 90)
 
@@ -17,12 +22,15 @@ def dds_env():
     return env
 
 
-os.environ.update({k: v for k, v in dds_env().items() if k.startswith("ROS_")})
-
-
 def start_node(module, *args, log=None):
-    return subprocess.Popen([sys.executable, "-m", module, *args], env=dds_env(), stdout=log or subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", module, *args],
+        env=dds_env(),
+        stdout=log or subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
 
 
 def stop(proc, timeout=10):
@@ -42,20 +50,3 @@ def spin_until(executor, predicate, timeout):
         if predicate():
             return True
     return False
-
-
-@pytest.fixture(scope="module")
-def ros():
-    """(node, executor) of an rclpy test node in its own context, for one test module."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("modal_servo_test", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    yield node, executor
-    executor.shutdown()
-    node.destroy_node()
-    rclpy.shutdown(context=context)

@@ -1,10 +1,11 @@
 """bag_recorder and bag_player over real DDS; bag readers; damaged bags."""
+
 import signal
 
 import numpy as np
 import pytest
 
-from dds import ros, spin_until, start_node, stop  # noqa: F401  (sets the DDS environment)
+from dds import spin_until, start_node, stop
 
 rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import PoseStamped  # noqa: E402
@@ -14,7 +15,9 @@ from rclpy.serialization import deserialize_message  # noqa: E402
 from modal_servo.config import NODE_NAME  # noqa: E402
 from modal_servo.pointcloud import encode_xyz  # noqa: E402
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 
 
 def record(ros, tmp_path, n=40):
@@ -24,11 +27,19 @@ def record(ros, tmp_path, n=40):
     pose_pub = node.create_publisher(PoseStamped, "rec_pose", 10)
     goal_pub = node.create_publisher(type(encode_xyz(np.zeros((1, 3)))), "rec_goal", LATCHED)
     goal_pub.publish(encode_xyz(np.ones((5, 3)), "base_link"))
-    proc = start_node("modal_servo.nodes.bag_recorder", "-o", str(bag), "rec_points", "rec_pose", "rec_goal")
+    proc = start_node(
+        "modal_servo.nodes.bag_recorder", "-o", str(bag), "rec_points", "rec_pose", "rec_goal"
+    )
     sent = []
     try:
-        assert spin_until(executor, lambda: cloud_pub.get_subscription_count() > 0 and
-                          pose_pub.get_subscription_count() > 0, 30), proc.stdout.read() if proc.poll() else ""
+        assert spin_until(
+            executor,
+            lambda: cloud_pub.get_subscription_count() > 0
+            and pose_pub.get_subscription_count() > 0,
+            30,
+        ), (
+            proc.stdout.read() if proc.poll() else ""
+        )
         spin_until(executor, lambda: False, 0.5)
         rng = np.random.default_rng(0)
         for i in range(n):
@@ -58,19 +69,32 @@ def test_record_round_trip_with_rosbags_and_mcap(ros, tmp_path):
 
     bag, sent = record(ros, tmp_path)
     info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert (info["version"], info["ros_distro"], info["storage_identifier"]) == (9, "jazzy", "mcap")
+    assert (info["version"], info["ros_distro"], info["storage_identifier"]) == (
+        9,
+        "jazzy",
+        "mcap",
+    )
     with Reader(bag) as reader:
         by_topic = {}
         for conn, stamp, raw in reader.messages():
             by_topic.setdefault(conn.topic, []).append((stamp, bytes(raw)))
         types = {c.topic: c.msgtype for c in reader.connections}
         qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
-    assert types == {"/rec_points": "sensor_msgs/msg/PointCloud2", "/rec_pose": "geometry_msgs/msg/PoseStamped",
-                     "/rec_goal": "sensor_msgs/msg/PointCloud2"}
+    assert types == {
+        "/rec_points": "sensor_msgs/msg/PointCloud2",
+        "/rec_pose": "geometry_msgs/msg/PoseStamped",
+        "/rec_goal": "sensor_msgs/msg/PointCloud2",
+    }
     # the bytes DDS delivered, stored as they came: they decode to exactly the messages sent
     # (byte-wise they differ only in CDR alignment padding, which the standard leaves unspecified)
-    assert all(deserialize_message(raw, type(c)) == c for (_, raw), (c, _) in zip(by_topic["/rec_points"], sent))
-    assert all(deserialize_message(raw, type(p)) == p for (_, raw), (_, p) in zip(by_topic["/rec_pose"], sent))
+    assert all(
+        deserialize_message(raw, type(c)) == c
+        for (_, raw), (c, _) in zip(by_topic["/rec_points"], sent)
+    )
+    assert all(
+        deserialize_message(raw, type(p)) == p
+        for (_, raw), (_, p) in zip(by_topic["/rec_pose"], sent)
+    )
     assert len(by_topic["/rec_points"]) == len(by_topic["/rec_pose"]) == len(sent)
     assert len(by_topic["/rec_goal"]) == 1  # latched message recorded
     assert qos["/rec_goal"][0].durability.name == "TRANSIENT_LOCAL"  # offered QoS kept
@@ -78,24 +102,43 @@ def test_record_round_trip_with_rosbags_and_mcap(ros, tmp_path):
     assert stamps == sorted(stamps)
     with open(next(bag.glob("*.mcap")), "rb") as fh:
         mc = [(ch.topic, msg.log_time, msg.data) for _, ch, msg in make_reader(fh).iter_messages()]
-    assert sorted((t, s) for t, s, _ in mc) == sorted((t, s) for t, v in by_topic.items() for s, _ in v)
+    assert sorted((t, s) for t, s, _ in mc) == sorted(
+        (t, s) for t, v in by_topic.items() for s, _ in v
+    )
 
 
 def test_player_replays_every_message_with_latched_goal(ros, tmp_path):
     node, executor = ros
     bag, sent = record(ros, tmp_path / "rec")
     got_points, got_goal = [], []
-    node.create_subscription(type(encode_xyz(np.zeros((1, 3)))), "replayed_points", got_points.append, 100)
+    node.create_subscription(
+        type(encode_xyz(np.zeros((1, 3)))), "replayed_points", got_points.append, 100
+    )
     # --loop keeps the player (and so its latched goal) alive for the late joiner below
-    proc = start_node("modal_servo.nodes.bag_player", str(bag), "--rate", "2.0", "--delay", "30", "--loop",
-                      "--remap", "/rec_points:=/replayed_points")
+    proc = start_node(
+        "modal_servo.nodes.bag_player",
+        str(bag),
+        "--rate",
+        "2.0",
+        "--delay",
+        "30",
+        "--loop",
+        "--remap",
+        "/rec_points:=/replayed_points",
+    )
     try:
-        assert spin_until(executor, lambda: len(got_points) >= len(sent), 90), f"{len(got_points)} of {len(sent)}"
-        node.create_subscription(type(encode_xyz(np.zeros((1, 3)))), "rec_goal", got_goal.append, LATCHED)
-        assert spin_until(executor, lambda: got_goal, 20)  # late joiner still gets the latched goal
+        assert spin_until(
+            executor, lambda: len(got_points) >= len(sent), 90
+        ), f"{len(got_points)} of {len(sent)}"
+        node.create_subscription(
+            type(encode_xyz(np.zeros((1, 3)))), "rec_goal", got_goal.append, LATCHED
+        )
+        assert spin_until(
+            executor, lambda: got_goal, 20
+        )  # late joiner still gets the latched goal
     finally:
         stop(proc)
-    assert got_points[:len(sent)] == [c for c, _ in sent]  # same messages, same order
+    assert got_points[: len(sent)] == [c for c, _ in sent]  # same messages, same order
 
 
 def test_player_pause_resume_clock_topics_and_start_offset(ros, tmp_path):
@@ -111,9 +154,13 @@ def test_player_pause_resume_clock_topics_and_start_offset(ros, tmp_path):
     expected = [i for i, stamp in enumerate(recorded) if (stamp - recorded[0]) * 1e-9 >= offset]
     assert 0 < len(expected) < len(recorded)
     poses, clocks, points = [], [], []
-    subscriptions = [node.create_subscription(PoseStamped, "rec_pose", poses.append, 100),
-                     node.create_subscription(Clock, "/clock", clocks.append, 100),
-                     node.create_subscription(type(encode_xyz(np.zeros((1, 3)))), "rec_points", points.append, 100)]
+    subscriptions = [
+        node.create_subscription(PoseStamped, "rec_pose", poses.append, 100),
+        node.create_subscription(Clock, "/clock", clocks.append, 100),
+        node.create_subscription(
+            type(encode_xyz(np.zeros((1, 3)))), "rec_points", points.append, 100
+        ),
+    ]
     pause = node.create_client(Trigger, "/bag_player/pause")
     resume = node.create_client(Trigger, "/bag_player/resume")
 
@@ -123,8 +170,19 @@ def test_player_pause_resume_clock_topics_and_start_offset(ros, tmp_path):
         assert spin_until(executor, future.done, 10) and future.result().success
 
     # at a quarter of the recorded speed the poses come ~80 ms apart
-    proc = start_node("modal_servo.nodes.bag_player", str(bag), "--topics", "/rec_pose", "--clock", "--rate", "0.25",
-                      "--start-offset", str(offset), "--delay", "30")
+    proc = start_node(
+        "modal_servo.nodes.bag_player",
+        str(bag),
+        "--topics",
+        "/rec_pose",
+        "--clock",
+        "--rate",
+        "0.25",
+        "--start-offset",
+        str(offset),
+        "--delay",
+        "30",
+    )
     try:
         assert spin_until(executor, lambda: len(poses) >= 3, 60), f"{len(poses)} poses"
         call(pause)
@@ -137,14 +195,21 @@ def test_player_pause_resume_clock_topics_and_start_offset(ros, tmp_path):
         spin_until(executor, lambda: False, 0.5)
     finally:
         stop(proc)
-        for sub in subscriptions:  # the module's node is shared: leave no subscriber to later tests' topics
+        for (
+            sub
+        ) in (
+            subscriptions
+        ):  # the module's node is shared: leave no subscriber to later tests' topics
             node.destroy_subscription(sub)
         for client in (pause, resume):
             node.destroy_client(client)
-    assert [p.pose.position.x for p in poses] == [float(i) for i in expected]  # offset and order kept
+    assert [p.pose.position.x for p in poses] == [
+        float(i) for i in expected
+    ]  # offset and order kept
     assert points == []  # --topics selected the poses only
     clock_ns = np.array([c.clock.sec * 10**9 + c.clock.nanosec for c in clocks])
-    # /clock runs at its own rate (40 Hz wall, as ros2 bag play --clock), in the bag's time: from the
+    # /clock runs at its own rate (40 Hz wall, as ros2 bag play --clock), in the bag's time: from
+    # the
     # offset to the last message, never backwards (not even across the pause)
     assert len(clock_ns) > 2 * len(poses)
     assert np.all(np.diff(clock_ns) >= 0)
@@ -168,7 +233,7 @@ def test_truncated_bag_is_reported_with_what_was_recovered(ros, tmp_path):
 
 
 def test_bag_played_into_servo_node_gives_the_twists_of_offline_replay(ros, tmp_path):
-    """bag_player -> servo_node (tick_on_cloud) over DDS against `modal-servo replay --tick cloud`."""
+    """Play a bag into servo_node over DDS: the twists of `modal-servo replay`."""
     import json
     from pathlib import Path
 
@@ -183,24 +248,49 @@ def test_bag_played_into_servo_node_gives_the_twists_of_offline_replay(ros, tmp_
     values.update({"controller.tick_on_cloud": True, "autostart": True})
     params = tmp_path / "servo.yaml"
     params.write_text(dump_yaml(values))
-    # offline first: it also puts the fitted graph in the cache servo_node shares (MODAL_SERVO_CACHE).
-    # During a cold build (~1 s) servo_node holds still for the clouds that arrive, ticks an offline
+    # offline first: it also puts the fitted graph in the cache servo_node shares
+    # (MODAL_SERVO_CACHE).
+    # During a cold build (~1 s) servo_node holds still for the clouds that arrive, ticks an
+    # offline
     # replay cannot know about; from the cache the start is done before the next cloud.
     offline = replay_bag(bag, values, mode="cloud")
     ticks = []
-    node.create_subscription(String, f"/{NODE_NAME}/status",
-                             lambda m: ticks.append(json.loads(m.data)) if '"inputs"' in m.data else None, 100)
+    node.create_subscription(
+        String,
+        f"/{NODE_NAME}/status",
+        lambda m: ticks.append(json.loads(m.data)) if '"inputs"' in m.data else None,
+        100,
+    )
     # on the bag's clock: the inputs' header stamps age on /clock as they did live
-    servo = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params),
-                       "-p", "use_sim_time:=true")
+    servo = start_node(
+        "modal_servo.nodes.servo_node",
+        "--ros-args",
+        "--params-file",
+        str(params),
+        "-p",
+        "use_sim_time:=true",
+    )
     player = None
     try:
         assert spin_until(executor, lambda: node.count_publishers(f"/{NODE_NAME}/status") > 0, 60)
         # half speed: a start from the cache (tens of ms) is done before the next cloud even on a
         # loaded machine; stamps, and so the ticks, are those of the bag at any rate
-        player = start_node("modal_servo.nodes.bag_player", str(bag), "--topics", "/points", "/ee_pose",
-                            "/goal_points", "--delay", "30", "--rate", "0.5", "--clock")
-        assert spin_until(executor, lambda: player.poll() is not None, 180), "player did not finish"
+        player = start_node(
+            "modal_servo.nodes.bag_player",
+            str(bag),
+            "--topics",
+            "/points",
+            "/ee_pose",
+            "/goal_points",
+            "--delay",
+            "30",
+            "--rate",
+            "0.5",
+            "--clock",
+        )
+        assert spin_until(
+            executor, lambda: player.poll() is not None, 180
+        ), "player did not finish"
         spin_until(executor, lambda: False, 1.0)
     finally:
         stop(servo)
@@ -209,11 +299,16 @@ def test_bag_played_into_servo_node_gives_the_twists_of_offline_replay(ros, tmp_
     by_cloud = {c: (p, t) for (c, p), t in zip(offline.inputs, offline.twists)}
     assert len(ticks) >= 0.9 * len(offline.t) >= 40
     assert ticks[0]["start_inputs"] == offline.start_inputs  # started on the same cloud and pose
-    matched = [(np.array(s["twist"]), by_cloud[s["inputs"][0]][1]) for s in ticks if s["inputs"][0] in by_cloud]
+    matched = [
+        (np.array(s["twist"]), by_cloud[s["inputs"][0]][1])
+        for s in ticks
+        if s["inputs"][0] in by_cloud
+    ]
     assert len(matched) >= 0.9 * len(ticks)
     moving = sum(np.linalg.norm(t[:3]) > 1e-3 for t, _ in matched)
     assert moving >= 10
-    # the same inputs give the same twists: replayed on exactly the cloud and pose servo_node ticked
+    # the same inputs give the same twists: replayed on exactly the cloud and pose servo_node
+    # ticked
     # on (a pose delivered after the cloud that follows it in the bag makes servo_node tick on the
     # previous pose, where the one-per-cloud replay takes the newest; measured once: 3e-4 m/s)
     exact = replay_bag(bag, values, statuses=ticks)

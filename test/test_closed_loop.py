@@ -1,4 +1,5 @@
 """Closed loop in the core (no DDS) on the shipped scenarios: behaviour, not speed."""
+
 import numpy as np
 import pytest
 
@@ -6,11 +7,21 @@ from modal_servo.sim.loop import run_scenario
 from modal_servo.sim.scenario import load_scenario, scenario_names
 
 # simulated seconds per scenario: long enough to converge, short enough for CI
-DURATIONS = {"sheet_pull_right": 14, "tube_push_left": 10, "liver_1point": 12, "liver_2point": 14,
-             "liver_3point": 60, "block_push_down_right": 10, "wire_lift_forward": 14, "sheet_unreachable": 20,
-             "sheet_push_midrun": 20, "sheet_occluding_card": 14, "sheet_translate_rotate": 14,
-             "sheet_background_leak": 12, **{f"sheet_card_{f}_{side}": 14 for f in (30, 50, 70)
-                                             for side in ("far", "grasp")}}
+DURATIONS = {
+    "sheet_pull_right": 14,
+    "tube_push_left": 10,
+    "liver_1point": 12,
+    "liver_2point": 14,
+    "liver_3point": 60,
+    "block_push_down_right": 10,
+    "wire_lift_forward": 14,
+    "sheet_unreachable": 20,
+    "sheet_push_midrun": 20,
+    "sheet_occluding_card": 14,
+    "sheet_translate_rotate": 14,
+    "sheet_background_leak": 12,
+    **{f"sheet_card_{f}_{side}": 14 for f in (30, 50, 70) for side in ("far", "grasp")},
+}
 KNOWN_FAILING = {}  # scenario -> why it is expected to fail (strict xfail)
 _runs = {}
 
@@ -34,8 +45,17 @@ CARDS = [f"sheet_card_{f}_{side}" for f in (30, 50, 70) for side in ("far", "gra
 DISTURBED = {"sheet_push_midrun", "sheet_occluding_card", "sheet_background_leak", *CARDS}
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=KNOWN_FAILING[n]))
-                                  if n in KNOWN_FAILING else n for n in REACHABLE])
+@pytest.mark.parametrize(
+    "name",
+    [
+        (
+            pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=KNOWN_FAILING[n]))
+            if n in KNOWN_FAILING
+            else n
+        )
+        for n in REACHABLE
+    ],
+)
 def test_reachable_scenarios_converge_and_stay_bounded(name):
     """Feature error and Chamfer distance fall (below 50-60 % of their start) and stay bounded."""
     r = run(name)
@@ -46,7 +66,8 @@ def test_reachable_scenarios_converge_and_stay_bounded(name):
     assert cd[-5:].mean() < 0.6 * cd[0]
     assert np.nanmean(e[-10:]) < 0.5 * e[0]
     if name != "sheet_push_midrun":  # a push really deforms the object for 3 s
-        assert cd[len(cd) // 2:].max() < cd[0]
+        half = len(cd) // 2
+        assert cd[half:].max() < cd[0]
 
 
 @pytest.mark.parametrize("name", sorted(DISTURBED))
@@ -62,8 +83,12 @@ def test_sheet_reaches_the_goal_within_2mm_with_1mm_depth_noise():
 
 
 def test_three_grasp_points_reach_the_goal_with_the_local_jacobian_law():
-    """The paper's law stalls at 4.2 mm here (docs/DECISIONS.md); the scenario's local_jacobian law
-    converges under 2 mm (measured: 1.01 mm, grasp error 3.6 mm, converged after 49 s)."""
+    """
+    The paper's law stalls at 4.2 mm here (docs/DECISIONS.md).
+
+    The scenario's local_jacobian law converges under 2 mm (measured: 1.01 mm, grasp error 3.6 mm,
+    converged after 49 s).
+    """
     r = run("liver_3point")
     assert load_scenario("liver_3point").servo["controller.law"] == "local_jacobian"
     assert r.final_mean_cd_mm < 2.5
@@ -73,8 +98,11 @@ def test_three_grasp_points_reach_the_goal_with_the_local_jacobian_law():
 def test_unreachable_goal_stays_bounded_and_comes_to_rest():
     h = run("sheet_unreachable").history
     grasp = np.asarray(h["grasp"])
-    tail = grasp[len(grasp) // 2:]
-    assert np.linalg.norm(tail - tail[0], axis=1).max() < 0.01  # bounded: within 1 cm over the last 10 s
+    half = len(grasp) // 2
+    tail = grasp[half:]
+    assert (
+        np.linalg.norm(tail - tail[0], axis=1).max() < 0.01
+    )  # bounded: within 1 cm over the last 10 s
     net_speed = np.linalg.norm(tail[-1] - tail[0]) / (len(tail) / 15.0)
     assert net_speed < 1e-3  # mean velocity goes to zero (m/s)
     assert np.isfinite(h["cd_mm"]).all()
@@ -87,7 +115,9 @@ def test_commands_are_finite_and_within_the_speed_limit(name):
     assert np.isfinite(speed).all() and speed.max() <= 0.02 + 1e-12
     theta_lo, theta_hi = np.asarray(h["theta_min"]), np.asarray(h["theta_max"])
     ok = np.isfinite(theta_lo)
-    assert (theta_lo[ok] >= 0.05).all() and (theta_hi[ok] <= 20.0).all()  # projection holds under noise
+    assert (theta_lo[ok] >= 0.05).all() and (
+        theta_hi[ok] <= 20.0
+    ).all()  # projection holds under noise
 
 
 def test_modal_beats_cartesian_under_random_resampling():
@@ -99,14 +129,22 @@ def test_modal_beats_cartesian_under_random_resampling():
         sc = load_scenario("liver_1point")
         sc.camera = {**sc.camera, **SAMPLING_CAMERA, "sample_count": 20}
         sc.duration = 12
-        finals[controller] = run_scenario(sc, dict(SIM_GRAPH), controller=controller).summary()["final_true_cd_mm"]
+        finals[controller] = run_scenario(sc, dict(SIM_GRAPH), controller=controller).summary()[
+            "final_true_cd_mm"
+        ]
     assert finals["modal"] < finals["cartesian"]
 
 
-@pytest.mark.parametrize("name, start, end", [("sheet_occluding_card", 4.0, 8.0), ("sheet_background_leak", 5.0, 8.0)])
+@pytest.mark.parametrize(
+    "name, start, end", [("sheet_occluding_card", 4.0, 8.0), ("sheet_background_leak", 5.0, 8.0)]
+)
 def test_gate_holds_still_through_artifacts(name, start, end):
-    """With the gate (default) the grasp moves at most 3 mm while the card covers half of the sheet
-    or background points leak in; the paper's loop (gate off) follows the artifact."""
+    """
+    Hold still through occluding cards and background leaks with the gate (the default).
+
+    The grasp moves at most 3 mm while the card covers half of the sheet or background points
+    leak in; the paper's loop (gate off) follows the artifact.
+    """
     h = run(name).history
     t = np.asarray(h["t"])
     grasp = np.asarray(h["grasp"])
@@ -118,14 +156,17 @@ def test_gate_holds_still_through_artifacts(name, start, end):
     sc.duration = end + 0.5
     off = run_scenario(sc, {"gate.enabled": False}).history
     g_off = np.asarray(off["grasp"])
-    moved_off = np.linalg.norm(g_off[during[:len(g_off)]] - g_off[i0], axis=1).max()
+    moved_off = np.linalg.norm(g_off[during[: len(g_off)]] - g_off[i0], axis=1).max()
     assert moved_off > 0.003  # the artifact does drive the ungated loop
 
 
 @pytest.mark.parametrize("name", CARDS)
 def test_cards_over_30_to_70_percent_hold_still_and_end_where_undisturbed(name):
-    """Issue 8: grasp within 3 mm of where it was when the card came (4 s to 8 s); final CD
-    within 1.1x of the undisturbed run (+0.3 mm for single-run noise)."""
+    """
+    Issue 8: grasp within 3 mm of where it was when the card came (4 s to 8 s).
+
+    Final CD within 1.1x of the undisturbed run (+0.3 mm for single-run noise).
+    """
     h = run(name).history
     t = np.asarray(h["t"])
     grasp = np.asarray(h["grasp"])

@@ -1,4 +1,5 @@
 """The conditioning measurement: the demo's goal is seen and the paper's law converges to it."""
+
 import numpy as np
 import pytest
 

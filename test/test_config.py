@@ -1,6 +1,13 @@
 import pytest
 
-from modal_servo.config import PARAMETERS, ConfigError, ServoConfig, config_dir, load_yaml, validate
+from modal_servo.config import (
+    PARAMETERS,
+    ConfigError,
+    ServoConfig,
+    config_dir,
+    load_yaml,
+    validate,
+)
 
 
 def test_shipped_servo_yaml_lists_every_parameter_with_its_default():
@@ -10,16 +17,19 @@ def test_shipped_servo_yaml_lists_every_parameter_with_its_default():
         assert values[p.name] == p.default, p.name
 
 
-@pytest.mark.parametrize("values, name", [
-    ({"controller.k_s": -1.0}, "controller.k_s"),
-    ({"controller.rate_hz": "fast"}, "controller.rate_hz"),
-    ({"graph.node_count": 10.5}, "graph.node_count"),
-    ({"graph.size": [0.1, 0.1]}, "graph.size"),
-    ({"features.normalize": "mean"}, "features.normalize"),
-    ({"twist_stamped": 1}, "twist_stamped"),
-    ({"safety.max_linear_speed": float("nan")}, "safety.max_linear_speed"),
-    ({"no.such.parameter": 1}, "no.such.parameter"),
-])
+@pytest.mark.parametrize(
+    "values, name",
+    [
+        ({"controller.k_s": -1.0}, "controller.k_s"),
+        ({"controller.rate_hz": "fast"}, "controller.rate_hz"),
+        ({"graph.node_count": 10.5}, "graph.node_count"),
+        ({"graph.size": [0.1, 0.1]}, "graph.size"),
+        ({"features.normalize": "mean"}, "features.normalize"),
+        ({"twist_stamped": 1}, "twist_stamped"),
+        ({"safety.max_linear_speed": float("nan")}, "safety.max_linear_speed"),
+        ({"no.such.parameter": 1}, "no.such.parameter"),
+    ],
+)
 def test_bad_values_name_the_parameter(values, name):
     with pytest.raises(ConfigError, match=name.replace(".", r"\.")):
         validate(values)
@@ -27,8 +37,10 @@ def test_bad_values_name_the_parameter(values, name):
 
 def test_nested_yaml_and_inf(tmp_path):
     path = tmp_path / "p.yaml"
-    path.write_text("servo_node:\n  ros__parameters:\n    propagation: {r_s_running: .inf}\n"
-                    "    controller: {k_s: 0.5}\n    graph: {mode_indices: [1, 2, 3, 5, 6]}\n")
+    path.write_text(
+        "servo_node:\n  ros__parameters:\n    propagation: {r_s_running: .inf}\n"
+        "    controller: {k_s: 0.5}\n    graph: {mode_indices: [1, 2, 3, 5, 6]}\n"
+    )
     cfg = ServoConfig.from_values(load_yaml(path))
     assert cfg.propagation.r_s_running == float("inf") and cfg.gains.k_s == 0.5
     assert cfg.graph.mode_numbers == (1, 2, 3, 5, 6)

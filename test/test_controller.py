@@ -1,4 +1,9 @@
-"""The control laws on a synthetic linear plant: the paper's law and controller.law = calibrated."""
+"""
+The control laws on a synthetic linear plant.
+
+The paper's law and controller.law = calibrated.
+"""
+
 import numpy as np
 
 from modal_servo.controller import AdaptiveRobustController, ControllerGains, LoopCalibration
@@ -7,7 +12,11 @@ M, K = 9, 1  # features, grasp points
 
 
 def plant(rng):
-    """(H (3k, m), A (m,), J (m, 3k)): the model's inversion and a true Jacobian 0.3x the model's."""
+    """
+    (H (3k, m), A (m,), J (m, 3k)).
+
+    The model's inversion and a true Jacobian 0.3x the model's.
+    """
     H = rng.normal(0, 1, (3 * K, M))
     A = np.r_[np.ones(6), 1.0 + rng.uniform(0, 3, M - 6)]
     J = 0.3 * (H / A).T
@@ -15,13 +24,23 @@ def plant(rng):
 
 
 def law(H, A, s_star, calibrated=True, **kw):
-    return AdaptiveRobustController(H, A, s_star, ControllerGains(k_s=0.1, k_d=0.1), 15.0, 0.02,
-                                    calibration=LoopCalibration(**kw) if calibrated else None)
+    return AdaptiveRobustController(
+        H,
+        A,
+        s_star,
+        ControllerGains(k_s=0.1, k_d=0.1),
+        15.0,
+        0.02,
+        calibration=LoopCalibration(**kw) if calibrated else None,
+    )
 
 
 def test_calibrated_gain_does_not_depend_on_the_graphs_mass():
-    """A graph of other mass scales the modes, hence H and the features, by one factor c: the
-    calibrated command is the same, the paper's changes by c^2."""
+    """
+    A graph of other mass scales the modes, hence H and the features, by one factor c.
+
+    The calibrated command is the same, the paper's changes by c^2.
+    """
     rng = np.random.default_rng(0)
     H, A, _ = plant(rng)
     e = rng.normal(0, 1e-3, M)

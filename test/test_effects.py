@@ -1,4 +1,9 @@
-"""What the randomized cells add: point streams, cloud latency, robot lag and gain, grasps anywhere."""
+"""
+What the randomized cells add.
+
+Point streams, cloud latency, robot lag and gain, grasps anywhere.
+"""
+
 import numpy as np
 import pytest
 
@@ -46,9 +51,17 @@ def test_robot_tracks_with_first_order_lag_and_per_axis_gain():
 
 @pytest.mark.parametrize("kind", ["sheet", "wire", "tube", "block", "liver"])
 def test_grasps_anywhere_on_the_free_part_are_disjoint_and_free(kind):
-    obj = make_object(kind, grasp_at=[[0.3, -0.2, 0.5], [0.3, 0.3, 0.5]] if kind in ("sheet", "liver", "block")
-                      else [[0.3, 0.0, 0.0]])
+    obj = make_object(
+        kind,
+        grasp_at=(
+            [[0.3, -0.2, 0.5], [0.3, 0.3, 0.5]]
+            if kind in ("sheet", "liver", "block")
+            else [[0.3, 0.0, 0.0]]
+        ),
+    )
     taken = np.concatenate(obj.grasp_groups)
     assert len(np.unique(taken)) == len(taken) and not obj.fixed[taken].any()
     assert all(len(g) > 0 for g in obj.grasp_groups)
-    np.testing.assert_allclose([obj.nodes[g].mean(axis=0) for g in obj.grasp_groups], obj.grasp_points, atol=0.02)
+    np.testing.assert_allclose(
+        [obj.nodes[g].mean(axis=0) for g in obj.grasp_groups], obj.grasp_points, atol=0.02
+    )

@@ -1,4 +1,5 @@
-"""Faults over real DDS: servo_node in its own process, fed by this test's camera and pose streams.
+"""
+Faults over real DDS: servo_node in its own process, fed by this test's camera and pose streams.
 
 One run goes through the faults in turn and checks that servo_node stops (zero twist) within the
 configured timeout plus two control periods, and moves again once the input is back:
@@ -6,6 +7,7 @@ camera stops for 2 s, pose stops for 1 s, the cloud loses 70 % of its points, th
 killed and restarted (it must hold still until ~/start), and the recorder is killed with SIGKILL
 (its bag stays readable up to the last flush). Measured times are printed (pytest -s).
 """
+
 import json
 import os
 import signal
@@ -14,7 +16,7 @@ import time
 import numpy as np
 import pytest
 
-from dds import ros, spin_until, start_node, stop  # noqa: F401  (sets the DDS environment)
+from dds import spin_until, start_node, stop
 
 rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
@@ -30,22 +32,35 @@ RATE, CLOUD_TIMEOUT, POSE_TIMEOUT = 15.0, 0.5, 0.2
 
 
 class Cell:
-    """This test's camera (15 Hz) and arm pose (100 Hz) publishers, with switches for the faults."""
+    """
+    This test's camera (15 Hz) and arm pose (100 Hz) publishers.
+
+    With switches for the faults.
+    """
 
     def __init__(self, node):
         self.node, self.rng = node, np.random.default_rng(0)
         self.camera = self.pose = True
         self.keep = 1.0  # fraction of points sent
-        self.cloud_pub = node.create_publisher(type(encode_xyz(np.zeros((1, 3)))), "points", qos_profile_sensor_data)
+        self.cloud_pub = node.create_publisher(
+            type(encode_xyz(np.zeros((1, 3)))), "points", qos_profile_sensor_data
+        )
         self.pose_pub = node.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
         self.twists = []  # (monotonic s, |v|)
         self.status = {}
         node.create_subscription(Twist, "twist_cmd", self._on_twist, 10)
-        node.create_subscription(String, f"/{NODE_NAME}/status", lambda m: self.status.update(json.loads(m.data)), 10)
-        self.timers = [node.create_timer(1.0 / RATE, self._cloud), node.create_timer(0.01, self._pose)]
+        node.create_subscription(
+            String, f"/{NODE_NAME}/status", lambda m: self.status.update(json.loads(m.data)), 10
+        )
+        self.timers = [
+            node.create_timer(1.0 / RATE, self._cloud),
+            node.create_timer(0.01, self._pose),
+        ]
 
     def _on_twist(self, msg):
-        self.twists.append((time.monotonic(), float(np.linalg.norm([msg.linear.x, msg.linear.y, msg.linear.z]))))
+        self.twists.append(
+            (time.monotonic(), float(np.linalg.norm([msg.linear.x, msg.linear.y, msg.linear.z])))
+        )
 
     def _cloud(self):
         if self.camera:
@@ -89,12 +104,22 @@ def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):
     node, executor = ros
     np.save(tmp_path / "goal.npy", sheet(np.random.default_rng(1), bump=0.01))
     params = tmp_path / "servo.yaml"
-    params.write_text(dump_yaml({"goal_cloud_path": str(tmp_path / "goal.npy"), "frames.camera_frame": "camera",
-                                 "safety.cloud_timeout": CLOUD_TIMEOUT, "safety.pose_timeout": POSE_TIMEOUT,
-                                 "controller.rate_hz": RATE}))
+    params.write_text(
+        dump_yaml(
+            {
+                "goal_cloud_path": str(tmp_path / "goal.npy"),
+                "frames.camera_frame": "camera",
+                "safety.cloud_timeout": CLOUD_TIMEOUT,
+                "safety.pose_timeout": POSE_TIMEOUT,
+                "controller.rate_hz": RATE,
+            }
+        )
+    )
     cell = Cell(node)
     servo = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
-    recorder = start_node("modal_servo.nodes.bag_recorder", "-o", str(tmp_path / "bag"), "twist_cmd", "points")
+    recorder = start_node(
+        "modal_servo.nodes.bag_recorder", "-o", str(tmp_path / "bag"), "twist_cmd", "points"
+    )
     times = {}
     period = 1.0 / RATE
 
@@ -107,16 +132,23 @@ def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):
         wait(seconds)
         t_back = time.monotonic()
         switch(True)
-        assert spin_until(executor, lambda: cell.moving_since(t_back), 10), f"no motion after {name} ended"
+        assert spin_until(
+            executor, lambda: cell.moving_since(t_back), 10
+        ), f"no motion after {name} ended"
         stopped, resumed = cell.first(t, moving=False), cell.first(t_back, moving=True)
         times[name] = {"stop_s": stopped, "recover_s": resumed}
-        assert stopped <= timeout + 2 * period + 0.1, f"{name}: zero twist only after {stopped:.2f} s"
+        assert (
+            stopped <= timeout + 2 * period + 0.1
+        ), f"{name}: zero twist only after {stopped:.2f} s"
         assert cell.all_zero(t + stopped, t_back), f"{name}: moved during the fault"
 
     try:
-        assert spin_until(executor, lambda: cell.status.get("goal") and
-                          cell.status.get("holding", "").startswith("not started"), 60), \
-            f"servo_node did not come up with goal, cloud and pose: {cell.status}"
+        assert spin_until(
+            executor,
+            lambda: cell.status.get("goal")
+            and cell.status.get("holding", "").startswith("not started"),
+            60,
+        ), f"servo_node did not come up with goal, cloud and pose: {cell.status}"
         assert call(node, executor, f"/{NODE_NAME}/start").success
         assert spin_until(executor, lambda: cell.moving_since(time.monotonic() - 0.1), 10)
         wait(1.0)
@@ -124,7 +156,12 @@ def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):
         wait(1.0)
         fault("pose stops 1 s", lambda on: setattr(cell, "pose", on), 1.0, POSE_TIMEOUT)
         wait(1.0)
-        fault("70 % of the points lost for 2 s", lambda on: setattr(cell, "keep", 1.0 if on else 0.3), 2.0, 0.0)
+        fault(
+            "70 % of the points lost for 2 s",
+            lambda on: setattr(cell, "keep", 1.0 if on else 0.3),
+            2.0,
+            0.0,
+        )
         wait(2.0)
 
         t_kill = time.monotonic()
@@ -132,7 +169,9 @@ def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):
         recorder.wait(10)
         servo.send_signal(signal.SIGKILL)  # and so does the servo
         servo.wait(10)
-        servo = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
+        servo = start_node(
+            "modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params)
+        )
         assert spin_until(executor, lambda: any(w > t_kill + 0.5 for w, _ in cell.twists), 60)
         t_up = time.monotonic()
         wait(2.0)
@@ -140,7 +179,10 @@ def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):
         assert call(node, executor, f"/{NODE_NAME}/start").success
         t_start = time.monotonic()
         assert spin_until(executor, lambda: cell.moving_since(t_start), 10)
-        times["servo restarted"] = {"holding_s": time.monotonic() - t_up, "after_start_s": cell.first(t_start, True)}
+        times["servo restarted"] = {
+            "holding_s": time.monotonic() - t_up,
+            "after_start_s": cell.first(t_start, True),
+        }
     finally:
         stop(servo)
         stop(recorder)
@@ -153,7 +195,13 @@ def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):
     except BagError as exc:
         problem = str(exc)
     # flushed every second: all but the last second or so before the kill is readable
-    expected = sum(1 for w, _ in cell.twists if w < t_kill - 1.5) + int(RATE * (t_kill - 1.5 - cell.twists[0][0]))
-    times["recorder SIGKILL"] = {"recovered_messages": recovered, "expected_at_least": expected, "problem": problem}
+    expected = sum(1 for w, _ in cell.twists if w < t_kill - 1.5) + int(
+        RATE * (t_kill - 1.5 - cell.twists[0][0])
+    )
+    times["recorder SIGKILL"] = {
+        "recovered_messages": recovered,
+        "expected_at_least": expected,
+        "problem": problem,
+    }
     print("\nfault timings:", json.dumps(times, indent=1))
     assert recovered >= 0.8 * expected

@@ -1,4 +1,5 @@
 """The online feature-noise estimate behind controller.law = calibrated."""
+
 import numpy as np
 
 from modal_servo.feature_noise import FeatureNoise
@@ -21,7 +22,11 @@ def test_unknown_until_enough_samples():
 
 
 def test_a_cloud_used_twice_is_one_sample():
-    """servo_node's timer can tick twice on one cloud: repeats must not make the noise look smaller."""
+    """
+    servo_node's timer can tick twice on one cloud.
+
+    Repeats must not make the noise look smaller.
+    """
     rng = np.random.default_rng(1)
     once, twice = FeatureNoise(window=400), FeatureNoise(window=400)
     for _ in range(300):

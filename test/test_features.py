@@ -2,7 +2,12 @@ import numpy as np
 import pytest
 
 from conftest import top_surface_cloud
-from modal_servo.features import FeatureError, FeatureExtractor, PropagationParams, propagation_weights
+from modal_servo.features import (
+    FeatureError,
+    FeatureExtractor,
+    PropagationParams,
+    propagation_weights,
+)
 
 
 @pytest.fixture()
@@ -35,15 +40,23 @@ def test_features_invariant_to_point_order(paper_graph, rng):
 def test_duplicating_points_changes_nothing_with_point_normalisation(paper_graph, rng):
     cloud = top_surface_cloud(paper_graph, 200, rng, bump=0.002)
     ex = extractor(paper_graph, cloud, normalize="points")
-    np.testing.assert_allclose(ex.features(np.vstack([cloud, cloud])).s, ex.features(cloud).s, atol=1e-14)
+    np.testing.assert_allclose(
+        ex.features(np.vstack([cloud, cloud])).s, ex.features(cloud).s, atol=1e-14
+    )
     raw = extractor(paper_graph, cloud, normalize="none")
-    np.testing.assert_allclose(raw.features(np.vstack([cloud, cloud])).s, 2 * raw.features(cloud).s, rtol=1e-12)
+    np.testing.assert_allclose(
+        raw.features(np.vstack([cloud, cloud])).s, 2 * raw.features(cloud).s, rtol=1e-12
+    )
 
 
 def test_rigid_translation_moves_mainly_translation_features(paper_graph, rng):
-    """Translating the cloud by t adds exactly t/sqrt(M) to the translation features; the other
-    features move by the weighted mean of the other modes' node vectors (the view is one-sided).
-    Measured bound on the paper graph: other features change by < 25 % of the translation change."""
+    """
+    Translating the cloud by t adds exactly t/sqrt(M) to the translation features.
+
+    The other features move by the weighted mean of the other modes' node vectors (the view is
+    one-sided). Measured bound on the paper graph: other features change by < 25 % of the
+    translation change.
+    """
     cloud = top_surface_cloud(paper_graph, 300, rng, bump=0.002)
     ex = extractor(paper_graph, cloud)
     s = ex.features(cloud).s
@@ -66,9 +79,13 @@ def test_random_half_of_cloud_is_close(paper_graph, rng):
 
 
 def test_rest_shape_features_reproduce_after_resampling(paper_graph, rng):
-    """Two independent 300-point samplings of the rest surface give features closer to each other
-    than a 5 mm rigid shift of either (measured on this graph: 0.25-0.65 of it). The difference
-    is the sampling error of the mean of u_gamma, mostly in the translation features."""
+    """
+    Two independent 300-point samplings of the rest surface give nearly the same features.
+
+    Closer to each other than a 5 mm rigid shift of either (measured on this graph: 0.25-0.65 of
+    it). The difference is the sampling error of the mean of u_gamma, mostly in the translation
+    features.
+    """
     ex = extractor(paper_graph, top_surface_cloud(paper_graph, 300, rng))
     for _ in range(5):
         a_cloud = top_surface_cloud(paper_graph, 300, rng)
@@ -119,7 +136,8 @@ def test_inversion_shapes_and_rotation_rows(paper_graph, rng):
     Hbar = ex.inversion(grasp, cloud, rotation=True)
     assert H.shape == (6, 20) and Hbar.shape == (12, 20)
     np.testing.assert_allclose(Hbar.reshape(2, 6, 20)[:, :3], H.reshape(2, 3, 20))
-    # translation columns of H are the translation mode values: a rigid shift of r maps to t/sqrt(M)
+    # translation columns of H are the translation mode values: a rigid shift of r maps to
+    # t/sqrt(M)
     np.testing.assert_allclose(H[:3, :3], np.eye(3) / np.sqrt(paper_graph.spec.mass), rtol=1e-9)
     # rotation rows of the rigid rotation modes equal their uniform axis
     w = paper_graph.rotation_modes[0, :, 3:6]
@@ -134,10 +152,14 @@ def test_features_equal_the_dense_kronecker_reference(paper_graph, rng, r_s_runn
     ex = extractor(paper_graph, cloud, r_s_running=r_s_running)
     moved = cloud + [0.001, -0.0005, 0.002]
     reference = dense_reference_features(ex, moved)
-    np.testing.assert_allclose(ex.features(moved).s, reference, rtol=0, atol=1e-12 * np.abs(reference).max())
+    np.testing.assert_allclose(
+        ex.features(moved).s, reference, rtol=0, atol=1e-12 * np.abs(reference).max()
+    )
 
 
-@pytest.mark.parametrize("spec, c", [({}, 2.0), ({}, 0.05), ({"squareness": (0.5, 0.8), "node_count": 210}, 2.0)])
+@pytest.mark.parametrize(
+    "spec, c", [({}, 2.0), ({}, 0.05), ({"squareness": (0.5, 0.8), "node_count": 210}, 2.0)]
+)
 def test_factored_weights_give_the_features_of_the_weight_matrix(rng, spec, c):
     from modal_servo.graph import GraphSpec, build_graph
 
@@ -146,7 +168,11 @@ def test_factored_weights_give_the_features_of_the_weight_matrix(rng, spec, c):
     factored = extractor(graph, cloud, c=c)
     dense = extractor(graph, cloud, c=c, factored=False)
     assert factored._lattice is not None and dense._lattice is None
-    for moved in (cloud + [0.001, -0.0005, 0.002], cloud[:40] * 1.05, cloud + rng.normal(0, 0.001, cloud.shape)):
+    for moved in (
+        cloud + [0.001, -0.0005, 0.002],
+        cloud[:40] * 1.05,
+        cloud + rng.normal(0, 0.001, cloud.shape),
+    ):
         a, b = factored.features(moved), dense.features(moved)
         np.testing.assert_allclose(a.s, b.s, rtol=0, atol=1e-12 * np.abs(b.s).max())
         assert a.points_used == b.points_used and np.array_equal(a.supports, b.supports)

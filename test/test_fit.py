@@ -15,11 +15,21 @@ def sample(shape, n, rng, noise):
     return shape.surface(zeta, sigma) @ R.T + t + rng.normal(0, noise, (n, 3)), R, t
 
 
-@pytest.mark.parametrize("size, squareness", [((0.06, 0.04, 0.01), (0.3, 0.3)), ((0.04, 0.04, 0.08), (0.2, 1.0)),
-                                              ((0.05, 0.03, 0.02), (1.0, 0.6))])
+@pytest.mark.parametrize(
+    "size, squareness",
+    [
+        ((0.06, 0.04, 0.01), (0.3, 0.3)),
+        ((0.04, 0.04, 0.08), (0.2, 1.0)),
+        ((0.05, 0.03, 0.02), (1.0, 0.6)),
+    ],
+)
 def test_fit_recovers_known_parameters_from_a_noisy_cloud(size, squareness):
-    """0.5 mm noise on 800 points: size within 1.5 mm, squareness within 0.1, centre within 1 mm
-    (measured: 0.1-0.8 mm, <= 0.05, <= 0.25 mm)."""
+    """
+    0.5 mm noise on 800 points.
+
+    Size within 1.5 mm, squareness within 0.1, centre within 1 mm (measured: 0.1-0.8 mm, <= 0.05,
+    <= 0.25 mm).
+    """
     rng = np.random.default_rng(0)
     pts, R, t = sample(Superquadric(size, squareness), 800, rng, 0.0005)
     fit = fit_superquadric(pts)

@@ -1,9 +1,11 @@
-"""Hostile PointCloud2 messages and random servo states, property-based (hypothesis).
+"""
+Hostile PointCloud2 messages and random servo states, property-based (hypothesis).
 
 servo_node's own callbacks run in this process on real sensor_msgs/PointCloud2 messages (no DDS
 spin needed): whatever arrives, nothing raises, a rejected cloud never reaches the servo, a warning
 names the problem, and every command stays finite and inside the speed limits.
 """
+
 import numpy as np
 import pytest
 
@@ -24,11 +26,22 @@ FUZZ = settings(max_examples=10_000, deadline=None, suppress_health_check=list(H
 
 @pytest.fixture(scope="module")
 def node():
-    """A started ServoNode (gate off, so that only decoding and the servo's own checks stand)."""
+    """Start a ServoNode (gate off: only decoding and the servo's own checks stand)."""
     from modal_servo.nodes.servo_node import ServoNode
 
-    rclpy.init(args=["--ros-args", "-p", "frames.camera_frame:=camera", "-p", "gate.enabled:=false",
-                     "-p", "safety.pose_timeout:=60.0", "-p", "safety.cloud_timeout:=60.0"])
+    rclpy.init(
+        args=[
+            "--ros-args",
+            "-p",
+            "frames.camera_frame:=camera",
+            "-p",
+            "gate.enabled:=false",
+            "-p",
+            "safety.pose_timeout:=60.0",
+            "-p",
+            "safety.cloud_timeout:=60.0",
+        ]
+    )
     n = ServoNode()
     rng = np.random.default_rng(0)
     n.servo.set_goal(sheet(rng, bump=0.01))
@@ -45,7 +58,10 @@ def node():
     n.published, n.warnings = [], []
     n._publish_twist = lambda v: n.published.append(np.array(v, float))
     warn = n._warn_throttled
-    n._warn_throttled = lambda key, text, period=2.0: (n.warnings.append(text), warn(key, text, period))
+    n._warn_throttled = lambda key, text, period=2.0: (
+        n.warnings.append(text),
+        warn(key, text, period),
+    )
     yield n
     n.destroy_node()
     rclpy.try_shutdown()
@@ -60,8 +76,15 @@ def hostile_clouds(draw):
     names = draw(st.lists(NAMES, min_size=0, max_size=5))
     if draw(st.booleans()):
         names = ["x", "y", "z"] + names
-    fields = [PointField(name=n, offset=draw(st.integers(0, 40)), datatype=draw(DATATYPES), count=draw(st.integers(0, 3)))
-              for n in names]
+    fields = [
+        PointField(
+            name=n,
+            offset=draw(st.integers(0, 40)),
+            datatype=draw(DATATYPES),
+            count=draw(st.integers(0, 3)),
+        )
+        for n in names
+    ]
     msg = PointCloud2()
     msg.header.frame_id = draw(st.sampled_from(["camera", "camera", "camera", "base_link", ""]))
     msg.height = draw(st.sampled_from([0, 1, 1, 2, 3, 480, 10_000_000]))
@@ -69,11 +92,19 @@ def hostile_clouds(draw):
     msg.fields = fields
     msg.is_bigendian = draw(st.booleans())
     msg.point_step = draw(st.sampled_from([0, 1, 4, 12, 13, 16, 32]))
-    msg.row_step = draw(st.sampled_from([0, msg.point_step * min(msg.width, 2**20), msg.point_step * min(msg.width, 2**20) + 3,
-                                         2**31]))
+    msg.row_step = draw(
+        st.sampled_from(
+            [
+                0,
+                msg.point_step * min(msg.width, 2**20),
+                msg.point_step * min(msg.width, 2**20) + 3,
+                2**31,
+            ]
+        )
+    )
     values = draw(st.lists(st.floats(width=32, allow_nan=True, allow_infinity=True), max_size=600))
     raw = np.asarray(values, np.float32).tobytes()
-    msg.data = raw[:draw(st.integers(0, len(raw)))] if draw(st.booleans()) else raw
+    msg.data = raw[: draw(st.integers(0, len(raw)))] if draw(st.booleans()) else raw
     msg.is_dense = draw(st.booleans())
     return msg
 
@@ -86,18 +117,27 @@ def test_hostile_clouds_never_raise_and_never_reach_the_servo_when_rejected(node
     points, problem = decode_xyz(msg)
     if problem or msg.header.frame_id != "camera":
         assert node.cloud is before  # the rejected cloud never reaches the servo
-        assert len(node.warnings) == n_warn + 1 and node.warnings[-1].startswith("cloud rejected: ")
+        assert len(node.warnings) == n_warn + 1 and node.warnings[-1].startswith(
+            "cloud rejected: "
+        )
         said = node.warnings[-1]
         assert (problem and problem in said) or "frame_id" in said
     node.published.clear()
     node._control()  # a tick on whatever is stored: never raises, command bounded
     (v,) = node.published
     assert np.isfinite(v).all()
-    assert np.linalg.norm(v[:3]) <= MAX_LINEAR * (1 + 1e-9) and np.linalg.norm(v[3:]) <= MAX_ANGULAR * (1 + 1e-9)
+    assert np.linalg.norm(v[:3]) <= MAX_LINEAR * (1 + 1e-9) and np.linalg.norm(
+        v[3:]
+    ) <= MAX_ANGULAR * (1 + 1e-9)
 
 
 @FUZZ
-@given(scale=st.floats(1e3, 1e30), n=st.integers(1, 400), seed=st.integers(0, 2**16), mix=st.booleans())
+@given(
+    scale=st.floats(1e3, 1e30),
+    n=st.integers(1, 400),
+    seed=st.integers(0, 2**16),
+    mix=st.booleans(),
+)
 def test_absurd_coordinates_give_a_zero_twist_and_say_why(node, scale, n, seed, mix):
     rng = np.random.default_rng(seed)
     pts = rng.uniform(-1, 1, (n, 3)) * scale
@@ -113,13 +153,19 @@ def test_absurd_coordinates_give_a_zero_twist_and_say_why(node, scale, n, seed, 
 
 @st.composite
 def servo_states(draw):
-    values = {"controller.k_s": draw(st.floats(1e-3, 1e3)), "controller.k_d": draw(st.floats(0, 1e3)),
-              "controller.gamma": draw(st.floats(1e-3, 1e6)), "controller.k": draw(st.floats(0, 10)),
-              "controller.rotation": draw(st.booleans()), "gate.enabled": draw(st.booleans()),
-              "safety.max_linear_speed": draw(st.floats(0, 0.5)), "safety.max_angular_speed": draw(st.floats(0, 3)),
-              "frames.grasp_offset": draw(st.lists(st.floats(-0.1, 0.1), min_size=3, max_size=3)),
-              "controller.regions": draw(st.sampled_from([0, 1, 8])),
-              "controller.modal_term": draw(st.sampled_from(["always", "after_regions", "never"]))}
+    values = {
+        "controller.k_s": draw(st.floats(1e-3, 1e3)),
+        "controller.k_d": draw(st.floats(0, 1e3)),
+        "controller.gamma": draw(st.floats(1e-3, 1e6)),
+        "controller.k": draw(st.floats(0, 10)),
+        "controller.rotation": draw(st.booleans()),
+        "gate.enabled": draw(st.booleans()),
+        "safety.max_linear_speed": draw(st.floats(0, 0.5)),
+        "safety.max_angular_speed": draw(st.floats(0, 3)),
+        "frames.grasp_offset": draw(st.lists(st.floats(-0.1, 0.1), min_size=3, max_size=3)),
+        "controller.regions": draw(st.sampled_from([0, 1, 8])),
+        "controller.modal_term": draw(st.sampled_from(["always", "after_regions", "never"])),
+    }
     return values, draw(st.integers(0, 2**16)), draw(st.floats(0, 0.03)), draw(st.integers(1, 8))
 
 
@@ -145,11 +191,17 @@ def test_commands_are_finite_and_within_the_limits_in_any_state(graph, state):
         out = servo.step(sheet(rng, bump=rng.uniform(0, 0.03)), pose)
         assert np.isfinite(out.twists).all()
         # hypot: a plain norm squares 1e-160 limits into subnormals and misjudges them by 1e-6
-        assert np.hypot.reduce(out.twists[:, :3], axis=1).max() <= values["safety.max_linear_speed"] * (1 + 1e-9)
-        assert np.hypot.reduce(out.twists[:, 3:], axis=1).max() <= values["safety.max_angular_speed"] * (1 + 1e-9)
+        assert np.hypot.reduce(out.twists[:, :3], axis=1).max() <= values[
+            "safety.max_linear_speed"
+        ] * (1 + 1e-9)
+        assert np.hypot.reduce(out.twists[:, 3:], axis=1).max() <= values[
+            "safety.max_angular_speed"
+        ] * (1 + 1e-9)
         assert out.holding or values["controller.rotation"] or not out.twists[:, 3:].any()
     grasp = servo.manipulation_points(pose)[0]
-    outside = ServoConfig.from_values({**values, "safety.workspace_max": [grasp[0] - 0.01, 1.0, 1.0]})
+    outside = ServoConfig.from_values(
+        {**values, "safety.workspace_max": [grasp[0] - 0.01, 1.0, 1.0]}
+    )
     servo.apply_runtime_config(outside)
     out = servo.step(sheet(rng), pose)  # the manipulation point is now outside the box
     assert not out.twists.any() and ("workspace" in out.holding or out.holding.startswith("gated"))

@@ -20,7 +20,10 @@ def test_clean_noisy_measurements_never_gate():
     rng = np.random.default_rng(0)
     gate = warmed_gate(rng)
     for _ in range(300):
-        assert gate.check(clouds(rng, rng.integers(130, 170)), rng.normal(0, 1e-3, 6), np.zeros(6)) == ""
+        assert (
+            gate.check(clouds(rng, rng.integers(130, 170)), rng.normal(0, 1e-3, 6), np.zeros(6))
+            == ""
+        )
 
 
 def test_point_loss_gates_and_resumes_after_settling():
@@ -53,7 +56,9 @@ def test_lasting_change_is_accepted_after_max_hold():
     rng = np.random.default_rng(4)
     gate = warmed_gate(rng, max_hold=1.0)
     shifted = np.array([0.05, 0, 0, 0, 0, 0])
-    answers = [gate.check(clouds(rng), shifted + rng.normal(0, 1e-4, 6), np.zeros(6)) for _ in range(40)]
+    answers = [
+        gate.check(clouds(rng), shifted + rng.normal(0, 1e-4, 6), np.zeros(6)) for _ in range(40)
+    ]
     assert answers[0] != "" and answers[-1] == ""
     assert sum(a != "" for a in answers) >= 15  # held at least max_hold = 1 s at 15 Hz
 
@@ -65,11 +70,19 @@ def test_disabled_gate_never_holds():
 
 
 def test_a_count_that_flickers_by_nature_is_learnt_not_gated():
-    """A random 50-100 % subset every frame (a flickering mask): the count test learns the spread."""
+    """
+    A random 50-100 % subset every frame (a flickering mask).
+
+    The count test learns the spread.
+    """
     rng = np.random.default_rng(3)
     gate = MeasurementGate(GateParams(), 15.0)
-    answers = [gate.check(clouds(rng, int(300 * rng.uniform(0.5, 1.0))), rng.normal(0, 1e-3, 6), np.zeros(6))
-               for _ in range(300)]
+    answers = [
+        gate.check(
+            clouds(rng, int(300 * rng.uniform(0.5, 1.0))), rng.normal(0, 1e-3, 6), np.zeros(6)
+        )
+        for _ in range(300)
+    ]
     assert not any("point count" in a for a in answers)
 
 
@@ -77,5 +90,8 @@ def test_a_stable_count_still_gates_a_loss_of_a_third():
     rng = np.random.default_rng(4)
     gate = MeasurementGate(GateParams(), 15.0)
     for _ in range(30):
-        assert gate.check(clouds(rng, rng.integers(290, 310)), rng.normal(0, 1e-3, 6), np.zeros(6)) == ""
+        assert (
+            gate.check(clouds(rng, rng.integers(290, 310)), rng.normal(0, 1e-3, 6), np.zeros(6))
+            == ""
+        )
     assert "point count" in gate.check(clouds(rng, 200), rng.normal(0, 1e-3, 6), np.zeros(6))

@@ -14,14 +14,17 @@ def test_modes_are_m_orthonormal(paper_graph):
     Kt = phi.T @ (K @ phi)
     off = Kt - np.diag(np.diag(Kt))
     assert np.abs(off).max() < 1e-6 * g.first_elastic_eigenvalue
-    assert np.allclose(np.diag(Kt), g.eigenvalues, rtol=1e-8, atol=1e-6 * g.first_elastic_eigenvalue)
+    assert np.allclose(
+        np.diag(Kt), g.eigenvalues, rtol=1e-8, atol=1e-6 * g.first_elastic_eigenvalue
+    )
 
 
 def test_exactly_six_near_zero_eigenvalues(paper_graph):
     g = paper_graph
     K, M = assemble_stiffness_mass(g.mesh, g.spec.young_modulus, g.spec.poisson_ratio, g.spec.mass)
-    vals = eigsh(K, k=10, M=M, sigma=-1e-2 * g.first_elastic_eigenvalue, which="LM",
-                 v0=np.ones(K.shape[0]))[0]
+    vals = eigsh(
+        K, k=10, M=M, sigma=-1e-2 * g.first_elastic_eigenvalue, which="LM", v0=np.ones(K.shape[0])
+    )[0]
     near_zero = np.sum(np.abs(vals) < 1e-6 * g.first_elastic_eigenvalue)
     assert near_zero == 6
     assert np.all(g.eigenvalues[:6] < 1e-6 * g.first_elastic_eigenvalue)
@@ -53,15 +56,19 @@ def test_cache_gives_identical_graph(tmp_path):
 
 def test_mode_subset_selects_one_based_modes(tmp_path):
     full = build_graph(GraphSpec(node_count=120, num_modes=12), cache_dir=tmp_path)
-    sub = build_graph(GraphSpec(node_count=120, mode_indices=(1, 2, 3, 10, 12)), cache_dir=tmp_path)
+    sub = build_graph(
+        GraphSpec(node_count=120, mode_indices=(1, 2, 3, 10, 12)), cache_dir=tmp_path
+    )
     assert sub.mode_numbers == (1, 2, 3, 10, 12)
     np.testing.assert_allclose(sub.modes, full.modes[:, :, [0, 1, 2, 9, 11]])
 
 
 @pytest.mark.parametrize("squareness", [(1.0, 1.0), (0.2, 1.0), (0.2, 0.2)])
 def test_any_superquadric_builds(squareness, tmp_path):
-    g = build_graph(GraphSpec(size=(0.05, 0.03, 0.01), squareness=squareness, node_count=160, num_modes=8),
-                    cache_dir=tmp_path)
+    g = build_graph(
+        GraphSpec(size=(0.05, 0.03, 0.01), squareness=squareness, node_count=160, num_modes=8),
+        cache_dir=tmp_path,
+    )
     assert g.num_nodes == 160 and g.mesh.tets.shape[1] == 4
     assert g.first_elastic_eigenvalue > 0 and np.isfinite(g.modes).all()
 
@@ -73,21 +80,25 @@ def test_node_count_is_exact():
     for n in (210, 418, 2000):
         mesh = superquadric_tetmesh(Superquadric((0.03, 0.045, 0.0025)), n)
         assert len(mesh.nodes) == n
-        # the tets fill the solid: volume close to the ellipsoid's (polyhedral approximation from inside)
+        # the tets fill the solid: volume close to the ellipsoid's (polyhedral approximation from
+        # inside)
         vol = tet_volumes(mesh.nodes, mesh.tets).sum()
         assert 0.85 < vol / (4 / 3 * np.pi * 0.03 * 0.045 * 0.0025) <= 1.0 + 1e-9
 
 
-@pytest.mark.parametrize("bad, match", [
-    (dict(size=(0.0, 0.1, 0.1)), "graph.size"),
-    (dict(size=(0.1, -0.1, 0.1)), "graph.size"),
-    (dict(squareness=(0.0, 1.0)), "graph.squareness"),
-    (dict(squareness=(1.0, -0.5)), "graph.squareness"),
-    (dict(young_modulus=-1.0), "graph.young_modulus"),
-    (dict(poisson_ratio=0.5), "graph.poisson_ratio"),
-    (dict(mode_indices=(0, 1)), "graph.mode_indices"),
-    (dict(node_count=5), "graph.node_count"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (dict(size=(0.0, 0.1, 0.1)), "graph.size"),
+        (dict(size=(0.1, -0.1, 0.1)), "graph.size"),
+        (dict(squareness=(0.0, 1.0)), "graph.squareness"),
+        (dict(squareness=(1.0, -0.5)), "graph.squareness"),
+        (dict(young_modulus=-1.0), "graph.young_modulus"),
+        (dict(poisson_ratio=0.5), "graph.poisson_ratio"),
+        (dict(mode_indices=(0, 1)), "graph.mode_indices"),
+        (dict(node_count=5), "graph.node_count"),
+    ],
+)
 def test_degenerate_parameters_are_refused(bad, match, tmp_path):
     with pytest.raises(ValueError, match=match):
         build_graph(GraphSpec(**bad), cache_dir=tmp_path)

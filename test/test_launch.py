@@ -1,5 +1,10 @@
-"""The launch files (ros2 launch cannot run here): they are installed, compile, and, run against a
-stand-in of the launch API, start the executables, node names and parameters that exist."""
+"""
+The launch files (ros2 launch cannot run here).
+
+They are installed, compile, and, run against a stand-in of the launch API, start the executables,
+node names and parameters that exist.
+"""
+
 import ast
 import sys
 import types
@@ -33,9 +38,12 @@ def launch_api(monkeypatch):
     api = {
         "launch": {"LaunchDescription": Recorded},
         "launch.actions": {"DeclareLaunchArgument": Recorded, "OpaqueFunction": Recorded},
-        "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration,
-                                 "PathJoinSubstitution": Recorded},
-        "launch_ros": {}, "launch_ros.actions": {"Node": Recorded},
+        "launch.substitutions": {
+            "LaunchConfiguration": LaunchConfiguration,
+            "PathJoinSubstitution": Recorded,
+        },
+        "launch_ros": {},
+        "launch_ros.actions": {"Node": Recorded},
         "launch_ros.substitutions": {"FindPackageShare": Recorded},
     }
     for name, attrs in api.items():
@@ -45,16 +53,21 @@ def launch_api(monkeypatch):
 
 
 def run(file, **given):
-    """The nodes a launch file starts with the launch arguments `given` (others at their defaults)."""
+    """Return the nodes a launch file starts with the arguments `given` (others: defaults)."""
     namespace = {"__name__": "launch_file"}
     exec(compile((LAUNCH / file).read_text(), str(LAUNCH / file), "exec"), namespace)
     description = namespace["generate_launch_description"]()
     entities = description.args[0]
-    declared = {e.kwargs.get("name", e.args[0] if e.args else None): e.kwargs["default_value"]
-                for e in entities if "default_value" in e.kwargs}
+    declared = {
+        e.kwargs.get("name", e.args[0] if e.args else None): e.kwargs["default_value"]
+        for e in entities
+        if "default_value" in e.kwargs
+    }
     assert set(given) <= set(declared), set(given) - set(declared)
-    context = {name: value if isinstance(value, str) else "/share/modal_servo/config/servo.yaml"
-               for name, value in declared.items()}
+    context = {
+        name: value if isinstance(value, str) else "/share/modal_servo/config/servo.yaml"
+        for name, value in declared.items()
+    }
     context.update(given)
     nodes = []
     for entity in entities:
@@ -64,7 +77,7 @@ def run(file, **given):
 
 
 def parameters(node):
-    """The parameter dicts a Node is given (files are paths)."""
+    """Return the parameter dicts a Node is given, merged (files are paths)."""
     out = {}
     for p in node.get("parameters", []):
         if isinstance(p, dict):
@@ -80,12 +93,22 @@ def test_launch_files_compile_and_are_installed():
 
 
 def test_servo_launch_starts_the_servo_node_with_known_parameters(launch_api):
-    executables = {e.name for e in metadata.distribution("modal_servo").entry_points
-                   if e.group == "console_scripts"}
-    nodes = run("servo.launch.py", points="/camera/object_points", camera_frame="cam",
-                camera_to_base="0.5 0 0.6 0 0 0 1", twist_stamped="true")
+    executables = {
+        e.name
+        for e in metadata.distribution("modal_servo").entry_points
+        if e.group == "console_scripts"
+    }
+    nodes = run(
+        "servo.launch.py",
+        points="/camera/object_points",
+        camera_frame="cam",
+        camera_to_base="0.5 0 0.6 0 0 0 1",
+        twist_stamped="true",
+    )
     servo = [n for n in nodes if n["package"] == "modal_servo"]
-    assert len(servo) == 1 and servo[0]["executable"] in executables and servo[0]["name"] == NODE_NAME
+    assert (
+        len(servo) == 1 and servo[0]["executable"] in executables and servo[0]["name"] == NODE_NAME
+    )
     values = parameters(servo[0])
     assert set(values) - {"use_sim_time"} <= set(PARAMETER_TABLE)
     assert values["frames.camera_to_base"] == [0.5, 0, 0.6, 0, 0, 0, 1]
@@ -105,8 +128,11 @@ def test_servo_launch_starts_the_servo_node_with_known_parameters(launch_api):
 def test_sim_demo_launch_starts_what_the_demo_starts(launch_api, tmp_path):
     from modal_servo.config import load_yaml
 
-    executables = {e.name for e in metadata.distribution("modal_servo").entry_points
-                   if e.group == "console_scripts"}
+    executables = {
+        e.name
+        for e in metadata.distribution("modal_servo").entry_points
+        if e.group == "console_scripts"
+    }
     nodes = run("sim_demo.launch.py", bag=str(tmp_path / "bag"))
     assert [n["executable"] for n in nodes] == ["sim_cell", "servo_node", "bag_recorder"]
     assert all(n["package"] == "modal_servo" and n["executable"] in executables for n in nodes)

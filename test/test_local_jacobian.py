@@ -1,6 +1,10 @@
-"""controller.law = local_jacobian on a synthetic plant: where the paper's law is slow in one
-direction, probing and Gauss-Newton reach the goal; the probe design, the Jacobian fit and the
-safety fall-back."""
+"""
+controller.law = local_jacobian on a synthetic plant.
+
+Where the paper's law is slow in one direction, probing and Gauss-Newton reach the goal; the probe
+design, the Jacobian fit and the safety fall-back.
+"""
+
 import numpy as np
 import pytest
 
@@ -12,8 +16,12 @@ K = 2  # manipulation points: 6 axes
 
 
 def plant(seed=0, m=10, weak=0.01):
-    """Features s(x) = J0 x + 0.005 sin(B x) / 20 of grasp positions x (6,), in features per metre, and a
-    paper-law H = J0^T: its closed-loop rates are J0's squared singular values (1 ... weak^2)."""
+    """
+    Return features s(x) = J0 x + 0.005 sin(B x) / 20 of grasp positions x (6,), per metre.
+
+    And a paper-law H = J0^T: its closed-loop rates are J0's squared singular values (1 ...
+    weak^2).
+    """
     rng = np.random.default_rng(seed)
     U = np.linalg.qr(rng.normal(size=(m, 6)))[0]
     V = np.linalg.qr(rng.normal(size=(6, 6)))[0]
@@ -27,8 +35,11 @@ def plant(seed=0, m=10, weak=0.01):
 
 
 def run(controller, features, x0, seconds, noise=0.0, seed=1, trace=None):
-    """Integrate the applied commands like a velocity-controlled arm; returns the final x (6,).
-    trace: a list that gets (phase, x, base_cost) each tick."""
+    """
+    Integrate the applied commands like a velocity-controlled arm; returns the final x (6,).
+
+    trace: a list that gets (phase, x, base_cost) each tick.
+    """
     rng = np.random.default_rng(seed)
     x = x0.copy()
     for _ in range(int(seconds * RATE)):
@@ -43,8 +54,16 @@ def run(controller, features, x0, seconds, noise=0.0, seed=1, trace=None):
 
 
 def make(law, features, x_goal, J0, **params):
-    args = (J0.T, np.ones(J0.shape[0]), features(x_goal), ControllerGains(k_s=4.0, k_d=0.4), RATE, 0.02, 0.2,
-            ConvergenceRule(rel_tol=0.01))
+    args = (
+        J0.T,
+        np.ones(J0.shape[0]),
+        features(x_goal),
+        ControllerGains(k_s=4.0, k_d=0.4),
+        RATE,
+        0.02,
+        0.2,
+        ConvergenceRule(rel_tol=0.01),
+    )
     if law == "paper":
         return AdaptiveRobustController(*args)
     return LocalJacobianController(*args, params=LocalJacobianParams(**params))
@@ -67,7 +86,9 @@ def test_probing_measures_the_jacobian_where_the_points_are():
     while ctl.phase in ("paper", "probe"):
         x = run(ctl, features, x, 1.0 / RATE)
     h = 1e-6
-    J_true = np.array([(features(ctl.base + h * e) - features(ctl.base - h * e)) / (2 * h) for e in np.eye(6)]).T
+    J_true = np.array(
+        [(features(ctl.base + h * e) - features(ctl.base - h * e)) / (2 * h) for e in np.eye(6)]
+    ).T
     # two-level design at +-2 mm: the curvature of sin(B x) leaves a small bias
     assert ctl.phase == "step" and np.linalg.norm(ctl.J - J_true) < 0.01 * np.linalg.norm(J_true)
 
@@ -94,10 +115,18 @@ def test_no_point_goes_beyond_max_travel_and_it_still_converges():
     ctl = make("local", features, np.zeros(6), J0, max_travel=0.005)
     trace = []
     run(ctl, features, 0.02 * V[-1], 60.0, trace=trace)
-    travel = [np.linalg.norm((x - ctl.origin).reshape(-1, 3), axis=1).max() for phase, x, _ in trace
-              if phase != "paper"]
-    assert ctl.phase == "done" and np.linalg.norm((ctl.base - ctl.origin).reshape(-1, 3), axis=1).max() <= 0.005
-    assert max(travel) <= 0.005 + np.sqrt(3) * ctl.params.probe_step + 1e-4  # probe poses around a base
+    travel = [
+        np.linalg.norm((x - ctl.origin).reshape(-1, 3), axis=1).max()
+        for phase, x, _ in trace
+        if phase != "paper"
+    ]
+    assert (
+        ctl.phase == "done"
+        and np.linalg.norm((ctl.base - ctl.origin).reshape(-1, 3), axis=1).max() <= 0.005
+    )
+    assert (
+        max(travel) <= 0.005 + np.sqrt(3) * ctl.params.probe_step + 1e-4
+    )  # probe poses around a base
 
 
 def test_a_disturbance_after_convergence_starts_over_with_the_paper_law():
@@ -117,14 +146,17 @@ def test_an_arm_that_does_not_move_gets_finite_commands_and_ends_holding():
     x = np.full(6, 0.01)
     for _ in range(int(75 * RATE)):  # every probe pose times out (3 s each), J fits to zero
         v = ctl.step(features(x), grasp=x).v
-        assert np.isfinite(v).all() and np.linalg.norm(v.reshape(-1, 3), axis=1).max() <= 0.02 + 1e-12
+        assert (
+            np.isfinite(v).all() and np.linalg.norm(v.reshape(-1, 3), axis=1).max() <= 0.02 + 1e-12
+        )
     assert ctl.phase == "done" and ctl.state.converged
 
 
 def test_rotation_is_refused_with_the_parameter_named():
     with pytest.raises(ValueError, match="controller.rotation"):
-        LocalJacobianController(np.zeros((6, 4)), np.ones(4), np.zeros(4), ControllerGains(), RATE,
-                                rotation=True)
+        LocalJacobianController(
+            np.zeros((6, 4)), np.ones(4), np.zeros(4), ControllerGains(), RATE, rotation=True
+        )
 
 
 def test_it_needs_the_manipulation_points():

@@ -1,10 +1,13 @@
-"""servo_node's ~/start runs the graph fit and build in a worker process: the ticks (zero twists)
-go on meanwhile, the service answers once the servo runs, ~/stop drops a start in progress, and a
-worker that dies fails that start only.
+"""
+servo_node's ~/start runs the graph fit and build in a worker process.
+
+The ticks (zero twists) go on meanwhile, the service answers once the servo runs, ~/stop drops a
+start in progress, and a worker that dies fails that start only.
 
 A ServoNode and a test node share a SingleThreadedExecutor; the worker's prepare_start is slowed
 down so that a blocked executor would show as a gap in the twists.
 """
+
 import os
 import signal
 import threading
@@ -20,7 +23,6 @@ from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-import dds  # noqa: E402,F401  (localhost DDS, own domain id)
 from modal_servo.config import NODE_NAME  # noqa: E402
 from modal_servo.pointcloud import encode_xyz  # noqa: E402
 from clouds import sheet  # noqa: E402
@@ -30,7 +32,7 @@ SLOW_START_S = 1.5
 
 
 def slow_prepare(servo, *args):
-    """Runs in the worker process (pickled by name, so at module level)."""
+    """Prepare slowly, in the worker process (pickled by name, so at module level)."""
     time.sleep(SLOW_START_S)
     return servo.prepare_start(*args)
 
@@ -40,7 +42,15 @@ def cell():
     """(servo node, test node, executor, twists [(t, |v|)], publish_inputs())."""
     from modal_servo.nodes.servo_node import ServoNode
 
-    rclpy.init(args=["--ros-args", "-p", "frames.camera_frame:=camera", "-p", "controller.stop_on_convergence:=false"])
+    rclpy.init(
+        args=[
+            "--ros-args",
+            "-p",
+            "frames.camera_frame:=camera",
+            "-p",
+            "controller.stop_on_convergence:=false",
+        ]
+    )
     servo = ServoNode()
     rng = np.random.default_rng(0)
     servo.servo.set_goal(sheet(rng, bump=0.01))
@@ -50,8 +60,14 @@ def cell():
     executor.add_node(servo)
     executor.add_node(test)
     twists = []
-    test.create_subscription(Twist, "twist_cmd", lambda m: twists.append(
-        (time.monotonic(), np.linalg.norm([m.linear.x, m.linear.y, m.linear.z]))), 100)
+    test.create_subscription(
+        Twist,
+        "twist_cmd",
+        lambda m: twists.append(
+            (time.monotonic(), np.linalg.norm([m.linear.x, m.linear.y, m.linear.z]))
+        ),
+        100,
+    )
     cloud_pub = test.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
     pose_pub = test.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
     cloud = encode_xyz(sheet(rng), "camera")
@@ -115,8 +131,12 @@ def test_start_keeps_ticking_zero_twists_and_answers_when_running(cell):
     assert servo.servo.started
     during = [t for t, _ in twists if t0 <= t <= t1]
     assert len(during) >= 0.8 * SLOW_START_S * RATE, "the ticks stopped while the servo started"
-    assert max(np.diff([t0] + during + [t1])) < SLOW_START_S / 3  # a blocked executor: one 1.5 s gap
-    assert all(v == 0.0 for t, v in twists if t < t0 + SLOW_START_S)  # (a tick may commit it before the answer)
+    assert (
+        max(np.diff([t0] + during + [t1])) < SLOW_START_S / 3
+    )  # a blocked executor: one 1.5 s gap
+    assert all(
+        v == 0.0 for t, v in twists if t < t0 + SLOW_START_S
+    )  # (a tick may commit it before the answer)
     spin_for(executor, 1.0)
     assert any(v > 0.0 for t, v in twists if t > t1), "the servo never moved after starting"
 

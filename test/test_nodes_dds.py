@@ -1,11 +1,12 @@
 """servo_node over real DDS (separate processes, localhost only, own domain id)."""
+
 import struct
 import time
 
 import numpy as np
 import pytest
 
-from dds import DOMAIN_ID, ros, spin_until, start_node, stop  # noqa: F401  (sets the DDS environment)
+from dds import DOMAIN_ID, spin_until, start_node, stop
 
 rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
@@ -19,13 +20,16 @@ RATE = 15.0
 
 
 def padded_cloud_msg(points, big_endian=False):
-    """A real PointCloud2 with x, y, z float32 + rgb, 4 bytes of padding per point and per row."""
+    """Make a real PointCloud2: x, y, z float32 + rgb, 4 bytes of padding per point and row."""
     msg = PointCloud2()
     msg.header.frame_id = "camera"
     msg.height, msg.width = 1, len(points)
-    msg.fields = [PointField(name="x", offset=0, datatype=7, count=1), PointField(name="y", offset=4, datatype=7, count=1),
-                  PointField(name="z", offset=8, datatype=7, count=1),
-                  PointField(name="rgb", offset=12, datatype=6, count=1)]
+    msg.fields = [
+        PointField(name="x", offset=0, datatype=7, count=1),
+        PointField(name="y", offset=4, datatype=7, count=1),
+        PointField(name="z", offset=8, datatype=7, count=1),
+        PointField(name="rgb", offset=12, datatype=6, count=1),
+    ]
     msg.is_bigendian = big_endian
     msg.point_step = 20
     msg.row_step = 20 * len(points) + 4
@@ -71,14 +75,27 @@ def test_stale_cloud_gives_zero_twist_within_two_periods(ros, tmp_path):
     node, executor = ros
     goal = tmp_path / "goal.npy"
     np.save(goal, sheet_points(shift=0.02))
-    params = write_params(tmp_path, **{"goal_cloud_path": str(goal), "autostart": True,
-                                       "safety.cloud_timeout": 0.3, "safety.pose_timeout": 0.3,
-                                       "frames.camera_to_base": [0.0, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0],
-                                       "controller.stop_on_convergence": False})
+    params = write_params(
+        tmp_path,
+        **{
+            "goal_cloud_path": str(goal),
+            "autostart": True,
+            "safety.cloud_timeout": 0.3,
+            "safety.pose_timeout": 0.3,
+            "frames.camera_to_base": [0.0, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0],
+            "controller.stop_on_convergence": False,
+        },
+    )
     proc = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
     twists = []
-    sub = node.create_subscription(Twist, "twist_cmd", lambda m: twists.append(
-        (time.monotonic(), np.array([m.linear.x, m.linear.y, m.linear.z]))), 50)
+    sub = node.create_subscription(
+        Twist,
+        "twist_cmd",
+        lambda m: twists.append(
+            (time.monotonic(), np.array([m.linear.x, m.linear.y, m.linear.z]))
+        ),
+        50,
+    )
     cloud_pub = node.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
     pose_pub = node.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
     # camera 0.5 m above the sheet looking down: flip y and z into the camera frame
@@ -117,12 +134,18 @@ def test_stale_cloud_gives_zero_twist_within_two_periods(ros, tmp_path):
         node.destroy_publisher(pose_pub)
 
 
-@pytest.mark.parametrize("bad, name", [
-    ({"controller.k_s": -1.0}, "controller.k_s"),
-    ({"graph.pose_mode": "banana"}, "graph.pose_mode"),
-    ({"safety.workspace_min": [1.0, 0.0, 0.0], "safety.workspace_max": [0.0, 1.0, 1.0]}, "safety.workspace_min"),
-    ({"graph.size": [0.03, 0.0, 0.01]}, "graph.size"),
-])
+@pytest.mark.parametrize(
+    "bad, name",
+    [
+        ({"controller.k_s": -1.0}, "controller.k_s"),
+        ({"graph.pose_mode": "banana"}, "graph.pose_mode"),
+        (
+            {"safety.workspace_min": [1.0, 0.0, 0.0], "safety.workspace_max": [0.0, 1.0, 1.0]},
+            "safety.workspace_min",
+        ),
+        ({"graph.size": [0.03, 0.0, 0.01]}, "graph.size"),
+    ],
+)
 def test_bad_parameter_file_fails_naming_the_parameter(tmp_path, bad, name):
     params = write_params(tmp_path, **bad)
     proc = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
@@ -135,8 +158,12 @@ def test_bad_parameter_file_fails_naming_the_parameter(tmp_path, bad, name):
 
 
 def test_demo_over_dds_matches_the_core_loop(tmp_path):
-    """sim_cell + servo_node + bag_recorder as processes reach the core loop's Chamfer distance
-    within 1.0 mm (both: per-pixel mean of the last 10 frames vs the goal cloud)."""
+    """
+    Reach the core loop's Chamfer distance with the nodes as processes, within 1.0 mm.
+
+    sim_cell, servo_node and bag_recorder; both CDs: per-pixel mean of the last 10 frames vs the
+    goal cloud.
+    """
     import json
     import subprocess
     import sys
@@ -147,13 +174,38 @@ def test_demo_over_dds_matches_the_core_loop(tmp_path):
 
     out = tmp_path / "demo.json"
     bag = tmp_path / "bag"
-    proc = subprocess.run([sys.executable, "-m", "modal_servo", "demo", "--duration", "12", "--json", str(out),
-                           "--bag", str(bag), "--domain-id", DOMAIN_ID], env=dds_env(), capture_output=True,
-                          text=True, timeout=400)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "modal_servo",
+            "demo",
+            "--duration",
+            "12",
+            "--json",
+            str(out),
+            "--bag",
+            str(bag),
+            "--domain-id",
+            DOMAIN_ID,
+        ],
+        env=dds_env(),
+        capture_output=True,
+        text=True,
+        timeout=400,
+    )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     demo = json.loads(out.read_text())
-    assert set(demo) >= {"scenario", "converged", "final_cd_mm", "initial_cd_mm", "final_feature_error",
-                         "sim_time_s", "steps", "bag"}
+    assert set(demo) >= {
+        "scenario",
+        "converged",
+        "final_cd_mm",
+        "initial_cd_mm",
+        "final_feature_error",
+        "sim_time_s",
+        "steps",
+        "bag",
+    }
     sc = load_scenario("sheet_pull_right")
     sc.duration = 12
     core = run_scenario(sc, {"controller.stop_on_convergence": True})
@@ -177,12 +229,19 @@ def test_runtime_parameter_changes_are_validated_and_refused_whole(ros, tmp_path
     from rcl_interfaces.srv import GetParameters, SetParametersAtomically
 
     node, executor = ros
-    proc = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(write_params(tmp_path)))
-    set_cli = node.create_client(SetParametersAtomically, f"/{NODE_NAME}/set_parameters_atomically")
+    proc = start_node(
+        "modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(write_params(tmp_path))
+    )
+    set_cli = node.create_client(
+        SetParametersAtomically, f"/{NODE_NAME}/set_parameters_atomically"
+    )
     get_cli = node.create_client(GetParameters, f"/{NODE_NAME}/get_parameters")
 
     def double(name, value):
-        return Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+        return Parameter(
+            name=name,
+            value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value),
+        )
 
     def call(client, request):
         future = client.call_async(request)
@@ -193,11 +252,19 @@ def test_runtime_parameter_changes_are_validated_and_refused_whole(ros, tmp_path
         return call(get_cli, GetParameters.Request(names=[name])).values[0].double_value
 
     try:
-        assert spin_until(executor, lambda: set_cli.service_is_ready() and get_cli.service_is_ready(), 30)
-        ok = call(set_cli, SetParametersAtomically.Request(parameters=[double("controller.k_s", 0.2)])).result
+        assert spin_until(
+            executor, lambda: set_cli.service_is_ready() and get_cli.service_is_ready(), 30
+        )
+        ok = call(
+            set_cli, SetParametersAtomically.Request(parameters=[double("controller.k_s", 0.2)])
+        ).result
         assert ok.successful and get("controller.k_s") == 0.2
-        bad = call(set_cli, SetParametersAtomically.Request(parameters=[double("controller.k_s", 0.3),
-                                                                       double("safety.max_linear_speed", 5.0)])).result
+        bad = call(
+            set_cli,
+            SetParametersAtomically.Request(
+                parameters=[double("controller.k_s", 0.3), double("safety.max_linear_speed", 5.0)]
+            ),
+        ).result
         assert not bad.successful and "safety.max_linear_speed" in bad.reason
         assert get("controller.k_s") == 0.2  # refused whole: the valid half was not applied
     finally:
@@ -205,8 +272,12 @@ def test_runtime_parameter_changes_are_validated_and_refused_whole(ros, tmp_path
 
 
 def test_gate_holds_the_arm_still_under_a_card_over_dds(tmp_path):
-    """Issue 8 through the nodes: while servo_node reports 'gated' (card over half the sheet), the
-    recorded end-effector poses stay within 3 mm."""
+    """
+    Issue 8 through the nodes.
+
+    While servo_node reports 'gated' (card over half the sheet), the recorded end-effector poses
+    stay within 3 mm.
+    """
     import json
     import subprocess
     import sys
@@ -215,10 +286,28 @@ def test_gate_holds_the_arm_still_under_a_card_over_dds(tmp_path):
     from modal_servo.bag.io import TYPESTORE, read_messages
 
     bag = tmp_path / "bag"
-    proc = subprocess.run([sys.executable, "-m", "modal_servo", "demo", "--scenario", "sheet_card_50_far",
-                           "--duration", "10", "--bag", str(bag), "--domain-id", DOMAIN_ID,
-                           "--set", "controller.stop_on_convergence=false"], env=dds_env(), capture_output=True,
-                          text=True, timeout=400)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "modal_servo",
+            "demo",
+            "--scenario",
+            "sheet_card_50_far",
+            "--duration",
+            "10",
+            "--bag",
+            str(bag),
+            "--domain-id",
+            DOMAIN_ID,
+            "--set",
+            "controller.stop_on_convergence=false",
+        ],
+        env=dds_env(),
+        capture_output=True,
+        text=True,
+        timeout=400,
+    )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     statuses, poses = [], []
     for topic, msgtype, stamp, raw in read_messages(bag, {f"/{NODE_NAME}/status", "/ee_pose"}):
@@ -234,15 +323,21 @@ def test_gate_holds_the_arm_still_under_a_card_over_dds(tmp_path):
         run = (run if run is not None else i) if gated else None
         if run is not None and i + 1 - run > best[1] - best[0]:
             best = (run, i + 1)
-    assert best[1] - best[0] > 15, f"gated for only {best[1] - best[0]} ticks"  # ~4 s of card at 15 Hz
+    assert (
+        best[1] - best[0] > 15
+    ), f"gated for only {best[1] - best[0]} ticks"  # ~4 s of card at 15 Hz
     t0, t1 = statuses[best[0]][0], statuses[best[1] - 1][0]
     inside = [x for t, x in poses if t0 <= t <= t1]
     assert inside and max(np.linalg.norm(x - inside[0]) for x in inside) <= 0.003
 
 
 def test_travel_limit_holds_the_arm_still_and_says_why_over_dds(ros, tmp_path):
-    """An arm that follows the twists towards a goal the cloud never reaches stops once it is
-    safety.max_travel from where the servo started, and ~/status names the limit."""
+    """
+    Stop an arm that follows the twists towards a goal the cloud never reaches.
+
+    It stops once it is safety.max_travel from where the servo started, and ~/status names the
+    limit.
+    """
     import json
 
     from std_msgs.msg import String
@@ -252,8 +347,15 @@ def test_travel_limit_holds_the_arm_still_and_says_why_over_dds(ros, tmp_path):
     node, executor = ros
     goal = tmp_path / "goal.npy"
     np.save(goal, sheet_points(shift=0.03))
-    params = write_params(tmp_path, **{"goal_cloud_path": str(goal), "autostart": True, "safety.max_travel": 0.004,
-                                       "frames.camera_to_base": [0.0, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0]})
+    params = write_params(
+        tmp_path,
+        **{
+            "goal_cloud_path": str(goal),
+            "autostart": True,
+            "safety.max_travel": 0.004,
+            "frames.camera_to_base": [0.0, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0],
+        },
+    )
     proc = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
     arm = {"x": np.array([0.06, 0.0, 0.0]), "v": np.zeros(3), "t": time.monotonic()}
     statuses = []
@@ -263,15 +365,21 @@ def test_travel_limit_holds_the_arm_still_and_says_why_over_dds(ros, tmp_path):
         arm["x"] = arm["x"] + arm["v"] * (now - arm["t"])
         arm["v"], arm["t"] = np.array([m.linear.x, m.linear.y, m.linear.z]), now
 
-    subs = [node.create_subscription(Twist, "twist_cmd", on_twist, 50),
-            node.create_subscription(String, f"/{NODE_NAME}/status", lambda m: statuses.append(json.loads(m.data)), 50)]
+    subs = [
+        node.create_subscription(Twist, "twist_cmd", on_twist, 50),
+        node.create_subscription(
+            String, f"/{NODE_NAME}/status", lambda m: statuses.append(json.loads(m.data)), 50
+        ),
+    ]
     cloud_pub = node.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
     pose_pub = node.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
     cam_pts = sheet_points() * [1, -1, -1] + [0, 0, 0.5]
     start = arm["x"].copy()
     try:
         end = time.monotonic() + 40
-        while time.monotonic() < end and not any("travel limit" in s.get("holding", "") for s in statuses[-3:]):
+        while time.monotonic() < end and not any(
+            "travel limit" in s.get("holding", "") for s in statuses[-3:]
+        ):
             cloud_pub.publish(encode_xyz(cam_pts, "camera"))
             pose = PoseStamped()
             pose.header.frame_id = "base_link"
@@ -283,7 +391,9 @@ def test_travel_limit_holds_the_arm_still_and_says_why_over_dds(ros, tmp_path):
         holding = statuses[-1]["holding"] if statuses else ""
         assert "travel limit" in holding and "safety.max_travel" in holding, holding
         travelled = np.linalg.norm(arm["x"] - start)
-        assert 0.004 <= travelled <= 0.004 + 0.02 / RATE * 3  # stopped within about two periods of the limit
+        assert (
+            0.004 <= travelled <= 0.004 + 0.02 / RATE * 3
+        )  # stopped within about two periods of the limit
         spin_until(executor, lambda: False, 0.5)
         assert np.linalg.norm(arm["v"]) == 0.0  # and stays still
     finally:

@@ -1,6 +1,10 @@
-"""package.xml is valid (catkin_pkg) and its dependencies are what the code imports: every
-third-party import has a rosdep key listed, or is one of the documented keyless PyPI packages, and
-nothing listed goes unused."""
+"""
+package.xml is valid (catkin_pkg) and its dependencies are what the code imports.
+
+Every third-party import has a rosdep key listed, or is one of the documented keyless PyPI
+packages, and nothing listed goes unused.
+"""
+
 import ast
 import sys
 from pathlib import Path
@@ -11,11 +15,22 @@ catkin_pkg = pytest.importorskip("catkin_pkg.package")
 
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = {  # top-level import -> rosdep key
-    "rclpy": "rclpy", "rcl_interfaces": "rcl_interfaces", "sensor_msgs": "sensor_msgs",
-    "geometry_msgs": "geometry_msgs", "std_msgs": "std_msgs", "std_srvs": "std_srvs",
-    "diagnostic_msgs": "diagnostic_msgs", "rosgraph_msgs": "rosgraph_msgs", "tf2_ros": "tf2_ros",
-    "launch": "launch", "launch_ros": "launch_ros", "numpy": "python3-numpy", "scipy": "python3-scipy",
-    "yaml": "python3-yaml", "matplotlib": "python3-matplotlib", "open3d": "python3-open3d-pip",
+    "rclpy": "rclpy",
+    "rcl_interfaces": "rcl_interfaces",
+    "sensor_msgs": "sensor_msgs",
+    "geometry_msgs": "geometry_msgs",
+    "std_msgs": "std_msgs",
+    "std_srvs": "std_srvs",
+    "diagnostic_msgs": "diagnostic_msgs",
+    "rosgraph_msgs": "rosgraph_msgs",
+    "tf2_ros": "tf2_ros",
+    "launch": "launch",
+    "launch_ros": "launch_ros",
+    "numpy": "python3-numpy",
+    "scipy": "python3-scipy",
+    "yaml": "python3-yaml",
+    "matplotlib": "python3-matplotlib",
+    "open3d": "python3-open3d-pip",
 }
 KEYLESS = {"skfem": "scikit-fem", "mcap": "mcap", "rosbags": "rosbags"}  # PyPI only, documented
 
@@ -41,7 +56,9 @@ def test_package_xml_is_valid_and_lists_what_the_code_imports():
     assert f'version="{package.version}"' in setup
     listed = {d.name for d in package.exec_depends}
     used = imported_modules(["modal_servo", "launch"])
-    assert used <= set(KEYS) | set(KEYLESS), f"imports without a key or a note: {used - set(KEYS) - set(KEYLESS)}"
+    assert used <= set(KEYS) | set(
+        KEYLESS
+    ), f"imports without a key or a note: {used - set(KEYS) - set(KEYLESS)}"
     assert {KEYS[m] for m in used if m in KEYS} == listed
     text = (ROOT / "package.xml").read_text()
     requirements = (ROOT / "requirements.txt").read_text().split()
@@ -53,9 +70,13 @@ def test_test_dependencies_are_listed():
     package = catkin_pkg.parse_package(ROOT / "package.xml")
     listed = {d.name for d in package.test_depends}
     used = imported_modules(["test"]) - set(KEYS) - set(KEYLESS)
-    test_keys = {"pytest": "python3-pytest", "hypothesis": "python3-hypothesis",
-                 "catkin_pkg": "python3-catkin-pkg-modules", "ament_flake8": "ament_flake8",
-                 "ament_pep257": "ament_pep257"}
+    test_keys = {
+        "pytest": "python3-pytest",
+        "hypothesis": "python3-hypothesis",
+        "catkin_pkg": "python3-catkin-pkg-modules",
+        "ament_flake8": "ament_flake8",
+        "ament_pep257": "ament_pep257",
+    }
     local = {p.stem for p in (ROOT / "test").glob("*.py")}  # the tests' own helper modules
     assert used - local <= set(test_keys), used - local - set(test_keys)
     assert {test_keys[m] for m in used - local} <= listed

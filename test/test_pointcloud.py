@@ -1,4 +1,5 @@
 """PointCloud2 decoding against clouds built field by field (no DDS)."""
+
 import struct
 from types import SimpleNamespace
 
@@ -17,23 +18,48 @@ def cloud_msg(points, layout="xyz32", big=False, organized=None, pad=0, dense=Tr
     e = ">" if big else "<"
     pts = np.asarray(points, float)
     if layout == "xyz32":
-        fields, step, pack = [field("x", 0, FLOAT32), field("y", 4, FLOAT32), field("z", 8, FLOAT32)], 12, \
-            lambda p: struct.pack(e + "3f", *p)
+        fields, step, pack = (
+            [field("x", 0, FLOAT32), field("y", 4, FLOAT32), field("z", 8, FLOAT32)],
+            12,
+            lambda p: struct.pack(e + "3f", *p),
+        )
     elif layout == "xyz64_rgb":  # doubles, then packed rgb, then padding
-        fields = [field("x", 0, FLOAT64), field("y", 8, FLOAT64), field("z", 16, FLOAT64), field("rgb", 24, UINT32)]
+        fields = [
+            field("x", 0, FLOAT64),
+            field("y", 8, FLOAT64),
+            field("z", 16, FLOAT64),
+            field("rgb", 24, UINT32),
+        ]
         step, pack = 32, lambda p: struct.pack(e + "3dI4x", *p, 0x00FF8800)
     elif layout == "rgb_first":  # rgb before xyz, intensity after, odd point_step
-        fields = [field("rgb", 0, UINT32), field("x", 4, FLOAT32), field("y", 8, FLOAT32), field("z", 12, FLOAT32),
-                  field("intensity", 16, FLOAT32)]
+        fields = [
+            field("rgb", 0, UINT32),
+            field("x", 4, FLOAT32),
+            field("y", 8, FLOAT32),
+            field("z", 12, FLOAT32),
+            field("intensity", 16, FLOAT32),
+        ]
         step, pack = 21, lambda p: struct.pack(e + "I3ff1x", 7, *p, 0.5)
     elif layout == "count3":  # normals with count 3 between the coordinates
-        fields = [field("x", 0, FLOAT32), field("normal", 4, FLOAT32, 3), field("y", 16, FLOAT32),
-                  field("z", 20, FLOAT32)]
+        fields = [
+            field("x", 0, FLOAT32),
+            field("normal", 4, FLOAT32, 3),
+            field("y", 16, FLOAT32),
+            field("z", 20, FLOAT32),
+        ]
         step, pack = 24, lambda p: struct.pack(e + "f3fff", p[0], 0.0, 0.0, 1.0, p[1], p[2])
     h, w = organized if organized else (1, len(pts))
-    row = [b"".join(pack(p) for p in pts[r * w:(r + 1) * w]) + b"\0" * pad for r in range(h)]
-    return SimpleNamespace(height=h, width=w, fields=fields, is_bigendian=big, point_step=step,
-                           row_step=w * step + pad, data=b"".join(row), is_dense=dense)
+    row = [b"".join(pack(p) for p in pts[r * w:][:w]) + b"\0" * pad for r in range(h)]
+    return SimpleNamespace(
+        height=h,
+        width=w,
+        fields=fields,
+        is_bigendian=big,
+        point_step=step,
+        row_step=w * step + pad,
+        data=b"".join(row),
+        is_dense=dense,
+    )
 
 
 @pytest.fixture()
@@ -62,16 +88,19 @@ def test_organized_cloud_with_row_padding_and_nan_holes(points):
     np.testing.assert_allclose(grid[3, 5], points[23], atol=1e-6)
 
 
-@pytest.mark.parametrize("mutate, match", [
-    (lambda m: setattr(m, "fields", m.fields[:2]), "missing field"),
-    (lambda m: setattr(m.fields[0], "datatype", UINT32), "datatype"),
-    (lambda m: setattr(m, "point_step", 8), "does not fit"),
-    (lambda m: setattr(m, "row_step", 5), "row_step"),
-    (lambda m: setattr(m, "data", m.data[:-7]), "bytes"),
-    (lambda m: setattr(m, "width", 0), "zero points"),
-    (lambda m: (setattr(m, "width", 10_000_000), setattr(m, "height", 10)), "declares"),
-    (lambda m: setattr(m, "data", struct.pack("<3f", np.nan, 0, 0) * 24), "no finite"),
-])
+@pytest.mark.parametrize(
+    "mutate, match",
+    [
+        (lambda m: setattr(m, "fields", m.fields[:2]), "missing field"),
+        (lambda m: setattr(m.fields[0], "datatype", UINT32), "datatype"),
+        (lambda m: setattr(m, "point_step", 8), "does not fit"),
+        (lambda m: setattr(m, "row_step", 5), "row_step"),
+        (lambda m: setattr(m, "data", m.data[:-7]), "bytes"),
+        (lambda m: setattr(m, "width", 0), "zero points"),
+        (lambda m: (setattr(m, "width", 10_000_000), setattr(m, "height", 10)), "declares"),
+        (lambda m: setattr(m, "data", struct.pack("<3f", np.nan, 0, 0) * 24), "no finite"),
+    ],
+)
 def test_bad_messages_name_the_problem(points, mutate, match):
     msg = cloud_msg(points)
     mutate(msg)

@@ -1,4 +1,9 @@
-"""Goal-region means (regions.py): correspondence-free, and their errors point the way the object moved."""
+"""
+Goal-region means (regions.py).
+
+Correspondence-free, and their errors point the way the object moved.
+"""
+
 import numpy as np
 import pytest
 
@@ -55,12 +60,18 @@ def test_weights_favour_the_regions_near_each_grasp(goal):
 def test_stray_points_far_from_every_region_are_left_out(goal):
     regions = RegionMeans(goal, 8)
     strays = np.random.default_rng(2).uniform(0.3, 0.5, (40, 3))  # background 30-50 cm away
-    np.testing.assert_allclose(regions.means(np.vstack([goal, strays])), regions.goal_means, atol=1e-15)
+    np.testing.assert_allclose(
+        regions.means(np.vstack([goal, strays])), regions.goal_means, atol=1e-15
+    )
 
 
 def translated_object_loop(values, ticks=300):
-    """A sheet that moves rigidly with its one grasp point (the plant), servoed from 1.4 cm off its
-    goal by ShapeServo with `values`; returns |grasp - goal grasp| (m) per tick."""
+    """
+    Servo a sheet that moves rigidly with its one grasp point (the plant).
+
+    Servoed from 1.4 cm off its goal by ShapeServo with `values`; returns |grasp - goal grasp| (m)
+    per tick.
+    """
     from modal_servo.config import ServoConfig
     from modal_servo.servo import ShapeServo
 

@@ -1,4 +1,9 @@
-"""`modal-servo replay` offline: shipped sample bags, bags written like `ros2 bag record`, damaged bags."""
+"""
+`modal-servo replay` offline.
+
+Shipped sample bags, bags written like `ros2 bag record`, damaged bags.
+"""
+
 import subprocess
 import sys
 from pathlib import Path
@@ -35,47 +40,71 @@ def test_replay_reproduces_servo_node_twists_on_sample_bags(bag):
 
 def _ros2_qos_yaml(durability: str, reliability: str) -> str:
     never = "\n    sec: 9223372036\n    nsec: 854775807"
-    return (f"- history: keep_last\n  depth: 1\n  reliability: {reliability}\n  durability: {durability}\n"
-            f"  deadline:{never}\n  lifespan:{never}\n  liveliness: automatic\n"
-            f"  liveliness_lease_duration:{never}\n  avoid_ros_namespace_conventions: false")
+    return (
+        f"- history: keep_last\n  depth: 1\n  reliability: {reliability}\n  durability: "
+        f"{durability}\n"
+        f"  deadline:{never}\n  lifespan:{never}\n  liveliness: automatic\n"
+        f"  liveliness_lease_duration:{never}\n  avoid_ros_namespace_conventions: false"
+    )
 
 
 def write_ros2_bag_record_style(source: Path, target: Path, topics=INPUT_TOPICS) -> int:
-    """A bag laid out as Jazzy's `ros2 bag record -s mcap` writes it: metadata version 9 with
-    string QoS enums and ros_distro, `<name>_0.mcap` with the ros2 profile, ros2msg schemas and
-    offered_qos_profiles in the channel metadata."""
+    """
+    Write a bag laid out as Jazzy's `ros2 bag record -s mcap` writes it.
+
+    Metadata version 9 with string QoS enums and ros_distro, `<name>_0.mcap` with the ros2 profile,
+    ros2msg schemas and offered_qos_profiles in the channel metadata.
+    """
     from mcap.writer import Writer
 
     target.mkdir()
     messages = list(read_messages(source, topics=list(topics)))
     types = {t: m for t, m, _, _ in messages}
-    qos = {t: _ros2_qos_yaml("transient_local" if t.endswith("goal_points") else "volatile",
-                             "reliable" if t.endswith("goal_points") else "best_effort") for t in types}
+    qos = {
+        t: _ros2_qos_yaml(
+            "transient_local" if t.endswith("goal_points") else "volatile",
+            "reliable" if t.endswith("goal_points") else "best_effort",
+        )
+        for t in types
+    }
     name = target.name + "_0.mcap"
     with open(target / name, "wb") as fh:
         w = Writer(fh)
         w.start(profile="ros2", library="rosbag2_storage_mcap")
         channels = {}
         for topic, msgtype in types.items():
-            schema = w.register_schema(msgtype, "ros2msg", TYPESTORE.generate_msgdef(msgtype)[0].encode())
-            channels[topic] = w.register_channel(topic, "cdr", schema, {"offered_qos_profiles": qos[topic]})
+            schema = w.register_schema(
+                msgtype, "ros2msg", TYPESTORE.generate_msgdef(msgtype)[0].encode()
+            )
+            channels[topic] = w.register_channel(
+                topic, "cdr", schema, {"offered_qos_profiles": qos[topic]}
+            )
         for i, (topic, _, stamp, raw) in enumerate(messages):
-            w.add_message(channels[topic], log_time=stamp, data=bytes(raw), publish_time=stamp, sequence=i)
+            w.add_message(
+                channels[topic], log_time=stamp, data=bytes(raw), publish_time=stamp, sequence=i
+            )
         w.finish()
     t0, t1 = messages[0][2], messages[-1][2]
     counts = {t: sum(1 for m in messages if m[0] == t) for t in types}
     topic_entries = "".join(
-        f"    - topic_metadata:\n        name: {t}\n        type: {types[t]}\n        serialization_format: cdr\n"
-        f"        offered_qos_profiles:\n" + "".join(f"          {line}\n" for line in qos[t].splitlines()) +
-        f"        type_description_hash: RIHS01_{'0' * 64}\n      message_count: {counts[t]}\n" for t in types)
+        f"    - topic_metadata:\n        name: {t}\n        type: {types[t]}\n        "
+        "serialization_format: cdr\n"
+        f"        offered_qos_profiles:\n"
+        + "".join(f"          {line}\n" for line in qos[t].splitlines())
+        + f"        type_description_hash: RIHS01_{'0' * 64}\n      message_count: {counts[t]}\n"
+        for t in types
+    )
     (target / "metadata.yaml").write_text(
         "rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: mcap\n"
-        f"  duration:\n    nanoseconds: {t1 - t0}\n  starting_time:\n    nanoseconds_since_epoch: {t0}\n"
+        f"  duration:\n    nanoseconds: {t1 - t0}\n  starting_time:\n    nanoseconds_since_epoch: "
+        f"{t0}\n"
         f"  message_count: {len(messages)}\n  topics_with_message_count:\n{topic_entries}"
-        f"  compression_format: \"\"\n  compression_mode: \"\"\n  relative_file_paths:\n    - {name}\n"
-        f"  files:\n    - path: {name}\n      starting_time:\n        nanoseconds_since_epoch: {t0}\n"
+        f'  compression_format: ""\n  compression_mode: ""\n  relative_file_paths:\n    - {name}\n'
+        f"  files:\n    - path: {name}\n      starting_time:\n        nanoseconds_since_epoch: "
+        f"{t0}\n"
         f"      duration:\n        nanoseconds: {t1 - t0}\n      message_count: {len(messages)}\n"
-        "  custom_data: ~\n  ros_distro: jazzy\n")
+        "  custom_data: ~\n  ros_distro: jazzy\n"
+    )
     return len(messages)
 
 
@@ -83,12 +112,18 @@ def test_bag_written_like_ros2_bag_record_is_read_and_replayed(tmp_path):
     source = SAMPLE_BAGS[0]
     bag = tmp_path / "rosbag2_2026_12_13-10_00_00"
     count = write_ros2_bag_record_style(source, bag)
-    assert sum(1 for _ in read_messages(bag)) == count  # read through rosbags' reader, not the recovery path
-    assert topic_types(bag) == {"/points": "sensor_msgs/msg/PointCloud2",
-                                "/ee_pose": "geometry_msgs/msg/PoseStamped",
-                                "/goal_points": "sensor_msgs/msg/PointCloud2"}
+    assert (
+        sum(1 for _ in read_messages(bag)) == count
+    )  # read through rosbags' reader, not the recovery path
+    assert topic_types(bag) == {
+        "/points": "sensor_msgs/msg/PointCloud2",
+        "/ee_pose": "geometry_msgs/msg/PoseStamped",
+        "/goal_points": "sensor_msgs/msg/PointCloud2",
+    }
     qos = topic_qos(bag)
-    assert qos["/goal_points"][0].durability.name == "TRANSIENT_LOCAL"  # the player re-offers it latched
+    assert (
+        qos["/goal_points"][0].durability.name == "TRANSIENT_LOCAL"
+    )  # the player re-offers it latched
     assert qos["/points"][0].reliability.name == "BEST_EFFORT"
     values = {"features.normalize": "points"}
     ours = replay_bag(source, values, mode="cloud")
@@ -98,7 +133,9 @@ def test_bag_written_like_ros2_bag_record_is_read_and_replayed(tmp_path):
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "modal_servo", *args], capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "modal_servo", *args], capture_output=True, text=True, timeout=120
+    )
 
 
 def test_replay_cli_on_a_corrupt_bag_names_the_file_without_traceback(tmp_path):
@@ -106,7 +143,8 @@ def test_replay_cli_on_a_corrupt_bag_names_the_file_without_traceback(tmp_path):
     bag.mkdir()
     source = next(SAMPLE_BAGS[0].glob("*.mcap"))
     data = bytearray(source.read_bytes())
-    data[len(data) // 3:] = b"\x00" * (len(data) - len(data) // 3)  # zeroed from a third on
+    third = len(data) // 3
+    data[third:] = b"\x00" * (len(data) - third)  # zeroed from a third on
     (bag / source.name).write_bytes(bytes(data))
     res = _cli("replay", str(bag))
     out = res.stdout + res.stderr

@@ -1,4 +1,5 @@
 """ShapeServo (the whole servo step without ROS): thinning of large clouds."""
+
 import numpy as np
 import pytest
 
@@ -8,7 +9,7 @@ from modal_servo.servo import ShapeServo
 
 
 def organized_sheet(rng, bump=0.0, holes=0.2, rows=480, cols=640):
-    """A 640 x 480 depth image of a 0.06 x 0.09 m sheet (base frame, row-major, NaN holes removed)."""
+    """Make a 640 x 480 depth image of a 0.06 x 0.09 m sheet (base frame, NaN holes removed)."""
     x, y = np.meshgrid(np.linspace(-0.03, 0.03, cols), np.linspace(-0.045, 0.045, rows))
     z = 0.0025 + bump * (x + 0.03) ** 2 / 0.0036 + rng.normal(0, 0.0005, x.shape)
     pts = np.stack([x, y, z], -1).reshape(-1, 3)
@@ -16,9 +17,16 @@ def organized_sheet(rng, bump=0.0, holes=0.2, rows=480, cols=640):
 
 
 def started(max_points, rest, goal):
-    servo = ShapeServo(ServoConfig.from_values({"features.max_points": max_points, "graph.fit": False,
-                                                "frames.camera_to_base": [0, 0, 0.3, 1, 0, 0, 0],
-                                                "gate.enabled": False}))
+    servo = ShapeServo(
+        ServoConfig.from_values(
+            {
+                "features.max_points": max_points,
+                "graph.fit": False,
+                "frames.camera_to_base": [0, 0, 0.3, 1, 0, 0, 0],
+                "gate.enabled": False,
+            }
+        )
+    )
     servo.set_goal(goal)
     servo.start(rest, np.eye(4)[None], np.array([0.0, 0.0, 0.3]))
     return servo
@@ -26,7 +34,11 @@ def started(max_points, rest, goal):
 
 def test_thinning_a_640x480_cloud_keeps_its_features():
     rng = np.random.default_rng(3)
-    rest, goal, bent = organized_sheet(rng), organized_sheet(rng, 0.01), organized_sheet(rng, 0.005)
+    rest, goal, bent = (
+        organized_sheet(rng),
+        organized_sheet(rng, 0.01),
+        organized_sheet(rng, 0.005),
+    )
     full = started(10_000_000, rest, goal)
     thin = started(3000, rest, goal)
     assert full.stride == 1 and thin.stride == int(np.ceil(len(rest) / 3000)) > 50
@@ -34,12 +46,15 @@ def test_thinning_a_640x480_cloud_keeps_its_features():
     s_full = full.features(bent)
     change = np.linalg.norm(s_full - full.features(rest))  # what a 5 mm bend does to the features
     # the same graph pose and support set: the stride alone (measured: 0.8 % of the bend)
-    strided = full.extractor.features(transform_points(full.base_to_graph, bent[::thin.stride])).s
+    strided = full.extractor.features(transform_points(full.base_to_graph, bent[:: thin.stride])).s
     assert np.linalg.norm(strided - s_full) < 0.03 * change
     # end to end: thinned from the start on (the support set N0 then comes from ~3000 points, as
     # with the paper's 100-300; measured: 10 % in size, cosine 0.995)
     m = full.graph.num_modes  # s_star: the modal features, then the region means
-    e_full, e_thin = s_full - full.controller.s_star[:m], thin.features(bent) - thin.controller.s_star[:m]
+    e_full, e_thin = (
+        s_full - full.controller.s_star[:m],
+        thin.features(bent) - thin.controller.s_star[:m],
+    )
     assert np.linalg.norm(e_thin - e_full) < 0.2 * np.linalg.norm(e_full)
     assert e_thin @ e_full > 0.98 * np.linalg.norm(e_thin) * np.linalg.norm(e_full)
 
@@ -51,13 +66,18 @@ def test_the_stride_is_fixed_at_start_so_lost_points_still_show():
     used = servo.step(rest, np.eye(4)[None]).points_used
     covered = rest[rest[:, 0] > -0.012]  # a card over the 30 % of the sheet at x < -0.012
     used_covered = servo.step(covered, np.eye(4)[None]).points_used
-    assert used_covered == pytest.approx(0.7 * used, rel=0.05)  # the gate's point-count test sees the card
+    assert used_covered == pytest.approx(
+        0.7 * used, rel=0.05
+    )  # the gate's point-count test sees the card
 
 
 def test_a_prepared_start_changes_nothing_until_committed_and_follows_a_new_goal():
     rng = np.random.default_rng(5)
-    rest, goal, other = organized_sheet(rng, rows=40, cols=60), organized_sheet(rng, 0.01, rows=40, cols=60), \
-        organized_sheet(rng, -0.01, rows=40, cols=60)
+    rest, goal, other = (
+        organized_sheet(rng, rows=40, cols=60),
+        organized_sheet(rng, 0.01, rows=40, cols=60),
+        organized_sheet(rng, -0.01, rows=40, cols=60),
+    )
     servo = started(3000, rest, goal)
     servo.stop()
     plan = servo.prepare_start(rest, np.eye(4)[None], np.array([0.0, 0.0, 0.3]))
@@ -69,4 +89,6 @@ def test_a_prepared_start_changes_nothing_until_committed_and_follows_a_new_goal
     np.testing.assert_allclose(servo.controller.s_star[:m], servo.features(other), atol=1e-12)
     assert np.linalg.norm(servo.features(other) - servo.features(goal)) > 0
     other_g = transform_points(servo.base_to_graph, servo.goal_points)
-    np.testing.assert_allclose(servo.controller.s_star[m:], servo.regions.means(other_g).ravel(), atol=1e-12)
+    np.testing.assert_allclose(
+        servo.controller.s_star[m:], servo.regions.means(other_g).ravel(), atol=1e-12
+    )

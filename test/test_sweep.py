@@ -1,9 +1,8 @@
-"""`modal-servo sweep`: randomized cells on the shipped defaults (a quick sweep with fixed seeds)."""
-import json
+"""`modal-servo sweep`: randomized cells on the shipped defaults (a quick sweep, fixed seeds)."""
+
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 from modal_servo.sweep import plan_draws, run_sweep, shipped_values, summarize
@@ -34,17 +33,35 @@ def test_quick_sweep_on_the_shipped_defaults_does_not_regress(quick):
 
 def test_sweep_records_and_summary_have_the_documented_fields(quick):
     summary, records = quick
-    assert set(summary) >= {"runs", "success_rate", "success_rate_by_points", "runaways", "p90_tail_cd_mm",
-                            "gated_fraction_clean"}
+    assert set(summary) >= {
+        "runs",
+        "success_rate",
+        "success_rate_by_points",
+        "runaways",
+        "p90_tail_cd_mm",
+        "gated_fraction_clean",
+    }
     assert set(summary["success_rate_by_points"]) == {"1", "2", "3"}
     for r in records:
-        assert set(r) >= {"success", "tail_cd_mm", "time_to_2mm_s", "runaway", "gated_fraction",
-                          "tail_median_speed_mm_s", "tail_grasp_drift_mm", "draw"}
+        assert set(r) >= {
+            "success",
+            "tail_cd_mm",
+            "time_to_2mm_s",
+            "runaway",
+            "gated_fraction",
+            "tail_median_speed_mm_s",
+            "tail_grasp_drift_mm",
+            "draw",
+        }
         assert r["success"] == (r["tail_cd_mm"] <= 2.0)
     assert summarize(records) == summary
 
 
 def test_sweep_cli_refuses_zero_runs(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "modal_servo", "sweep", "--runs", "0"], capture_output=True,
-                          text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "modal_servo", "sweep", "--runs", "0"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2 and "--runs" in proc.stderr

@@ -1,6 +1,10 @@
-"""frames.source = tf through an injected lookup (tf2_ros is not on PyPI): the node servos exactly
-as with the same transform given as parameters, holds still when a lookup fails, and refuses a goal
-in a frame it cannot place."""
+"""
+frames.source = tf through an injected lookup (tf2_ros is not on PyPI).
+
+The node servos exactly as with the same transform given as parameters, holds still when a lookup
+fails, and refuses a goal in a frame it cannot place.
+"""
+
 import numpy as np
 import pytest
 
@@ -14,13 +18,20 @@ from clouds import sheet  # noqa: E402
 
 CAMERA = [0.4, -0.1, 0.6, 0.924, -0.383, 0.0, 0.0]  # camera pose in the base frame
 EE = [0.03, 0.01, 0.0, 0.0, 0.0, 0.0, 1.0]  # end-effector pose in the base frame
-COMMON = {"gate.enabled": False, "safety.cloud_timeout": 60.0, "safety.pose_timeout": 60.0,
-          "frames.camera_frame": "cam"}
+COMMON = {
+    "gate.enabled": False,
+    "safety.cloud_timeout": 60.0,
+    "safety.pose_timeout": 60.0,
+    "frames.camera_frame": "cam",
+}
 
 
 class FakeTf:
-    """(target, source, stamp_ns) -> (4, 4) for base_link <- cam and base_link <- tool0; stamps in
-    `missing` have no data (as tf2 before the first transform, or on extrapolation)."""
+    """
+    (target, source, stamp_ns) -> (4, 4) for base_link <- cam and base_link <- tool0.
+
+    Stamps in `missing` have no data (as tf2 before the first transform, or on extrapolation).
+    """
 
     def __init__(self):
         self.frames = {"cam": pose_from_xyzquat(CAMERA), "tool0": pose_from_xyzquat(EE)}
@@ -36,7 +47,7 @@ class FakeTf:
 
 
 @pytest.fixture(scope="module")
-def ros():
+def rclpy_init():
     rclpy.init()
     yield
     rclpy.try_shutdown()
@@ -53,7 +64,9 @@ def make_node(values, lookup=None):
 
 
 def cloud_message(node, points_base, stamp_ns):
-    msg = encode_xyz(transform_points(np.linalg.inv(pose_from_xyzquat(CAMERA)), points_base), "cam")
+    msg = encode_xyz(
+        transform_points(np.linalg.inv(pose_from_xyzquat(CAMERA)), points_base), "cam"
+    )
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
     return msg
 
@@ -65,7 +78,7 @@ def start(node):
     assert node.servo.started
 
 
-def test_tf_source_servos_as_the_same_transform_given_as_parameters(ros):
+def test_tf_source_servos_as_the_same_transform_given_as_parameters(rclpy_init):
     rng = np.random.default_rng(3)
     goal, now = sheet(rng, bump=0.01), sheet(rng)
     tf = FakeTf()
@@ -75,8 +88,15 @@ def test_tf_source_servos_as_the_same_transform_given_as_parameters(ros):
         stamp = by_tf.get_clock().now().nanoseconds
         pose = PoseStamped()
         pose.header.frame_id = "base_link"
-        (pose.pose.position.x, pose.pose.position.y, pose.pose.position.z, pose.pose.orientation.x,
-         pose.pose.orientation.y, pose.pose.orientation.z, pose.pose.orientation.w) = EE
+        (
+            pose.pose.position.x,
+            pose.pose.position.y,
+            pose.pose.position.z,
+            pose.pose.orientation.x,
+            pose.pose.orientation.y,
+            pose.pose.orientation.z,
+            pose.pose.orientation.w,
+        ) = EE
         pose.header.stamp.sec, pose.header.stamp.nanosec = divmod(stamp, 10**9)
         by_param._on_pose(pose)
         for node in (by_param, by_tf):
@@ -99,7 +119,7 @@ def test_tf_source_servos_as_the_same_transform_given_as_parameters(ros):
         by_tf.destroy_node()
 
 
-def test_failed_lookup_holds_still_and_says_why(ros):
+def test_failed_lookup_holds_still_and_says_why(rclpy_init):
     rng = np.random.default_rng(4)
     tf = FakeTf()
     node = make_node({"frames.source": "tf", "frames.ee_frame": "tool0"}, lookup=tf)
@@ -114,17 +134,21 @@ def test_failed_lookup_holds_still_and_says_why(ros):
         assert np.all(node.published[-1] == 0)
         assert node.holding.startswith("camera -> base: "), node.holding
         assert "extrapolation" in node.holding
-        node._on_points(cloud_message(node, sheet(rng), stamp + 132_000_000))  # the transform is back
+        node._on_points(
+            cloud_message(node, sheet(rng), stamp + 132_000_000)
+        )  # the transform is back
         node._control()
         assert node.holding == "" or "converged" in node.holding
     finally:
         node.destroy_node()
 
 
-def test_goal_in_an_unknown_frame_is_refused(ros):
+def test_goal_in_an_unknown_frame_is_refused(rclpy_init):
     rng = np.random.default_rng(5)
-    for values, lookup in (({"frames.camera_to_base": CAMERA}, None),
-                           ({"frames.source": "tf"}, FakeTf())):
+    for values, lookup in (
+        ({"frames.camera_to_base": CAMERA}, None),
+        ({"frames.source": "tf"}, FakeTf()),
+    ):
         node = make_node(values, lookup)
         try:
             node._on_goal(encode_xyz(sheet(rng), "nowhere"))
@@ -135,7 +159,7 @@ def test_goal_in_an_unknown_frame_is_refused(ros):
             node.destroy_node()
 
 
-def test_tf_source_without_tf2_is_refused_by_name(ros):
+def test_tf_source_without_tf2_is_refused_by_name(rclpy_init):
     from modal_servo.config import ConfigError
 
     try:

@@ -1,13 +1,22 @@
-"""rosbag2 MCAP bags through rosbags: writer with QoS metadata, tolerant reader, type lookup.
+"""
+rosbag2 MCAP bags through rosbags: writer with QoS metadata, tolerant reader, type lookup.
 
 Serialized CDR bytes go straight through (no decode/re-encode on the record path).
 """
+
 from __future__ import annotations
 
 import importlib
 from pathlib import Path
 
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag2 import Reader, Writer
 from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.typesys import Stores, get_typestore
@@ -33,7 +42,7 @@ def _time(duration) -> QosTime:
 
 
 def rosbags_qos(profile) -> Qos:
-    """rclpy QoSProfile -> rosbags Qos for metadata.yaml (offered_qos_profiles)."""
+    """Convert an rclpy QoSProfile to rosbags Qos for metadata.yaml (offered_qos_profiles)."""
     return Qos(
         history=QosHistory(int(profile.history)),
         depth=int(profile.depth),
@@ -51,7 +60,7 @@ BAG_VERSION = 9  # rosbag2 metadata version of Jazzy's `ros2 bag record`
 
 
 def open_writer(path) -> Writer:
-    """A rosbag2 MCAP writer with Jazzy's metadata version; close it with `close_writer`."""
+    """Open a rosbag2 MCAP writer with Jazzy's metadata version; close it with `close_writer`."""
     path = Path(path)
     if path.exists():
         raise BagError(f"{path}: already exists; choose a new bag folder")
@@ -68,15 +77,27 @@ def close_writer(writer: Writer):
 
 
 def flush(writer: Writer):
-    """Close the pending MCAP chunk and flush it to disk, so a crash loses at most what came since."""
+    """
+    Close the pending MCAP chunk and flush it to disk.
+
+    So a crash loses at most what came since.
+    """
     storage = getattr(writer, "storage", None)  # rosbags' McapWriter (no public flush)
-    if storage is not None and getattr(storage, "chunk", None) is not None and storage.chunk.bio.tell():
+    if (
+        storage is not None
+        and getattr(storage, "chunk", None) is not None
+        and storage.chunk.bio.tell()
+    ):
         storage.close_chunk()
         storage.bio.flush()
 
 
 def read_messages(path, topics=None):
-    """Yield (topic, msgtype, timestamp_ns, raw bytes) in time order. Raises BagError naming the file."""
+    """
+    Yield (topic, msgtype, timestamp_ns, raw bytes) in time order.
+
+    Raises BagError naming the file.
+    """
     path = Path(path)
     try:
         with Reader(path) as reader:
@@ -90,8 +111,11 @@ def read_messages(path, topics=None):
 
 
 def _recover(path: Path, topics, error):
-    """Stream a bag whose metadata.yaml or MCAP summary is missing (recorder killed): read the MCAP
-    records in order up to the first damaged byte."""
+    """
+    Stream a bag whose metadata.yaml or MCAP summary is missing (recorder killed).
+
+    Read the MCAP records in order up to the first damaged byte.
+    """
     from mcap.stream_reader import StreamReader
     from mcap.records import Channel, Message, Schema
 
@@ -113,22 +137,29 @@ def _recover(path: Path, topics, error):
                         if topics is None or topic in topics:
                             count += 1
                             yield topic, msgtype, record.log_time, record.data
-        except Exception as exc:  # McapError, EOFError, struct.error, ...: whatever the damage raises
-            raise BagError(f"{file}: damaged after {count} readable messages "
-                           f"({str(exc) or type(exc).__name__})") from None
+        except (
+            Exception
+        ) as exc:  # McapError, EOFError, struct.error, ...: whatever the damage raises
+            raise BagError(
+                f"{file}: damaged after {count} readable messages "
+                f"({str(exc) or type(exc).__name__})"
+            ) from None
 
 
 def topic_qos(path) -> dict:
-    """topic -> list of rosbags Qos offered when recorded (empty list when unknown)."""
+    """Map each topic to the rosbags Qos offered when recorded (empty list when unknown)."""
     try:
         with Reader(Path(path)) as reader:
-            return {c.topic: list(getattr(c.ext, "offered_qos_profiles", []) or []) for c in reader.connections}
+            return {
+                c.topic: list(getattr(c.ext, "offered_qos_profiles", []) or [])
+                for c in reader.connections
+            }
     except Exception:  # damaged bag: defaults; read_messages reports the damage
         return {}
 
 
 def topic_types(path) -> dict:
-    """topic -> message type name of a readable bag (empty when metadata cannot be read)."""
+    """Map each topic to its message type name (empty when the metadata cannot be read)."""
     try:
         with Reader(Path(path)) as reader:
             return {c.topic: c.msgtype for c in reader.connections}

@@ -1,4 +1,5 @@
-"""`modal-servo replay BAG`: the servo core offline over a bag's clouds and poses (no DDS).
+"""
+`modal-servo replay BAG`: the servo core offline over a bag's clouds and poses (no DDS).
 
 Messages are deserialised with rosbags (pure Python). Two ways to tick:
 - the bag has servo_node's `~/status` with `inputs` (our nodes record it): one tick per status, on
@@ -10,6 +11,7 @@ Messages are deserialised with rosbags (pure Python). Two ways to tick:
   build the graph makes servo_node hold still for the clouds that arrive meanwhile).
 Each tick is paired with the recorded twist_cmd nearest in time (within half a period), if any.
 """
+
 from __future__ import annotations
 
 import json
@@ -28,7 +30,10 @@ from ..servo import ShapeServo, cloud_tick_due
 from .io import TYPESTORE, BagError, read_messages
 
 PARAMS_FILE = "servo_params.yaml"  # written next to metadata.yaml by `modal-servo demo`
-STATUS_TOPICS = (f"{NODE_NAME}/status", f"{LEGACY_NODE_NAME}/status")  # the servo node's, now and before 0.2
+STATUS_TOPICS = (
+    f"{NODE_NAME}/status",
+    f"{LEGACY_NODE_NAME}/status",
+)  # the servo node's, now and before 0.2
 KEEP = 64  # recent clouds and poses kept for status-driven ticks
 
 
@@ -42,7 +47,9 @@ class Replay:
     recorded: list = field(default_factory=list)  # (6,) recorded twist at the same tick, or None
     holding: list = field(default_factory=list)
     clouds: int = 0
-    start_inputs: list | None = None  # [cloud, pose] header stamps (ns) the servo (last) started from
+    start_inputs: list | None = (
+        None  # [cloud, pose] header stamps (ns) the servo (last) started from
+    )
     mode: str = ""  # 'status' or 'cloud'
     problem: str = ""  # damage found in the bag (what was read before it is still replayed)
 
@@ -69,14 +76,21 @@ def _read(bag: Path, out: "Replay") -> list:
     except BagError as exc:
         out.problem = str(exc)
     if not messages:
-        raise BagError(f"{bag}: no readable messages" + (f" ({out.problem})" if out.problem else ""))
+        raise BagError(
+            f"{bag}: no readable messages" + (f" ({out.problem})" if out.problem else "")
+        )
     return messages
 
 
-def replay_bag(bag, values: dict | None = None, mode: str = "auto", statuses: list | None = None) -> Replay:
-    """mode: 'status', 'cloud' or 'auto' ('status' when the bag has servo_node's inputs).
+def replay_bag(
+    bag, values: dict | None = None, mode: str = "auto", statuses: list | None = None
+) -> Replay:
+    """
+    mode: 'status', 'cloud' or 'auto' ('status' when the bag has servo_node's inputs).
+
     statuses: servo_node `~/status` dicts (with `inputs`) seen elsewhere, e.g. live over DDS, to
-    tick on instead of the bag's own (mode 'status')."""
+    tick on instead of the bag's own (mode 'status').
+    """
     bag = Path(bag)
     if values is None:
         values = load_yaml(bag / PARAMS_FILE) if (bag / PARAMS_FILE).exists() else {}
@@ -90,11 +104,21 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto", statuses: li
     if statuses is not None:
         mode = "status"
     if mode == "auto":  # reads statuses only up to the first one that carries servo_node's inputs
-        mode = "status" if any("inputs" in json.loads(TYPESTORE.deserialize_cdr(raw, msgtype).data)
-                               for _, topic, msgtype, raw in messages if topic.endswith(STATUS_TOPICS)) \
+        mode = (
+            "status"
+            if any(
+                "inputs" in json.loads(TYPESTORE.deserialize_cdr(raw, msgtype).data)
+                for _, topic, msgtype, raw in messages
+                if topic.endswith(STATUS_TOPICS)
+            )
             else "cloud"
+        )
     out.mode = mode
-    twists = [(stamp, raw, msgtype) for stamp, topic, msgtype, raw in messages if topic.endswith("twist_cmd")]
+    twists = [
+        (stamp, raw, msgtype)
+        for stamp, topic, msgtype, raw in messages
+        if topic.endswith("twist_cmd")
+    ]
     twist_times = np.array([t[0] for t in twists], dtype=np.int64)
     t0 = messages[0][0]
     clouds, poses = _Recent(), _Recent()
@@ -119,18 +143,26 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto", statuses: li
 
     def start(cloud_stamp, pose_stamp) -> bool:
         try:
-            servo.start(clouds[cloud_stamp], poses[pose_stamp], camera_to_base[:3, 3], camera_to_base)
+            servo.start(
+                clouds[cloud_stamp], poses[pose_stamp], camera_to_base[:3, 3], camera_to_base
+            )
         except FeatureError:
             return False
         out.start_inputs = [cloud_stamp, pose_stamp]
         return True
 
     def tick_pending(stamp, started_from):
-        """Tick the pending statuses in order, each once its inputs have been read (topics may arrive
-        out of order; after 1 s a status whose inputs never came is dropped); returns started_from."""
+        """
+        Tick the pending statuses in order.
+
+        Each once its inputs have been read (topics may arrive out of order; after 1 s a status
+        whose inputs never came is dropped); returns started_from.
+        """
         while pending:
             when, status = pending[0]
-            needed = [status["inputs"]] + ([status["start_inputs"]] if status["start_inputs"] != started_from else [])
+            needed = [status["inputs"]] + (
+                [status["start_inputs"]] if status["start_inputs"] != started_from else []
+            )
             if not all(c in clouds and p in poses for c, p in needed):
                 if stamp - when < 1e9:
                     break  # wait for the inputs
@@ -141,13 +173,20 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto", statuses: li
         return started_from
 
     for stamp, topic, msgtype, raw in messages:
-        if not (topic == "points" or topic.endswith(("/points", "goal_points", "ee_pose") + STATUS_TOPICS)):
+        if not (
+            topic == "points"
+            or topic.endswith(("/points", "goal_points", "ee_pose") + STATUS_TOPICS)
+        ):
             continue
         msg = TYPESTORE.deserialize_cdr(raw, msgtype)
         if topic.endswith("goal_points"):
             pts, problem = decode_xyz(msg)
             if not problem:
-                servo.set_goal(pts if msg.header.frame_id in ("", base_frame) else transform_points(camera_to_base, pts))
+                servo.set_goal(
+                    pts
+                    if msg.header.frame_id in ("", base_frame)
+                    else transform_points(camera_to_base, pts)
+                )
         elif topic.endswith("/points") or topic == "points":
             pts, problem = decode_xyz(msg)
             if problem:
@@ -156,8 +195,12 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto", statuses: li
             key = stamp_ns(msg.header) or stamp  # unstamped clouds: receive time
             clouds.put(key, pts)  # camera frame, as servo_node keeps them
             pending.extend((stamp, status) for status in outside.pop(key, []))
-            if out.mode == "cloud" and poses and servo.goal_points is not None and \
-                    cloud_tick_due(key, last_tick, config.rate_hz):
+            if (
+                out.mode == "cloud"
+                and poses
+                and servo.goal_points is not None
+                and cloud_tick_due(key, last_tick, config.rate_hz)
+            ):
                 pose_key = next(reversed(poses))
                 if servo.started:
                     tick(stamp, key, pose_key)
@@ -166,7 +209,9 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto", statuses: li
                     last_tick = key
         elif topic.endswith("ee_pose"):
             p, q = msg.pose.position, msg.pose.orientation
-            poses.put(stamp_ns(msg.header), pose_matrix([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])[None])
+            poses.put(
+                stamp_ns(msg.header), pose_matrix([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])[None]
+            )
         elif out.mode == "status" and statuses is None:
             status = json.loads(msg.data)
             if "inputs" in status:
@@ -178,7 +223,7 @@ def replay_bag(bag, values: dict | None = None, mode: str = "auto", statuses: li
 
 
 def _nearest_twist(twists, times, stamp, window_ns):
-    """The recorded twist_cmd nearest to stamp (ns) within window_ns, or None."""
+    """Return the recorded twist_cmd nearest to stamp (ns) within window_ns, or None."""
     i = int(np.searchsorted(times, stamp))
     near = [n for n in (i - 1, i) if 0 <= n < len(times)]
     if not near:
@@ -209,10 +254,18 @@ def run_replay(args) -> int:
     computed = np.array(rep.twists) if rep.twists else np.zeros((0, 6))
     how = "on servo_node's recorded inputs" if rep.mode == "status" else "one per cloud"
     print(f"{bag}: {rep.clouds} clouds, {len(rep.t)} servo ticks ({how})")
-    result = {"bag": str(bag), "mode": rep.mode, "ticks": len(rep.t), "clouds": rep.clouds, "t": rep.t,
-              "inputs": rep.inputs,
-              "e_s": rep.e_s, "twists": computed.tolist(), "features": [list(map(float, f)) for f in rep.features],
-              "problem": rep.problem}
+    result = {
+        "bag": str(bag),
+        "mode": rep.mode,
+        "ticks": len(rep.t),
+        "clouds": rep.clouds,
+        "t": rep.t,
+        "inputs": rep.inputs,
+        "e_s": rep.e_s,
+        "twists": computed.tolist(),
+        "features": [list(map(float, f)) for f in rep.features],
+        "problem": rep.problem,
+    }
     if args.compare:
         pairs = [(c, r) for c, r in zip(rep.twists, rep.recorded) if r is not None]
         if not pairs:
@@ -220,9 +273,15 @@ def run_replay(args) -> int:
         else:
             diff = np.array([np.linalg.norm(c - r) for c, r in pairs])
             scale = max(np.abs(np.array([r for _, r in pairs])).max(), 1e-12)
-            print(f"compare with {len(pairs)} recorded twists: max |difference| {diff.max():.3e} m/s, "
-                  f"median {np.median(diff):.3e} m/s (largest recorded component {scale:.3e})")
-            result["compare"] = {"pairs": len(pairs), "max_abs_diff": float(diff.max()),
-                                 "median_abs_diff": float(np.median(diff))}
+            print(
+                f"compare with {len(pairs)} recorded twists: max |difference| {diff.max():.3e} "
+                "m/s, "
+                f"median {np.median(diff):.3e} m/s (largest recorded component {scale:.3e})"
+            )
+            result["compare"] = {
+                "pairs": len(pairs),
+                "max_abs_diff": float(diff.max()),
+                "median_abs_diff": float(np.median(diff)),
+            }
     _write_json(args.json, result)
     return 0

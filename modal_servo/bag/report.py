@@ -1,8 +1,10 @@
-"""`modal-servo report BAG --png PATH`: the paper's figures for a recorded run.
+"""
+`modal-servo report BAG --png PATH`: the paper's figures for a recorded run.
 
 Curves come from `/sim_cell/metrics` when the bag has them (simulation ground truth); otherwise
 the Chamfer distance of every cloud to the goal cloud and the feature error of an offline replay.
 """
+
 from __future__ import annotations
 
 import json
@@ -22,8 +24,23 @@ def bag_history(bag) -> tuple[dict, np.ndarray | None, np.ndarray | None]:
     """(history of curves, goal cloud, last cloud) in the base frame."""
     bag = Path(bag)
     values = load_yaml(bag / PARAMS_FILE) if (bag / PARAMS_FILE).exists() else {}
-    camera_to_base = pose_from_xyzquat(ServoConfig.from_values(values).values["frames.camera_to_base"])
-    h = {k: [] for k in ("t", "e_s", "z", "cd_mm", "true_cd_mm", "mesh_rms_mm", "e_d_mm", "speed", "points")}
+    camera_to_base = pose_from_xyzquat(
+        ServoConfig.from_values(values).values["frames.camera_to_base"]
+    )
+    h = {
+        k: []
+        for k in (
+            "t",
+            "e_s",
+            "z",
+            "cd_mm",
+            "true_cd_mm",
+            "mesh_rms_mm",
+            "e_d_mm",
+            "speed",
+            "points",
+        )
+    }
     goal = last = None
     t0 = None
     metrics_seen = False

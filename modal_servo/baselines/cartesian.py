@@ -1,7 +1,11 @@
-"""Baseline of the paper's 6.2.2: Cartesian point features with a diminishing-rigidity Jacobian
-(Berenson 2013). It needs point correspondences, which the simulated camera's fixed pixel lattice
-provides (points at the same pixel in the goal and the current frame); the modal controller needs none.
 """
+Baseline of the paper's 6.2.2.
+
+Cartesian point features with a diminishing-rigidity Jacobian (Berenson 2013). It needs point
+correspondences, which the simulated camera's fixed pixel lattice provides (points at the same
+pixel in the goal and the current frame); the modal controller needs none.
+"""
+
 from __future__ import annotations
 
 import numpy as np
@@ -10,10 +14,20 @@ from ..servo import clamp_twists
 
 
 class CartesianDiminishingRigidity:
-    """v = -k_b J^+ (x(p) - x*(p)), J_j = exp(-k_r |x_j - r|) I_3 for every corresponding point j."""
+    """
+    v = -k_b J^+ (x(p) - x*(p)).
 
-    def __init__(self, goal_points: np.ndarray, goal_pixels: np.ndarray, values: dict, gain: float = 1.0,
-                 rigidity: float = 20.0):
+    J_j = exp(-k_r |x_j - r|) I_3 for every corresponding point j.
+    """
+
+    def __init__(
+        self,
+        goal_points: np.ndarray,
+        goal_pixels: np.ndarray,
+        values: dict,
+        gain: float = 1.0,
+        rigidity: float = 20.0,
+    ):
         order = np.argsort(goal_pixels)
         self.goal_pixels = np.asarray(goal_pixels)[order]  # (l*,) sorted pixel ids
         self.goal_points = np.asarray(goal_points, float)[order]  # (l*, 3)

@@ -1,4 +1,5 @@
-"""bag_player: replay a rosbag2 bag (MCAP, ours or `ros2 bag record`'s) with its recorded timing.
+"""
+bag_player: replay a rosbag2 bag (MCAP, ours or `ros2 bag record`'s) with its recorded timing.
 
     bag_player BAG [--rate R] [--loop] [--start-offset S] [--topics T ...] [--remap FROM:=TO ...]
                [--clock [HZ]] [--delay S]
@@ -8,6 +9,7 @@ recorded (latched topics stay latched). --clock publishes the bag's time on /clo
 default, as `ros2 bag play --clock`), for nodes run with use_sim_time. ~/pause and ~/resume
 (std_srvs/Trigger) pause the playback and its clock.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -24,15 +26,21 @@ from ..bag.io import BagError, message_class, read_messages, topic_qos
 
 
 def to_rclpy_qos(qos_list) -> QoSProfile:
-    """rosbags Qos list (the publishers seen while recording) -> one subscriber-friendly profile."""
+    """Merge the recorded publishers' rosbags Qos list into one subscriber-friendly profile."""
     profile = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST)
     if qos_list:
         q = qos_list[0]
         profile.depth = max(1, int(q.depth))
-        profile.reliability = ReliabilityPolicy.BEST_EFFORT if q.reliability.name == "BEST_EFFORT" else \
-            ReliabilityPolicy.RELIABLE
-        profile.durability = DurabilityPolicy.TRANSIENT_LOCAL if q.durability.name == "TRANSIENT_LOCAL" else \
-            DurabilityPolicy.VOLATILE
+        profile.reliability = (
+            ReliabilityPolicy.BEST_EFFORT
+            if q.reliability.name == "BEST_EFFORT"
+            else ReliabilityPolicy.RELIABLE
+        )
+        profile.durability = (
+            DurabilityPolicy.TRANSIENT_LOCAL
+            if q.durability.name == "TRANSIENT_LOCAL"
+            else DurabilityPolicy.VOLATILE
+        )
     return profile
 
 
@@ -63,8 +71,9 @@ class BagPlayer(Node):
     def _publisher(self, topic, msgtype):
         if topic not in self.publishers_:
             out = self.remap.get(topic, topic)
-            self.publishers_[topic] = self.create_publisher(message_class(msgtype), out,
-                                                            to_rclpy_qos(self.qos.get(topic, [])))
+            self.publishers_[topic] = self.create_publisher(
+                message_class(msgtype), out, to_rclpy_qos(self.qos.get(topic, []))
+            )
         return self.publishers_[topic]
 
     def create_all_publishers(self):
@@ -76,19 +85,28 @@ class BagPlayer(Node):
                 self._publisher(topic, msgtype)
 
     def wait_for_subscribers(self, timeout: float):
-        """Wait (at most `timeout` s) until some subscriber has matched, then 0.5 s for the rest, so
-        the first messages are not sent before anyone listens."""
+        """
+        Wait (at most `timeout` s) until some subscriber has matched, then 0.5 s for the rest.
+
+        So the first messages are not sent before anyone listens.
+        """
         end = time.monotonic() + timeout
         matched_at = None
         while time.monotonic() < end:
             rclpy.spin_once(self, timeout_sec=0.05)
-            if matched_at is None and any(p.get_subscription_count() for p in self.publishers_.values()):
+            if matched_at is None and any(
+                p.get_subscription_count() for p in self.publishers_.values()
+            ):
                 matched_at = time.monotonic()
             if matched_at is not None and time.monotonic() - matched_at > 0.5:
                 return
 
     def play_once(self) -> int:
-        """Publish every selected message at its recorded time (scaled by --rate); returns the count."""
+        """
+        Publish every selected message at its recorded time (scaled by --rate).
+
+        Returns the count.
+        """
         start_wall = None
         first_stamp = None
         count = 0
@@ -116,12 +134,18 @@ class BagPlayer(Node):
         return count
 
     def _publish_clock(self, first_stamp: int, start_wall: float):
-        """/clock at --clock Hz (wall time): the bag time reached by now, in ns of the bag's stamps."""
+        """
+        /clock at --clock Hz (wall time).
+
+        The bag time reached by now, in ns of the bag's stamps.
+        """
         now = time.monotonic()
         if self.clock_pub is None or now - self._clock_sent < 1.0 / self.opts.clock:
             return
         self._clock_sent = now
-        bag_ns = first_stamp + int(1e9 * (self.opts.start_offset + (now - start_wall) * self.opts.rate))
+        bag_ns = first_stamp + int(
+            1e9 * (self.opts.start_offset + (now - start_wall) * self.opts.rate)
+        )
         c = Clock()
         c.clock.sec, c.clock.nanosec = divmod(bag_ns, 10**9)
         self.clock_pub.publish(c)
@@ -137,10 +161,21 @@ def main(args=None):
     p.add_argument("--start-offset", type=float, default=0.0, help="seconds into the bag to start")
     p.add_argument("--topics", nargs="*", default=None)
     p.add_argument("--remap", nargs="*", default=[], metavar="FROM:=TO")
-    p.add_argument("--clock", nargs="?", type=float, const=40.0, default=None, metavar="HZ",
-                   help="publish the bag's time on /clock at HZ (default 40) for use_sim_time")
-    p.add_argument("--delay", type=float, default=2.0,
-                   help="wait up to this many seconds for subscribers before playing")
+    p.add_argument(
+        "--clock",
+        nargs="?",
+        type=float,
+        const=40.0,
+        default=None,
+        metavar="HZ",
+        help="publish the bag's time on /clock at HZ (default 40) for use_sim_time",
+    )
+    p.add_argument(
+        "--delay",
+        type=float,
+        default=2.0,
+        help="wait up to this many seconds for subscribers before playing",
+    )
     opts = p.parse_args(argv)
     if not opts.rate > 0:
         p.error("--rate must be > 0")

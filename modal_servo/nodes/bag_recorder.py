@@ -1,4 +1,5 @@
-"""bag_recorder: record topics from the live graph into a rosbag2 bag with MCAP storage.
+"""
+bag_recorder: record topics from the live graph into a rosbag2 bag with MCAP storage.
 
     bag_recorder -o BAG_DIR [TOPIC ...]        (no topics: everything that appears)
 
@@ -6,6 +7,7 @@ Keeps each topic's type and offered QoS, receive timestamps, and the serialized 
 arrived. Callbacks only queue; a writer thread writes, so large clouds never hold up other topics.
 Chunks are flushed to disk every second; SIGINT/SIGTERM finalise the bag cleanly.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -20,7 +22,15 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from ..bag.io import TYPESTORE, BagError, close_writer, flush, message_class, open_writer, rosbags_qos
+from ..bag.io import (
+    TYPESTORE,
+    BagError,
+    close_writer,
+    flush,
+    message_class,
+    open_writer,
+    rosbags_qos,
+)
 
 SKIP = {"/rosout", "/parameter_events"}
 
@@ -33,15 +43,23 @@ class BagRecorder(Node):
         self.output = output
         self.connections = {}  # topic -> rosbags connection
         self.counts = {}
-        self.pending = queue.SimpleQueue()  # (connection, receive stamp ns, bytes), or None to finish
-        self.writer_thread = threading.Thread(target=self._write_loop, name="bag_writer", daemon=True)
+        self.pending = (
+            queue.SimpleQueue()
+        )  # (connection, receive stamp ns, bytes), or None to finish
+        self.writer_thread = threading.Thread(
+            target=self._write_loop, name="bag_writer", daemon=True
+        )
         self.writer_thread.start()
         self.create_timer(0.2, self._discover)
         self._discover()
 
     def _discover(self):
         for topic, types in self.get_topic_names_and_types():
-            if topic in self.connections or topic in SKIP or (self.wanted and topic not in self.wanted):
+            if (
+                topic in self.connections
+                or topic in SKIP
+                or (self.wanted and topic not in self.wanted)
+            ):
                 continue
             type_name = types[0]
             if type_name not in TYPESTORE.types:
@@ -53,16 +71,31 @@ class BagRecorder(Node):
                 continue
             offered = [i.qos_profile for i in infos]
             qos = QoSProfile(depth=1000)
-            qos.reliability = ReliabilityPolicy.RELIABLE if all(
-                q.reliability == ReliabilityPolicy.RELIABLE for q in offered) else ReliabilityPolicy.BEST_EFFORT
-            qos.durability = DurabilityPolicy.TRANSIENT_LOCAL if all(
-                q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered) else DurabilityPolicy.VOLATILE
-            conn = self.writer.add_connection(topic, type_name, typestore=TYPESTORE,
-                                              offered_qos_profiles=[rosbags_qos(q) for q in offered])
+            qos.reliability = (
+                ReliabilityPolicy.RELIABLE
+                if all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+                else ReliabilityPolicy.BEST_EFFORT
+            )
+            qos.durability = (
+                DurabilityPolicy.TRANSIENT_LOCAL
+                if all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+                else DurabilityPolicy.VOLATILE
+            )
+            conn = self.writer.add_connection(
+                topic,
+                type_name,
+                typestore=TYPESTORE,
+                offered_qos_profiles=[rosbags_qos(q) for q in offered],
+            )
             self.connections[topic] = conn
             self.counts[topic] = 0
-            self.create_subscription(message_class(type_name), topic,
-                                     lambda raw, c=conn, t=topic: self._on_message(c, t, raw), qos, raw=True)
+            self.create_subscription(
+                message_class(type_name),
+                topic,
+                lambda raw, c=conn, t=topic: self._on_message(c, t, raw),
+                qos,
+                raw=True,
+            )
             self.get_logger().info(f"recording {topic} [{type_name}]")
 
     def _on_message(self, conn, topic, raw: bytes):
@@ -70,7 +103,7 @@ class BagRecorder(Node):
         self.counts[topic] += 1
 
     def _write_loop(self):
-        """The only user of the writer: writes in arrival order, flushes a chunk every second."""
+        """Write in arrival order and flush a chunk every second (the writer's only user)."""
         next_flush = time.monotonic() + 1.0
         while True:
             try:

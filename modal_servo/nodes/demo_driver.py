@@ -1,4 +1,5 @@
 """The demo's own ROS node: makes the goal, starts servo_node, follows status and metrics."""
+
 from __future__ import annotations
 
 import json
@@ -30,15 +31,32 @@ def call_trigger(node, name: str, procs, ready_timeout: float = 60.0):
 
 
 def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool = True):
-    """The demo's own node: make the goal, start the servo, watch status and metrics until the
-    scenario's duration has passed (or 1 s after convergence when stop_when_converged)."""
+    """
+    Drive the demo from its own node.
+
+    Make the goal, start the servo, watch status and metrics until the scenario's duration has
+    passed (or 1 s after convergence when stop_when_converged).
+    """
     import rclpy
     from std_msgs.msg import String
 
     rclpy.init()
     node = rclpy.create_node("modal_servo_demo")
     metrics = []
-    history = {k: [] for k in ("t", "e_s", "z", "cd_mm", "true_cd_mm", "mesh_rms_mm", "e_d_mm", "speed", "points")}
+    history = {
+        k: []
+        for k in (
+            "t",
+            "e_s",
+            "z",
+            "cd_mm",
+            "true_cd_mm",
+            "mesh_rms_mm",
+            "e_d_mm",
+            "speed",
+            "points",
+        )
+    }
     last_status = {}
 
     def on_status(msg):
@@ -91,9 +109,11 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
             m = metrics[-1]
             t_start = metrics[0]["t"] if t_start is None else t_start
             elapsed = m["t"] - t_start
-            bar(min(1.0, elapsed / scenario.duration),
+            bar(
+                min(1.0, elapsed / scenario.duration),
                 f"t={elapsed:5.1f}s CD={m['cd_mm']:5.2f}mm e_d={m['e_d_mm']:5.1f}mm "
-                f"{last_status.get('mode', '')} {last_status.get('holding', '')[:40]}")
+                f"{last_status.get('mode', '')} {last_status.get('holding', '')[:40]}",
+            )
             if last_status.get("mode") == "converged":
                 converged_since = converged_since or time.monotonic()
                 if stop_when_converged and time.monotonic() - converged_since > 1.0:
@@ -128,8 +148,12 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
 
 
 def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> dict:
-    """The scenario over and over for `minutes`: servo to convergence (or the scenario's duration),
-    stop, reset the cell, start again. Watches every twist_cmd for gaps and the stack's RSS."""
+    """
+    Run the scenario over and over for `minutes`.
+
+    Servo to convergence (or the scenario's duration), stop, reset the cell, start again. Watches
+    every twist_cmd for gaps and the stack's RSS.
+    """
     import rclpy
     from geometry_msgs.msg import Twist
     from std_msgs.msg import String
@@ -137,8 +161,12 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
     rclpy.init()
     node = rclpy.create_node("modal_servo_soak")
     twist_times, status = [], {}
-    node.create_subscription(Twist, "/twist_cmd", lambda _: twist_times.append(time.monotonic()), 50)
-    node.create_subscription(String, f"/{NODE_NAME}/status", lambda m: status.update(json.loads(m.data)), 10)
+    node.create_subscription(
+        Twist, "/twist_cmd", lambda _: twist_times.append(time.monotonic()), 50
+    )
+    node.create_subscription(
+        String, f"/{NODE_NAME}/status", lambda m: status.update(json.loads(m.data)), 10
+    )
     pids = {name: proc.pid for name, proc, _ in procs.procs}
     rss = {}
     series = []  # per cycle: [s since start, RSS kB of each process in pids order]
@@ -170,8 +198,10 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
                     rss["start"] = {n: rss_kb(p) for n, p in pids.items()}
             cycles += 1
             series.append([round(time.monotonic() - t0, 1)] + [rss_kb(p) for p in pids.values()])
-            bar((time.monotonic() - t0) / (end - t0), f"cycle {cycles}, {converged} converged, "
-                                                      f"{len(twist_times)} twists")
+            bar(
+                (time.monotonic() - t0) / (end - t0),
+                f"cycle {cycles}, {converged} converged, " f"{len(twist_times)} twists",
+            )
             call_trigger(node, f"/{NODE_NAME}/stop", procs)
             call_trigger(node, "/sim_cell/reset", procs)
         rss["end"] = {n: rss_kb(p) for n, p in pids.items()}
@@ -180,8 +210,15 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
         node.destroy_node()
         rclpy.try_shutdown()
     gaps = np.diff(twist_times) if len(twist_times) > 1 else np.zeros(0)
-    return {"minutes": minutes, "cycles": cycles, "converged_cycles": converged, "twists_received": len(twist_times),
-            "max_gap_s": float(gaps.max()) if len(gaps) else float("nan"), "gaps": gaps, "rss_kb": rss,
-            "rss_series": {"columns": ["s"] + list(pids), "rows": series},
-            "servo_node_late_twists": status.get("late_twists"),
-            "servo_node_max_twist_gap_ms": status.get("max_twist_gap_ms")}
+    return {
+        "minutes": minutes,
+        "cycles": cycles,
+        "converged_cycles": converged,
+        "twists_received": len(twist_times),
+        "max_gap_s": float(gaps.max()) if len(gaps) else float("nan"),
+        "gaps": gaps,
+        "rss_kb": rss,
+        "rss_series": {"columns": ["s"] + list(pids), "rows": series},
+        "servo_node_late_twists": status.get("late_twists"),
+        "servo_node_max_twist_gap_ms": status.get("max_twist_gap_ms"),
+    }

@@ -1,4 +1,5 @@
-"""End-to-end latency over DDS for `modal-servo bench --dds`: cloud published -> twist received.
+"""
+End-to-end latency over DDS for `modal-servo bench --dds`: cloud published -> twist received.
 
 servo_node runs as its own process with controller.tick_on_cloud (so a cloud is answered at once,
 not at the next timer tick); this probe publishes poses at 100 Hz and clouds at 15 Hz and times,
@@ -6,6 +7,7 @@ on one monotonic clock, each cloud's publish to the first twist_cmd received aft
 sides publish synchronously (RMW_FASTRTPS_PUBLICATION_MODE, as servo_node sets it by default) so
 that Fast DDS's writer thread is not part of what is timed, unless the caller chose a mode.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -26,8 +28,12 @@ from .probe_process import run_probe
 
 
 def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 15.0) -> dict:
-    """-> {'p50', 'p99', 'max'} ms, 'samples', 'unanswered'. Starts a fresh servo_node; DDS stays on this
-    host (the caller's ROS_DOMAIN_ID, else a random one)."""
+    """
+    -> {'p50', 'p99', 'max'} ms, 'samples', 'unanswered'.
+
+    Starts a fresh servo_node; DDS stays on this host (the caller's ROS_DOMAIN_ID, else a random
+    one).
+    """
     os.environ.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")  # read at rclpy.init
     import rclpy
     from geometry_msgs.msg import PoseStamped, Twist
@@ -39,18 +45,31 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
     work = Path(tempfile.mkdtemp(prefix="modal_servo_latency_"))
     np.save(work / "goal.npy", synthetic_sheet(points, rng, deform=0.01))
     params = work / "servo.yaml"
-    params.write_text(dump_yaml({"controller.tick_on_cloud": True, "autostart": True, "gate.enabled": False,
-                                 "frames.camera_to_base": CAMERA_TO_BASE, "controller.rate_hz": rate_hz,
-                                 "goal_cloud_path": str(work / "goal.npy")}))
+    params.write_text(
+        dump_yaml(
+            {
+                "controller.tick_on_cloud": True,
+                "autostart": True,
+                "gate.enabled": False,
+                "frames.camera_to_base": CAMERA_TO_BASE,
+                "controller.rate_hz": rate_hz,
+                "goal_cloud_path": str(work / "goal.npy"),
+            }
+        )
+    )
     env = use_localhost_dds(keep_existing=True)
     procs = Processes(env, work)
-    procs.start("servo_node", "modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
+    procs.start(
+        "servo_node", "modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params)
+    )
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("modal_servo_latency_probe", context=context)
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    cloud_pub = node.create_publisher(type(encode_xyz(np.zeros((1, 3)))), "points", qos_profile_sensor_data)
+    cloud_pub = node.create_publisher(
+        type(encode_xyz(np.zeros((1, 3)))), "points", qos_profile_sensor_data
+    )
     pose_pub = node.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
     sent, latencies = [], []  # publish times (monotonic s); latencies (s)
     answered = set()
@@ -63,8 +82,10 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
 
     node.create_subscription(Twist, "twist_cmd", on_twist, 10)
     base_to_camera = np.linalg.inv(pose_from_xyzquat(CAMERA_TO_BASE))
-    clouds = [encode_xyz(transform_points(base_to_camera, synthetic_sheet(points, rng)), "camera")
-              for _ in range(8)]
+    clouds = [
+        encode_xyz(transform_points(base_to_camera, synthetic_sheet(points, rng)), "camera")
+        for _ in range(8)
+    ]
     pose = PoseStamped()
     pose.header.frame_id = "base_link"
     pose.pose.position.x, pose.pose.orientation.w = 0.06, 1.0
@@ -94,7 +115,9 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
                     sent.append(time.monotonic())
                 cloud_pub.publish(msg)
                 t_next_cloud += 1.0 / rate_hz
-            executor.spin_once(timeout_sec=max(0.0, min(t_next_pose, t_next_cloud) - time.monotonic()))
+            executor.spin_once(
+                timeout_sec=max(0.0, min(t_next_pose, t_next_cloud) - time.monotonic())
+            )
         executor.spin_once(timeout_sec=0.2)
     finally:
         procs.stop()
@@ -102,14 +125,22 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
         node.destroy_node()
         rclpy.try_shutdown(context=context)
     timed = sum(1 for t in sent if t == t)
-    result = _stats(latencies) if latencies else {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}
+    result = (
+        _stats(latencies)
+        if latencies
+        else {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}
+    )
     result.update(samples=len(latencies), unanswered=timed - len(latencies), points=points)
     return result
 
 
 def measure_in_subprocess(points: int, seconds: float, fastdds_profile: str | None = None) -> dict:
-    """measure_latency in a fresh process (probe and servo_node) with an optional Fast DDS profile."""
-    return run_probe("modal_servo.nodes.latency_probe", ["--points", points, "--seconds", seconds], fastdds_profile)
+    """Run measure_latency in a fresh process, with an optional Fast DDS profile."""
+    return run_probe(
+        "modal_servo.nodes.latency_probe",
+        ["--points", points, "--seconds", seconds],
+        fastdds_profile,
+    )
 
 
 def main(argv=None) -> int:

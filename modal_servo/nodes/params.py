@@ -1,9 +1,15 @@
 """Declare the parameter table on an rclpy node and validate changes (start-up and runtime)."""
+
 from __future__ import annotations
 
 import math
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 
 from ..config import PARAMETERS, PARAMETER_TABLE, ConfigError, validate
 
@@ -16,19 +22,30 @@ def _descriptor(p) -> ParameterDescriptor:
         text += " [fixed while running]"
     d = ParameterDescriptor(description=text)
     scalar = not isinstance(p.default, (list, str, bool))
-    if scalar and p.low is not None and p.high is not None and math.isfinite(p.low) and math.isfinite(p.high):
+    if (
+        scalar
+        and p.low is not None
+        and p.high is not None
+        and math.isfinite(p.low)
+        and math.isfinite(p.high)
+    ):
         if isinstance(p.default, int):
             d.integer_range = [IntegerRange(from_value=int(p.low), to_value=int(p.high), step=0)]
         else:
-            d.floating_point_range = [FloatingPointRange(from_value=float(p.low), to_value=float(p.high), step=0.0)]
+            d.floating_point_range = [
+                FloatingPointRange(from_value=float(p.low), to_value=float(p.high), step=0.0)
+            ]
     elif p.low is not None:
         d.additional_constraints = f"range [{p.low}, {p.high}]"
     return d
 
 
 def declare_all(node) -> dict:
-    """Declare every parameter (values from --params-file / -p override the defaults); returns the
-    validated flat values. Raises ConfigError naming the first bad parameter."""
+    """
+    Declare every parameter (values from --params-file / -p override the defaults).
+
+    Returns the validated flat values. Raises ConfigError naming the first bad parameter.
+    """
     values = {}
     for p in PARAMETERS:
         try:
@@ -40,7 +57,7 @@ def declare_all(node) -> dict:
 
 
 def from_ros(value, default):
-    """A parameter value from rclpy in the table's Python type (lists, floats given as ints)."""
+    """Convert an rclpy parameter value to the table's Python type (lists, ints for floats)."""
     if isinstance(default, list):
         return list(value) if value is not None else []
     if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
@@ -49,17 +66,25 @@ def from_ros(value, default):
 
 
 def make_change_validator(node, get_values, is_running):
-    """A set-parameters callback: the whole change is validated together and refused whole."""
+    """Make a set-parameters callback that validates a change whole and refuses it whole."""
 
     def on_set(params):
         proposed = dict(get_values())
         for prm in params:
             spec = PARAMETER_TABLE.get(prm.name)
             if spec is None:
-                return SetParametersResult(successful=False, reason=f"unknown parameter '{prm.name}'")
-            if is_running() and not spec.runtime and from_ros(prm.value, spec.default) != proposed[prm.name]:
-                return SetParametersResult(successful=False,
-                                           reason=f"parameter '{prm.name}' cannot change while the servo runs")
+                return SetParametersResult(
+                    successful=False, reason=f"unknown parameter '{prm.name}'"
+                )
+            if (
+                is_running()
+                and not spec.runtime
+                and from_ros(prm.value, spec.default) != proposed[prm.name]
+            ):
+                return SetParametersResult(
+                    successful=False,
+                    reason=f"parameter '{prm.name}' cannot change while the servo runs",
+                )
             proposed[prm.name] = from_ros(prm.value, spec.default)
         try:
             validate(proposed)

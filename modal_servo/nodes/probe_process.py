@@ -1,5 +1,9 @@
-"""Run a benchmark probe (`python -m <module> ...`, printing one JSON line) in a fresh process:
-Fast DDS reads its XML profile once per process, so each transport setting needs its own."""
+"""
+Run a benchmark probe (`python -m <module> ...`, printing one JSON line) in a fresh process.
+
+Fast DDS reads its XML profile once per process, so each transport setting needs its own.
+"""
+
 from __future__ import annotations
 
 import json
@@ -12,12 +16,19 @@ def run_probe(module: str, argv: list, fastdds_profile: str | None = None) -> di
     """-> the probe's JSON result, with 'fastdds_profile' (the file, or 'default transports')."""
     env = dict(os.environ)
     if fastdds_profile:
-        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = env["FASTDDS_DEFAULT_PROFILES_FILE"] = fastdds_profile
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = env["FASTDDS_DEFAULT_PROFILES_FILE"] = (
+            fastdds_profile
+        )
     else:
         env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
         env.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
-    out = subprocess.run([sys.executable, "-m", module, *map(str, argv)], env=env, stdout=subprocess.PIPE,
-                         text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-m", module, *map(str, argv)],
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+        check=True,
+    )
     result = json.loads(out.stdout.strip().splitlines()[-1])
     result["fastdds_profile"] = fastdds_profile or "default transports"
     return result

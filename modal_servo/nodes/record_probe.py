@@ -1,9 +1,11 @@
-"""Recording benchmark for `modal-servo bench --record`: does bag_recorder keep every message?
+"""
+Recording benchmark for `modal-servo bench --record`: does bag_recorder keep every message.
 
 A probe publishes clouds (reliable, depth 10, like most camera drivers) and 100 Hz poses for a
 while; a bag_recorder process records them; the bag is then read back and counted per topic.
 Each measurement runs in its own process, because Fast DDS reads its XML profile once per process.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -22,10 +24,14 @@ from ..pointcloud import encode_xyz
 from .probe_process import run_probe
 
 
-def measure_recording(points: int, seconds: float, cloud_hz: float = 15.0, pose_hz: float = 100.0,
-                      progress=None) -> dict:
-    """-> {'sent': {topic: n}, 'recorded': {topic: n}, 'dropped': n, 'bag_mb', 'mb_per_s', 'seconds'}.
-    points = 307200 publishes organized 640 x 480 clouds with NaN holes."""
+def measure_recording(
+    points: int, seconds: float, cloud_hz: float = 15.0, pose_hz: float = 100.0, progress=None
+) -> dict:
+    """
+    -> {'sent': {topic: n}, 'recorded': {topic: n}, 'dropped': n, 'bag_mb', 'mb_per_s', 'seconds'}.
+
+    points = 307200 publishes organized 640 x 480 clouds with NaN holes.
+    """
     import rclpy
     from geometry_msgs.msg import PoseStamped
 
@@ -51,8 +57,14 @@ def measure_recording(points: int, seconds: float, cloud_hz: float = 15.0, pose_
     cloud_pub = node.create_publisher(type(clouds[0]), "bench_points", 10)
     pose_pub = node.create_publisher(PoseStamped, "bench_pose", 10)
     procs = Processes(env, work)
-    recorder = procs.start("bag_recorder", "modal_servo.nodes.bag_recorder", "-o", str(bag),
-                           "bench_points", "bench_pose")
+    recorder = procs.start(
+        "bag_recorder",
+        "modal_servo.nodes.bag_recorder",
+        "-o",
+        str(bag),
+        "bench_points",
+        "bench_pose",
+    )
     sent = {"/bench_points": 0, "/bench_pose": 0}
     pose = PoseStamped()
     pose.header.frame_id = "base_link"
@@ -81,7 +93,9 @@ def measure_recording(points: int, seconds: float, cloud_hz: float = 15.0, pose_
                 sent["/bench_points"] += 1
                 next_cloud += 1.0 / cloud_hz
             if progress and now >= next_report:
-                progress((now - t0) / seconds, f"{points} points, {now - t0:.0f} of {seconds:.0f} s")
+                progress(
+                    (now - t0) / seconds, f"{points} points, {now - t0:.0f} of {seconds:.0f} s"
+                )
                 next_report += 10
             time.sleep(max(0.0, min(next_pose, next_cloud) - time.monotonic()))
         elapsed = time.monotonic() - t0
@@ -99,19 +113,31 @@ def measure_recording(points: int, seconds: float, cloud_hz: float = 15.0, pose_
         recorded[topic] = recorded.get(topic, 0) + 1
     size = sum(f.stat().st_size for f in bag.iterdir()) / 1e6
     shutil.rmtree(work)  # up to gigabytes at full resolution
-    return {"points": points, "seconds": elapsed, "sent": sent, "recorded": recorded,
-            "dropped": sum(sent.values()) - sum(recorded.get(t, 0) for t in sent),
-            "bag_mb": size, "mb_per_s": size / elapsed}
+    return {
+        "points": points,
+        "seconds": elapsed,
+        "sent": sent,
+        "recorded": recorded,
+        "dropped": sum(sent.values()) - sum(recorded.get(t, 0) for t in sent),
+        "bag_mb": size,
+        "mb_per_s": size / elapsed,
+    }
 
 
 def measure_in_subprocess(points: int, seconds: float, fastdds_profile: str | None = None) -> dict:
-    """measure_recording in a fresh process (probe and recorder) with an optional Fast DDS profile."""
-    return run_probe("modal_servo.nodes.record_probe", ["--points", points, "--seconds", seconds], fastdds_profile)
+    """Run measure_recording in a fresh process, with an optional Fast DDS profile."""
+    return run_probe(
+        "modal_servo.nodes.record_probe",
+        ["--points", points, "--seconds", seconds],
+        fastdds_profile,
+    )
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="record_probe", description=__doc__.split("\n")[0])
-    parser.add_argument("--points", type=int, default=300, help="points per cloud (307200: 640 x 480 organized)")
+    parser.add_argument(
+        "--points", type=int, default=300, help="points per cloud (307200: 640 x 480 organized)"
+    )
     parser.add_argument("--seconds", type=float, default=30.0)
     opts = parser.parse_args(argv)
 

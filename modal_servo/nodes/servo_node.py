@@ -1,9 +1,11 @@
-"""servo_node: PointCloud2 + PoseStamped in, Twist / TwistStamped out at controller.rate_hz.
+"""
+servo_node: PointCloud2 + PoseStamped in, Twist / TwistStamped out at controller.rate_hz.
 
 A thin shell around modal_servo.servo.ShapeServo: it decodes and transforms messages, keeps the
 freshest data with their arrival times, holds still (zero twist) whenever anything is missing,
 stale or invalid, and says why in ~/status, /diagnostics and throttled log lines.
 """
+
 from __future__ import annotations
 
 import json
@@ -37,7 +39,8 @@ from .start_worker import StartWorker
 
 @dataclass
 class Stamped:
-    """The freshest input: its value, when it arrived (monotonic s) and its header stamp (ns, 0: none)."""
+    """Freshest input: value, arrival (monotonic s) and header stamp (ns, 0 if none)."""
+
     value: np.ndarray
     received: float
     stamp_ns: int
@@ -45,14 +48,18 @@ class Stamped:
     problem: str = ""  # why it cannot be used (frames.source = tf: no transform at its stamp)
 
     def age(self, clock_ns: int, now: float) -> float:
-        """Seconds since the header stamp on the node clock (sim time under use_sim_time), or since
-        arrival (monotonic `now`) for an unstamped input."""
+        """
+        Seconds since the header stamp on the node clock (sim time under use_sim_time).
+
+        or since arrival (monotonic `now`) for an unstamped input.
+        """
         return (clock_ns - self.stamp_ns) * 1e-9 if self.stamp_ns else now - self.received
 
 
 @dataclass
 class StartJob:
     """A start running in the worker process (ShapeServo.prepare_start)."""
+
     future: WorkerFuture  # -> StartPlan
     inputs: list  # header stamps (ns) [cloud, pose] it started from
     generation: int  # ~/stop and ~/reset since the node began; a stale job is dropped
@@ -61,7 +68,9 @@ class StartJob:
 
 
 NO_GOAL = "no goal (call ~/capture_goal, publish goal_points or set goal_cloud_path)"
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 
 
 def load_goal_file(path: str) -> np.ndarray:
@@ -74,15 +83,21 @@ def load_goal_file(path: str) -> np.ndarray:
         pts = np.asarray(o3d.io.read_point_cloud(path).points)
     pts = np.asarray(pts, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0:
-        raise ValueError(f"goal_cloud_path {path}: expected a non-empty (l, 3) cloud, got shape {pts.shape}")
+        raise ValueError(
+            f"goal_cloud_path {path}: expected a non-empty (l, 3) cloud, got shape {pts.shape}"
+        )
     return pts
 
 
 class ServoNode(Node):
     def __init__(self, transform_lookup=None, **node_options):
-        """transform_lookup: (target, source, stamp_ns) -> (4, 4), raising LookupError; used with
-        frames.source = tf instead of tf2 (tests inject one). node_options go to rclpy's Node
-        (e.g. parameter_overrides)."""
+        """
+        Declare the parameters, topics and services.
+
+        transform_lookup: (target, source, stamp_ns) -> (4, 4), raising LookupError; used with
+        frames.source = tf instead of tf2 (tests inject one). node_options go to rclpy's Node (e.g.
+        parameter_overrides).
+        """
         super().__init__(NODE_NAME, **node_options)
         self.values = declare_all(self)  # raises ConfigError naming the parameter
         self.config = ServoConfig.from_values(self.values)
@@ -91,7 +106,8 @@ class ServoNode(Node):
         g = self.servo.graph
         self.get_logger().info(
             f"modal graph: {g.num_nodes} nodes, {g.num_modes} modes, "
-            f"{'cache' if g.from_cache else 'solved'} in {1e3 * (time.perf_counter() - t0):.0f} ms")
+            f"{'cache' if g.from_cache else 'solved'} in {1e3 * (time.perf_counter() - t0):.0f} ms"
+        )
         self.camera_to_base = pose_from_xyzquat(self.values["frames.camera_to_base"])
         self.lookup = None  # frames.source = tf: (target, source, stamp_ns) -> (4, 4)
         if self.values["frames.source"] == "tf":
@@ -102,7 +118,9 @@ class ServoNode(Node):
         self.pose: Stamped | None = None  # (1, 4, 4) end-effector pose, base frame
         self.start_inputs = None  # (cloud, pose) header stamps (ns) the servo started from
         self._last_tick = -1e9  # monotonic s of the last control tick
-        self._last_cloud_tick = None  # header stamp (ns) of the last cloud that ticked (tick_on_cloud)
+        self._last_cloud_tick = (
+            None  # header stamp (ns) of the last cloud that ticked (tick_on_cloud)
+        )
         self.holding = "waiting for goal, cloud and pose"
         self._last_log = {}
         self._last_twist_time = None  # monotonic s of the last twist published
@@ -112,22 +130,28 @@ class ServoNode(Node):
         self._start_job: StartJob | None = None
         self._generation = 0
         self.add_on_set_parameters_callback(
-            make_change_validator(self, lambda: self.values, lambda: self.servo.started))
+            make_change_validator(self, lambda: self.values, lambda: self.servo.started)
+        )
         self.add_post_set_parameters_callback(self._on_params_set)
 
         self.create_subscription(PointCloud2, "points", self._on_points, qos_profile_sensor_data)
         if not self.ee_from_tf:
-            self.create_subscription(PoseStamped, "ee_pose", self._on_pose, qos_profile_sensor_data)
+            self.create_subscription(
+                PoseStamped, "ee_pose", self._on_pose, qos_profile_sensor_data
+            )
         self.create_subscription(PointCloud2, "goal_points", self._on_goal, LATCHED)
         twist_type = TwistStamped if self.values["twist_stamped"] else Twist
         self.twist_pub = self.create_publisher(twist_type, "twist_cmd", 10)
         self.status_pub = self.create_publisher(String, "~/status", 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.graph_pub = self.create_publisher(PointCloud2, "~/graph_points", 1)
-        # ~/start and ~/reset await the worker process; in the node's default (mutually exclusive) group
+        # ~/start and ~/reset await the worker process; in the node's default (mutually exclusive)
+        # group
         # they would keep the ticks and ~/stop from running until the graph is built
         services = ReentrantCallbackGroup()
-        self.create_service(Trigger, "~/capture_goal", self._srv_capture_goal, callback_group=services)
+        self.create_service(
+            Trigger, "~/capture_goal", self._srv_capture_goal, callback_group=services
+        )
         self.create_service(Trigger, "~/start", self._srv_start, callback_group=services)
         self.create_service(Trigger, "~/stop", self._srv_stop, callback_group=services)
         self.create_service(Trigger, "~/reset", self._srv_reset, callback_group=services)
@@ -144,8 +168,10 @@ class ServoNode(Node):
         try:
             return TfLookup(self)
         except ImportError as exc:
-            raise ConfigError(f"frames.source = tf needs tf2_ros (ROS 2 Jazzy's, e.g. apt install "
-                              f"ros-jazzy-tf2-ros, then source it); it is not importable here: {exc}") from exc
+            raise ConfigError(
+                f"frames.source = tf needs tf2_ros (ROS 2 Jazzy's, e.g. apt install "
+                f"ros-jazzy-tf2-ros, then source it); it is not importable here: {exc}"
+            ) from exc
 
     def _now(self) -> float:
         return time.monotonic()
@@ -162,14 +188,19 @@ class ServoNode(Node):
             self.values[p.name] = from_ros(p.value, PARAMETER_TABLE[p.name].default)
         self.config = ServoConfig.from_values(self.values)
         self.servo.apply_runtime_config(self.config)
-        self.get_logger().info("parameters changed: " + ", ".join(f"{p.name}={p.value}" for p in params))
+        self.get_logger().info(
+            "parameters changed: " + ", ".join(f"{p.name}={p.value}" for p in params)
+        )
 
     # ---- inputs ---------------------------------------------------------------------------
     def _on_points(self, msg: PointCloud2):
         expected = self.values["frames.camera_frame"]
         if expected and msg.header.frame_id != expected:
-            self._warn_throttled("frame", f"cloud rejected: frame_id '{msg.header.frame_id}' is not "
-                                          f"frames.camera_frame '{expected}'")
+            self._warn_throttled(
+                "frame",
+                f"cloud rejected: frame_id '{msg.header.frame_id}' is not "
+                f"frames.camera_frame '{expected}'",
+            )
             return
         points, problem = decode_xyz(msg)
         if problem:
@@ -177,16 +208,23 @@ class ServoNode(Node):
             return
         stamp = stamp_ns(msg.header)
         self._cloud_frame = msg.header.frame_id
-        self.cloud = Stamped(points, self._now(), stamp, *self._cloud_to_base(msg.header.frame_id, stamp))
+        self.cloud = Stamped(
+            points, self._now(), stamp, *self._cloud_to_base(msg.header.frame_id, stamp)
+        )
         if self.ee_from_tf:  # the end effector where it was when the cloud was taken
             try:
-                T = self.lookup(self.values["frames.base_frame"], self.values["frames.ee_frame"], stamp)
+                T = self.lookup(
+                    self.values["frames.base_frame"], self.values["frames.ee_frame"], stamp
+                )
                 self.pose = Stamped(T[None], self._now(), stamp)
             except LookupError as exc:
-                self.pose = Stamped(np.eye(4)[None], self._now(), stamp, problem=f"end-effector pose: {exc}")
+                self.pose = Stamped(
+                    np.eye(4)[None], self._now(), stamp, problem=f"end-effector pose: {exc}"
+                )
         key = stamp or time.monotonic_ns()  # unstamped clouds tick on their arrival time
-        if self.values["controller.tick_on_cloud"] and \
-                cloud_tick_due(key, self._last_cloud_tick, self.values["controller.rate_hz"]):
+        if self.values["controller.tick_on_cloud"] and cloud_tick_due(
+            key, self._last_cloud_tick, self.values["controller.rate_hz"]
+        ):
             self._last_cloud_tick = key
             self._control()
 
@@ -203,8 +241,11 @@ class ServoNode(Node):
     def _on_pose(self, msg: PoseStamped):
         base = self.values["frames.base_frame"]
         if msg.header.frame_id and msg.header.frame_id != base:
-            self._warn_throttled("pose_frame", f"pose rejected: frame_id '{msg.header.frame_id}' is not "
-                                               f"frames.base_frame '{base}'")
+            self._warn_throttled(
+                "pose_frame",
+                f"pose rejected: frame_id '{msg.header.frame_id}' is not "
+                f"frames.base_frame '{base}'",
+            )
             return
         p, q = msg.pose.position, msg.pose.orientation
         try:
@@ -232,37 +273,50 @@ class ServoNode(Node):
                 return
             goal = transform_points(to_base, points)
         elif frame == (self.values["frames.camera_frame"] or self._cloud_frame or frame):
-            goal = transform_points(self.camera_to_base, points)  # the camera's (any, before a cloud)
+            goal = transform_points(
+                self.camera_to_base, points
+            )  # the camera's (any, before a cloud)
         else:
             self.get_logger().error(
                 f"goal rejected: frame_id '{frame}' is neither frames.base_frame "
                 f"'{self.values['frames.base_frame']}' nor the camera frame "
-                f"'{self.values['frames.camera_frame'] or self._cloud_frame}'")
+                f"'{self.values['frames.camera_frame'] or self._cloud_frame}'"
+            )
             return
         self.servo.set_goal(goal)
         self.get_logger().info(f"goal received: {len(goal)} points")
 
     # ---- services -------------------------------------------------------------------------
     def _fresh(self) -> str:
-        """'' when both inputs are present and fresh, else why not. Ages are taken from the header
-        stamps against the node clock, so a bag played with --clock under use_sim_time ages as live."""
+        """
+        '' when both inputs are present and fresh, else why not.
+
+        Ages are taken from the header stamps against the node clock, so a bag played with --clock
+        under use_sim_time ages as live.
+        """
         if self.cloud is None:
             return "no cloud received"
         if self.pose is None:
             return "no end-effector pose received"
         if self.cloud.problem or self.pose.problem:
             return self.cloud.problem or self.pose.problem
-        return self._stale("cloud", self.cloud, "safety.cloud_timeout") or \
-            self._stale("pose", self.pose, "safety.pose_timeout")
+        return self._stale("cloud", self.cloud, "safety.cloud_timeout") or self._stale(
+            "pose", self.pose, "safety.pose_timeout"
+        )
 
     def _stale(self, name: str, item: Stamped, timeout: str) -> str:
         """'' when `item` is no older than the parameter `timeout` (s), else why not."""
-        age, limit = item.age(self.get_clock().now().nanoseconds, self._now()), self.values[timeout]
+        age, limit = (
+            item.age(self.get_clock().now().nanoseconds, self._now()),
+            self.values[timeout],
+        )
         if age > limit:
             return f"{name} stale ({age:.2f} s > {timeout})"
         if age < -limit:
-            return f"{name} stamped {-age:.2f} s ahead of the node clock (clocks not synchronised, " \
-                   f"or use_sim_time without /clock)"
+            return (
+                f"{name} stamped {-age:.2f} s ahead of the node clock (clocks not synchronised, "
+                f"or use_sim_time without /clock)"
+            )
         return ""
 
     def _srv_capture_goal(self, request, response):
@@ -288,14 +342,25 @@ class ServoNode(Node):
             return problem
         if self.servo.goal_points is None:
             return NO_GOAL
-        future = self._start_worker.submit(self.servo, self.cloud.value, self.pose.value,
-                                           self.cloud.to_base[:3, 3], self.cloud.to_base)
-        self._start_job = StartJob(future, [self.cloud.stamp_ns, self.pose.stamp_ns], self._generation, autostart)
+        future = self._start_worker.submit(
+            self.servo,
+            self.cloud.value,
+            self.pose.value,
+            self.cloud.to_base[:3, 3],
+            self.cloud.to_base,
+        )
+        self._start_job = StartJob(
+            future, [self.cloud.stamp_ns, self.pose.stamp_ns], self._generation, autostart
+        )
         return ""
 
     def _settle_start(self, job: StartJob | None):
-        """On the executor thread: once `job` has finished, set its outcome and commit it, unless
-        ~/stop or ~/reset came meanwhile."""
+        """
+        On the executor thread.
+
+        Once `job` has finished, set its outcome and commit it, unless ~/stop or ~/reset came
+        meanwhile.
+        """
         if job is None or job.outcome is not None or not job.future.done():
             return
         if job is self._start_job:
@@ -319,12 +384,18 @@ class ServoNode(Node):
             self.get_logger().info("servo autostarted")
         if self.values["graph.fit"]:
             g = self.servo.graph
-            self.get_logger().info(f"graph.fit: graph of size {list(g.shape.size)} m, squareness "
-                                   f"{list(g.shape.squareness)} ({'cache' if g.from_cache else 'solved'})")
+            self.get_logger().info(
+                f"graph.fit: graph of size {list(g.shape.size)} m, squareness "
+                f"{list(g.shape.squareness)} ({'cache' if g.from_cache else 'solved'})"
+            )
 
     async def _start(self) -> str:
-        """Start and wait for it without blocking the executor: ticks keep sending zero twists
-        while the graph is fitted and built (0.1-1 s). '' or why the start failed."""
+        """
+        Start and wait for it without blocking the executor.
+
+        Ticks keep sending zero twists while the graph is fitted and built (0.1-1 s). '' or why the
+        start failed.
+        """
         problem = self._launch_start()
         if problem:
             return problem
@@ -362,15 +433,22 @@ class ServoNode(Node):
         self._publish_twist(np.zeros(6))
         if was_running:
             problem = await self._start()
-            response.success, response.message = not problem, problem or "re-initialised at the current shape"
+            response.success, response.message = (
+                not problem,
+                problem or "re-initialised at the current shape",
+            )
         else:
             response.success, response.message = True, "reset (not running)"
         return response
 
     # ---- control tick ---------------------------------------------------------------------
     def _on_timer(self):
-        """The rate_hz tick. With controller.tick_on_cloud the clouds drive the ticks and the timer
-        only sends a zero twist (without stepping the servo) when none came for 1.5 periods."""
+        """
+        Tick at rate_hz.
+
+        With controller.tick_on_cloud the clouds drive the ticks and the timer only sends a zero
+        twist (without stepping the servo) when none came for 1.5 periods.
+        """
         if not self.values["controller.tick_on_cloud"]:
             self._control()
             return
@@ -404,7 +482,9 @@ class ServoNode(Node):
         if problem:
             self._hold(problem)
         else:
-            out = self.servo.step(self.cloud.value, self.pose.value, points_to_base=self.cloud.to_base)
+            out = self.servo.step(
+                self.cloud.value, self.pose.value, points_to_base=self.cloud.to_base
+            )
             inputs = [self.cloud.stamp_ns, self.pose.stamp_ns]
             state = out.state
             if out.holding:
@@ -420,7 +500,9 @@ class ServoNode(Node):
     def _hold(self, why: str):
         """Record (and log, throttled per kind of reason) why this tick's twist is zero."""
         if why != "converged":
-            self._warn_throttled("hold:" + why.split(":")[0].split(" (")[0], f"holding still: {why}")
+            self._warn_throttled(
+                "hold:" + why.split(":")[0].split(" (")[0], f"holding still: {why}"
+            )
         self.holding = why
 
     def _publish_twist(self, v):
@@ -430,38 +512,73 @@ class ServoNode(Node):
             self.max_twist_gap = max(self.max_twist_gap, gap)
             if gap > 2.0 / self.values["controller.rate_hz"]:
                 self.late_twists += 1
-                self._warn_throttled("late", f"twist_cmd late: {1e3 * gap:.0f} ms since the previous one "
-                                             f"({self.late_twists} so far; the node was starved of CPU or busy)")
+                self._warn_throttled(
+                    "late",
+                    f"twist_cmd late: {1e3 * gap:.0f} ms since the previous one "
+                    f"({self.late_twists} so far; the node was starved of CPU or busy)",
+                )
         self._last_twist_time = now
         stamped = self.values["twist_stamped"]
-        self.twist_pub.publish(twist_message(v, stamped, self.values["frames.base_frame"],
-                                             self.get_clock().now().to_msg() if stamped else None))
+        self.twist_pub.publish(
+            twist_message(
+                v,
+                stamped,
+                self.values["frames.base_frame"],
+                self.get_clock().now().to_msg() if stamped else None,
+            )
+        )
 
     def _publish_status(self, state, inputs=None, twist=None):
-        """inputs: header stamps (ns) [cloud, pose] this tick stepped on (for `modal-servo replay`);
-        twist: the (6,) command it published."""
+        """
+        Publish ~/status (JSON) and, once a second, /diagnostics.
+
+        inputs: header stamps (ns) [cloud, pose] this tick stepped on (for `modal-servo replay`);
+        twist: the (6,) command it published.
+        """
         mode = "running" if self.servo.started else "idle"
         if self.servo.converged:
             mode = "converged"
-        status = {"mode": mode, "holding": self.holding, "goal": self.servo.goal_points is not None,
-                  "tick": self._tick_count, "late_twists": self.late_twists,
-                  "max_twist_gap_ms": round(1e3 * self.max_twist_gap, 1)}
+        status = {
+            "mode": mode,
+            "holding": self.holding,
+            "goal": self.servo.goal_points is not None,
+            "tick": self._tick_count,
+            "late_twists": self.late_twists,
+            "max_twist_gap_ms": round(1e3 * self.max_twist_gap, 1),
+        }
         if inputs is not None:
-            status.update(inputs=inputs, start_inputs=self.start_inputs, twist=[float(a) for a in twist])
+            status.update(
+                inputs=inputs, start_inputs=self.start_inputs, twist=[float(a) for a in twist]
+            )
         if state is not None:
-            status.update({
-                "e_s_norm": float(np.linalg.norm(state.e_s)), "z_norm": float(np.linalg.norm(state.z)),
-                "theta_min": float(state.theta.min()), "theta_max": float(state.theta.max()),
-                "saturation": float(state.saturation), "law_phase": state.phase,
-                "noise_ratio": float(state.noise_ratio) if np.isfinite(state.noise_ratio) else None,
-                "s": state.s.tolist(),
-                "s_star": state.s_star.tolist(), "v": state.v.tolist()})
+            status.update(
+                {
+                    "e_s_norm": float(np.linalg.norm(state.e_s)),
+                    "z_norm": float(np.linalg.norm(state.z)),
+                    "theta_min": float(state.theta.min()),
+                    "theta_max": float(state.theta.max()),
+                    "saturation": float(state.saturation),
+                    "law_phase": state.phase,
+                    "noise_ratio": (
+                        float(state.noise_ratio) if np.isfinite(state.noise_ratio) else None
+                    ),
+                    "s": state.s.tolist(),
+                    "s_star": state.s_star.tolist(),
+                    "v": state.v.tolist(),
+                }
+            )
         self.status_pub.publish(String(data=json.dumps(status)))
         if self._tick_count % max(1, int(self.values["controller.rate_hz"])) == 0:
             d = DiagnosticStatus(name="modal_servo: servo_node", hardware_id="shape_servo")
-            d.level = DiagnosticStatus.OK if not self.holding or mode == "converged" else DiagnosticStatus.WARN
+            d.level = (
+                DiagnosticStatus.OK
+                if not self.holding or mode == "converged"
+                else DiagnosticStatus.WARN
+            )
             d.message = self.holding or mode
-            d.values = [KeyValue(key=k, value=str(v)) for k, v in status.items() if not isinstance(v, list)]
+            d.values = [
+                KeyValue(key=k, value=str(v)) for k, v in status.items() if not isinstance(v, list)
+            ]
             arr = DiagnosticArray(status=[d])
             arr.header.stamp = self.get_clock().now().to_msg()
             self.diag_pub.publish(arr)
@@ -471,15 +588,22 @@ class ServoNode(Node):
         super().destroy_node()
 
     def _publish_graph(self):
-        """The graph's boundary nodes displaced by Phi s (the current modal features), base frame (RViz)."""
+        """Publish the graph's boundary displaced by Phi s (modal features), base frame, RViz."""
         s = self.servo
         if not s.started or s.controller.state is None:
             return
         g = s.graph
         b = g.mesh.boundary
-        nodes = g.mesh.nodes[b] + np.einsum("njm,m->nj", g.modes[b], s.controller.state.s[:g.num_modes])
-        self.graph_pub.publish(encode_xyz(transform_points(s.graph_to_base, nodes),
-                                          self.values["frames.base_frame"], self.get_clock().now().to_msg()))
+        nodes = g.mesh.nodes[b] + np.einsum(
+            "njm,m->nj", g.modes[b], s.controller.state.s[: g.num_modes]
+        )
+        self.graph_pub.publish(
+            encode_xyz(
+                transform_points(s.graph_to_base, nodes),
+                self.values["frames.base_frame"],
+                self.get_clock().now().to_msg(),
+            )
+        )
 
 
 def main(args=None):

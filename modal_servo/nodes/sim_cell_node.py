@@ -1,9 +1,11 @@
-"""sim_cell: the simulated robot-camera cell behind real ROS interfaces.
+"""
+sim_cell: the simulated robot-camera cell behind real ROS interfaces.
 
 Subscribes twist_cmd (Twist or TwistStamped, base frame, velocity of the end effector); publishes
 points (camera frame) at camera_rate_hz, ee_pose (base frame) at pose_rate_hz, the goal on
 goal_points (latched) after ~/make_goal, and simulation ground truth on ~/metrics (JSON).
 """
+
 from __future__ import annotations
 
 import json
@@ -27,37 +29,57 @@ from ..pointcloud import encode_xyz
 from ..sim.loop import GroundTruth, make_goal
 from ..sim.scenario import load_scenario
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 SIM_PARAMETERS = {  # name: (default, description)
-    "scenario": ("sheet_pull_right", "scenario name (config/scenarios) or path to a scenario YAML"),
+    "scenario": (
+        "sheet_pull_right",
+        "scenario name (config/scenarios) or path to a scenario YAML",
+    ),
     "camera_rate_hz": (15.0, "rate of points and of the simulation step (Hz)"),
     "pose_rate_hz": (50.0, "rate of ee_pose (Hz)"),
     "twist_stamped": (False, "subscribe TwistStamped instead of Twist"),
     "frames.base_frame": ("base_link", "frame of ee_pose and of twist_cmd (as servo_node's)"),
     "frames.camera_frame": ("camera_optical_frame", "frame_id of points (as servo_node's)"),
     "gripper": (0, "which gripper the single-arm topics drive"),
-    "make_goal_after": (0.0, "s after start-up to make and publish the goal by itself; 0: on ~/make_goal only"),
+    "make_goal_after": (
+        0.0,
+        "s after start-up to make and publish the goal by itself; 0: on ~/make_goal only",
+    ),
 }
 
 
 class SimCellNode(Node):
     def __init__(self):
         super().__init__("sim_cell")
-        self.params = {name: self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
-                       for name, (default, text) in SIM_PARAMETERS.items()}
+        self.params = {
+            name: self.declare_parameter(
+                name, default, ParameterDescriptor(description=text)
+            ).value
+            for name, (default, text) in SIM_PARAMETERS.items()
+        }
         for name in ("camera_rate_hz", "pose_rate_hz"):
             if not self.params[name] > 0:
                 raise ValueError(f"parameter '{name}' must be > 0, got {self.params[name]}")
         if not self.params["make_goal_after"] >= 0:
-            raise ValueError(f"parameter 'make_goal_after' must be >= 0, got {self.params['make_goal_after']}")
+            raise ValueError(
+                f"parameter 'make_goal_after' must be >= 0, got {self.params['make_goal_after']}"
+            )
         self.scenario = load_scenario(self.params["scenario"])
         self.cell = self.scenario.make_cell()
         self.goal = None
         self.truth = None
         twist_type = TwistStamped if self.params["twist_stamped"] else Twist
-        # commands run beside the simulation step (own group) and never queue up: only the newest counts
-        self.create_subscription(twist_type, "twist_cmd", self._on_twist, 1,
-                                 callback_group=MutuallyExclusiveCallbackGroup())
+        # commands run beside the simulation step (own group) and never queue up: only the newest
+        # counts
+        self.create_subscription(
+            twist_type,
+            "twist_cmd",
+            self._on_twist,
+            1,
+            callback_group=MutuallyExclusiveCallbackGroup(),
+        )
         self.points_pub = self.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
         self.pose_pub = self.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
         self.goal_pub = self.create_publisher(PointCloud2, "goal_points", LATCHED)
@@ -67,11 +89,16 @@ class SimCellNode(Node):
         self.dt = 1.0 / self.params["camera_rate_hz"]
         self.create_timer(self.dt, self._step)
         # poses keep flowing while a simulation step or a goal is being computed (own thread)
-        self.create_timer(1.0 / self.params["pose_rate_hz"], self._publish_pose,
-                          callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_timer(
+            1.0 / self.params["pose_rate_hz"],
+            self._publish_pose,
+            callback_group=MutuallyExclusiveCallbackGroup(),
+        )
         self._goal_timer = None
         if self.params["make_goal_after"] > 0:
-            self._goal_timer = self.create_timer(self.params["make_goal_after"], self._make_goal_once)
+            self._goal_timer = self.create_timer(
+                self.params["make_goal_after"], self._make_goal_once
+            )
         self.get_logger().info(f"simulating {self.scenario.name}: {self.scenario.description}")
 
     def _on_twist(self, msg):
@@ -86,9 +113,15 @@ class SimCellNode(Node):
         t0 = time.perf_counter()
         self.goal = make_goal(self.cell, self.scenario)
         self.truth = GroundTruth(self.cell, self.goal, self.scenario.goal_frames)
-        self.goal_pub.publish(encode_xyz(self.goal.cloud_base, self.params["frames.base_frame"],
-                                         self.get_clock().now().to_msg()))
-        return f"goal made and published: {len(self.goal.cloud_base)} points ({time.perf_counter() - t0:.1f} s)"
+        self.goal_pub.publish(
+            encode_xyz(
+                self.goal.cloud_base,
+                self.params["frames.base_frame"],
+                self.get_clock().now().to_msg(),
+            )
+        )
+        seconds = time.perf_counter() - t0
+        return f"goal made and published: {len(self.goal.cloud_base)} points ({seconds:.1f} s)"
 
     def _make_goal_once(self):
         self._goal_timer.cancel()
@@ -109,8 +142,13 @@ class SimCellNode(Node):
         self.points_pub.publish(encode_xyz(pts_cam, self.params["frames.camera_frame"], stamp))
         if self.truth is not None:
             m = self.truth.frame(pts_cam, pixels)
-            m.update(t=self.cell.time, points=len(pts_cam), mean_cd_mm=self.truth.mean_cd_mm(),
-                     speed=float(np.linalg.norm(self.cell.grippers[0].command[:3])), stalls=self.cell.stalls)
+            m.update(
+                t=self.cell.time,
+                points=len(pts_cam),
+                mean_cd_mm=self.truth.mean_cd_mm(),
+                speed=float(np.linalg.norm(self.cell.grippers[0].command[:3])),
+                stalls=self.cell.stalls,
+            )
             self.metrics_pub.publish(String(data=json.dumps(m)))
         self.cell.step(self.dt)
 
@@ -119,10 +157,16 @@ class SimCellNode(Node):
         msg = PoseStamped()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = self.params["frames.base_frame"]
-        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in T[:3, 3])
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (
+            float(v) for v in T[:3, 3]
+        )
         q = quaternion_xyzw(T)
-        msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z, msg.pose.orientation.w = \
-            (float(v) for v in q)
+        (
+            msg.pose.orientation.x,
+            msg.pose.orientation.y,
+            msg.pose.orientation.z,
+            msg.pose.orientation.w,
+        ) = (float(v) for v in q)
         self.pose_pub.publish(msg)
 
 

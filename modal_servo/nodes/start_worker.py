@@ -1,11 +1,14 @@
-"""The process servo_node prepares its starts in (ShapeServo.prepare_start: graph fit and build,
-support set, H).
+"""
+The process servo_node prepares its starts in.
+
+ShapeServo.prepare_start: graph fit and build, support set, H.
 
 A start takes 0.1-1 s of numpy, scipy and scikit-fem work. On a worker thread it would share the
 GIL with the control loop and hold it for up to 0.1 s at a time on a busy machine (late twists,
 DECISIONS.md "DDS and the node's threads"); in its own process, at a lower CPU priority, it shares
 nothing with the ticks. No rclpy here: the child imports only the numpy core.
 """
+
 from __future__ import annotations
 
 import multiprocessing
@@ -21,19 +24,21 @@ from ..servo import ShapeServo, StartPlan
 
 
 def prepare_start(servo: ShapeServo, *args) -> StartPlan:
-    """Runs in the worker process on a pickled copy of the servo; the plan is pickled back."""
+    """Prepare a start in the worker process, on a pickled copy of the servo (the plan returns)."""
     return servo.prepare_start(*args)
 
 
 def _exit_with_parent(parent: int, period: float = 0.5):
-    """A node killed with SIGKILL leaves its pool worker waiting forever: end it instead."""
+    """End the pool worker with its node (a node killed with SIGKILL would leave it waiting)."""
     while os.getppid() == parent:
         time.sleep(period)
     os._exit(0)
 
 
 def _initialize(niceness: int, preload: bool):
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the node's to handle, not the worker's
+    signal.signal(
+        signal.SIGINT, signal.SIG_IGN
+    )  # Ctrl-C is the node's to handle, not the worker's
     threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
     if niceness:
         os.nice(niceness)
@@ -46,8 +51,12 @@ def _ready() -> int:
 
 
 class StartWorker:
-    """One spawned process running `prepare` (default: `prepare_start`) at `niceness` (added to
-    the node's); replaced if it dies, so a crashed start fails that start only."""
+    """
+    One spawned process running `prepare` (default `prepare_start`).
+
+    It runs at `niceness` (added to the node's); replaced if it dies, so a crashed start
+    fails that start only.
+    """
 
     def __init__(self, niceness: int = 10, preload: bool = False, prepare=prepare_start):
         self.prepare = prepare  # a module-level function (it is pickled by name)
@@ -55,20 +64,28 @@ class StartWorker:
         self._pool = self._spawn()
 
     def _spawn(self) -> ProcessPoolExecutor:
-        pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_initialize, initargs=self._initargs)
-        self._ready = pool.submit(_ready)  # start the process and its imports now, not at the first start
+        pool = ProcessPoolExecutor(
+            max_workers=1,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_initialize,
+            initargs=self._initargs,
+        )
+        self._ready = pool.submit(
+            _ready
+        )  # start the process and its imports now, not at the first start
         return pool
 
     def pid(self, timeout: float = 30.0) -> int:
-        """The worker process id, once it is up."""
+        """Return the worker process id, once it is up."""
         return self._ready.result(timeout)
 
     def submit(self, servo: ShapeServo, *args) -> Future:
         """Future of the StartPlan for servo.prepare_start(*args)."""
         try:
             return self._pool.submit(self.prepare, servo, *args)
-        except BrokenProcessPool:  # the process died (killed, out of memory): a new one for this start
+        except (
+            BrokenProcessPool
+        ):  # the process died (killed, out of memory): a new one for this start
             self._pool.shutdown(wait=False, cancel_futures=True)
             self._pool = self._spawn()
             return self._pool.submit(self.prepare, servo, *args)

@@ -1,5 +1,10 @@
-"""frames.source = tf: transforms from tf2 at a message's stamp (tf2_ros comes with ROS 2 Jazzy,
-not from PyPI; without it the node refuses frames.source = tf by name)."""
+"""
+frames.source = tf.
+
+Transforms from tf2 at a message's stamp (tf2_ros comes with ROS 2 Jazzy, not from PyPI; without it
+the node refuses frames.source = tf by name).
+"""
+
 from __future__ import annotations
 
 import numpy as np
@@ -8,8 +13,11 @@ from ..messages import transform_matrix
 
 
 class TfLookup:
-    """`lookup(target, source, stamp_ns)` -> (4, 4) pose of `source` in `target` at that time;
-    raises LookupError saying why (unknown frame, no data yet, extrapolation)."""
+    """
+    `lookup(target, source, stamp_ns)` -> (4, 4) pose of `source` in `target` at that time.
+
+    Raises LookupError saying why (unknown frame, no data yet, extrapolation).
+    """
 
     def __init__(self, node):
         import tf2_ros  # ImportError: the caller names the parameter
@@ -22,6 +30,10 @@ class TfLookup:
 
         try:
             t = self.buffer.lookup_transform(target, source, Time(nanoseconds=stamp_ns))
-        except Exception as exc:  # tf2's LookupException, ExtrapolationException, ConnectivityException
-            raise LookupError(f"no transform {source} -> {target} at {stamp_ns * 1e-9:.3f} s: {exc}") from exc
+        except (
+            Exception
+        ) as exc:  # tf2's LookupException, ExtrapolationException, ConnectivityException
+            raise LookupError(
+                f"no transform {source} -> {target} at {stamp_ns * 1e-9:.3f} s: {exc}"
+            ) from exc
         return transform_matrix(t.transform)

@@ -1,10 +1,12 @@
-"""Virtual depth camera: ray casting of the deformed surface (Open3D RaycastingScene).
+"""
+Virtual depth camera: ray casting of the deformed surface (Open3D RaycastingScene).
 
 Like the paper's structured-light system, only selected pixels of the segmented object are
 reconstructed: a fixed pixel lattice (stride in pixels) intersected with the object mask, so a
 shape that matches the goal reproduces the goal's points; depth noise, random drop-outs and
 occluders (cards) that hide what lies behind them.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -26,28 +28,51 @@ class CameraSpec:
     stride: int = 14  # pixel lattice spacing
     depth_noise: float = 0.001  # m, std of the depth error along the ray
     dropout: float = 0.1  # probability that a selected pixel gives no point
-    sample_count: int = 0  # > 0: keep a random subset of this many points per frame (paper Section 6)
+    sample_count: int = (
+        0  # > 0: keep a random subset of this many points per frame (paper Section 6)
+    )
     min_range: float = 0.05
     max_range: float = 3.0
 
 
 class DepthCamera:
-    """Ray casts triangle surfaces; returns points in the camera frame (z forward, REP-103 optical)."""
+    """
+    Ray casts triangle surfaces.
+
+    Returns points in the camera frame (z forward, REP-103 optical).
+    """
 
     def __init__(self, spec: CameraSpec = CameraSpec(), seed: int = 0):
         self.spec = spec
         self.rng = np.random.default_rng(seed)
-        self.camera_to_base = look_at(np.asarray(spec.position), np.asarray(spec.target), np.asarray(spec.up))
-        u, v = np.meshgrid(np.arange(spec.stride // 2, spec.width, spec.stride),
-                           np.arange(spec.stride // 2, spec.height, spec.stride))
+        self.camera_to_base = look_at(
+            np.asarray(spec.position), np.asarray(spec.target), np.asarray(spec.up)
+        )
+        u, v = np.meshgrid(
+            np.arange(spec.stride // 2, spec.width, spec.stride),
+            np.arange(spec.stride // 2, spec.height, spec.stride),
+        )
         self.pixels = np.stack([u.ravel(), v.ravel()], 1)  # (P, 2)
-        dirs = np.stack([(u.ravel() - spec.width / 2) / spec.fx, (v.ravel() - spec.height / 2) / spec.fy,
-                         np.ones(u.size)], 1)
+        dirs = np.stack(
+            [
+                (u.ravel() - spec.width / 2) / spec.fx,
+                (v.ravel() - spec.height / 2) / spec.fy,
+                np.ones(u.size),
+            ],
+            1,
+        )
         self.ray_dirs_cam = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)  # (P, 3) unit
 
-    def capture(self, object_vertices, object_faces, occluders=(), noise: bool = True,
-                pixels: np.ndarray | None = None):
-        """Segmented object points (l, 3) in the camera frame, and the pixel index of each point.
+    def capture(
+        self,
+        object_vertices,
+        object_faces,
+        occluders=(),
+        noise: bool = True,
+        pixels: np.ndarray | None = None,
+    ):
+        """
+        Segmented object points (l, 3) in the camera frame, and the pixel index of each point.
 
         object_vertices: (N, 3) m base frame; object_faces: (F, 3); occluders: list of
         (vertices, faces) that block rays but are not part of the segmented object.
@@ -55,18 +80,29 @@ class DepthCamera:
         import open3d as o3d
 
         scene = o3d.t.geometry.RaycastingScene()
-        object_id = scene.add_triangles(o3d.core.Tensor(object_vertices.astype(np.float32)),
-                                        o3d.core.Tensor(object_faces.astype(np.uint32)))
+        object_id = scene.add_triangles(
+            o3d.core.Tensor(object_vertices.astype(np.float32)),
+            o3d.core.Tensor(object_faces.astype(np.uint32)),
+        )
         for verts, faces in occluders:
-            scene.add_triangles(o3d.core.Tensor(np.asarray(verts, np.float32)),
-                                o3d.core.Tensor(np.asarray(faces, np.uint32)))
+            scene.add_triangles(
+                o3d.core.Tensor(np.asarray(verts, np.float32)),
+                o3d.core.Tensor(np.asarray(faces, np.uint32)),
+            )
         R, t = self.camera_to_base[:3, :3], self.camera_to_base[:3, 3]
         dirs = self.ray_dirs_cam if pixels is None else self.ray_dirs_cam[pixels]
-        rays = np.concatenate([np.broadcast_to(t, dirs.shape), dirs @ R.T], axis=1).astype(np.float32)
+        rays = np.concatenate([np.broadcast_to(t, dirs.shape), dirs @ R.T], axis=1).astype(
+            np.float32
+        )
         hit = scene.cast_rays(o3d.core.Tensor(rays))
         depth = hit["t_hit"].numpy().astype(float)
         geom = hit["geometry_ids"].numpy()
-        ok = (geom == object_id) & np.isfinite(depth) & (depth > self.spec.min_range) & (depth < self.spec.max_range)
+        ok = (
+            (geom == object_id)
+            & np.isfinite(depth)
+            & (depth > self.spec.min_range)
+            & (depth < self.spec.max_range)
+        )
         index = np.flatnonzero(ok)
         rng_depth = depth[index]
         if noise:
@@ -81,7 +117,7 @@ class DepthCamera:
 
 
 def card(center, normal, size=(0.1, 0.1)):
-    """A thin rectangular occluder: (vertices (4, 3), faces (2, 3)) facing along `normal`."""
+    """Make a thin rectangular occluder (vertices (4, 3), faces (2, 3)) facing along `normal`."""
     n = np.asarray(normal, float)
     n /= np.linalg.norm(n)
     a = np.cross(n, [0.0, 0.0, 1.0] if abs(n[2]) < 0.9 else [1.0, 0.0, 0.0])
@@ -89,5 +125,7 @@ def card(center, normal, size=(0.1, 0.1)):
     b = np.cross(n, a)
     c = np.asarray(center, float)
     hx, hy = size[0] / 2, size[1] / 2
-    verts = np.array([c - hx * a - hy * b, c + hx * a - hy * b, c + hx * a + hy * b, c - hx * a + hy * b])
+    verts = np.array(
+        [c - hx * a - hy * b, c + hx * a - hy * b, c + hx * a + hy * b, c - hx * a + hy * b]
+    )
     return verts, np.array([[0, 1, 2], [0, 2, 3]])

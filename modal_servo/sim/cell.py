@@ -1,4 +1,9 @@
-"""Simulated robot-camera cell: object FEM + velocity-controlled grippers + depth camera + events."""
+"""
+Simulated robot-camera cell.
+
+Object FEM + velocity-controlled grippers + depth camera + events.
+"""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -20,7 +25,11 @@ class Event:
     kind: str
     start: float
     end: float
-    center: tuple = (0.0, 0.0, 0.0)  # occluder centre / push contact point / leak centre (base frame, m)
+    center: tuple = (
+        0.0,
+        0.0,
+        0.0,
+    )  # occluder centre / push contact point / leak centre (base frame, m)
     size: tuple = (0.06, 0.06)  # occluder card size (m)
     displacement: tuple = (0.0, 0.0, 0.0)  # push: probe displacement at full depth (m)
     radius: float = 0.015  # push: contact radius (m); leak: spread of background points (m)
@@ -30,7 +39,9 @@ class Event:
         if self.kind not in ("occluder", "push", "leak"):
             raise ValueError(f"event.kind must be occluder, push or leak, got {self.kind!r}")
         if not self.end > self.start:
-            raise ValueError(f"event {self.kind}: end ({self.end}) must be after start ({self.start})")
+            raise ValueError(
+                f"event {self.kind}: end ({self.end}) must be after start ({self.start})"
+            )
 
 
 @dataclass
@@ -42,14 +53,33 @@ class Gripper:
 
 
 class SimulatedCell:
-    """Quasi-static object, k velocity-controlled grippers, one depth camera; base frame = world."""
+    """
+    Quasi-static object, k velocity-controlled grippers, one depth camera.
 
-    def __init__(self, obj: DeformableObject, camera: CameraSpec = CameraSpec(), formulation="neohookean",
-                 max_linear_speed=0.05, max_angular_speed=0.5, command_timeout=0.5, seed=0,
-                 events: list | None = None, solver_tolerance: float = 5e-5):
+    Base frame = world.
+    """
+
+    def __init__(
+        self,
+        obj: DeformableObject,
+        camera: CameraSpec = CameraSpec(),
+        formulation="neohookean",
+        max_linear_speed=0.05,
+        max_angular_speed=0.5,
+        command_timeout=0.5,
+        seed=0,
+        events: list | None = None,
+        solver_tolerance: float = 5e-5,
+    ):
         self.object = obj
-        self.solver = QuasiStaticSolver(obj.nodes, obj.tets, obj.young_modulus, obj.poisson_ratio, formulation,
-                                        tolerance=solver_tolerance)
+        self.solver = QuasiStaticSolver(
+            obj.nodes,
+            obj.tets,
+            obj.young_modulus,
+            obj.poisson_ratio,
+            formulation,
+            tolerance=solver_tolerance,
+        )
         self.camera = DepthCamera(camera, seed=seed)
         self.faces = boundary_faces(obj.tets)
         self.max_linear_speed = max_linear_speed
@@ -109,7 +139,11 @@ class SimulatedCell:
             grip.command_age = 0.0
 
     def step(self, dt: float):
-        """Advance dt seconds: integrate gripper velocities (speed-limited, timed out), re-solve."""
+        """
+        Advance dt seconds: integrate gripper velocities (speed-limited, timed out).
+
+        Re-solve.
+        """
         previous = [(g.position.copy(), g.rotation.copy()) for g in self.grippers]
         for grip in self.grippers:
             v, w = grip.command[:3].copy(), grip.command[3:].copy()
@@ -138,7 +172,7 @@ class SimulatedCell:
         self.x = x_new
 
     def move_grippers_to(self, positions, rotations=None, steps=20):
-        """Quasi-static move of the grippers to target poses in `steps` increments (goal making)."""
+        """Move the grippers quasi-statically to target poses in `steps` increments (goals)."""
         start = [(g.position.copy(), g.rotation.copy()) for g in self.grippers]
         positions = np.atleast_2d(positions)
         for s in range(1, steps + 1):
@@ -153,9 +187,16 @@ class SimulatedCell:
 
     # ---- sensing -------------------------------------------------------------------------
     def observe(self, noise: bool = True):
-        """The segmented cloud (l, 3) in the camera frame and each point's lattice pixel (-1: leaked)."""
-        occluders = [card(e.center, self.camera.spec.position - np.asarray(e.center), e.size)
-                     for e in self._active("occluder")]
+        """
+        Observe the object.
+
+        Returns the segmented cloud (l, 3) in the camera frame and each point's lattice pixel
+        (-1: leaked).
+        """
+        occluders = [
+            card(e.center, self.camera.spec.position - np.asarray(e.center), e.size)
+            for e in self._active("occluder")
+        ]
         pts, pixels = self.camera.capture(self.x, self.faces, occluders, noise=noise)
         for e in self._active("leak"):
             leak = np.asarray(e.center) + self.rng.normal(0.0, e.radius, (e.count, 3))

@@ -1,4 +1,5 @@
-"""What a real cell adds between the simulated camera, the servo and the arm.
+"""
+What a real cell adds between the simulated camera, the servo and the arm.
 
 - the point stream: the ray-cast points as they are, a random 50-100 % subset redrawn every frame
   (a flickering segmentation mask, a random sampling filter), or a voxel grid (one centroid per
@@ -6,6 +7,7 @@
 - cloud latency: each cloud reaches the servo a whole number of control periods late;
 - the robot: tracks the commanded linear velocity with a first-order lag and a per-axis gain error.
 """
+
 from __future__ import annotations
 
 from collections import deque
@@ -28,8 +30,12 @@ class CellEffects:
     def __post_init__(self):
         if self.stream not in STREAMS:
             raise ValueError(f"effects.stream must be one of {STREAMS}, got {self.stream!r}")
-        if not (0.0 < self.subset_min <= 1.0 and self.voxel_size > 0 and self.latency_ticks >= 0
-                and self.robot_lag >= 0):
+        if not (
+            0.0 < self.subset_min <= 1.0
+            and self.voxel_size > 0
+            and self.latency_ticks >= 0
+            and self.robot_lag >= 0
+        ):
             raise ValueError(f"effects out of range: {self}")
 
 
@@ -53,12 +59,15 @@ class EffectsRuntime:
             _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
             inverse = inverse.ravel()
             count = np.bincount(inverse)
-            centroid = np.stack([np.bincount(inverse, weights=points_cam[:, i]) for i in range(3)], 1) / count[:, None]
+            centroid = (
+                np.stack([np.bincount(inverse, weights=points_cam[:, i]) for i in range(3)], 1)
+                / count[:, None]
+            )
             return centroid, pixels[first]  # a voxel keeps the pixel of one of its points
         return points_cam, pixels
 
     def delayed(self, observation):
-        """The observation that reaches the servo this tick (the oldest of the last latency+1)."""
+        """Return the observation that reaches the servo now (oldest of the last latency+1)."""
         self.queue.append(observation)
         return self.queue[0]
 

@@ -1,4 +1,5 @@
-"""Can the features see the deformation a scenario asks for, and does the paper's law converge to it?
+"""
+Conditioning: can the features see a scenario's deformation, and does the paper's law converge.
 
 Simulation only (it moves the simulated grasps to measure): the feature Jacobian J (m, 3k) at the
 goal by central differences of noise-free clouds, the features' noise covariance from noisy frames
@@ -9,6 +10,7 @@ at the goal, and from them
   per unit k_s; a real part near zero (relative to the largest) converges that slowly, a negative
   one drifts away.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -31,32 +33,51 @@ class Conditioning:
 
     def summary(self) -> dict:
         ev = self.loop_eigenvalues
-        return {"snr_per_cm": self.snr_per_cm.tolist(), "weakest_motion": self.weakest_motion.tolist(),
-                "loop_eigenvalues_real": ev.real.tolist(), "loop_eigenvalues_imag": ev.imag.tolist(),
-                "loop_real_min_over_max": float(ev.real.min() / np.abs(ev).max())}
+        return {
+            "snr_per_cm": self.snr_per_cm.tolist(),
+            "weakest_motion": self.weakest_motion.tolist(),
+            "loop_eigenvalues_real": ev.real.tolist(),
+            "loop_eigenvalues_imag": ev.imag.tolist(),
+            "loop_real_min_over_max": float(ev.real.min() / np.abs(ev).max()),
+        }
 
 
-def measure_conditioning(scenario: Scenario, servo_values: dict | None = None, step: float = 0.002,
-                         noise_frames: int = 60, progress=None) -> Conditioning:
-    """J at the scenario's goal grasp positions (central differences of +-step m per coordinate);
-    the noise covariance from noise_frames noisy clouds there (at least twice the feature count)."""
+def measure_conditioning(
+    scenario: Scenario,
+    servo_values: dict | None = None,
+    step: float = 0.002,
+    noise_frames: int = 60,
+    progress=None,
+) -> Conditioning:
+    """
+    J at the scenario's goal grasp positions (central differences of +-step m per coordinate).
+
+    The noise covariance from noise_frames noisy clouds there (at least twice the feature count).
+    """
     values = dict(scenario.servo)
     values.update(servo_values or {})
     if values.get("controller.rotation"):
-        raise ValueError("measure_conditioning: translations only, set controller.rotation to false")
+        raise ValueError(
+            "measure_conditioning: translations only, set controller.rotation to false"
+        )
     servo = ShapeServo(ServoConfig.from_values(values))
     m = servo.graph.num_modes
     if noise_frames < 2 * m:
-        raise ValueError(f"measure_conditioning: noise_frames ({noise_frames}) must be at least twice the "
-                         f"number of features ({m}) for a full-rank noise covariance")
+        raise ValueError(
+            f"measure_conditioning: noise_frames ({noise_frames}) must be at least twice the "
+            f"number of features ({m}) for a full-rank noise covariance"
+        )
     cell = scenario.make_cell()
     goal = make_goal(cell, scenario)
     rotations = scenario.goal_poses(cell)[1]  # None, or the goal's gripper rotations (k, 3, 3)
     T = cell.camera_to_base
     k = len(cell.grippers)
     servo.set_goal(goal.cloud_base)
-    servo.start(transform_points(T, cell.observe()[0]), np.stack([cell.gripper_pose(i) for i in range(k)]),
-                cell.camera.spec.position)
+    servo.start(
+        transform_points(T, cell.observe()[0]),
+        np.stack([cell.gripper_pose(i) for i in range(k)]),
+        cell.camera.spec.position,
+    )
 
     def place(positions):
         cell.reset()

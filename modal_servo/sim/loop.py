@@ -1,4 +1,5 @@
 """Closed loop in the core (no DDS): simulated cell -> ShapeServo (or a baseline) -> cell."""
+
 from __future__ import annotations
 
 import time
@@ -24,7 +25,7 @@ class Goal:
 
 
 def make_goal(cell, scenario: Scenario) -> Goal:
-    """The paper's way: move the grasp to the target, record the cloud, return to rest."""
+    """Make a goal the paper's way: move the grasp, record the cloud, return to rest."""
     positions, rotations = scenario.goal_poses(cell)
     cell.move_grippers_to(positions, rotations)
     if scenario.goal_events:  # e.g. a probe that shapes the goal but is absent while servoing
@@ -38,26 +39,37 @@ def make_goal(cell, scenario: Scenario) -> Goal:
     cloud, pixels = pixel_mean_cloud(cell, frames)
     goal = Goal(cloud, pixels, cell.x.copy(), np.array([g.position for g in cell.grippers]))
     cell.reset()
-    cell.camera.rng = np.random.default_rng(scenario.seed + 7)  # servo-time noise independent of the goal's
+    cell.camera.rng = np.random.default_rng(
+        scenario.seed + 7
+    )  # servo-time noise independent of the goal's
     return goal
 
 
 def pixel_mean_cloud(cell, frames):
-    """Per-pixel mean over frames of (points (l, 3) camera frame, pixels (l,)) -> base-frame cloud, pixels.
+    """
+    Return the per-pixel mean over frames, as a base-frame cloud.
 
-    Averaging a static scene over frames is what a user does when capturing a goal; leaked points
-    (pixel -1) are dropped."""
+    frames: (points (l, 3) camera frame, pixels (l,)) pairs. Averaging a static scene over frames
+    is what a user does when capturing a goal; leaked points (pixel -1) are dropped.
+    """
     pix = np.concatenate([f[1] for f in frames])
     rng = np.concatenate([np.linalg.norm(f[0], axis=1) for f in frames])
     ok = pix >= 0
     pixels, inverse = np.unique(pix[ok], return_inverse=True)
     depth = np.bincount(inverse, weights=rng[ok]) / np.bincount(inverse)
-    return transform_points(cell.camera_to_base, cell.camera.ray_dirs_cam[pixels] * depth[:, None]), pixels
+    return (
+        transform_points(cell.camera_to_base, cell.camera.ray_dirs_cam[pixels] * depth[:, None]),
+        pixels,
+    )
 
 
 class GroundTruth:
-    """Metrics the simulation knows and a real cell does not: per-frame and per-pixel-mean Chamfer
-    distance to the goal cloud, noise-free surface CD, mesh error e_x, grasp error e_d."""
+    """
+    Metrics the simulation knows and a real cell does not.
+
+    Per-frame and per-pixel-mean Chamfer distance to the goal cloud, noise-free surface CD, mesh
+    error e_x, grasp error e_d.
+    """
 
     def __init__(self, cell, goal: Goal, mean_frames: int = 10):
         self.cell, self.goal, self.mean_frames = cell, goal, mean_frames
@@ -70,7 +82,8 @@ class GroundTruth:
         e_x = mesh_error(cell.x, goal.mesh_nodes)
         grasp = np.array([g.position for g in cell.grippers])
         return {
-            "cd_mm": 1e3 * chamfer_distance(transform_points(cell.camera_to_base, pts_cam), goal.cloud_base),
+            "cd_mm": 1e3
+            * chamfer_distance(transform_points(cell.camera_to_base, pts_cam), goal.cloud_base),
             "true_cd_mm": 1e3 * chamfer_distance(cell.surface_points(), self.goal_surface),
             "e_x": e_x,
             "mesh_rms_mm": 1e3 * np.sqrt(e_x / len(cell.x)),
@@ -82,7 +95,11 @@ class GroundTruth:
 
     def mean_cd_mm(self) -> float:
         """CD (mm) of the per-pixel mean of the last frames vs the goal (captured the same way)."""
-        return 1e3 * chamfer_distance(self.mean_cloud(), self.goal.cloud_base) if self.recent else float("nan")
+        return (
+            1e3 * chamfer_distance(self.mean_cloud(), self.goal.cloud_base)
+            if self.recent
+            else float("nan")
+        )
 
 
 @dataclass
@@ -93,7 +110,9 @@ class RunResult:
     converge_time: float  # s, nan if never
     history: dict = field(default_factory=dict)  # name -> list per tick
     wall_seconds: float = 0.0
-    final_mean_cd_mm: float = float("nan")  # CD of the per-pixel mean of the last frames vs the goal
+    final_mean_cd_mm: float = float(
+        "nan"
+    )  # CD of the per-pixel mean of the last frames vs the goal
     goal_cloud: np.ndarray | None = None
     final_cloud: np.ndarray | None = None
     goal_grasp: np.ndarray | None = None  # (k, 3) m, where the grasp points were at the goal
@@ -127,10 +146,19 @@ class RunResult:
         }
 
 
-def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: ModalGraph | None = None,
-                 controller: str = "modal", progress=None, stop_on_convergence: bool = False,
-                 effects: CellEffects | None = None) -> RunResult:
-    """Run one scenario to its duration. controller: 'modal' | 'modal_plain' | 'cartesian' | 'online_basis'.
+def run_scenario(
+    scenario: Scenario,
+    servo_values: dict | None = None,
+    graph: ModalGraph | None = None,
+    controller: str = "modal",
+    progress=None,
+    stop_on_convergence: bool = False,
+    effects: CellEffects | None = None,
+) -> RunResult:
+    """
+    Run one scenario to its duration.
+
+    controller: 'modal' | 'modal_plain' | 'cartesian' | 'online_basis'.
 
     progress: optional callable(fraction, history) called every tick.
     effects: the point stream, cloud latency and robot tracking of a real cell (default: none).
@@ -164,8 +192,26 @@ def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: Mo
         law = ShapeServo(config, graph or build_graph(config.graph))
         law.set_goal(goal.cloud_base)
 
-    history = {key: [] for key in ("t", "e_s", "z", "cd_mm", "true_cd_mm", "e_x", "mesh_rms_mm", "e_d_mm", "speed",
-                                   "points", "holding", "theta_min", "theta_max", "grasp", "phase")}
+    history = {
+        key: []
+        for key in (
+            "t",
+            "e_s",
+            "z",
+            "cd_mm",
+            "true_cd_mm",
+            "e_x",
+            "mesh_rms_mm",
+            "e_d_mm",
+            "speed",
+            "points",
+            "holding",
+            "theta_min",
+            "theta_max",
+            "grasp",
+            "phase",
+        )
+    }
     truth = GroundTruth(cell, goal, scenario.goal_frames)
     converge_time = float("nan")
     n_steps = int(round(scenario.duration * rate))
@@ -207,6 +253,15 @@ def run_scenario(scenario: Scenario, servo_values: dict | None = None, graph: Mo
             progress((step + 1) / n_steps, history)
         if stop_on_convergence and not np.isnan(converge_time):
             break
-    return RunResult(scenario.name, controller, not np.isnan(converge_time), converge_time, history,
-                     time.perf_counter() - t_wall, truth.mean_cd_mm(), goal.cloud_base, truth.mean_cloud(),
-                     goal.grasp_positions)
+    return RunResult(
+        scenario.name,
+        controller,
+        not np.isnan(converge_time),
+        converge_time,
+        history,
+        time.perf_counter() - t_wall,
+        truth.mean_cd_mm(),
+        goal.cloud_base,
+        truth.mean_cloud(),
+        goal.grasp_positions,
+    )

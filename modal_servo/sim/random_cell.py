@@ -1,9 +1,11 @@
-"""Randomized cells for `modal-servo sweep`: object, grasp, camera, point stream, latency, robot.
+"""
+Randomized cells for `modal-servo sweep`: object, grasp, camera, point stream, latency, robot.
 
 One draw is a plain dict (JSON-ready) that `cell_from_draw` turns into a Scenario and CellEffects.
 The distributions are wide on purpose: a user's cell differs from the shipped scenarios in all of
 these at once, and sets only the frames, the rate and the speed cap.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -20,7 +22,9 @@ NOMINAL = {
     "liver": {"size": (0.14, 0.09, 0.05)},
 }
 NOMINAL_E = {"sheet": 2e5, "wire": 1e6, "tube": 3e5, "block": 1e4, "liver": 5e3}
-SOLVER_TOLERANCE = 3e-4  # m: equilibrium to 0.3 mm per Newton step (the scenarios: 0.05 mm), 1.6x faster
+SOLVER_TOLERANCE = (
+    3e-4  # m: equilibrium to 0.3 mm per Newton step (the scenarios: 0.05 mm), 1.6x faster
+)
 # kinds that can hold several grasp points (a rod or a tube is grasped once)
 MULTI_GRASP = ("sheet", "liver", "block")
 
@@ -31,7 +35,9 @@ def _grasp_region(kind: str, rng) -> np.ndarray:
         return np.array([rng.uniform(0.15, 0.5), rng.uniform(-0.4, 0.4), 0.5])
     if kind in ("wire", "tube"):  # vise on the -x end
         return np.array([rng.uniform(0.1, 0.5), 0.0, 0.5 if kind == "tube" else 0.0])
-    return np.array([rng.uniform(-0.35, 0.35), rng.uniform(-0.35, 0.35), 0.5])  # block, liver: on top
+    return np.array(
+        [rng.uniform(-0.35, 0.35), rng.uniform(-0.35, 0.35), 0.5]
+    )  # block, liver: on top
 
 
 def draw_cell(rng: np.random.Generator, points: int, duration: float) -> dict:
@@ -52,22 +58,37 @@ def draw_cell(rng: np.random.Generator, points: int, duration: float) -> dict:
     direction = rng.normal(size=3)
     direction /= np.linalg.norm(direction)
     magnitude = rng.uniform(0.01, 0.04)
-    moves = [magnitude * direction + 0.3 * magnitude * rng.uniform(-1, 1, 3) * (points > 1) for _ in range(points)]
+    moves = [
+        magnitude * direction + 0.3 * magnitude * rng.uniform(-1, 1, 3) * (points > 1)
+        for _ in range(points)
+    ]
     stream = STREAMS[rng.integers(len(STREAMS))]
     return {
-        "kind": kind, "points": points, "scale": scale, "stiffness": stiffness,
+        "kind": kind,
+        "points": points,
+        "scale": scale,
+        "stiffness": stiffness,
         "grasp_at": [g.tolist() for g in grasps],
-        "camera": {"distance": float(distance), "elevation_deg": float(np.degrees(elevation)),
-                   "azimuth_deg": float(np.degrees(azimuth)), "width": width, "height": width * 3 // 4,
-                   "fov_deg": float(rng.uniform(55.0, 75.0)), "target_points": float(np.exp(rng.uniform(
-                       np.log(100), np.log(3000)))),
-                   "depth_noise": float(rng.uniform(0.0003, 0.002)), "dropout": float(rng.uniform(0.0, 0.2))},
-        "stream": stream, "voxel_size": float(rng.uniform(0.003, 0.008)),
-        "latency_ticks": int(rng.integers(0, 3)), "robot_lag": float(rng.uniform(0.0, 0.1)),
+        "camera": {
+            "distance": float(distance),
+            "elevation_deg": float(np.degrees(elevation)),
+            "azimuth_deg": float(np.degrees(azimuth)),
+            "width": width,
+            "height": width * 3 // 4,
+            "fov_deg": float(rng.uniform(55.0, 75.0)),
+            "target_points": float(np.exp(rng.uniform(np.log(100), np.log(3000)))),
+            "depth_noise": float(rng.uniform(0.0003, 0.002)),
+            "dropout": float(rng.uniform(0.0, 0.2)),
+        },
+        "stream": stream,
+        "voxel_size": float(rng.uniform(0.003, 0.008)),
+        "latency_ticks": int(rng.integers(0, 3)),
+        "robot_lag": float(rng.uniform(0.0, 0.1)),
         "robot_gain": rng.uniform(0.8, 1.2, 3).tolist(),
         "max_linear_speed": float(rng.uniform(0.01, 0.03)),
         "goal_translation": [m.tolist() for m in moves],
-        "duration": float(duration), "seed": int(rng.integers(0, 2**31 - 1)),
+        "duration": float(duration),
+        "seed": int(rng.integers(0, 2**31 - 1)),
     }
 
 
@@ -82,9 +103,13 @@ def object_extent(kind: str, scale: float) -> np.ndarray:
 
 
 def cell_from_draw(draw: dict) -> tuple[Scenario, CellEffects]:
-    """The Scenario (object, camera, goal) and CellEffects of one draw."""
+    """Return the Scenario (object, camera, goal) and CellEffects of one draw."""
     kind, scale = draw["kind"], draw["scale"]
-    obj = {"kind": kind, "young_modulus": NOMINAL_E[kind] * draw["stiffness"], "grasp_at": draw["grasp_at"]}
+    obj = {
+        "kind": kind,
+        "young_modulus": NOMINAL_E[kind] * draw["stiffness"],
+        "grasp_at": draw["grasp_at"],
+    }
     for name, value in NOMINAL[kind].items():
         obj[name] = [scale * v for v in value] if isinstance(value, tuple) else scale * value
     cam = draw["camera"]
@@ -95,14 +120,36 @@ def cell_from_draw(draw: dict) -> tuple[Scenario, CellEffects]:
     width, height = cam["width"], cam["height"]
     f = 0.5 * width / np.tan(np.radians(cam["fov_deg"]) / 2)
     extent = object_extent(kind, scale)
-    seen = f * f * extent[0] * max(extent[1], extent[2]) / cam["distance"] ** 2  # pixels on the object, about
+    seen = (
+        f * f * extent[0] * max(extent[1], extent[2]) / cam["distance"] ** 2
+    )  # pixels on the object, about
     stride = max(1, int(round(np.sqrt(seen / cam["target_points"]))))
-    camera = {"width": width, "height": height, "fx": float(f), "fy": float(f), "position": position.tolist(),
-              "target": [0.0, 0.0, 0.0], "up": list(up), "stride": stride, "depth_noise": cam["depth_noise"],
-              "dropout": cam["dropout"]}
-    scenario = Scenario(name=f"sweep_{kind}{draw['points']}", object=obj, camera=camera,
-                        goal_translation=draw["goal_translation"], duration=draw["duration"], seed=draw["seed"],
-                        solver_tolerance=SOLVER_TOLERANCE)
-    effects = CellEffects(stream=draw["stream"], voxel_size=draw["voxel_size"], latency_ticks=draw["latency_ticks"],
-                          robot_lag=draw["robot_lag"], robot_gain=tuple(draw["robot_gain"]))
+    camera = {
+        "width": width,
+        "height": height,
+        "fx": float(f),
+        "fy": float(f),
+        "position": position.tolist(),
+        "target": [0.0, 0.0, 0.0],
+        "up": list(up),
+        "stride": stride,
+        "depth_noise": cam["depth_noise"],
+        "dropout": cam["dropout"],
+    }
+    scenario = Scenario(
+        name=f"sweep_{kind}{draw['points']}",
+        object=obj,
+        camera=camera,
+        goal_translation=draw["goal_translation"],
+        duration=draw["duration"],
+        seed=draw["seed"],
+        solver_tolerance=SOLVER_TOLERANCE,
+    )
+    effects = CellEffects(
+        stream=draw["stream"],
+        voxel_size=draw["voxel_size"],
+        latency_ticks=draw["latency_ticks"],
+        robot_lag=draw["robot_lag"],
+        robot_gain=tuple(draw["robot_gain"]),
+    )
     return scenario, effects

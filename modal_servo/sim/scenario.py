@@ -1,5 +1,10 @@
-"""Scenarios: config/scenarios/*.yaml describe an object, a camera, a goal made the paper's way
-(move the grasp to a target, record the cloud, return to rest), disturbances and servo overrides."""
+"""
+Scenarios.
+
+The files config/scenarios/*.yaml describe an object, a camera, a goal made the paper's way (move
+the grasp to a target, record the cloud, return to rest), disturbances and servo overrides.
+"""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -11,14 +16,21 @@ from .camera import CameraSpec
 from .cell import Event, SimulatedCell
 from .objects import make_object
 
+
 def scenario_dir() -> Path:
-    """config/scenarios of a source checkout, else the installed share/modal_servo/config/scenarios."""
+    """
+    config/scenarios of a source checkout.
+
+    Else the installed share/modal_servo/config/scenarios.
+    """
     import os
     import sys
 
-    candidates = [os.environ.get("MODAL_SERVO_SCENARIOS", ""),
-                  Path(__file__).resolve().parents[2] / "config" / "scenarios",
-                  Path(sys.prefix) / "share" / "modal_servo" / "config" / "scenarios"]
+    candidates = [
+        os.environ.get("MODAL_SERVO_SCENARIOS", ""),
+        Path(__file__).resolve().parents[2] / "config" / "scenarios",
+        Path(sys.prefix) / "share" / "modal_servo" / "config" / "scenarios",
+    ]
     for c in candidates:
         if c and Path(c).is_dir():
             return Path(c)
@@ -31,13 +43,17 @@ class Scenario:
     description: str = ""
     object: dict = field(default_factory=lambda: {"kind": "sheet"})
     camera: dict = field(default_factory=dict)
-    goal_translation: list = field(default_factory=lambda: [[0.0, 0.03, 0.0]])  # per grasp point, m, base
+    goal_translation: list = field(
+        default_factory=lambda: [[0.0, 0.03, 0.0]]
+    )  # per grasp point, m, base
     goal_rotation_rpy: list | None = None  # per grasp point, rad
     goal_frames: int = 10  # goal cloud = per-pixel mean depth over this many frames
     duration: float = 30.0  # s of simulated time
     servo: dict = field(default_factory=dict)  # servo parameter overrides (dotted names)
     events: list = field(default_factory=list)
-    goal_events: list = field(default_factory=list)  # pushes held while the goal is recorded (unreachable goals)
+    goal_events: list = field(
+        default_factory=list
+    )  # pushes held while the goal is recorded (unreachable goals)
     reachable: bool = True
     formulation: str = "neohookean"
     seed: int = 0
@@ -46,19 +62,39 @@ class Scenario:
     @classmethod
     def from_dict(cls, d: dict) -> "Scenario":
         goal = d.get("goal", {})
-        known = {"name", "description", "object", "camera", "goal", "goal_frames", "duration", "servo", "events", "goal_events",
-                 "reachable", "formulation", "seed"}
+        known = {
+            "name",
+            "description",
+            "object",
+            "camera",
+            "goal",
+            "goal_frames",
+            "duration",
+            "servo",
+            "events",
+            "goal_events",
+            "reachable",
+            "formulation",
+            "seed",
+        }
         unknown = set(d) - known
         if unknown:
             raise ValueError(f"scenario {d.get('name', '?')}: unknown keys {sorted(unknown)}")
         return cls(
-            name=d["name"], description=d.get("description", ""), object=dict(d.get("object", {"kind": "sheet"})),
+            name=d["name"],
+            description=d.get("description", ""),
+            object=dict(d.get("object", {"kind": "sheet"})),
             camera=dict(d.get("camera", {})),
             goal_translation=goal.get("translation", [[0.0, 0.03, 0.0]]),
-            goal_rotation_rpy=goal.get("rotation_rpy"), goal_frames=int(d.get("goal_frames", 10)),
-            duration=float(d.get("duration", 30.0)), servo=dict(d.get("servo", {})),
-            events=list(d.get("events", [])), goal_events=list(d.get("goal_events", [])), reachable=bool(d.get("reachable", True)),
-            formulation=d.get("formulation", "neohookean"), seed=int(d.get("seed", 0)),
+            goal_rotation_rpy=goal.get("rotation_rpy"),
+            goal_frames=int(d.get("goal_frames", 10)),
+            duration=float(d.get("duration", 30.0)),
+            servo=dict(d.get("servo", {})),
+            events=list(d.get("events", [])),
+            goal_events=list(d.get("goal_events", [])),
+            reachable=bool(d.get("reachable", True)),
+            formulation=d.get("formulation", "neohookean"),
+            seed=int(d.get("seed", 0)),
         )
 
     def make_cell(self, seed: int | None = None) -> SimulatedCell:
@@ -66,9 +102,14 @@ class Scenario:
         kind = obj_kw.pop("kind")
         obj = make_object(kind, **obj_kw)
         cam_kw = {k: tuple(v) if isinstance(v, list) else v for k, v in self.camera.items()}
-        return SimulatedCell(obj, CameraSpec(**cam_kw), formulation=self.formulation,
-                             seed=self.seed if seed is None else seed, events=make_events(self.events),
-                             solver_tolerance=self.solver_tolerance)
+        return SimulatedCell(
+            obj,
+            CameraSpec(**cam_kw),
+            formulation=self.formulation,
+            seed=self.seed if seed is None else seed,
+            events=make_events(self.events),
+            solver_tolerance=self.solver_tolerance,
+        )
 
     def goal_poses(self, cell: SimulatedCell):
         """Target gripper positions (k, 3) and rotations (k, 3, 3) or None."""
@@ -77,8 +118,10 @@ class Scenario:
         start = np.array([g.position for g in cell.grippers])
         trans = np.asarray(self.goal_translation, float).reshape(-1, 3)
         if len(trans) != len(start):
-            raise ValueError(f"scenario {self.name}: goal.translation has {len(trans)} rows for "
-                             f"{len(start)} grasp points")
+            raise ValueError(
+                f"scenario {self.name}: goal.translation has {len(trans)} rows for "
+                f"{len(start)} grasp points"
+            )
         rots = None
         if self.goal_rotation_rpy is not None:
             rpy = np.asarray(self.goal_rotation_rpy, float).reshape(-1, 3)
@@ -87,7 +130,9 @@ class Scenario:
 
 
 def make_events(specs: list) -> list:
-    return [Event(**{k: tuple(v) if isinstance(v, list) else v for k, v in e.items()}) for e in specs]
+    return [
+        Event(**{k: tuple(v) if isinstance(v, list) else v for k, v in e.items()}) for e in specs
+    ]
 
 
 def scenario_names() -> list[str]:
@@ -101,6 +146,8 @@ def load_scenario(name_or_path: str) -> Scenario:
     if not path.suffix:
         path = scenario_dir() / f"{name_or_path}.yaml"
     if not path.exists():
-        raise ValueError(f"unknown scenario {name_or_path!r}; available: {', '.join(scenario_names())}")
+        raise ValueError(
+            f"unknown scenario {name_or_path!r}; available: {', '.join(scenario_names())}"
+        )
     with open(path) as fh:
         return Scenario.from_dict(yaml.safe_load(fh))

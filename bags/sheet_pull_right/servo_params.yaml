@@ -1,4 +1,4 @@
-servo_node:
+modal_servo:
   ros__parameters:
     graph:
       size: [0.03, 0.045, 0.0025]
@@ -77,6 +77,8 @@ servo_node:
       base_frame: base_link
       camera_frame: camera_optical_frame
       camera_to_base: [0.0, -0.05, 0.45, 0.9984697628555457, 0.0, 0.0, -0.055300385741788013]
+      source: parameter
+      ee_frame: ''
       grasp_offset: [0.0, 0.0, 0.0]
     safety:
       max_travel: 0.1

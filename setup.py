@@ -32,10 +32,10 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            f"servo_node = {PACKAGE}.nodes.servo_node:main",
-            f"sim_cell = {PACKAGE}.nodes.sim_cell_node:main",
-            f"bag_recorder = {PACKAGE}.nodes.bag_recorder:main",
-            f"bag_player = {PACKAGE}.nodes.bag_player:main",
+            f"servo_node = {PACKAGE}.ros.servo_node:main",
+            f"sim_cell = {PACKAGE}.ros.sim_cell_node:main",
+            f"bag_recorder = {PACKAGE}.ros.bag_recorder:main",
+            f"bag_player = {PACKAGE}.ros.bag_player:main",
             f"modal-servo = {PACKAGE}.cli:main",
         ],
     },

@@ -31,7 +31,7 @@ ARGUMENTS = {  # name: (default, description)
 
 def demo_actions(context):
     """sim_cell, servo_node (autostart) and, with bag, bag_recorder."""
-    from modal_servo.demo import RECORDED, servo_params_file
+    from modal_servo.tools.demo import RECORDED, servo_params_file
     from modal_servo.sim.scenario import load_scenario
 
     def arg(name):

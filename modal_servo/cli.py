@@ -6,15 +6,15 @@ import argparse
 import sys
 import time
 
-from .console import Progress, servo_overrides as _servo_overrides, write_json as _write_json
+from .tools.console import Progress, servo_overrides as _servo_overrides, write_json as _write_json
 
 DEFAULT_SCENARIO = "sheet_pull_right"
 
 
 # ---- graph ------------------------------------------------------------------------------------
 def cmd_graph(args) -> int:
-    from .config import ServoConfig, load_yaml
-    from .graph import build_graph
+    from .core.config import ServoConfig, load_yaml
+    from .core.graph import build_graph
 
     values = load_yaml(args.params) if args.params else {}
     config = ServoConfig.from_values(values)
@@ -41,7 +41,7 @@ def cmd_graph(args) -> int:
     )
     _write_json(args.json, summary)
     if args.png:
-        from .plots import plot_graph
+        from .tools.plots import plot_graph
 
         plot_graph(graph, args.png)
         print(f"  figure: {args.png}")
@@ -69,7 +69,7 @@ def cmd_run(args) -> int:
     _print_summary(summary)
     _write_json(args.json, summary)
     if args.png:
-        from .plots import plot_run
+        from .tools.plots import plot_run
 
         plot_run(
             result.history,
@@ -103,7 +103,7 @@ def _print_summary(s: dict):
 
 # ---- study ------------------------------------------------------------------------------------
 def cmd_study(args) -> int:
-    from .study import run_studies
+    from .tools.study import run_studies
 
     return run_studies(args, _servo_overrides(args))
 
@@ -144,7 +144,7 @@ def cmd_conditioning(args) -> int:
 
 # ---- sweep (randomized cells, core loop) -------------------------------------------------------
 def cmd_sweep(args) -> int:
-    from .sweep import format_tables, run_sweep, shipped_values, write_outputs
+    from .tools.sweep import format_tables, run_sweep, shipped_values, write_outputs
 
     if args.runs is not None and args.runs < 1:
         raise ValueError("--runs must be at least 1")
@@ -175,31 +175,31 @@ def cmd_sweep(args) -> int:
 
 # ---- demo, bench, replay, report: in their own modules ------------------------------------------
 def cmd_demo(args) -> int:
-    from .demo import run_demo
+    from .tools.demo import run_demo
 
     return run_demo(args)
 
 
 def cmd_bench(args) -> int:
-    from .bench import run_bench
+    from .tools.bench import run_bench
 
     return run_bench(args)
 
 
 def cmd_soak(args) -> int:
-    from .soak import run_soak
+    from .tools.soak import run_soak
 
     return run_soak(args)
 
 
 def cmd_replay(args) -> int:
-    from .bag.replay import run_replay
+    from .tools.replay import run_replay
 
     return run_replay(args)
 
 
 def cmd_report(args) -> int:
-    from .bag.report import run_report
+    from .tools.report import run_report
 
     return run_report(args)
 

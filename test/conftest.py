@@ -20,14 +20,14 @@ os.environ.update({k: v for k, v in dds_env().items() if k.startswith("ROS_")})
 
 @pytest.fixture(scope="session")
 def paper_graph():
-    from modal_servo.graph import GraphSpec, build_graph
+    from modal_servo.core.graph import GraphSpec, build_graph
 
     return build_graph(GraphSpec())
 
 
 @pytest.fixture(scope="session")
 def small_graph():
-    from modal_servo.graph import GraphSpec, build_graph
+    from modal_servo.core.graph import GraphSpec, build_graph
 
     return build_graph(GraphSpec(node_count=210, size=(0.04, 0.05, 0.02), num_modes=12))
 

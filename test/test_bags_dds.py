@@ -12,8 +12,8 @@ from geometry_msgs.msg import PoseStamped  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 
-from modal_servo.config import NODE_NAME  # noqa: E402
-from modal_servo.pointcloud import encode_xyz  # noqa: E402
+from modal_servo.core.config import NODE_NAME  # noqa: E402
+from modal_servo.msgs.pointcloud import encode_xyz  # noqa: E402
 
 LATCHED = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
@@ -28,7 +28,7 @@ def record(ros, tmp_path, n=40):
     goal_pub = node.create_publisher(type(encode_xyz(np.zeros((1, 3)))), "rec_goal", LATCHED)
     goal_pub.publish(encode_xyz(np.ones((5, 3)), "base_link"))
     proc = start_node(
-        "modal_servo.nodes.bag_recorder", "-o", str(bag), "rec_points", "rec_pose", "rec_goal"
+        "modal_servo.ros.bag_recorder", "-o", str(bag), "rec_points", "rec_pose", "rec_goal"
     )
     sent = []
     try:
@@ -116,7 +116,7 @@ def test_player_replays_every_message_with_latched_goal(ros, tmp_path):
     )
     # --loop keeps the player (and so its latched goal) alive for the late joiner below
     proc = start_node(
-        "modal_servo.nodes.bag_player",
+        "modal_servo.ros.bag_player",
         str(bag),
         "--rate",
         "2.0",
@@ -171,7 +171,7 @@ def test_player_pause_resume_clock_topics_and_start_offset(ros, tmp_path):
 
     # at a quarter of the recorded speed the poses come ~80 ms apart
     proc = start_node(
-        "modal_servo.nodes.bag_player",
+        "modal_servo.ros.bag_player",
         str(bag),
         "--topics",
         "/rec_pose",
@@ -240,7 +240,7 @@ def test_bag_played_into_servo_node_gives_the_twists_of_offline_replay(ros, tmp_
     from std_msgs.msg import String
 
     from modal_servo.bag.replay import PARAMS_FILE, replay_bag
-    from modal_servo.config import dump_yaml, load_yaml
+    from modal_servo.core.config import dump_yaml, load_yaml
 
     node, executor = ros
     bag = Path(__file__).resolve().parents[1] / "bags" / "sheet_pull_right"
@@ -263,7 +263,7 @@ def test_bag_played_into_servo_node_gives_the_twists_of_offline_replay(ros, tmp_
     )
     # on the bag's clock: the inputs' header stamps age on /clock as they did live
     servo = start_node(
-        "modal_servo.nodes.servo_node",
+        "modal_servo.ros.servo_node",
         "--ros-args",
         "--params-file",
         str(params),
@@ -276,7 +276,7 @@ def test_bag_played_into_servo_node_gives_the_twists_of_offline_replay(ros, tmp_
         # half speed: a start from the cache (tens of ms) is done before the next cloud even on a
         # loaded machine; stamps, and so the ticks, are those of the bag at any rate
         player = start_node(
-            "modal_servo.nodes.bag_player",
+            "modal_servo.ros.bag_player",
             str(bag),
             "--topics",
             "/points",

@@ -122,7 +122,7 @@ def test_commands_are_finite_and_within_the_speed_limit(name):
 
 def test_modal_beats_cartesian_under_random_resampling():
     """Paper 6.2.2 on the liver with l = 20 of about 30 points re-sampled every frame."""
-    from modal_servo.study import SAMPLING_CAMERA, SIM_GRAPH
+    from modal_servo.tools.study import SAMPLING_CAMERA, SIM_GRAPH
 
     finals = {}
     for controller in ("modal", "cartesian"):

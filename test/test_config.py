@@ -1,6 +1,6 @@
 import pytest
 
-from modal_servo.config import (
+from modal_servo.core.config import (
     PARAMETERS,
     ConfigError,
     ServoConfig,

@@ -6,7 +6,7 @@ The paper's law and controller.law = calibrated.
 
 import numpy as np
 
-from modal_servo.controller import AdaptiveRobustController, ControllerGains, LoopCalibration
+from modal_servo.core.controller import AdaptiveRobustController, ControllerGains, LoopCalibration
 
 M, K = 9, 1  # features, grasp points
 

@@ -24,8 +24,8 @@ from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from modal_servo.config import NODE_NAME, dump_yaml  # noqa: E402
-from modal_servo.pointcloud import encode_xyz  # noqa: E402
+from modal_servo.core.config import NODE_NAME, dump_yaml  # noqa: E402
+from modal_servo.msgs.pointcloud import encode_xyz  # noqa: E402
 from clouds import sheet  # noqa: E402
 
 RATE, CLOUD_TIMEOUT, POSE_TIMEOUT = 15.0, 0.5, 0.2
@@ -116,9 +116,9 @@ def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):
         )
     )
     cell = Cell(node)
-    servo = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
+    servo = start_node("modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params))
     recorder = start_node(
-        "modal_servo.nodes.bag_recorder", "-o", str(tmp_path / "bag"), "twist_cmd", "points"
+        "modal_servo.ros.bag_recorder", "-o", str(tmp_path / "bag"), "twist_cmd", "points"
     )
     times = {}
     period = 1.0 / RATE
@@ -170,7 +170,7 @@ def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):
         servo.send_signal(signal.SIGKILL)  # and so does the servo
         servo.wait(10)
         servo = start_node(
-            "modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params)
+            "modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params)
         )
         assert spin_until(executor, lambda: any(w > t_kill + 0.5 for w, _ in cell.twists), 60)
         t_up = time.monotonic()

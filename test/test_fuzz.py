@@ -15,9 +15,9 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 
-from modal_servo.config import ServoConfig  # noqa: E402
-from modal_servo.pointcloud import decode_xyz, encode_xyz  # noqa: E402
-from modal_servo.servo import ShapeServo  # noqa: E402
+from modal_servo.core.config import ServoConfig  # noqa: E402
+from modal_servo.msgs.pointcloud import decode_xyz, encode_xyz  # noqa: E402
+from modal_servo.core.servo import ShapeServo  # noqa: E402
 from clouds import sheet  # noqa: E402
 
 MAX_LINEAR, MAX_ANGULAR = 0.02, 0.2
@@ -27,7 +27,7 @@ FUZZ = settings(max_examples=10_000, deadline=None, suppress_health_check=list(H
 @pytest.fixture(scope="module")
 def node():
     """Start a ServoNode (gate off: only decoding and the servo's own checks stand)."""
-    from modal_servo.nodes.servo_node import ServoNode
+    from modal_servo.ros.servo_node import ServoNode
 
     rclpy.init(
         args=[
@@ -171,7 +171,7 @@ def servo_states(draw):
 
 @pytest.fixture(scope="module")
 def graph():
-    from modal_servo.graph import build_graph
+    from modal_servo.core.graph import build_graph
 
     return build_graph(ServoConfig().graph)
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from modal_servo.config import NODE_NAME, PARAMETER_TABLE
-from modal_servo.nodes.sim_cell_node import SIM_PARAMETERS
+from modal_servo.core.config import NODE_NAME, PARAMETER_TABLE
+from modal_servo.ros.sim_cell_node import SIM_PARAMETERS
 
 LAUNCH = Path(__file__).resolve().parents[1] / "launch"
 FILES = ("servo.launch.py", "sim_demo.launch.py")
@@ -126,7 +126,7 @@ def test_servo_launch_starts_the_servo_node_with_known_parameters(launch_api):
 
 
 def test_sim_demo_launch_starts_what_the_demo_starts(launch_api, tmp_path):
-    from modal_servo.config import load_yaml
+    from modal_servo.core.config import load_yaml
 
     executables = {
         e.name

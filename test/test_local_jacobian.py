@@ -8,8 +8,12 @@ design, the Jacobian fit and the safety fall-back.
 import numpy as np
 import pytest
 
-from modal_servo.controller import AdaptiveRobustController, ControllerGains, ConvergenceRule
-from modal_servo.local_jacobian import LocalJacobianController, LocalJacobianParams, probe_design
+from modal_servo.core.controller import AdaptiveRobustController, ControllerGains, ConvergenceRule
+from modal_servo.core.local_jacobian import (
+    LocalJacobianController,
+    LocalJacobianParams,
+    probe_design,
+)
 
 RATE = 15.0
 K = 2  # manipulation points: 6 axes

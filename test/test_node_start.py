@@ -23,8 +23,8 @@ from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from modal_servo.config import NODE_NAME  # noqa: E402
-from modal_servo.pointcloud import encode_xyz  # noqa: E402
+from modal_servo.core.config import NODE_NAME  # noqa: E402
+from modal_servo.msgs.pointcloud import encode_xyz  # noqa: E402
 from clouds import sheet  # noqa: E402
 
 RATE = 15.0
@@ -40,7 +40,7 @@ def slow_prepare(servo, *args):
 @pytest.fixture
 def cell():
     """(servo node, test node, executor, twists [(t, |v|)], publish_inputs())."""
-    from modal_servo.nodes.servo_node import ServoNode
+    from modal_servo.ros.servo_node import ServoNode
 
     rclpy.init(
         args=[

@@ -13,8 +13,8 @@ from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 
-from modal_servo.config import NODE_NAME, PARAMETERS, dump_yaml  # noqa: E402
-from modal_servo.pointcloud import decode_xyz  # noqa: E402
+from modal_servo.core.config import NODE_NAME, PARAMETERS, dump_yaml  # noqa: E402
+from modal_servo.msgs.pointcloud import decode_xyz  # noqa: E402
 
 RATE = 15.0
 
@@ -86,7 +86,7 @@ def test_stale_cloud_gives_zero_twist_within_two_periods(ros, tmp_path):
             "controller.stop_on_convergence": False,
         },
     )
-    proc = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
+    proc = start_node("modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params))
     twists = []
     sub = node.create_subscription(
         Twist,
@@ -100,7 +100,7 @@ def test_stale_cloud_gives_zero_twist_within_two_periods(ros, tmp_path):
     pose_pub = node.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
     # camera 0.5 m above the sheet looking down: flip y and z into the camera frame
     cam_pts = sheet_points() * [1, -1, -1] + [0, 0, 0.5]
-    from modal_servo.pointcloud import encode_xyz
+    from modal_servo.msgs.pointcloud import encode_xyz
 
     def publish_inputs():
         cloud_pub.publish(encode_xyz(cam_pts, "camera"))
@@ -148,7 +148,7 @@ def test_stale_cloud_gives_zero_twist_within_two_periods(ros, tmp_path):
 )
 def test_bad_parameter_file_fails_naming_the_parameter(tmp_path, bad, name):
     params = write_params(tmp_path, **bad)
-    proc = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
+    proc = start_node("modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params))
     try:
         out, _ = proc.communicate(timeout=60)
     finally:
@@ -230,7 +230,7 @@ def test_runtime_parameter_changes_are_validated_and_refused_whole(ros, tmp_path
 
     node, executor = ros
     proc = start_node(
-        "modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(write_params(tmp_path))
+        "modal_servo.ros.servo_node", "--ros-args", "--params-file", str(write_params(tmp_path))
     )
     set_cli = node.create_client(
         SetParametersAtomically, f"/{NODE_NAME}/set_parameters_atomically"
@@ -342,7 +342,7 @@ def test_travel_limit_holds_the_arm_still_and_says_why_over_dds(ros, tmp_path):
 
     from std_msgs.msg import String
 
-    from modal_servo.pointcloud import encode_xyz
+    from modal_servo.msgs.pointcloud import encode_xyz
 
     node, executor = ros
     goal = tmp_path / "goal.npy"
@@ -356,7 +356,7 @@ def test_travel_limit_holds_the_arm_still_and_says_why_over_dds(ros, tmp_path):
             "frames.camera_to_base": [0.0, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0],
         },
     )
-    proc = start_node("modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params))
+    proc = start_node("modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params))
     arm = {"x": np.array([0.06, 0.0, 0.0]), "v": np.zeros(3), "t": time.monotonic()}
     statuses = []
 

@@ -6,7 +6,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from modal_servo.pointcloud import FLOAT32, FLOAT64, UINT32, decode_xyz
+from modal_servo.msgs.pointcloud import FLOAT32, FLOAT64, UINT32, decode_xyz
 
 
 def field(name, offset, datatype, count=1):

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from modal_servo.config import ServoConfig
-from modal_servo.frames import transform_points
-from modal_servo.servo import ShapeServo
+from modal_servo.core.config import ServoConfig
+from modal_servo.core.frames import transform_points
+from modal_servo.core.servo import ShapeServo
 
 
 def organized_sheet(rng, bump=0.0, holes=0.2, rows=480, cols=640):

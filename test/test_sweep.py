@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from modal_servo.sweep import plan_draws, run_sweep, shipped_values, summarize
+from modal_servo.tools.sweep import plan_draws, run_sweep, shipped_values, summarize
 
 
 def test_draws_are_reproducible_and_cover_one_to_three_points():

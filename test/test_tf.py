@@ -12,8 +12,8 @@ rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from modal_servo.frames import pose_from_xyzquat, transform_points  # noqa: E402
-from modal_servo.pointcloud import encode_xyz  # noqa: E402
+from modal_servo.core.frames import pose_from_xyzquat, transform_points  # noqa: E402
+from modal_servo.msgs.pointcloud import encode_xyz  # noqa: E402
 from clouds import sheet  # noqa: E402
 
 CAMERA = [0.4, -0.1, 0.6, 0.924, -0.383, 0.0, 0.0]  # camera pose in the base frame
@@ -54,7 +54,7 @@ def rclpy_init():
 
 
 def make_node(values, lookup=None):
-    from modal_servo.nodes.servo_node import ServoNode
+    from modal_servo.ros.servo_node import ServoNode
 
     params = [Parameter(k, value=v) for k, v in {**COMMON, **values}.items()]
     node = ServoNode(transform_lookup=lookup, parameter_overrides=params)
@@ -160,7 +160,7 @@ def test_goal_in_an_unknown_frame_is_refused(rclpy_init):
 
 
 def test_tf_source_without_tf2_is_refused_by_name(rclpy_init):
-    from modal_servo.config import ConfigError
+    from modal_servo.core.config import ConfigError
 
     try:
         import tf2_ros  # noqa: F401

@@ -21,12 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import LEGACY_NODE_NAME, NODE_NAME, ServoConfig, load_yaml
-from ..features import FeatureError
-from ..frames import pose_from_xyzquat, pose_matrix, transform_points
-from ..pointcloud import decode_xyz
-from ..messages import stamp_ns
-from ..servo import ShapeServo, cloud_tick_due
+from ..core.config import LEGACY_NODE_NAME, NODE_NAME, ServoConfig, load_yaml
+from ..core.features import FeatureError
+from ..core.frames import pose_from_xyzquat, pose_matrix, transform_points
+from ..msgs.pointcloud import decode_xyz
+from ..msgs.messages import stamp_ns
+from ..core.servo import ShapeServo, cloud_tick_due
 from .io import TYPESTORE, BagError, read_messages
 
 PARAMS_FILE = "servo_params.yaml"  # written next to metadata.yaml by `modal-servo demo`
@@ -233,55 +233,3 @@ def _nearest_twist(twists, times, stamp, window_ns):
         return None
     _, raw, msgtype = twists[j]
     return _twist_vector(TYPESTORE.deserialize_cdr(raw, msgtype))
-
-
-def run_replay(args) -> int:
-    from ..console import servo_overrides as _servo_overrides, write_json as _write_json
-
-    values = None
-    overrides = _servo_overrides(args)
-    bag = Path(args.bag)
-    if overrides:
-        values = load_yaml(bag / PARAMS_FILE) if (bag / PARAMS_FILE).exists() else {}
-        values.update(overrides)
-    try:
-        rep = replay_bag(bag, values, args.tick)
-    except BagError as exc:
-        print(f"modal-servo replay: {exc}")
-        return 2
-    if rep.problem:
-        print(f"warning: {rep.problem}; replayed what was readable")
-    computed = np.array(rep.twists) if rep.twists else np.zeros((0, 6))
-    how = "on servo_node's recorded inputs" if rep.mode == "status" else "one per cloud"
-    print(f"{bag}: {rep.clouds} clouds, {len(rep.t)} servo ticks ({how})")
-    result = {
-        "bag": str(bag),
-        "mode": rep.mode,
-        "ticks": len(rep.t),
-        "clouds": rep.clouds,
-        "t": rep.t,
-        "inputs": rep.inputs,
-        "e_s": rep.e_s,
-        "twists": computed.tolist(),
-        "features": [list(map(float, f)) for f in rep.features],
-        "problem": rep.problem,
-    }
-    if args.compare:
-        pairs = [(c, r) for c, r in zip(rep.twists, rep.recorded) if r is not None]
-        if not pairs:
-            print("no recorded twists to compare with")
-        else:
-            diff = np.array([np.linalg.norm(c - r) for c, r in pairs])
-            scale = max(np.abs(np.array([r for _, r in pairs])).max(), 1e-12)
-            print(
-                f"compare with {len(pairs)} recorded twists: max |difference| {diff.max():.3e} "
-                "m/s, "
-                f"median {np.median(diff):.3e} m/s (largest recorded component {scale:.3e})"
-            )
-            result["compare"] = {
-                "pairs": len(pairs),
-                "max_abs_diff": float(diff.max()),
-                "median_abs_diff": float(np.median(diff)),
-            }
-    _write_json(args.json, result)
-    return 0

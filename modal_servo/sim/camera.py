@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..frames import look_at
+from ..core.frames import look_at
 
 
 @dataclass(frozen=True)

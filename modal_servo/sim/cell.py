@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..frames import transform_points
-from ..tetmesh import boundary_faces
+from ..core.frames import transform_points
+from ..core.tetmesh import boundary_faces
 from .camera import CameraSpec, DepthCamera, card
 from .fem import InversionError, QuasiStaticSolver
 from .objects import DeformableObject

@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from ..tetmesh import shape_function_gradients, tet_volumes
+from ..core.tetmesh import shape_function_gradients, tet_volumes
 
 FORMULATIONS = ("neohookean", "linear")
 

@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import ServoConfig
-from ..frames import transform_points
-from ..servo import ShapeServo
+from ..core.config import ServoConfig
+from ..core.frames import transform_points
+from ..core.servo import ShapeServo
 from .loop import make_goal
 from .scenario import Scenario
 

@@ -7,11 +7,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..config import ServoConfig
-from ..frames import transform_points
-from ..graph import ModalGraph, build_graph
-from ..metrics import chamfer_distance, mesh_error, oscillation_amplitude
-from ..servo import ShapeServo
+from ..core.config import ServoConfig
+from ..core.frames import transform_points
+from ..core.graph import ModalGraph, build_graph
+from ..core.metrics import chamfer_distance, mesh_error, oscillation_amplitude
+from ..core.servo import ShapeServo
 from .effects import CellEffects, EffectsRuntime
 from .scenario import Scenario, make_events
 
@@ -181,11 +181,11 @@ def run_scenario(
     real = EffectsRuntime(effects or CellEffects(), k, scenario.seed)
 
     if controller == "cartesian":
-        from ..baselines.cartesian import CartesianDiminishingRigidity
+        from ..core.baselines.cartesian import CartesianDiminishingRigidity
 
         law = CartesianDiminishingRigidity(goal.cloud_base, goal.pixels, config.values)
     elif controller == "online_basis":
-        from ..baselines.online_basis import OnlineBasisModal
+        from ..core.baselines.online_basis import OnlineBasisModal
 
         law = OnlineBasisModal(cell.object, cell.faces, goal.cloud_base, config.values)
     else:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..tetmesh import _signed_volumes
+from ..core.tetmesh import _signed_volumes
 
 
 @dataclass

@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..bench import CAMERA_TO_BASE, _stats, synthetic_sheet
-from ..config import dump_yaml
-from ..frames import pose_from_xyzquat, transform_points
-from ..pointcloud import encode_xyz
+from .synthetic import CAMERA_TO_BASE, latency_stats, synthetic_sheet
+from ..core.config import dump_yaml
+from ..core.frames import pose_from_xyzquat, transform_points
+from ..msgs.pointcloud import encode_xyz
 from .probe_process import run_probe
 
 
@@ -39,7 +39,7 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
     from geometry_msgs.msg import PoseStamped, Twist
     from rclpy.qos import qos_profile_sensor_data
 
-    from ..demo import Processes, use_localhost_dds
+    from .processes import Processes, use_localhost_dds
 
     rng = np.random.default_rng(1)
     work = Path(tempfile.mkdtemp(prefix="modal_servo_latency_"))
@@ -60,7 +60,7 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
     env = use_localhost_dds(keep_existing=True)
     procs = Processes(env, work)
     procs.start(
-        "servo_node", "modal_servo.nodes.servo_node", "--ros-args", "--params-file", str(params)
+        "servo_node", "modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params)
     )
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -126,7 +126,7 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
         rclpy.try_shutdown(context=context)
     timed = sum(1 for t in sent if t == t)
     result = (
-        _stats(latencies)
+        latency_stats(latencies)
         if latencies
         else {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}
     )
@@ -137,7 +137,7 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
 def measure_in_subprocess(points: int, seconds: float, fastdds_profile: str | None = None) -> dict:
     """Run measure_latency in a fresh process, with an optional Fast DDS profile."""
     return run_probe(
-        "modal_servo.nodes.latency_probe",
+        "modal_servo.tools.latency_probe",
         ["--points", points, "--seconds", seconds],
         fastdds_profile,
     )

@@ -24,8 +24,8 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from ..frames import quaternion_xyzw
-from ..pointcloud import encode_xyz
+from ..core.frames import quaternion_xyzw
+from ..msgs.pointcloud import encode_xyz
 from ..sim.loop import GroundTruth, make_goal
 from ..sim.scenario import load_scenario
 

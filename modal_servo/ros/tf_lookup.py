@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..messages import transform_matrix
+from ..msgs.messages import transform_matrix
 
 
 class TfLookup:

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..bag.io import read_messages
-from ..pointcloud import encode_xyz
+from ..msgs.pointcloud import encode_xyz
 from .probe_process import run_probe
 
 
@@ -35,7 +35,7 @@ def measure_recording(
     import rclpy
     from geometry_msgs.msg import PoseStamped
 
-    from ..demo import Processes, use_localhost_dds
+    from .processes import Processes, use_localhost_dds
 
     env = use_localhost_dds(keep_existing=True)
     work = Path(tempfile.mkdtemp(prefix="modal_servo_record_bench_"))
@@ -59,7 +59,7 @@ def measure_recording(
     procs = Processes(env, work)
     recorder = procs.start(
         "bag_recorder",
-        "modal_servo.nodes.bag_recorder",
+        "modal_servo.ros.bag_recorder",
         "-o",
         str(bag),
         "bench_points",
@@ -127,7 +127,7 @@ def measure_recording(
 def measure_in_subprocess(points: int, seconds: float, fastdds_profile: str | None = None) -> dict:
     """Run measure_recording in a fresh process, with an optional Fast DDS profile."""
     return run_probe(
-        "modal_servo.nodes.record_probe",
+        "modal_servo.tools.record_probe",
         ["--points", points, "--seconds", seconds],
         fastdds_profile,
     )

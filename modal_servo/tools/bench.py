@@ -15,27 +15,19 @@ from pathlib import Path
 
 import numpy as np
 
-from .baselines.cartesian import CartesianDiminishingRigidity
-from .config import ServoConfig
-from .features import FeatureExtractor
-from .frames import pose_from_xyzquat, transform_points
-from .graph import GraphSpec, build_graph
-from .pointcloud import decode_xyz
-from .servo import ShapeServo
-from .messages import twist_message
+from ..core.baselines.cartesian import CartesianDiminishingRigidity
+from ..core.config import ServoConfig
+from ..core.features import FeatureExtractor
+from ..core.frames import pose_from_xyzquat, transform_points
+from ..core.graph import GraphSpec, build_graph
+from ..msgs.pointcloud import decode_xyz
+from ..core.servo import ShapeServo
+from ..msgs.messages import twist_message
+from .processes import rss_kb
+from .synthetic import CAMERA_TO_BASE, latency_stats, synthetic_sheet
 
 SIZES = (100, 300, 3000, 307200)  # 307200 = 640 x 480 organized, with NaN holes
-CAMERA_TO_BASE = [0.0, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0]  # looking down at the object, 0.3 m above
 VARIANTS = 4  # noisy clouds cycled through, so that no stage sees the same input twice in a row
-
-
-def _stats(samples_s) -> dict:
-    a = 1e3 * np.asarray(samples_s)
-    return {
-        "p50": float(np.percentile(a, 50)),
-        "p99": float(np.percentile(a, 99)),
-        "max": float(a.max()),
-    }
 
 
 def _time(fn, repeats, inputs=(None,)):
@@ -97,13 +89,6 @@ def cloud_message(points_cam: np.ndarray, organized_shape=None):
     )
 
 
-def synthetic_sheet(count: int, rng, noise: float = 0.001, deform: float = 0.0) -> np.ndarray:
-    """(count, 3) points in the base frame on a 0.12 x 0.09 m gently curved sheet at z = 0."""
-    xy = rng.uniform([-0.06, -0.045], [0.06, 0.045], (count, 2))
-    z = 0.003 * np.sin(40 * xy[:, 0]) + deform * (xy[:, 0] + 0.06) ** 2 / 0.0144
-    return np.c_[xy, z + rng.normal(0, noise, count)]
-
-
 def _frames(count: int, rng, camera_to_base):
     """Return VARIANTS (camera-frame points, message, pixel ids) of the shape and the goal."""
     base_to_camera = np.linalg.inv(camera_to_base)
@@ -155,33 +140,33 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
 
     row = {
         "points_used": int(len(thinned[0])),
-        "memcpy": _stats(_time(lambda _: bytearray(raw), repeats)),
-        "decode": _stats(_time(decode_xyz, repeats, msgs)),
-        "downsample": _stats(
+        "memcpy": latency_stats(_time(lambda _: bytearray(raw), repeats)),
+        "decode": latency_stats(_time(decode_xyz, repeats, msgs)),
+        "downsample": latency_stats(
             _time(lambda p: np.ascontiguousarray(p[:: servo.stride]), repeats, decoded)
         ),
-        "transform": _stats(
+        "transform": latency_stats(
             _time(lambda p: transform_points(camera_to_graph, p), repeats, strided)
         ),
-        "coords_supports": _stats(_time(coords_and_supports, repeats, thinned)),
-        "features": _stats(_time(ex.features, repeats, thinned)),
-        "controller": _stats(_time(ctl.step, repeats, s_values)),
-        "encode_twist": _stats(
+        "coords_supports": latency_stats(_time(coords_and_supports, repeats, thinned)),
+        "features": latency_stats(_time(ex.features, repeats, thinned)),
+        "controller": latency_stats(_time(ctl.step, repeats, s_values)),
+        "encode_twist": latency_stats(
             _time(lambda v: twist_message(v, True, "base_link"), repeats, [np.full(6, 0.01)])
         ),
-        "whole_step": _stats(_time(whole_step, repeats, msgs)),
+        "whole_step": latency_stats(_time(whole_step, repeats, msgs)),
     }
     row["decode_vs_memcpy_p50"] = row["decode"]["p50"] / row["memcpy"]["p50"]
     if count <= 3000:
         rep = max(3, repeats // 10)
-        row["dense_reference"] = _stats(
+        row["dense_reference"] = latency_stats(
             _time(lambda p: dense_reference_features(ex, p), rep, thinned)
         )
         row["speedup_vs_dense_p50"] = row["dense_reference"]["p50"] / row["features"]["p50"]
         cart = CartesianDiminishingRigidity(
             transform_points(camera_to_base, frames[0][0]), frames[0][2], config.values
         )
-        row["cartesian_step"] = _stats(
+        row["cartesian_step"] = latency_stats(
             _time(
                 lambda f: cart.step(transform_points(camera_to_base, f[0]), f[2], pose),
                 rep,
@@ -192,33 +177,6 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
             row["whole_step"]["p50"] / row["cartesian_step"]["p50"]
         )
     return row
-
-
-def rss_kb(pid="self") -> int:
-    """Return the VmRSS of a process (kB) from /proc, 0 when it is gone (bench and soak)."""
-    try:
-        with open(f"/proc/{pid}/status") as fh:
-            return next(int(line.split()[1]) for line in fh if line.startswith("VmRSS:"))
-    except (OSError, StopIteration):
-        return 0
-
-
-def spawned_children(pid: int) -> list[int]:
-    """Child processes of `pid` started by multiprocessing's spawn (servo_node's start worker)."""
-    try:
-        with open(f"/proc/{pid}/task/{pid}/children") as fh:
-            children = [int(c) for c in fh.read().split()]
-    except OSError:
-        return []
-    spawned = []
-    for child in children:
-        try:
-            with open(f"/proc/{child}/cmdline", "rb") as fh:
-                if b"spawn_main" in fh.read():
-                    spawned.append(child)
-        except OSError:
-            pass
-    return spawned
 
 
 def run_bench(args) -> int:
@@ -257,8 +215,8 @@ def run_bench(args) -> int:
     bar(1.0, "done")
     bar.done()
     if args.record:
-        from .config import config_dir
-        from .nodes.record_probe import measure_in_subprocess
+        from ..core.config import config_dir
+        from .record_probe import measure_in_subprocess
 
         large = str(config_dir() / "fastdds_large_clouds.xml")
         results["record"] = [
@@ -267,8 +225,8 @@ def run_bench(args) -> int:
             measure_in_subprocess(307200, 30.0, fastdds_profile=large),
         ]
     if args.dds:
-        from .config import config_dir
-        from .nodes.latency_probe import measure_in_subprocess
+        from ..core.config import config_dir
+        from .latency_probe import measure_in_subprocess
 
         seconds, large = (10 if args.quick else 30), str(config_dir() / "fastdds_large_clouds.xml")
         results["dds"] = [

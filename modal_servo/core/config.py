@@ -395,7 +395,7 @@ def config_dir() -> Path:
     import sys
 
     for c in (
-        Path(__file__).resolve().parents[1] / "config",
+        Path(__file__).resolve().parents[2] / "config",
         Path(sys.prefix) / "share" / "modal_servo" / "config",
     ):
         if c.is_dir():

@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import ServoConfig, load_yaml
-from ..frames import pose_from_xyzquat, transform_points
-from ..metrics import chamfer_distance
-from ..pointcloud import decode_xyz
-from .io import TYPESTORE, BagError, read_messages
-from .replay import PARAMS_FILE, replay_bag
+from ..core.config import ServoConfig, load_yaml
+from ..core.frames import pose_from_xyzquat, transform_points
+from ..core.metrics import chamfer_distance
+from ..msgs.pointcloud import decode_xyz
+from ..bag.io import TYPESTORE, BagError, read_messages
+from ..bag.replay import PARAMS_FILE, replay_bag
 
 
 def bag_history(bag) -> tuple[dict, np.ndarray | None, np.ndarray | None]:
@@ -81,7 +81,7 @@ def bag_history(bag) -> tuple[dict, np.ndarray | None, np.ndarray | None]:
 
 
 def run_report(args) -> int:
-    from ..plots import plot_run
+    from .plots import plot_run
 
     bag = Path(args.bag)
     try:

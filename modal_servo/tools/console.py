@@ -48,7 +48,7 @@ def servo_overrides(args) -> dict:
     """Return flat servo values from args.params (YAML) then args.set (NAME=VALUE), if given."""
     values = {}
     if getattr(args, "params", None):
-        from .config import load_yaml
+        from ..core.config import load_yaml
 
         values.update(load_yaml(args.params))
     for item in getattr(args, "set", None) or []:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 
-def _pyplot():
+def pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
@@ -24,7 +24,7 @@ def plot_graph(graph, path, modes=(7, 8, 9, 10, 11)):
 
     Top and side view.
     """
-    plt = _pyplot()
+    plt = pyplot()
     modes = [m for m in modes if m in graph.mode_numbers][:5]
     fig, axes = plt.subplots(2, 1 + len(modes), figsize=(3.2 * (1 + len(modes)), 6), squeeze=False)
     x = graph.mesh.nodes
@@ -87,7 +87,7 @@ def plot_run(history: dict, path, title: str = "", goal_cloud=None, final_cloud=
 
     Feature error, CD, mesh and grasp error, front/side point views.
     """
-    plt = _pyplot()
+    plt = pyplot()
     t = np.asarray(history["t"])
     fig, axes = plt.subplots(2, 3, figsize=(14, 7.5))
     ax = axes[0, 0]
@@ -134,7 +134,7 @@ def plot_run(history: dict, path, title: str = "", goal_cloud=None, final_cloud=
 
 def plot_study(studies: list, path):
     """One panel per study: e_x (mesh rms, mm) over time for each compared case."""
-    plt = _pyplot()
+    plt = pyplot()
     n = len(studies)
     cols = min(3, n)
     rows = int(np.ceil(n / cols))
@@ -149,46 +149,6 @@ def plot_study(studies: list, path):
         ax.legend(fontsize=7)
     for ax in axes.ravel()[n:]:
         ax.axis("off")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
-def plot_sweep(records: list, summary: dict, path):
-    """Plot a sweep: tail CD (mm) by object and grasp points, and success by condition."""
-    plt = _pyplot()
-    from .sweep import SUCCESS_CD_MM, by_condition
-
-    ok = [r for r in records if "error" not in r]
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.5))
-    kinds = sorted({r["draw"]["kind"] for r in ok})
-    for r in ok:
-        d = r["draw"]
-        x = (
-            kinds.index(d["kind"])
-            + 0.25 * (d["points"] - 2)
-            + np.random.default_rng(d["run"]).uniform(-0.06, 0.06)
-        )
-        ax.scatter(
-            x, r["tail_cd_mm"], c=f"C{d['points'] - 1}", marker="x" if r["runaway"] else "o", s=22
-        )
-    for k in (1, 2, 3):
-        ax.scatter([], [], c=f"C{k - 1}", label=f"{k} grasp point{'s' if k > 1 else ''}")
-    ax.axhline(SUCCESS_CD_MM, color="k", lw=0.8, ls="--")
-    ax.set_xticks(range(len(kinds)), kinds)
-    ax.set_yscale("log")
-    ax.set_ylabel("tail noise-free surface CD (mm)")
-    ax.set_title(
-        f"{summary['runs']} randomized cells: success {100 * summary['success_rate']:.0f}%"
-    )
-    ax.legend(fontsize=8)
-    rows = by_condition(records)
-    labels = [f"{name}: {value} ({n})" for name, value, n, _, _ in rows]
-    bx.barh(range(len(rows)), [100 * rate for _, _, _, rate, _ in rows], color="C0")
-    bx.set_yticks(range(len(rows)), labels, fontsize=7)
-    bx.invert_yaxis()
-    bx.set_xlabel("success (%)")
-    bx.set_xlim(0, 100)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

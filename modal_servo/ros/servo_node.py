@@ -1,8 +1,8 @@
 """
 servo_node: PointCloud2 + PoseStamped in, Twist / TwistStamped out at controller.rate_hz.
 
-A thin shell around modal_servo.servo.ShapeServo: it decodes and transforms messages, keeps the
-freshest data with their arrival times, holds still (zero twist) whenever anything is missing,
+A thin shell around modal_servo.core.servo.ShapeServo: it decodes and transforms messages, keeps
+the freshest data with their arrival times, holds still (zero twist) whenever anything is missing,
 stale or invalid, and says why in ~/status, /diagnostics and throttled log lines.
 """
 
@@ -27,12 +27,12 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from ..config import NODE_NAME, PARAMETER_TABLE, ConfigError, ServoConfig
-from ..features import FeatureError
-from ..frames import pose_from_xyzquat, pose_matrix, transform_points
-from ..pointcloud import decode_xyz, encode_xyz
-from ..servo import ShapeServo, cloud_tick_due
-from ..messages import stamp_ns, twist_message
+from ..core.config import NODE_NAME, PARAMETER_TABLE, ConfigError, ServoConfig
+from ..core.features import FeatureError
+from ..core.frames import pose_from_xyzquat, pose_matrix, transform_points
+from ..msgs.pointcloud import decode_xyz, encode_xyz
+from ..core.servo import ShapeServo, cloud_tick_due
+from ..msgs.messages import stamp_ns, twist_message
 from .params import declare_all, from_ros, make_change_validator
 from .start_worker import StartWorker
 

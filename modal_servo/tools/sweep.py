@@ -13,6 +13,8 @@ import time
 
 import numpy as np
 
+from .plots import pyplot
+
 SUCCESS_CD_MM = 2.0  # success: median noise-free surface CD over the tail <= this
 TAIL_S = 5.0  # s, the tail over which a run is judged
 RUNAWAY_MM = 10.0  # a manipulation point ever this much further from its goal than at the start
@@ -21,7 +23,7 @@ POINT_SHARES = (0.5, 0.25, 0.25)  # share of runs with 1, 2, 3 grasp points
 
 def plan_draws(runs: int, seed: int, duration: float) -> list[dict]:
     """Draw `runs` cells from one seed; grasp-point counts in POINT_SHARES, interleaved."""
-    from .sim.random_cell import draw_cell
+    from ..sim.random_cell import draw_cell
 
     rng = np.random.default_rng(seed)
     counts = np.round(np.cumsum(POINT_SHARES) * runs).astype(int)
@@ -36,10 +38,10 @@ def run_one(draw: dict, servo_values: dict) -> dict:
 
     Returns the run's record (JSON-ready).
     """
-    from .features import FeatureError
-    from .sim.fem import InversionError
-    from .sim.loop import run_scenario
-    from .sim.random_cell import cell_from_draw
+    from ..core.features import FeatureError
+    from ..sim.fem import InversionError
+    from ..sim.loop import run_scenario
+    from ..sim.random_cell import cell_from_draw
 
     draw = dict(draw)
     values = dict(servo_values)
@@ -225,7 +227,7 @@ def run_sweep(
 
 def shipped_values() -> dict:
     """config/servo.yaml as shipped (flat dotted names)."""
-    from .config import config_dir, load_yaml
+    from ..core.config import config_dir, load_yaml
 
     return load_yaml(config_dir() / "servo.yaml")
 
@@ -235,6 +237,43 @@ def write_outputs(summary: dict, records: list[dict], json_path=None, png_path=N
 
     write_json(json_path, {"summary": summary, "runs": records})
     if png_path:
-        from .plots import plot_sweep
-
         plot_sweep(records, summary, png_path)
+
+
+def plot_sweep(records: list, summary: dict, path):
+    """Plot a sweep: tail CD (mm) by object and grasp points, and success by condition."""
+    plt = pyplot()
+
+    ok = [r for r in records if "error" not in r]
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.5))
+    kinds = sorted({r["draw"]["kind"] for r in ok})
+    for r in ok:
+        d = r["draw"]
+        x = (
+            kinds.index(d["kind"])
+            + 0.25 * (d["points"] - 2)
+            + np.random.default_rng(d["run"]).uniform(-0.06, 0.06)
+        )
+        ax.scatter(
+            x, r["tail_cd_mm"], c=f"C{d['points'] - 1}", marker="x" if r["runaway"] else "o", s=22
+        )
+    for k in (1, 2, 3):
+        ax.scatter([], [], c=f"C{k - 1}", label=f"{k} grasp point{'s' if k > 1 else ''}")
+    ax.axhline(SUCCESS_CD_MM, color="k", lw=0.8, ls="--")
+    ax.set_xticks(range(len(kinds)), kinds)
+    ax.set_yscale("log")
+    ax.set_ylabel("tail noise-free surface CD (mm)")
+    ax.set_title(
+        f"{summary['runs']} randomized cells: success {100 * summary['success_rate']:.0f}%"
+    )
+    ax.legend(fontsize=8)
+    rows = by_condition(records)
+    labels = [f"{name}: {value} ({n})" for name, value, n, _, _ in rows]
+    bx.barh(range(len(rows)), [100 * rate for _, _, _, rate, _ in rows], color="C0")
+    bx.set_yticks(range(len(rows)), labels, fontsize=7)
+    bx.invert_yaxis()
+    bx.set_xlabel("success (%)")
+    bx.set_xlim(0, 100)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

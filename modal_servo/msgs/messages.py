@@ -34,7 +34,7 @@ def stamp_ns(header) -> int:
 
 def transform_matrix(transform) -> np.ndarray:
     """geometry_msgs/Transform (of a TransformStamped) -> (4, 4) homogeneous matrix."""
-    from .frames import pose_matrix
+    from ..core.frames import pose_matrix
 
     t, q = transform.translation, transform.rotation
     return pose_matrix([t.x, t.y, t.z], [q.x, q.y, q.z, q.w])

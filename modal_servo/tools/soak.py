@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .bag.io import BagError, TYPESTORE, read_messages
-from .config import NODE_NAME
+from ..bag.io import BagError, TYPESTORE, read_messages
+from ..core.config import NODE_NAME
 
 
 def recorded_ticks(bag: Path) -> tuple[list, str]:
@@ -50,8 +50,8 @@ def rss_trend(series: dict, warmup_s: float) -> dict:
 def run_soak(args) -> int:
     from .console import Progress, write_json as _write_json
     from .demo import start_stack
-    from .nodes.demo_driver import soak
-    from .sim.scenario import load_scenario
+    from .demo_driver import soak
+    from ..sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     bag = Path(args.bag or f"soak_{scenario.name}_bag").resolve()

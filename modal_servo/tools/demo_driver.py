@@ -7,8 +7,8 @@ import time
 
 import numpy as np
 
-from ..bench import rss_kb, spawned_children
-from ..config import NODE_NAME
+from .processes import rss_kb, spawned_children
+from ..core.config import NODE_NAME
 
 
 def call_trigger(node, name: str, procs, ready_timeout: float = 60.0):

@@ -1,0 +1,62 @@
+"""`modal-servo replay`: the servo core offline over a bag, with an optional comparison."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..bag.io import BagError
+from ..bag.replay import PARAMS_FILE, replay_bag
+from ..core.config import load_yaml
+from .console import servo_overrides as _servo_overrides, write_json as _write_json
+
+
+def run_replay(args) -> int:
+    values = None
+    overrides = _servo_overrides(args)
+    bag = Path(args.bag)
+    if overrides:
+        values = load_yaml(bag / PARAMS_FILE) if (bag / PARAMS_FILE).exists() else {}
+        values.update(overrides)
+    try:
+        rep = replay_bag(bag, values, args.tick)
+    except BagError as exc:
+        print(f"modal-servo replay: {exc}")
+        return 2
+    if rep.problem:
+        print(f"warning: {rep.problem}; replayed what was readable")
+    computed = np.array(rep.twists) if rep.twists else np.zeros((0, 6))
+    how = "on servo_node's recorded inputs" if rep.mode == "status" else "one per cloud"
+    print(f"{bag}: {rep.clouds} clouds, {len(rep.t)} servo ticks ({how})")
+    result = {
+        "bag": str(bag),
+        "mode": rep.mode,
+        "ticks": len(rep.t),
+        "clouds": rep.clouds,
+        "t": rep.t,
+        "inputs": rep.inputs,
+        "e_s": rep.e_s,
+        "twists": computed.tolist(),
+        "features": [list(map(float, f)) for f in rep.features],
+        "problem": rep.problem,
+    }
+    if args.compare:
+        pairs = [(c, r) for c, r in zip(rep.twists, rep.recorded) if r is not None]
+        if not pairs:
+            print("no recorded twists to compare with")
+        else:
+            diff = np.array([np.linalg.norm(c - r) for c, r in pairs])
+            scale = max(np.abs(np.array([r for _, r in pairs])).max(), 1e-12)
+            print(
+                f"compare with {len(pairs)} recorded twists: max |difference| {diff.max():.3e} "
+                "m/s, "
+                f"median {np.median(diff):.3e} m/s (largest recorded component {scale:.3e})"
+            )
+            result["compare"] = {
+                "pairs": len(pairs),
+                "max_abs_diff": float(diff.max()),
+                "median_abs_diff": float(np.median(diff)),
+            }
+    _write_json(args.json, result)
+    return 0

@@ -89,6 +89,21 @@ class Cell:
         return all(s <= 1e-4 for when, s in self.twists if t0 < when <= t1)
 
 
+def start(node, executor, attempts=3):
+    """
+    Call ~/start, again when it was refused because an input was stale.
+
+    The inputs are aged by their stamps, so a process stalled on a loaded machine shows as a
+    stale input for a moment; that refusal is retried.
+    """
+    for _ in range(attempts):
+        response = call(node, executor, f"/{NODE_NAME}/start")
+        if response.success or "stale" not in response.message:
+            break
+        spin_until(executor, lambda: False, 0.2)
+    return response
+
+
 def call(node, executor, name, timeout=30.0):
     client = node.create_client(Trigger, name)
     assert spin_until(executor, client.service_is_ready, timeout), f"{name} not available"
@@ -149,7 +164,7 @@ def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):
             and cell.status.get("holding", "").startswith("not started"),
             60,
         ), f"servo_node did not come up with goal, cloud and pose: {cell.status}"
-        assert call(node, executor, f"/{NODE_NAME}/start").success
+        assert start(node, executor).success
         assert spin_until(executor, lambda: cell.moving_since(time.monotonic() - 0.1), 10)
         wait(1.0)
         fault("camera stops 2 s", lambda on: setattr(cell, "camera", on), 2.0, CLOUD_TIMEOUT)
@@ -164,11 +179,13 @@ def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):
         )
         wait(2.0)
 
-        t_kill = time.monotonic()
+        t_dead = time.monotonic()
         os.kill(recorder.pid, signal.SIGKILL)  # the recorder dies mid-run
         recorder.wait(10)
         servo.send_signal(signal.SIGKILL)  # and so does the servo
         servo.wait(10)
+        wait(0.5)  # take in the twists the old servo sent before it died
+        t_kill = time.monotonic()
         servo = start_node(
             "modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params)
         )
@@ -176,7 +193,7 @@ def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):
         t_up = time.monotonic()
         wait(2.0)
         assert cell.all_zero(t_kill, time.monotonic()), "the restarted servo moved before ~/start"
-        assert call(node, executor, f"/{NODE_NAME}/start").success
+        assert start(node, executor).success
         t_start = time.monotonic()
         assert spin_until(executor, lambda: cell.moving_since(t_start), 10)
         times["servo restarted"] = {
@@ -195,8 +212,8 @@ def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):
     except BagError as exc:
         problem = str(exc)
     # flushed every second: all but the last second or so before the kill is readable
-    expected = sum(1 for w, _ in cell.twists if w < t_kill - 1.5) + int(
-        RATE * (t_kill - 1.5 - cell.twists[0][0])
+    expected = sum(1 for w, _ in cell.twists if w < t_dead - 1.5) + int(
+        RATE * (t_dead - 1.5 - cell.twists[0][0])
     )
     times["recorder SIGKILL"] = {
         "recovered_messages": recovered,

@@ -16,6 +16,7 @@ from hypothesis import strategies as st  # noqa: E402
 from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 
 from modal_servo.core.config import ServoConfig  # noqa: E402
+from modal_servo.core.status import Hold  # noqa: E402
 from modal_servo.msgs.pointcloud import decode_xyz, encode_xyz  # noqa: E402
 from modal_servo.core.servo import ShapeServo  # noqa: E402
 from clouds import sheet  # noqa: E402
@@ -44,17 +45,17 @@ def node():
     )
     n = ServoNode()
     rng = np.random.default_rng(0)
-    n.servo.set_goal(sheet(rng, bump=0.01))
+    n.session.servo.set_goal(sheet(rng, bump=0.01))
     from geometry_msgs.msg import PoseStamped
 
     p = PoseStamped()
     p.header.frame_id, p.pose.position.x, p.pose.orientation.w = "base_link", 0.03, 1.0
     n._on_pose(p)
     n._on_points(encode_xyz(sheet(rng), "camera"))
-    assert n._launch_start() == ""
-    n._start_job.future.result()
-    n._settle_start(n._start_job)
-    assert n.servo.started
+    assert n.session.launch_start(*n._times()) == ""
+    n.session.start_job.future.result()
+    assert n.session.settle_start() == ""
+    assert n.session.servo.started
     n.published, n.warnings = [], []
     n._publish_twist = lambda v: n.published.append(np.array(v, float))
     warn = n._warn_throttled
@@ -112,11 +113,11 @@ def hostile_clouds(draw):
 @FUZZ
 @given(msg=hostile_clouds())
 def test_hostile_clouds_never_raise_and_never_reach_the_servo_when_rejected(node, msg):
-    before, n_warn = node.cloud, len(node.warnings)
+    before, n_warn = node.session.cloud, len(node.warnings)
     node._on_points(msg)  # must not raise
     points, problem = decode_xyz(msg)
     if problem or msg.header.frame_id != "camera":
-        assert node.cloud is before  # the rejected cloud never reaches the servo
+        assert node.session.cloud is before  # the rejected cloud never reaches the servo
         assert len(node.warnings) == n_warn + 1 and node.warnings[-1].startswith(
             "cloud rejected: "
         )
@@ -148,7 +149,7 @@ def test_absurd_coordinates_give_a_zero_twist_and_say_why(node, scale, n, seed, 
     node._control()
     (v,) = node.published
     assert not v.any()
-    assert node.holding.startswith("cloud rejected: ")
+    assert node.session.holding.reason is Hold.CLOUD_REJECTED
 
 
 @st.composite

@@ -53,7 +53,7 @@ def cell():
     )
     servo = ServoNode()
     rng = np.random.default_rng(0)
-    servo.servo.set_goal(sheet(rng, bump=0.01))
+    servo.session.servo.set_goal(sheet(rng, bump=0.01))
     servo._start_worker.prepare = slow_prepare
     test = rclpy.create_node("start_test")
     executor = SingleThreadedExecutor()
@@ -128,7 +128,7 @@ def test_start_keeps_ticking_zero_twists_and_answers_when_running(cell):
     t1 = time.monotonic()
     assert response.success, response.message
     assert t1 - t0 >= SLOW_START_S  # it answered once the start had finished
-    assert servo.servo.started
+    assert servo.session.servo.started
     during = [t for t, _ in twists if t0 <= t <= t1]
     assert len(during) >= 0.8 * SLOW_START_S * RATE, "the ticks stopped while the servo started"
     assert (
@@ -145,12 +145,12 @@ def test_stop_during_a_start_drops_it(cell):
     servo, test, executor, twists = cell
     spin_for(executor, 1.0)
     client, pending = start_pending(test, executor)
-    assert servo._start_job is not None
+    assert servo.session.start_job is not None
     assert call(test, executor, "stop").success
     executor.spin_until_future_complete(pending, timeout_sec=30)
     assert not pending.result().success and "stop" in pending.result().message
     spin_for(executor, 1.0)
-    assert not servo.servo.started
+    assert not servo.session.servo.started
     assert all(v == 0.0 for _, v in twists)
     # a start right after a stop is a new start, not the cancelled one still finishing
     pending = client.call_async(Trigger.Request())
@@ -160,7 +160,7 @@ def test_stop_during_a_start_drops_it(cell):
     executor.spin_until_future_complete(pending, timeout_sec=30)
     assert not pending.result().success
     assert response.success, response.message
-    assert servo.servo.started
+    assert servo.session.servo.started
 
 
 def test_a_worker_that_dies_fails_that_start_only(cell):
@@ -170,7 +170,7 @@ def test_a_worker_that_dies_fails_that_start_only(cell):
     os.kill(servo._start_worker.pid(), signal.SIGKILL)
     executor.spin_until_future_complete(pending, timeout_sec=30)
     assert not pending.result().success and "start failed" in pending.result().message
-    assert not servo.servo.started
+    assert not servo.session.servo.started
     assert all(v == 0.0 for _, v in twists)
     response = call(test, executor, "start")  # a new worker process
     assert response.success, response.message

@@ -1,36 +1,31 @@
 """
-frames.source = tf through an injected lookup (tf2_ros is not on PyPI).
+frames.source = tf, on the ServoSession with an injected lookup (tf2_ros is not on PyPI).
 
-The node servos exactly as with the same transform given as parameters, holds still when a lookup
-fails, and refuses a goal in a frame it cannot place.
+The session servos exactly as with the same transform given as parameters, holds still when a
+lookup fails (and says why), and refuses a goal in a frame it cannot place.
 """
 
 import numpy as np
 import pytest
 
-rclpy = pytest.importorskip("rclpy")
-from geometry_msgs.msg import PoseStamped  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-
-from modal_servo.core.frames import pose_from_xyzquat, transform_points  # noqa: E402
-from modal_servo.msgs.pointcloud import encode_xyz  # noqa: E402
-from clouds import sheet  # noqa: E402
+from clouds import sheet
+from modal_servo.core.config import ServoConfig
+from modal_servo.core.frames import pose_from_xyzquat, transform_points
+from modal_servo.core.session import ServoSession
+from modal_servo.core.status import Hold
 
 CAMERA = [0.4, -0.1, 0.6, 0.924, -0.383, 0.0, 0.0]  # camera pose in the base frame
 EE = [0.03, 0.01, 0.0, 0.0, 0.0, 0.0, 1.0]  # end-effector pose in the base frame
-COMMON = {
-    "gate.enabled": False,
-    "safety.cloud_timeout": 60.0,
-    "safety.pose_timeout": 60.0,
-    "frames.camera_frame": "cam",
-}
+COMMON = {"gate.enabled": False, "frames.camera_frame": "cam"}
+T0 = 1_000_000_000_000  # ns, the first cloud's stamp
+PERIOD = 66_000_000  # ns
 
 
 class FakeTf:
     """
-    (target, source, stamp_ns) -> (4, 4) for base_link <- cam and base_link <- tool0.
+    Answer base_link <- cam and base_link <- tool0, as tf2 would.
 
-    Stamps in `missing` have no data (as tf2 before the first transform, or on extrapolation).
+    Stamps in `missing` have no data (tf2 before the first transform, or extrapolation).
     """
 
     def __init__(self):
@@ -46,126 +41,88 @@ class FakeTf:
         return self.frames[source]
 
 
-@pytest.fixture(scope="module")
-def rclpy_init():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
+def session(values, lookup=None) -> ServoSession:
+    return ServoSession(ServoConfig.from_values({**COMMON, **values}), lookup)
 
 
-def make_node(values, lookup=None):
-    from modal_servo.ros.servo_node import ServoNode
-
-    params = [Parameter(k, value=v) for k, v in {**COMMON, **values}.items()]
-    node = ServoNode(transform_lookup=lookup, parameter_overrides=params)
-    node.published = []
-    node._publish_twist = lambda v: node.published.append(np.array(v, float))
-    return node
+def camera_points(points_base):
+    return transform_points(np.linalg.inv(pose_from_xyzquat(CAMERA)), points_base)
 
 
-def cloud_message(node, points_base, stamp_ns):
-    msg = encode_xyz(
-        transform_points(np.linalg.inv(pose_from_xyzquat(CAMERA)), points_base), "cam"
-    )
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
-    return msg
+def feed(s: ServoSession, points_base, stamp, pose=True):
+    """Feed a cloud (and, without tf, the pose) taken at `stamp`, received at once."""
+    assert s.on_cloud(camera_points(points_base), "cam", stamp, stamp * 1e-9) == ""
+    if pose and not s.ee_from_tf:
+        assert s.on_pose(EE[:3], EE[3:], "base_link", stamp, stamp * 1e-9) == ""
 
 
-def start(node):
-    assert node._launch_start() == ""
-    node._start_job.future.result()
-    node._settle_start(node._start_job)
-    assert node.servo.started
+def start(s: ServoSession, stamp):
+    assert s.launch_start(stamp, stamp * 1e-9) == ""
+    assert s.settle_start() == ""  # inline: done at once
+    assert s.servo.started
 
 
-def test_tf_source_servos_as_the_same_transform_given_as_parameters(rclpy_init):
+def test_tf_source_servos_as_the_same_transform_given_as_parameters():
     rng = np.random.default_rng(3)
     goal, now = sheet(rng, bump=0.01), sheet(rng)
     tf = FakeTf()
-    by_param = make_node({"frames.camera_to_base": CAMERA})
-    by_tf = make_node({"frames.source": "tf", "frames.ee_frame": "tool0"}, lookup=tf)
-    try:
-        stamp = by_tf.get_clock().now().nanoseconds
-        pose = PoseStamped()
-        pose.header.frame_id = "base_link"
-        (
-            pose.pose.position.x,
-            pose.pose.position.y,
-            pose.pose.position.z,
-            pose.pose.orientation.x,
-            pose.pose.orientation.y,
-            pose.pose.orientation.z,
-            pose.pose.orientation.w,
-        ) = EE
-        pose.header.stamp.sec, pose.header.stamp.nanosec = divmod(stamp, 10**9)
-        by_param._on_pose(pose)
-        for node in (by_param, by_tf):
-            node._on_goal(cloud_message(node, goal, stamp))  # a goal in the camera frame
-            node._on_points(cloud_message(node, now, stamp))
-            start(node)
-        np.testing.assert_allclose(by_tf.servo.goal_points, by_param.servo.goal_points, atol=1e-12)
-        np.testing.assert_allclose(by_tf.pose.value, by_param.pose.value, atol=1e-12)
-        assert ("base_link", "tool0", stamp) in tf.calls  # the end effector at the cloud's time
-        for k in range(5):
-            later = stamp + (k + 1) * 66_000_000
-            for node in (by_param, by_tf):
-                node._on_points(cloud_message(node, now + 0.002 * k, later))
-                node._control()
-        assert len(by_tf.published) == len(by_param.published) == 5
-        assert max(np.linalg.norm(v[:3]) for v in by_tf.published) > 1e-4  # it moves
-        np.testing.assert_allclose(by_tf.published, by_param.published, atol=1e-12)
-    finally:
-        by_param.destroy_node()
-        by_tf.destroy_node()
+    by_param = session({"frames.camera_to_base": CAMERA})
+    by_tf = session({"frames.source": "tf", "frames.ee_frame": "tool0"}, lookup=tf)
+    for s in (by_param, by_tf):
+        assert s.on_goal(camera_points(goal), "cam", T0) == ""  # a goal in the camera frame
+        feed(s, now, T0)
+        start(s, T0)
+    np.testing.assert_allclose(by_tf.servo.goal_points, by_param.servo.goal_points, atol=1e-12)
+    np.testing.assert_allclose(by_tf.pose.value, by_param.pose.value, atol=1e-12)
+    assert ("base_link", "tool0", T0) in tf.calls  # the end effector at the cloud's time
+    twists = {id(by_param): [], id(by_tf): []}
+    for k in range(5):
+        stamp = T0 + (k + 1) * PERIOD
+        for s in (by_param, by_tf):
+            feed(s, now + 0.002 * k, stamp)
+            twists[id(s)].append(s.tick(stamp, stamp * 1e-9)[0])
+    assert max(np.linalg.norm(v[:3]) for v in twists[id(by_tf)]) > 1e-4  # it moves
+    np.testing.assert_allclose(twists[id(by_tf)], twists[id(by_param)], atol=1e-12)
 
 
-def test_failed_lookup_holds_still_and_says_why(rclpy_init):
+def test_failed_lookup_holds_still_and_says_why():
     rng = np.random.default_rng(4)
     tf = FakeTf()
-    node = make_node({"frames.source": "tf", "frames.ee_frame": "tool0"}, lookup=tf)
-    try:
-        stamp = node.get_clock().now().nanoseconds
-        node._on_goal(encode_xyz(sheet(rng, bump=0.01), "base_link"))
-        node._on_points(cloud_message(node, sheet(rng), stamp))
-        start(node)
-        tf.missing.add(stamp + 66_000_000)
-        node._on_points(cloud_message(node, sheet(rng), stamp + 66_000_000))
-        node._control()
-        assert np.all(node.published[-1] == 0)
-        assert node.holding.startswith("camera -> base: "), node.holding
-        assert "extrapolation" in node.holding
-        node._on_points(
-            cloud_message(node, sheet(rng), stamp + 132_000_000)
-        )  # the transform is back
-        node._control()
-        assert node.holding == "" or "converged" in node.holding
-    finally:
-        node.destroy_node()
+    s = session({"frames.source": "tf", "frames.ee_frame": "tool0"}, lookup=tf)
+    assert s.on_goal(sheet(rng, bump=0.01), "base_link", T0) == ""
+    feed(s, sheet(rng), T0)
+    start(s, T0)
+    tf.missing.add(T0 + PERIOD)
+    problem = s.on_cloud(camera_points(sheet(rng)), "cam", T0 + PERIOD, (T0 + PERIOD) * 1e-9)
+    assert "extrapolation" in problem  # the node logs it; the cloud is kept, with its problem
+    twist, out, _ = s.tick(T0 + PERIOD, (T0 + PERIOD) * 1e-9)
+    assert out is None and not twist.any()
+    assert s.holding.reason is Hold.TRANSFORM and "extrapolation" in s.holding, s.holding
+    assert s.status().hold is Hold.TRANSFORM
+    feed(s, sheet(rng), T0 + 2 * PERIOD)  # the transform is back
+    s.tick(T0 + 2 * PERIOD, (T0 + 2 * PERIOD) * 1e-9)
+    assert s.holding.reason in (Hold.NONE, Hold.CONVERGED), s.holding
 
 
-def test_goal_in_an_unknown_frame_is_refused(rclpy_init):
+def test_goal_in_an_unknown_frame_is_refused():
     rng = np.random.default_rng(5)
-    for values, lookup in (
-        ({"frames.camera_to_base": CAMERA}, None),
-        ({"frames.source": "tf"}, FakeTf()),
-    ):
-        node = make_node(values, lookup)
-        try:
-            node._on_goal(encode_xyz(sheet(rng), "nowhere"))
-            assert node.servo.goal_points is None
-            node._on_goal(encode_xyz(sheet(rng), "base_link"))
-            assert node.servo.goal_points is not None
-        finally:
-            node.destroy_node()
+    for values, lookup in (({"frames.camera_to_base": CAMERA}, None),
+                           ({"frames.source": "tf"}, FakeTf())):
+        s = session(values, lookup)
+        problem = s.on_goal(sheet(rng), "nowhere", T0)
+        assert "nowhere" in problem and s.servo.goal_points is None
+        assert s.on_goal(sheet(rng), "base_link", T0) == ""
+        assert s.servo.goal_points is not None
 
 
-def test_tf_source_without_tf2_is_refused_by_name(rclpy_init):
+def test_tf_source_without_tf2_is_refused_by_name():
     from modal_servo.core.config import ConfigError
+    from modal_servo.ros.tf_lookup import tf_lookup
 
     try:
         import tf2_ros  # noqa: F401
     except ImportError:
         with pytest.raises(ConfigError, match="frames.source = tf needs tf2_ros"):
-            make_node({"frames.source": "tf"})
+            tf_lookup(node=None)
     else:
         pytest.skip("tf2_ros is installed: the node would use it")

@@ -1,7 +1,8 @@
 """
-`modal-servo replay BAG`: the servo core offline over a bag's clouds and poses (no DDS).
+Offline replay: a bag's clouds and poses through the servo node's own ServoSession (no DDS).
 
-Messages are deserialised with rosbags (pure Python). Two ways to tick:
+Messages are deserialised with rosbags (pure Python) and handed to a `ServoSession`, so frames,
+goal placement, freshness and starts are decided as servo_node decides them. Two ways to tick:
 - the bag has servo_node's `~/status` with `inputs` (our nodes record it): one tick per status, on
   exactly the cloud and pose (by header stamp) servo_node stepped on, from the inputs it started
   from, so the computed twists reproduce servo_node's run;
@@ -22,11 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from ..core.config import LEGACY_NODE_NAME, NODE_NAME, ServoConfig, load_yaml
-from ..core.features import FeatureError
-from ..core.frames import pose_from_xyzquat, pose_matrix, transform_points
-from ..msgs.pointcloud import decode_xyz
+from ..core.servo import cloud_tick_due
+from ..core.session import ServoSession
 from ..msgs.messages import stamp_ns
-from ..core.servo import ShapeServo, cloud_tick_due
+from ..msgs.pointcloud import decode_xyz
 from .io import TYPESTORE, BagError, read_messages
 
 PARAMS_FILE = "servo_params.yaml"  # written next to metadata.yaml by `modal-servo demo`
@@ -95,10 +95,8 @@ def replay_bag(
     if values is None:
         values = load_yaml(bag / PARAMS_FILE) if (bag / PARAMS_FILE).exists() else {}
     config = ServoConfig.from_values(values)
-    camera_to_base = pose_from_xyzquat(config.values["frames.camera_to_base"])
-    base_frame = config.values["frames.base_frame"]
     period_ns = 1e9 / config.rate_hz
-    servo = ShapeServo(config)
+    session = ServoSession(config)  # the node's decisions, starts inline
     out = Replay()
     messages = _read(bag, out)
     if statuses is not None:
@@ -121,7 +119,7 @@ def replay_bag(
     ]
     twist_times = np.array([t[0] for t in twists], dtype=np.int64)
     t0 = messages[0][0]
-    clouds, poses = _Recent(), _Recent()
+    clouds, poses = _Recent(), _Recent()  # the session's Stamped inputs by header stamp
     started_from = None
     pending = deque()  # (stamp, status) not yet ticked
     outside = {}  # cloud stamp -> the given statuses that ticked on it
@@ -130,23 +128,29 @@ def replay_bag(
             outside.setdefault(status["inputs"][0], []).append(status)
     last_tick = None  # header stamp (ns) of the last cloud that ticked
 
-    def tick(stamp, cloud_stamp, pose_stamp):
-        res = servo.step(clouds[cloud_stamp], poses[pose_stamp], points_to_base=camera_to_base)
+    def use(cloud_stamp, pose_stamp):
+        session.cloud, session.pose = clouds[cloud_stamp], poses[pose_stamp]
+
+    def tick(stamp, cloud_stamp, pose_stamp, clock=None):
+        """Step on these inputs at `clock` (ns; default: when the newest of them was taken)."""
+        use(cloud_stamp, pose_stamp)
+        clock = max(cloud_stamp, pose_stamp) if clock is None else clock
+        twist, res, _ = session.tick(clock, clock * 1e-9)
         out.t.append((stamp - t0) * 1e-9)
         out.inputs.append([cloud_stamp, pose_stamp])
-        out.twists.append(res.twists[0])
+        out.twists.append(twist)
         out.recorded.append(_nearest_twist(twists, twist_times, stamp, period_ns / 2))
-        out.holding.append(res.holding)
-        st = res.state
-        out.features.append(st.s if st is not None else np.full(servo.graph.num_modes, np.nan))
+        out.holding.append(session.holding)
+        st = res.state if res is not None else None
+        m = session.servo.graph.num_modes
+        out.features.append(st.s if st is not None else np.full(m, np.nan))
         out.e_s.append(float(np.linalg.norm(st.e_s)) if st is not None else float("nan"))
 
     def start(cloud_stamp, pose_stamp) -> bool:
-        try:
-            servo.start(
-                clouds[cloud_stamp], poses[pose_stamp], camera_to_base[:3, 3], camera_to_base
-            )
-        except FeatureError:
+        """Start as the node did, when the start's cloud came (inline, so it is done at once)."""
+        use(cloud_stamp, pose_stamp)
+        clock = max(cloud_stamp, pose_stamp)
+        if session.launch_start(clock, clock * 1e-9) or session.settle_start() != "":
             return False
         out.start_inputs = [cloud_stamp, pose_stamp]
         return True
@@ -182,36 +186,32 @@ def replay_bag(
         if topic.endswith("goal_points"):
             pts, problem = decode_xyz(msg)
             if not problem:
-                servo.set_goal(
-                    pts
-                    if msg.header.frame_id in ("", base_frame)
-                    else transform_points(camera_to_base, pts)
-                )
+                session.on_goal(pts, msg.header.frame_id, stamp_ns(msg.header))
         elif topic.endswith("/points") or topic == "points":
             pts, problem = decode_xyz(msg)
-            if problem:
+            key = stamp_ns(msg.header) or stamp  # unstamped clouds: receive time
+            if problem or session.on_cloud(pts, msg.header.frame_id, key, stamp * 1e-9):
                 continue
             out.clouds += 1
-            key = stamp_ns(msg.header) or stamp  # unstamped clouds: receive time
-            clouds.put(key, pts)  # camera frame, as servo_node keeps them
+            clouds.put(key, session.cloud)  # camera frame, as servo_node keeps them
             pending.extend((stamp, status) for status in outside.pop(key, []))
             if (
                 out.mode == "cloud"
                 and poses
-                and servo.goal_points is not None
+                and session.servo.goal_points is not None
                 and cloud_tick_due(key, last_tick, config.rate_hz)
             ):
                 pose_key = next(reversed(poses))
-                if servo.started:
-                    tick(stamp, key, pose_key)
+                if session.servo.started:
+                    tick(stamp, key, pose_key, clock=stamp)  # as tick_on_cloud, on arrival
                     last_tick = key
                 elif start(key, pose_key):
                     last_tick = key
         elif topic.endswith("ee_pose"):
             p, q = msg.pose.position, msg.pose.orientation
-            poses.put(
-                stamp_ns(msg.header), pose_matrix([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])[None]
-            )
+            if not session.on_pose([p.x, p.y, p.z], [q.x, q.y, q.z, q.w], msg.header.frame_id,
+                                   stamp_ns(msg.header), stamp * 1e-9):
+                poses.put(stamp_ns(msg.header), session.pose)
         elif out.mode == "status" and statuses is None:
             status = json.loads(msg.data)
             if "inputs" in status:

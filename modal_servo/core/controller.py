@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .feature_noise import FeatureNoise
+from .status import Phase
 
 
 @dataclass(frozen=True)
@@ -105,12 +106,9 @@ class ControllerState:
     v: np.ndarray  # (3k,) or (6k,) applied command (graph frame)
     saturation: float = 1.0  # factor applied to the raw command (1: not saturated)
     converged: bool = False
-    noise_ratio: float = float(
-        "nan"
-    )  # calibrated law: mean((z / sigma_z)^2), 1 at the noise floor
-    phase: str = (
-        "paper"  # controller.law = local_jacobian: 'paper' | 'probe' | 'step' | 'polish' | 'done'
-    )
+    # calibrated law: mean((z / sigma_z)^2), 1 at the noise floor
+    noise_ratio: float = float("nan")
+    phase: Phase = Phase.PAPER  # controller.law = local_jacobian moves through the phases
 
 
 @dataclass

@@ -35,6 +35,7 @@ import numpy as np
 from scipy.linalg import hadamard
 
 from .controller import AdaptiveRobustController, ControllerState
+from .status import Phase
 
 
 @dataclass(frozen=True)
@@ -123,7 +124,7 @@ class LocalJacobianController(AdaptiveRobustController):
     def reset(self):
         super().reset()
         m = len(self.A)
-        self.phase = "paper"  # 'paper' | 'probe' | 'step' | 'polish' | 'done'
+        self.phase = Phase.PAPER
         self.J = None  # (m, 3k) features per metre at base, graph frame
         self.whitening = None  # (m, m) L^-1, L L^T the features' noise covariance
         self._noise_sum, self._noise_dof = np.zeros((m, m)), 0
@@ -191,7 +192,7 @@ class LocalJacobianController(AdaptiveRobustController):
     # ----------------------------------------------------------------------------
     def _start_probe(self, grasp: np.ndarray):
         """Probe around grasp: first its own error (step_frames), then the design's poses."""
-        self.phase = "probe"
+        self.phase = Phase.PROBE
         self.probe_rounds += 1
         self.base = grasp.copy()
         if self.origin is None:
@@ -283,11 +284,11 @@ class LocalJacobianController(AdaptiveRobustController):
         if per_point(d) < p.min_step:
             self._start_polish()
         else:
-            self.phase = "step"
+            self.phase = Phase.STEP
             self._go(target, p.step_frames, "step")
 
     def _start_polish(self):
-        self.phase = "polish"
+        self.phase = Phase.POLISH
         self._recent_grasp = deque(maxlen=self._z_norms.maxlen)
         self._polish_ticks = 0
 
@@ -309,7 +310,7 @@ class LocalJacobianController(AdaptiveRobustController):
         return (desired - grasp) / self.dt
 
     def _finish(self, grasp: np.ndarray):
-        self.phase = "done"
+        self.phase = Phase.DONE
         self.z_done = max(self._z_norms)
         self._go(grasp.copy(), 1, "hold")
 
@@ -349,7 +350,7 @@ class LocalJacobianController(AdaptiveRobustController):
                 "controller.law = local_jacobian needs the manipulation-point positions"
             )
         grasp = np.asarray(grasp, dtype=float).ravel()
-        if self.phase == "paper":
+        if self.phase is Phase.PAPER:
             state = super().step(s, adapt)
             self._z_norms.append(float(np.linalg.norm(self.z)))
             stalled = (
@@ -365,7 +366,7 @@ class LocalJacobianController(AdaptiveRobustController):
         e = s - self.s_star
         self._update_z(e)
         self._z_norms.append(float(np.linalg.norm(self.z)))
-        if self.phase == "polish":
+        if self.phase is Phase.POLISH:
             self._recent_grasp.append(grasp)
             self._polish_ticks += 1
             if (
@@ -380,12 +381,12 @@ class LocalJacobianController(AdaptiveRobustController):
                     self._start_probe(grasp)  # polishing went somewhere else: measure J there
                 else:
                     self._finish(grasp)
-        if self.phase == "polish":
+        if self.phase is Phase.POLISH:
             v_raw, measured = self._polish_command(grasp), None
         else:
             v_raw, measured = self._pose_command(s, grasp)
         if measured is not None:
-            if self.phase == "done":
+            if self.phase is Phase.DONE:
                 self._frames.clear()  # holding: back to the pose if pushed off it
             else:
                 self._measured(*measured)
@@ -400,7 +401,7 @@ class LocalJacobianController(AdaptiveRobustController):
             self.theta.copy(),
             v,
             factor,
-            self.phase == "done",
+            self.phase is Phase.DONE,
             phase=self.phase,
         )
         return self.state

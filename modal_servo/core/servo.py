@@ -21,12 +21,13 @@ from .gate import MeasurementGate
 from .graph import ModalGraph, build_graph
 from .local_jacobian import LocalJacobianController
 from .regions import RegionMeans
+from .status import MOVING, Hold, Holding
 
 
 @dataclass
 class ServoOutput:
     twists: np.ndarray  # (k, 6) base frame [vx vy vz wx wy wz]
-    holding: str  # '' when moving, else why the command is zero
+    holding: Holding  # MOVING ('') when moving, else why the command is zero
     state: ControllerState | None = None
     points_used: int = 0
 
@@ -245,7 +246,7 @@ class ShapeServo:
             transform_points(self.base_to_graph, points_base[:: self.stride])
         ).s
 
-    def hold_still(self, k: int, why: str, state=None, points_used: int = 0) -> ServoOutput:
+    def hold_still(self, k: int, why: Holding, state=None, points_used: int = 0) -> ServoOutput:
         """Zero twist for k end effectors, with the reason."""
         if self._last_v is not None:
             self._last_v = np.zeros_like(self._last_v)
@@ -267,15 +268,12 @@ class ShapeServo:
         ee_poses = np.asarray(ee_poses, float).reshape(-1, 4, 4)
         k = len(ee_poses)
         if not self.started:
-            return self.hold_still(k, "not started")
+            return self.hold_still(k, Holding(Hold.NOT_STARTED))
         v = self.config.values
         rows = 6 if v["controller.rotation"] else 3
         if k * rows != self.controller.H.shape[0]:
-            return self.hold_still(
-                k,
-                f"got {k} end-effector poses for {self.controller.H.shape[0] // rows} "
-                f"manipulation points",
-            )
+            n = self.controller.H.shape[0] // rows
+            return self.hold_still(k, Holding(Hold.POSE_COUNT, f"got {k} for {n}"))
         try:
             to_graph = (
                 self.base_to_graph
@@ -298,12 +296,12 @@ class ShapeServo:
                 )
             result = self.extractor.features(pts_g)
         except FeatureError as exc:
-            return self.hold_still(k, f"cloud rejected: {exc}")
+            return self.hold_still(k, Holding(Hold.CLOUD_REJECTED, str(exc)))
         ctl = self.controller
         predicted = ctl.predicted_rate(self._last_v) * ctl.dt
         artifact = self.gate.check(finite, result.s, predicted)
         if artifact:
-            return self.hold_still(k, f"gated: {artifact}", ctl.state)
+            return self.hold_still(k, Holding(Hold.GATED, artifact), ctl.state)
         r = self.manipulation_points(ee_poses)
         if self.travel_origin is None:
             self.travel_origin = r.copy()
@@ -320,14 +318,12 @@ class ShapeServo:
             grasp=grasp_g,
         )
         if outside:
-            return self.hold_still(k, "manipulation point outside safety.workspace bounds", state)
+            return self.hold_still(k, Holding(Hold.WORKSPACE), state)
         if too_far:
-            return self.hold_still(
-                k,
-                f"travel limit: a manipulation point is {travel:.3f} m from where the servo "
-                f"started (safety.max_travel = {v['safety.max_travel']} m)",
-                state,
-            )
+            limit = v["safety.max_travel"]
+            why = Holding(Hold.TRAVEL, f"a manipulation point is {travel:.3f} m from where the "
+                          f"servo started (safety.max_travel = {limit} m)")
+            return self.hold_still(k, why, state)
         if stop_when_done:
             if state.converged:
                 self.converged = True
@@ -335,7 +331,7 @@ class ShapeServo:
                 self.converged = False  # disturbed after convergence: servo again
                 ctl.resume()
             if self.converged:
-                return self.hold_still(k, "converged", state, result.points_used)
+                return self.hold_still(k, Holding(Hold.CONVERGED), state, result.points_used)
         per_point = state.v.reshape(k, rows)
         R = self.graph_to_base[:3, :3]
         lin = per_point[:, :3] @ R.T
@@ -344,11 +340,11 @@ class ShapeServo:
         lever = r - ee_poses[:, :3, 3]
         twists = np.concatenate([lin - np.cross(ang, lever), ang], axis=1)
         if not np.isfinite(twists).all():
-            return self.hold_still(k, "non-finite command suppressed", state)
+            return self.hold_still(k, Holding(Hold.NON_FINITE), state)
         self._last_v = state.v.copy()
         return ServoOutput(
             clamp_twists(twists, v["safety.max_linear_speed"], v["safety.max_angular_speed"]),
-            "",
+            MOVING,
             state,
             result.points_used,
         )

@@ -38,3 +38,17 @@ def transform_matrix(transform) -> np.ndarray:
 
     t, q = transform.translation, transform.rotation
     return pose_matrix([t.x, t.y, t.z], [q.x, q.y, q.z, q.w])
+
+
+def diagnostic_array(status, stamp):
+    """Make a diagnostic_msgs/DiagnosticArray of one servo Status (core/status.py)."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    ok, message, values = status.diagnostics()
+    d = DiagnosticStatus(name="modal_servo: servo_node", hardware_id="shape_servo")
+    d.message = message
+    d.level = DiagnosticStatus.OK if ok else DiagnosticStatus.WARN
+    d.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+    arr = DiagnosticArray(status=[d])
+    arr.header.stamp = stamp
+    return arr

@@ -93,3 +93,20 @@ def make_change_validator(node, get_values, is_running):
         return SetParametersResult(successful=True)
 
     return on_set
+
+
+def watch_parameters(node, values: dict, is_running, apply):
+    """
+    Validate every change to `values` whole (refused whole), then apply it.
+
+    values: the node's flat values, updated in place; apply(values) runs after an accepted change.
+    """
+    node.add_on_set_parameters_callback(make_change_validator(node, lambda: values, is_running))
+
+    def on_changed(params):
+        for p in params:
+            values[p.name] = from_ros(p.value, PARAMETER_TABLE[p.name].default)
+        apply(values)
+        node.get_logger().info(f"parameters changed: {[(p.name, p.value) for p in params]}")
+
+    node.add_post_set_parameters_callback(on_changed)

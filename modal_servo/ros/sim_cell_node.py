@@ -13,7 +13,6 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -28,6 +27,7 @@ from ..core.frames import quaternion_xyzw
 from ..msgs.pointcloud import encode_xyz
 from ..sim.loop import GroundTruth, make_goal
 from ..sim.scenario import load_scenario
+from .run import run_node
 
 LATCHED = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
@@ -171,23 +171,7 @@ class SimCellNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    try:
-        node = SimCellNode()
-    except ValueError as exc:
-        print(f"sim_cell: configuration error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = MultiThreadedExecutor(num_threads=3)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SimCellNode, "sim_cell", args, lambda: MultiThreadedExecutor(num_threads=3))
 
 
 if __name__ == "__main__":

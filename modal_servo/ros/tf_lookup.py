@@ -37,3 +37,16 @@ class TfLookup:
                 f"no transform {source} -> {target} at {stamp_ns * 1e-9:.3f} s: {exc}"
             ) from exc
         return transform_matrix(t.transform)
+
+
+def tf_lookup(node) -> TfLookup:
+    """Make a TfLookup on `node`; a ConfigError naming frames.source if tf2_ros is missing."""
+    from ..core.config import ConfigError
+
+    try:
+        return TfLookup(node)
+    except ImportError as exc:
+        raise ConfigError(
+            "frames.source = tf needs tf2_ros (ROS 2 Jazzy's, e.g. apt install "
+            f"ros-jazzy-tf2-ros, then source it); it is not importable here: {exc}"
+        ) from exc

@@ -13,6 +13,7 @@ from ..core.graph import ModalGraph, build_graph
 from ..core.metrics import chamfer_distance, mesh_error, oscillation_amplitude
 from ..core.servo import ShapeServo
 from .effects import CellEffects, EffectsRuntime
+from .history import RunHistory
 from .scenario import Scenario, make_events
 
 
@@ -108,7 +109,7 @@ class RunResult:
     controller: str
     converged: bool
     converge_time: float  # s, nan if never
-    history: dict = field(default_factory=dict)  # name -> list per tick
+    history: RunHistory = field(default_factory=RunHistory)  # the curves, per tick
     wall_seconds: float = 0.0
     final_mean_cd_mm: float = float(
         "nan"
@@ -192,26 +193,7 @@ def run_scenario(
         law = ShapeServo(config, graph or build_graph(config.graph))
         law.set_goal(goal.cloud_base)
 
-    history = {
-        key: []
-        for key in (
-            "t",
-            "e_s",
-            "z",
-            "cd_mm",
-            "true_cd_mm",
-            "e_x",
-            "mesh_rms_mm",
-            "e_d_mm",
-            "speed",
-            "points",
-            "holding",
-            "theta_min",
-            "theta_max",
-            "grasp",
-            "phase",
-        )
-    }
+    history = RunHistory()
     truth = GroundTruth(cell, goal, scenario.goal_frames)
     converge_time = float("nan")
     n_steps = int(round(scenario.duration * rate))
@@ -236,18 +218,12 @@ def run_scenario(
                 if st.converged and np.isnan(converge_time):
                     converge_time = step * dt
         cell.command(real.actuate(twists, dt))
-        for key, value in truth.frame(pts_cam, pix).items():
-            history[key].append(value)
-        history["t"].append(step * dt)
-        history["e_s"].append(e_norm)
-        history["z"].append(z_norm)
-        history["theta_min"].append(theta[0])
-        history["theta_max"].append(theta[1])
-        history["speed"].append(float(np.linalg.norm(twists[:, :3], axis=1).max()))
-        history["points"].append(len(pts))
-        history["holding"].append(holding)
-        history["phase"].append(phase)
-        history["grasp"].append(np.array([g.position for g in cell.grippers]).ravel().tolist())
+        history.append(**truth.frame(pts_cam, pix))
+        history.append(
+            t=step * dt, e_s=e_norm, z=z_norm, theta_min=theta[0], theta_max=theta[1],
+            speed=float(np.linalg.norm(twists[:, :3], axis=1).max()), points=len(pts),
+            holding=holding, phase=phase,
+            grasp=np.array([g.position for g in cell.grippers]).ravel().tolist())
         cell.step(dt)
         if progress is not None:
             progress((step + 1) / n_steps, history)

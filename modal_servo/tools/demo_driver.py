@@ -9,6 +9,8 @@ import numpy as np
 
 from .processes import rss_kb, spawned_children
 from ..core.config import NODE_NAME
+from ..core.status import Status
+from ..sim.history import RunHistory
 
 
 def call_trigger(node, name: str, procs, ready_timeout: float = 60.0):
@@ -43,33 +45,19 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
     rclpy.init()
     node = rclpy.create_node("modal_servo_demo")
     metrics = []
-    history = {
-        k: []
-        for k in (
-            "t",
-            "e_s",
-            "z",
-            "cd_mm",
-            "true_cd_mm",
-            "mesh_rms_mm",
-            "e_d_mm",
-            "speed",
-            "points",
-        )
-    }
-    last_status = {}
+    history = RunHistory()
+    newest = [Status.from_json('{"mode": "idle"}')]  # the newest ~/status
 
     def on_status(msg):
-        last_status.clear()
-        last_status.update(json.loads(msg.data))
+        newest[0] = Status.from_json(msg.data)
 
     def on_metrics(msg):
         m = json.loads(msg.data)
         metrics.append(m)
         for key in ("t", "cd_mm", "true_cd_mm", "mesh_rms_mm", "e_d_mm", "speed", "points"):
             history[key].append(m[key])
-        history["e_s"].append(last_status.get("e_s_norm", float("nan")))
-        history["z"].append(last_status.get("z_norm", float("nan")))
+        history["e_s"].append(newest[0].law.get("e_s_norm", float("nan")))
+        history["z"].append(newest[0].law.get("z_norm", float("nan")))
 
     node.create_subscription(String, f"/{NODE_NAME}/status", on_status, 10)
     node.create_subscription(String, "/sim_cell/metrics", on_metrics, 50)
@@ -82,7 +70,7 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
         res = call("/sim_cell/make_goal")
         print(f"  sim_cell: {res.message}")
         t_end = time.monotonic() + 30.0
-        while not last_status.get("goal"):
+        while not newest[0].goal:
             rclpy.spin_once(node, timeout_sec=0.1)
             procs.check()
             if time.monotonic() > t_end:
@@ -96,8 +84,7 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
             time.sleep(0.2)
         print("  servo_node: servoing")
         metrics.clear()
-        for v in history.values():
-            v.clear()
+        history.clear()
         t_start = None
         bar = Progress("  servo", 30)
         converged_since = None
@@ -112,9 +99,9 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
             bar(
                 min(1.0, elapsed / scenario.duration),
                 f"t={elapsed:5.1f}s CD={m['cd_mm']:5.2f}mm e_d={m['e_d_mm']:5.1f}mm "
-                f"{last_status.get('mode', '')} {last_status.get('holding', '')[:40]}",
+                f"{newest[0].mode.value} {newest[0].holding[:40]}",
             )
-            if last_status.get("mode") == "converged":
+            if newest[0].converged:
                 converged_since = converged_since or time.monotonic()
                 if stop_when_converged and time.monotonic() - converged_since > 1.0:
                     break
@@ -135,12 +122,12 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
         "final_true_cd_mm": float(last["true_cd_mm"]),
         "initial_true_cd_mm": float(metrics[0]["true_cd_mm"]),
         "scenario": scenario.name,
-        "converged": last_status.get("mode") == "converged",
+        "converged": newest[0].converged,
         "final_cd_mm": float(last["mean_cd_mm"]),
         "final_frame_cd_mm": float(np.mean(tail)),
         "initial_cd_mm": float(metrics[0]["cd_mm"]),
         "final_grasp_error_mm": float(last["e_d_mm"]),
-        "final_feature_error": float(last_status.get("e_s_norm", float("nan"))),
+        "final_feature_error": float(newest[0].law.get("e_s_norm", float("nan"))),
         "sim_time_s": float(last["t"] - metrics[0]["t"]),
         "steps": len(metrics),
     }
@@ -160,13 +147,15 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
 
     rclpy.init()
     node = rclpy.create_node("modal_servo_soak")
-    twist_times, status = [], {}
+    twist_times, status = [], [Status.from_json('{"mode": "idle"}')]
     node.create_subscription(
         Twist, "/twist_cmd", lambda _: twist_times.append(time.monotonic()), 50
     )
-    node.create_subscription(
-        String, f"/{NODE_NAME}/status", lambda m: status.update(json.loads(m.data)), 10
-    )
+
+    def on_status(msg):
+        status[0] = Status.from_json(msg.data)
+
+    node.create_subscription(String, f"/{NODE_NAME}/status", on_status, 10)
     pids = {name: proc.pid for name, proc, _ in procs.procs}
     rss = {}
     series = []  # per cycle: [s since start, RSS kB of each process in pids order]
@@ -187,7 +176,7 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
             while time.monotonic() < min(end, t_cycle + scenario.duration):
                 rclpy.spin_once(node, timeout_sec=0.05)
                 procs.check()
-                if status.get("mode") == "converged":
+                if status[0].converged:
                     since = since or time.monotonic()
                     if time.monotonic() - since > 1.0:
                         converged += 1
@@ -219,6 +208,6 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
         "gaps": gaps,
         "rss_kb": rss,
         "rss_series": {"columns": ["s"] + list(pids), "rows": series},
-        "servo_node_late_twists": status.get("late_twists"),
-        "servo_node_max_twist_gap_ms": status.get("max_twist_gap_ms"),
+        "servo_node_late_twists": status[0].late_twists,
+        "servo_node_max_twist_gap_ms": status[0].max_twist_gap_ms,
     }

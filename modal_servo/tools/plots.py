@@ -64,6 +64,7 @@ def _shade_phases(ax, t: np.ndarray, phases: list):
     """Shade the spans of controller.law = local_jacobian's probe, step and polish phases."""
     labelled = set()
     start = 0
+    phases = [getattr(p, "value", p) for p in phases]  # Phase members or their names from JSON
     for i in range(1, len(phases) + 1):
         if i == len(phases) or phases[i] != phases[start]:
             colour = PHASE_COLOURS.get(phases[start])

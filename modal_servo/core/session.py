@@ -1,0 +1,363 @@
+"""
+ServoSession: every decision servo_node takes, without ROS.
+
+The node and offline replay drive the same session, so they take the same decisions. It keeps the
+freshest cloud and end-effector pose (with their header stamps), checks their frames and ages,
+places goals, runs starts (in a worker process through `submit`, or inline), steps the servo, keeps
+the command timing, and builds the `Status`. The node only converts messages and publishes;
+`bag/replay.py` feeds it a bag's messages.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import Future
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import ServoConfig
+from .features import FeatureError
+from .frames import pose_from_xyzquat, pose_matrix, transform_points
+from .servo import ServoOutput, ShapeServo, cloud_tick_due
+from .status import MOVING, Hold, Holding, Mode, Status
+
+NO_GOAL = Holding(Hold.NO_GOAL, "call ~/capture_goal, publish goal_points or set goal_cloud_path")
+
+
+@dataclass
+class Stamped:
+    """Freshest input: value, arrival (monotonic s) and header stamp (ns, 0 if none)."""
+
+    value: np.ndarray
+    received: float
+    stamp_ns: int
+    to_base: np.ndarray | None = None  # cloud: (4, 4) camera -> base at its stamp
+    problem: Holding = MOVING  # why it cannot be used (frames.source = tf: no transform)
+
+    def age(self, clock_ns: int, now: float) -> float:
+        """
+        Return the seconds since the header stamp on the node clock.
+
+        Sim time under use_sim_time; the arrival (monotonic `now`) for an unstamped input.
+        """
+        return (clock_ns - self.stamp_ns) * 1e-9 if self.stamp_ns else now - self.received
+
+
+@dataclass
+class StartJob:
+    """A start running in the worker (ShapeServo.prepare_start)."""
+
+    future: Future  # -> StartPlan
+    inputs: list  # header stamps (ns) [cloud, pose] it started from
+    generation: int  # stops and resets since the session began; a stale job is dropped
+    autostart: bool = False  # launched by a tick (autostart), not by a start request
+    outcome: str | None = None  # None while running, '' once committed, else why it failed
+
+
+def load_goal_file(path: str) -> np.ndarray:
+    """Load (l, 3) goal points from .npy, or from PLY/PCD through Open3D."""
+    if path.endswith(".npy"):
+        pts = np.load(path)
+    else:
+        import open3d as o3d
+
+        pts = np.asarray(o3d.io.read_point_cloud(path).points)
+    pts = np.asarray(pts, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0:
+        raise ValueError(f"goal_cloud_path {path}: expected a non-empty (l, 3) cloud, "
+                         f"got shape {pts.shape}")
+    return pts
+
+
+def inline_submit(servo: ShapeServo, *args) -> Future:
+    """Prepare a start in this process (replay, tests): an already finished Future."""
+    future = Future()
+    try:
+        future.set_result(servo.prepare_start(*args))
+    except Exception as exc:  # the node's worker hands errors back the same way
+        future.set_exception(exc)
+    return future
+
+
+class ServoSession:
+    """
+    The servo node's state and rules, ROS-free.
+
+    lookup: (target, source, stamp_ns) -> (4, 4), raising LookupError (frames.source = tf);
+    submit: (servo, cloud, pose, camera position, camera_to_base) -> Future of a StartPlan.
+    """
+
+    def __init__(self, config: ServoConfig, lookup=None, submit=inline_submit):
+        self.config, self.values = config, config.values
+        self.servo = ShapeServo(config)
+        self.camera_to_base = pose_from_xyzquat(self.values["frames.camera_to_base"])
+        self.lookup = lookup if self.values["frames.source"] == "tf" else None
+        self.ee_from_tf = self.lookup is not None and bool(self.values["frames.ee_frame"])
+        self.submit = submit
+        self.cloud: Stamped | None = None  # (l, 3) camera frame
+        self.pose: Stamped | None = None  # (1, 4, 4) end effector, base frame
+        self.cloud_frame = ""  # frame_id of the clouds (a goal in it is a camera-frame goal)
+        self.start_inputs = None  # (cloud, pose) header stamps the servo started from
+        self.start_job: StartJob | None = None
+        self.generation = 0
+        self.holding = Holding(Hold.WAITING)
+        self.tick_count = 0
+        self.late_twists, self.max_twist_gap, self._last_twist = 0, 0.0, None
+        self._last_cloud_tick = None  # header stamp (ns) of the last cloud that ticked
+        if self.values["goal_cloud_path"]:
+            self.servo.set_goal(load_goal_file(self.values["goal_cloud_path"]))
+
+    @property
+    def rate_hz(self) -> float:
+        return self.values["controller.rate_hz"]
+
+    def apply_config(self, config: ServoConfig):
+        """Take new runtime parameters (already validated)."""
+        self.config, self.values = config, config.values
+        self.servo.apply_runtime_config(config)
+
+    # ---- inputs -------------------------------------------------------------------------------
+    def on_cloud(self, points: np.ndarray, frame_id: str, stamp_ns: int, now: float) -> str:
+        """Keep a decoded cloud (camera frame); '' or why it was refused."""
+        expected = self.values["frames.camera_frame"]
+        if expected and frame_id != expected:
+            return f"frame_id '{frame_id}' is not frames.camera_frame '{expected}'"
+        self.cloud_frame = frame_id
+        to_base, problem = self.to_base(frame_id, stamp_ns)
+        self.cloud = Stamped(points, now, stamp_ns, to_base, problem)
+        if self.ee_from_tf:  # the end effector where it was when the cloud was taken
+            base, ee = self.values["frames.base_frame"], self.values["frames.ee_frame"]
+            try:
+                self.pose = Stamped(self.lookup(base, ee, stamp_ns)[None], now, stamp_ns)
+            except LookupError as exc:
+                why = Holding(Hold.TRANSFORM, f"end-effector pose: {exc}")
+                self.pose = Stamped(np.eye(4)[None], now, stamp_ns, problem=why)
+        return str(problem)
+
+    def cloud_tick_due(self, now_ns: int) -> bool:
+        """Tell whether the cloud just kept ticks (controller.tick_on_cloud; at most rate_hz)."""
+        key = self.cloud.stamp_ns or now_ns  # unstamped clouds tick on their arrival time
+        if not cloud_tick_due(key, self._last_cloud_tick, self.rate_hz):
+            return False
+        self._last_cloud_tick = key
+        return True
+
+    def to_base(self, frame_id: str, stamp_ns: int) -> tuple:
+        """(frame -> base (4, 4) or None, problem) for data in `frame_id` at `stamp_ns`."""
+        if self.lookup is None:
+            return self.camera_to_base, MOVING
+        try:
+            return self.lookup(self.values["frames.base_frame"], frame_id, stamp_ns), MOVING
+        except LookupError as exc:
+            return None, Holding(Hold.TRANSFORM, f"camera -> base: {exc}")
+
+    def on_pose(self, position, quaternion, frame_id: str, stamp_ns: int, now: float) -> str:
+        """Keep an end-effector pose (base frame); '' or why it was refused."""
+        base = self.values["frames.base_frame"]
+        if frame_id and frame_id != base:
+            return f"frame_id '{frame_id}' is not frames.base_frame '{base}'"
+        try:
+            T = pose_matrix(position, quaternion)
+        except ValueError as exc:
+            return str(exc)
+        if not np.isfinite(T).all():
+            return "non-finite position"
+        self.pose = Stamped(T[None], now, stamp_ns)
+        return ""
+
+    def on_goal(self, points: np.ndarray, frame_id: str, stamp_ns: int) -> str:
+        """Set the goal from a cloud in the base frame, the camera frame or (tf) any frame."""
+        if frame_id in ("", self.values["frames.base_frame"]):
+            goal = points
+        elif self.lookup is not None:
+            to_base, problem = self.to_base(frame_id, stamp_ns)
+            if problem:
+                return f"frame_id '{frame_id}': {problem}"
+            goal = transform_points(to_base, points)
+        elif frame_id == (self.values["frames.camera_frame"] or self.cloud_frame or frame_id):
+            goal = transform_points(
+                self.camera_to_base, points
+            )  # the camera's (any, before a cloud)
+        else:
+            camera = self.values["frames.camera_frame"] or self.cloud_frame
+            return (
+                f"frame_id '{frame_id}' is neither frames.base_frame "
+                f"'{self.values['frames.base_frame']}' nor the camera frame '{camera}'"
+            )
+        try:
+            self.servo.set_goal(goal)
+        except FeatureError as exc:
+            return str(exc)
+        return ""
+
+    def capture_goal(self, clock_ns: int, now: float) -> tuple[bool, str]:
+        """Take the freshest cloud as the goal: (ok, message)."""
+        if self.cloud is None or self._stale("cloud", self.cloud, clock_ns, now):
+            return False, "no fresh cloud to capture"
+        if self.cloud.problem:
+            return False, str(self.cloud.problem)
+        try:
+            self.servo.set_goal(transform_points(self.cloud.to_base, self.cloud.value))
+        except FeatureError as exc:
+            return False, str(exc)
+        return True, f"goal captured: {len(self.cloud.value)} points"
+
+    def fresh(self, clock_ns: int, now: float) -> Holding:
+        """Return MOVING when both inputs are present, usable and fresh, else why not."""
+        if self.cloud is None:
+            return Holding(Hold.NO_CLOUD)
+        if self.pose is None:
+            return Holding(Hold.NO_POSE)
+        if self.cloud.problem or self.pose.problem:
+            return self.cloud.problem or self.pose.problem
+        return self._stale("cloud", self.cloud, clock_ns, now) or self._stale(
+            "pose", self.pose, clock_ns, now
+        )
+
+    def _stale(self, name: str, item: Stamped, clock_ns: int, now: float) -> Holding:
+        """Return MOVING when `item` is no older than its timeout, else why not."""
+        timeout = f"safety.{name}_timeout"
+        age, limit = item.age(clock_ns, now), self.values[timeout]
+        if age > limit:
+            kind = Hold.STALE_CLOUD if name == "cloud" else Hold.STALE_POSE
+            return Holding(kind, f"{age:.2f} s > {timeout}")
+        if age < -limit:
+            return Holding(
+                Hold.CLOCK,
+                f"the {name}, by {-age:.2f} s (clocks not synchronised, "
+                f"or use_sim_time without /clock)",
+            )
+        return MOVING
+
+    # ---- starts -------------------------------------------------------------------------------
+    def launch_start(self, clock_ns: int, now: float, autostart: bool = False) -> Holding:
+        """Begin a start with the freshest inputs; MOVING, or why it cannot."""
+        if self.start_job is not None and self.start_job.generation == self.generation:
+            return MOVING  # one is running already (a cancelled one is left to finish, dropped)
+        problem = self.fresh(clock_ns, now)
+        if problem:
+            return problem
+        if self.servo.goal_points is None:
+            return NO_GOAL
+        to_base = self.cloud.to_base
+        future = self.submit(
+            self.servo, self.cloud.value, self.pose.value, to_base[:3, 3], to_base
+        )
+        inputs = [self.cloud.stamp_ns, self.pose.stamp_ns]
+        self.start_job = StartJob(future, inputs, self.generation, autostart)
+        return MOVING
+
+    def settle_start(self, job: StartJob | None = None) -> str | None:
+        """
+        Commit `job` (the running one by default) once it has finished, unless stopped since.
+
+        Returns None while it runs (or when there is none), '' once committed, else why it failed.
+        """
+        job = self.start_job if job is None else job
+        if job is None or job.outcome is not None or not job.future.done():
+            return None if job is None else job.outcome
+        if job is self.start_job:
+            self.start_job = None
+        try:
+            plan = job.future.result()
+        except FeatureError as exc:
+            job.outcome = str(exc)
+        except Exception as exc:  # a bug must not take the node down: hold still and say so
+            job.outcome = f"start failed: {exc!r}"
+        else:
+            job.outcome = "cancelled by ~/stop" if job.generation != self.generation else ""
+        if not job.outcome:
+            self.servo.commit_start(plan)
+            self.start_inputs = job.inputs
+        return job.outcome
+
+    def stop(self):
+        """Hold still; a start still running is dropped when it finishes."""
+        self.generation += 1
+        self.servo.stop()
+
+    # ---- ticks --------------------------------------------------------------------------------
+    def tick(self, clock_ns: int, now: float, autostart: bool = False) -> tuple:
+        """One control tick on the freshest inputs -> (twist (6,), ServoOutput or None, inputs)."""
+        self.tick_count += 1
+        problem = self.fresh(clock_ns, now)
+        if not self.servo.started:
+            self.settle_start()
+            if self.start_job is None and autostart:
+                self.launch_start(
+                    clock_ns, now, autostart=True
+                )  # unless inputs or goal are missing
+            if not self.servo.started:
+                if self.start_job is not None:
+                    problem = Holding(Hold.STARTING, "graph fit and build")
+                elif self.servo.goal_points is None:
+                    problem = NO_GOAL
+                self.holding = problem or Holding(Hold.NOT_STARTED, "call ~/start")
+                return np.zeros(6), None, None
+        if problem:
+            self.holding = problem
+            return np.zeros(6), None, None
+        out: ServoOutput = self.servo.step(
+            self.cloud.value, self.pose.value, points_to_base=self.cloud.to_base
+        )
+        self.holding = out.holding
+        twist = np.zeros(6) if out.holding else out.twists[0]
+        return twist, out, [self.cloud.stamp_ns, self.pose.stamp_ns]
+
+    def idle_tick(self, clock_ns: int, now: float):
+        """controller.tick_on_cloud with no cloud for 1.5 periods: hold still -> Status."""
+        late = 1.5 / self.rate_hz
+        self.holding = self.fresh(clock_ns, now) or Holding(
+            Hold.NO_CLOUD_TICK, f"{late:.2f} s (controller.tick_on_cloud)"
+        )
+        return self.status()
+
+    def note_twist(self, now: float) -> str:
+        """Account for a twist published now; a warning when it came late (else '')."""
+        late = ""
+        if self._last_twist is not None:
+            gap = now - self._last_twist
+            self.max_twist_gap = max(self.max_twist_gap, gap)
+            if gap > 2.0 / self.rate_hz:
+                self.late_twists += 1
+                late = (
+                    f"twist_cmd late: {1e3 * gap:.0f} ms since the previous one "
+                    f"({self.late_twists} so far; the node was starved of CPU or busy)"
+                )
+        self._last_twist = now
+        return late
+
+    def status(self, out: ServoOutput | None = None, inputs=None, twist=None) -> Status:
+        """Return the status after a tick, with inputs and command when it stepped the servo."""
+        mode = Mode.RUNNING if self.servo.started else Mode.IDLE
+        if self.servo.converged:
+            mode = Mode.CONVERGED
+        status = Status(mode, str(self.holding), self.holding.reason,
+                        self.servo.goal_points is not None, self.tick_count, self.late_twists,
+                        round(1e3 * self.max_twist_gap, 1))
+        if inputs is not None:
+            status.inputs, status.start_inputs = inputs, self.start_inputs
+            status.twist = [float(a) for a in twist]
+        state = out.state if out is not None else None
+        if state is not None:
+            noise = float(state.noise_ratio) if np.isfinite(state.noise_ratio) else None
+            status.law = {
+                "e_s_norm": float(np.linalg.norm(state.e_s)),
+                "z_norm": float(np.linalg.norm(state.z)),
+                "theta_min": float(state.theta.min()), "theta_max": float(state.theta.max()),
+                "saturation": float(state.saturation), "law_phase": state.phase.value,
+                "noise_ratio": noise, "s": state.s.tolist(), "s_star": state.s_star.tolist(),
+                "v": state.v.tolist()}
+        return status
+
+    def graph_points(self) -> np.ndarray | None:
+        """Return the graph's boundary displaced by Phi s (modal features), base frame, or None."""
+        s = self.servo
+        if not s.started or s.controller.state is None:
+            return None
+        g = s.graph
+        b = g.mesh.boundary
+        nodes = g.mesh.nodes[b] + np.einsum(
+            "njm,m->nj", g.modes[b], s.controller.state.s[: g.num_modes]
+        )
+        return transform_points(s.graph_to_base, nodes)

@@ -6,9 +6,24 @@ import argparse
 import sys
 import time
 
-from .tools.console import Progress, servo_overrides as _servo_overrides, write_json as _write_json
+from .tools.console import Progress, write_json as _write_json
 
 DEFAULT_SCENARIO = "sheet_pull_right"
+
+
+def _servo_overrides(args) -> dict:
+    """Return flat servo values from args.params (YAML) then args.set (NAME=VALUE), if given."""
+    values = {}
+    if getattr(args, "params", None):
+        from .core.config import load_yaml
+
+        values.update(load_yaml(args.params))
+    for item in getattr(args, "set", None) or []:
+        import yaml
+
+        name, _, text = item.partition("=")
+        values[name.strip()] = yaml.safe_load(text)
+    return values
 
 
 # ---- graph ------------------------------------------------------------------------------------
@@ -105,7 +120,8 @@ def _print_summary(s: dict):
 def cmd_study(args) -> int:
     from .tools.study import run_studies
 
-    return run_studies(args, _servo_overrides(args))
+    return run_studies(only=args.only, quick=args.quick, seeds=args.seeds, json_path=args.json,
+                       png_path=args.png, overrides=_servo_overrides(args))
 
 
 # ---- conditioning (simulation: can the features see the goal, does the law converge) -----------
@@ -177,31 +193,37 @@ def cmd_sweep(args) -> int:
 def cmd_demo(args) -> int:
     from .tools.demo import run_demo
 
-    return run_demo(args)
+    return run_demo(scenario_name=args.scenario, duration=args.duration, bag=args.bag,
+                    json_path=args.json, png_path=args.png, full_duration=args.full_duration,
+                    timeout=args.timeout, domain_id=args.domain_id,
+                    overrides=_servo_overrides(args))
 
 
 def cmd_bench(args) -> int:
     from .tools.bench import run_bench
 
-    return run_bench(args)
+    return run_bench(quick=args.quick, json_path=args.json, dds=args.dds, record=args.record,
+                     record_minutes=args.record_minutes)
 
 
 def cmd_soak(args) -> int:
     from .tools.soak import run_soak
 
-    return run_soak(args)
+    return run_soak(scenario_name=args.scenario, minutes=args.minutes, bag=args.bag,
+                    json_path=args.json, domain_id=args.domain_id)
 
 
 def cmd_replay(args) -> int:
     from .tools.replay import run_replay
 
-    return run_replay(args)
+    return run_replay(bag=args.bag, tick=args.tick, compare=args.compare, json_path=args.json,
+                      overrides=_servo_overrides(args))
 
 
 def cmd_report(args) -> int:
     from .tools.report import run_report
 
-    return run_report(args)
+    return run_report(bag=args.bag, png_path=args.png)
 
 
 def build_parser() -> argparse.ArgumentParser:

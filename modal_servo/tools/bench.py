@@ -21,7 +21,7 @@ from ..core.features import FeatureExtractor
 from ..core.frames import pose_from_xyzquat, transform_points
 from ..core.graph import GraphSpec, build_graph
 from ..msgs.pointcloud import decode_xyz
-from ..core.servo import ShapeServo
+from ..core.servo import ShapeServo, servoed
 from ..msgs.messages import twist_message
 from .processes import rss_kb
 from .synthetic import CAMERA_TO_BASE, latency_stats, synthetic_sheet
@@ -119,7 +119,7 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
     strided = [np.ascontiguousarray(p[:: servo.stride]) for p in decoded]
     thinned = [transform_points(camera_to_graph, p) for p in strided]  # graph frame
     ex, ctl = servo.extractor, servo.controller
-    s_values = [ex.features(p).s for p in thinned]
+    s_values = [servoed(ex.features(p), p, servo.regions) for p in thinned]  # modal + regions
     raw = bytes(msgs[0].data)
 
     def coords_and_supports(
@@ -150,6 +150,9 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
         ),
         "coords_supports": latency_stats(_time(coords_and_supports, repeats, thinned)),
         "features": latency_stats(_time(ex.features, repeats, thinned)),
+        "region_means": latency_stats(
+            _time(servo.regions.means if servo.regions else len, repeats, thinned)
+        ),
         "controller": latency_stats(_time(ctl.step, repeats, s_values)),
         "encode_twist": latency_stats(
             _time(lambda v: twist_message(v, True, "base_link"), repeats, [np.full(6, 0.01)])
@@ -179,11 +182,13 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
     return row
 
 
-def run_bench(args) -> int:
+def run_bench(*, quick: bool = False, json_path: str | None = None, dds: bool = False,
+              record: bool = False, record_minutes: float = 1.0) -> int:
+    """Time every stage of the servo step (and, with dds/record, DDS latency and recording)."""
     from .console import Progress, write_json as _write_json
 
-    repeats = 30 if args.quick else 300
-    graphs = (210, 418) if args.quick else (210, 418, 2000)
+    repeats = 30 if quick else 300
+    graphs = (210, 418) if quick else (210, 418, 2000)
     rng = np.random.default_rng(0)
     results = {"repeats": repeats, "rss_mb_start": rss_kb() / 1e3, "graphs": {}}
     bar = Progress("bench", 30)
@@ -214,21 +219,21 @@ def run_bench(args) -> int:
         results["graphs"][str(n_nodes)] = entry
     bar(1.0, "done")
     bar.done()
-    if args.record:
+    if record:
         from ..core.config import config_dir
         from .record_probe import measure_in_subprocess
 
         large = str(config_dir() / "fastdds_large_clouds.xml")
         results["record"] = [
-            measure_in_subprocess(300, 60 * args.record_minutes),
+            measure_in_subprocess(300, 60 * record_minutes),
             measure_in_subprocess(307200, 30.0),
             measure_in_subprocess(307200, 30.0, fastdds_profile=large),
         ]
-    if args.dds:
+    if dds:
         from ..core.config import config_dir
         from .latency_probe import measure_in_subprocess
 
-        seconds, large = (10 if args.quick else 30), str(config_dir() / "fastdds_large_clouds.xml")
+        seconds, large = (10 if quick else 30), str(config_dir() / "fastdds_large_clouds.xml")
         results["dds"] = [
             measure_in_subprocess(n, seconds, profile)
             for n in (300, 3000)
@@ -236,7 +241,7 @@ def run_bench(args) -> int:
         ]
     results["rss_mb_end"] = rss_kb() / 1e3
     print_table(results)
-    _write_json(args.json, results)
+    _write_json(json_path, results)
     return 0
 
 
@@ -247,6 +252,7 @@ def print_table(results: dict):
         "transform",
         "coords_supports",
         "features",
+        "region_means",
         "controller",
         "encode_twist",
         "whole_step",

@@ -1,8 +1,8 @@
 """
 Console helpers shared by the command line and the tools it runs.
 
-A progress bar, JSON output, servo parameter overrides from --params / --set. No argparse here, so
-tools need not import the CLI.
+A progress bar and JSON output (the command line parses --params / --set itself, so the tools
+take plain values and never import it).
 """
 
 from __future__ import annotations
@@ -42,18 +42,3 @@ def write_json(path, data):
     if path:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         Path(path).write_text(json.dumps(data, indent=2, default=float) + "\n")
-
-
-def servo_overrides(args) -> dict:
-    """Return flat servo values from args.params (YAML) then args.set (NAME=VALUE), if given."""
-    values = {}
-    if getattr(args, "params", None):
-        from ..core.config import load_yaml
-
-        values.update(load_yaml(args.params))
-    for item in getattr(args, "set", None) or []:
-        import yaml
-
-        name, _, text = item.partition("=")
-        values[name.strip()] = yaml.safe_load(text)
-    return values

@@ -64,31 +64,33 @@ def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_
     return procs, params
 
 
-def run_demo(args) -> int:
-    from .console import Progress, servo_overrides as _servo_overrides, write_json as _write_json
+def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | None = None,
+             json_path: str | None = None, png_path: str | None = None,
+             full_duration: bool = False, timeout: float | None = None,
+             domain_id: int | None = None, overrides: dict | None = None) -> int:
+    """Run the closed-loop demo (sim_cell, servo_node, bag_recorder over localhost DDS)."""
+    from .console import Progress, write_json as _write_json
     from ..sim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
-    if args.duration:
-        scenario.duration = args.duration
-    bag = Path(args.bag or f"demo_{scenario.name}_bag").resolve()
+    scenario = load_scenario(scenario_name)
+    if duration:
+        scenario.duration = duration
+    bag = Path(bag or f"demo_{scenario.name}_bag").resolve()
     if bag.exists():
         import shutil
 
         shutil.rmtree(bag)
     print(f"demo: {scenario.name} - {scenario.description}")
-    procs, params = start_stack(
-        scenario, args.scenario, _servo_overrides(args), bag, args.domain_id
-    )
+    procs, params = start_stack(scenario, scenario_name, overrides or {}, bag, domain_id)
     try:
         from .demo_driver import drive
 
         result, history = drive(
             scenario,
             procs,
-            args.timeout or 3.0 * scenario.duration + 60.0,
+            timeout or 3.0 * scenario.duration + 60.0,
             Progress,
-            stop_when_converged=not args.full_duration,
+            stop_when_converged=not full_duration,
         )
     finally:
         procs.stop()
@@ -111,7 +113,7 @@ def run_demo(args) -> int:
         f"(per-pixel mean of the last frames; per frame {result['final_frame_cd_mm']:.2f} mm)"
     )
     print(f"  bag: {bag}")
-    png = args.png or str(bag) + "_report.png"
+    png = png_path or str(bag) + "_report.png"
     if history["t"]:
         from .report import bag_history
         from .plots import plot_run
@@ -119,5 +121,5 @@ def run_demo(args) -> int:
         _, goal, last = bag_history(bag) if bag.is_dir() else (None, None, None)
         plot_run(history, png, f"{scenario.name} over DDS", goal, last)
         print(f"  report: {png}")
-    _write_json(args.json, result)
+    _write_json(json_path, result)
     return 0

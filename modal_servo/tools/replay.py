@@ -9,18 +9,20 @@ import numpy as np
 from ..bag.io import BagError
 from ..bag.replay import PARAMS_FILE, replay_bag
 from ..core.config import load_yaml
-from .console import servo_overrides as _servo_overrides, write_json as _write_json
+from .console import write_json as _write_json
 
 
-def run_replay(args) -> int:
+def run_replay(*, bag: str, tick: str = "auto", compare: bool = False,
+               json_path: str | None = None, overrides: dict | None = None) -> int:
+    """Replay a bag through the servo core; with compare, against its recorded twists."""
     values = None
-    overrides = _servo_overrides(args)
-    bag = Path(args.bag)
+    overrides = overrides or {}
+    bag = Path(bag)
     if overrides:
         values = load_yaml(bag / PARAMS_FILE) if (bag / PARAMS_FILE).exists() else {}
         values.update(overrides)
     try:
-        rep = replay_bag(bag, values, args.tick)
+        rep = replay_bag(bag, values, tick)
     except BagError as exc:
         print(f"modal-servo replay: {exc}")
         return 2
@@ -41,7 +43,7 @@ def run_replay(args) -> int:
         "features": [list(map(float, f)) for f in rep.features],
         "problem": rep.problem,
     }
-    if args.compare:
+    if compare:
         pairs = [(c, r) for c, r in zip(rep.twists, rep.recorded) if r is not None]
         if not pairs:
             print("no recorded twists to compare with")
@@ -58,5 +60,5 @@ def run_replay(args) -> int:
                 "max_abs_diff": float(diff.max()),
                 "median_abs_diff": float(np.median(diff)),
             }
-    _write_json(args.json, result)
+    _write_json(json_path, result)
     return 0

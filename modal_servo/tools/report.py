@@ -18,29 +18,17 @@ from ..core.metrics import chamfer_distance
 from ..msgs.pointcloud import decode_xyz
 from ..bag.io import TYPESTORE, BagError, read_messages
 from ..bag.replay import PARAMS_FILE, replay_bag
+from ..sim.history import RunHistory
 
 
-def bag_history(bag) -> tuple[dict, np.ndarray | None, np.ndarray | None]:
+def bag_history(bag) -> tuple[RunHistory, np.ndarray | None, np.ndarray | None]:
     """(history of curves, goal cloud, last cloud) in the base frame."""
     bag = Path(bag)
     values = load_yaml(bag / PARAMS_FILE) if (bag / PARAMS_FILE).exists() else {}
     camera_to_base = pose_from_xyzquat(
         ServoConfig.from_values(values).values["frames.camera_to_base"]
     )
-    h = {
-        k: []
-        for k in (
-            "t",
-            "e_s",
-            "z",
-            "cd_mm",
-            "true_cd_mm",
-            "mesh_rms_mm",
-            "e_d_mm",
-            "speed",
-            "points",
-        )
-    }
+    h = RunHistory()
     goal = last = None
     t0 = None
     metrics_seen = False
@@ -50,9 +38,8 @@ def bag_history(bag) -> tuple[dict, np.ndarray | None, np.ndarray | None]:
             if topic.endswith("sim_cell/metrics"):
                 metrics_seen = True
                 m = json.loads(TYPESTORE.deserialize_cdr(raw, msgtype).data)
-                h["t"].append((stamp - t0) * 1e-9)
-                for key in ("cd_mm", "true_cd_mm", "mesh_rms_mm", "e_d_mm", "speed", "points"):
-                    h[key].append(m[key])
+                keys = ("cd_mm", "true_cd_mm", "mesh_rms_mm", "e_d_mm", "speed", "points")
+                h.append(t=(stamp - t0) * 1e-9, **{k: m[k] for k in keys})
             elif topic.endswith("goal_points"):
                 goal, _ = decode_xyz(TYPESTORE.deserialize_cdr(raw, msgtype))
             elif topic.endswith("/points") or topic == "points":
@@ -61,9 +48,8 @@ def bag_history(bag) -> tuple[dict, np.ndarray | None, np.ndarray | None]:
                     continue
                 last = transform_points(camera_to_base, pts)
                 if not metrics_seen and goal is not None:
-                    h["t"].append((stamp - t0) * 1e-9)
-                    h["cd_mm"].append(1e3 * chamfer_distance(last, goal))
-                    h["points"].append(len(pts))
+                    h.append(t=(stamp - t0) * 1e-9, cd_mm=1e3 * chamfer_distance(last, goal),
+                             points=len(pts))
     except BagError as exc:
         print(f"warning: {exc}; the report shows what was readable")
     rep = replay_bag(bag)
@@ -80,10 +66,11 @@ def bag_history(bag) -> tuple[dict, np.ndarray | None, np.ndarray | None]:
     return h, goal, last
 
 
-def run_report(args) -> int:
+def run_report(*, bag: str, png_path: str) -> int:
+    """Plot the paper's figures for a bag."""
     from .plots import plot_run
 
-    bag = Path(args.bag)
+    bag = Path(bag)
     try:
         history, goal, last = bag_history(bag)
     except BagError as exc:
@@ -92,6 +79,6 @@ def run_report(args) -> int:
     if not history["t"]:
         print(f"modal-servo report: {bag} has no clouds with a goal to plot")
         return 2
-    plot_run(history, args.png, f"{bag.name}", goal, last)
-    print(f"report: {args.png} ({len(history['t'])} samples)")
+    plot_run(history, png_path, f"{bag.name}", goal, last)
+    print(f"report: {png_path} ({len(history['t'])} samples)")
     return 0

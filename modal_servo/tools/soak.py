@@ -7,7 +7,6 @@ benchmark, not a test.
 
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 
@@ -15,6 +14,7 @@ import numpy as np
 
 from ..bag.io import BagError, TYPESTORE, read_messages
 from ..core.config import NODE_NAME
+from ..core.status import Status
 
 
 def recorded_ticks(bag: Path) -> tuple[list, str]:
@@ -22,7 +22,7 @@ def recorded_ticks(bag: Path) -> tuple[list, str]:
     ticks, problem = [], ""
     try:
         for topic, msgtype, _, raw in read_messages(bag, topics=[f"/{NODE_NAME}/status"]):
-            ticks.append(json.loads(TYPESTORE.deserialize_cdr(raw, msgtype).data).get("tick"))
+            ticks.append(Status.from_json(TYPESTORE.deserialize_cdr(raw, msgtype).data).tick)
     except BagError as exc:
         problem = str(exc)
     return sorted({t for t in ticks if t is not None}), problem  # zero-twist beats repeat a tick
@@ -47,21 +47,23 @@ def rss_trend(series: dict, warmup_s: float) -> dict:
     }
 
 
-def run_soak(args) -> int:
+def run_soak(*, scenario_name: str, minutes: float, bag: str | None = None,
+             json_path: str | None = None, domain_id: int | None = None) -> int:
+    """Loop the demo stack for `minutes`: missed ticks, RSS growth, recorder drops."""
     from .console import Progress, write_json as _write_json
     from .demo import start_stack
     from .demo_driver import soak
     from ..sim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
-    bag = Path(args.bag or f"soak_{scenario.name}_bag").resolve()
+    scenario = load_scenario(scenario_name)
+    bag = Path(bag or f"soak_{scenario.name}_bag").resolve()
     if bag.exists():
         shutil.rmtree(bag)
-    print(f"soak: {scenario.name} looping for {args.minutes:g} min")
-    warmup_s = min(60.0, 12.0 * args.minutes)  # RSS is compared from then on
-    procs, _ = start_stack(scenario, args.scenario, {}, bag, args.domain_id)
+    print(f"soak: {scenario.name} looping for {minutes:g} min")
+    warmup_s = min(60.0, 12.0 * minutes)  # RSS is compared from then on
+    procs, _ = start_stack(scenario, scenario_name, {}, bag, domain_id)
     try:
-        result = soak(scenario, procs, args.minutes, Progress, warmup_s=warmup_s)
+        result = soak(scenario, procs, minutes, Progress, warmup_s=warmup_s)
     finally:
         procs.stop()
     period = 1.0 / 15.0
@@ -110,5 +112,5 @@ def run_soak(args) -> int:
         "messages "
         f"({result['dropped_recorded_statuses']} dropped){'; ' + problem if problem else ''}"
     )
-    _write_json(args.json, result)
+    _write_json(json_path, result)
     return 0

@@ -177,19 +177,20 @@ def over_seeds(runs: list) -> dict:
     return row
 
 
-def run_studies(args, overrides: dict | None = None) -> int:
+def run_studies(*, only=None, quick: bool = False, seeds: int = 1, json_path: str | None = None,
+                png_path: str | None = None, overrides: dict | None = None) -> int:
     """Run the studies; overrides: servo parameters on top of every case's (`--set`)."""
     from .console import Progress, write_json as _write_json
     from .plots import plot_study
 
     studies = study_cases()
-    ids = args.only or list(studies)
+    ids = only or list(studies)
     cases = []
     for sid in ids:
         if sid not in studies:
             raise ValueError(f"unknown study {sid!r}; available: {', '.join(studies)}")
         for case in studies[sid][2]:
-            if args.quick:
+            if quick:
                 case["duration"] = 12.0
             case["servo"].update(overrides or {})
             cases.append(case)
@@ -207,9 +208,9 @@ def run_studies(args, overrides: dict | None = None) -> int:
         )
 
     unique = list({setting(c): c for c in cases}.values())
-    seeds = int(args.seeds)
+    seeds = int(seeds)
     if seeds < 1:
-        raise ValueError(f"--seeds must be at least 1, got {args.seeds}")
+        raise ValueError(f"--seeds must be at least 1, got {seeds}")
     tasks = [(case, seed) for case in unique for seed in range(seeds)]
     bar = Progress("study", 30)
     runs = {}
@@ -251,7 +252,7 @@ def run_studies(args, overrides: dict | None = None) -> int:
         )
         rows.extend({k: v for k, v in r.items() if k not in ("t", "mesh_rms_mm")} for r in mine)
     _write_json(
-        args.json,
+        json_path,
         {
             "studies": {
                 sid: {"title": studies[sid][0], "paper_finding": studies[sid][1]} for sid in ids
@@ -261,7 +262,7 @@ def run_studies(args, overrides: dict | None = None) -> int:
             "rows": rows,
         },
     )
-    if args.png:
-        plot_study(figure, args.png)
-        print(f"\nfigure: {args.png}")
+    if png_path:
+        plot_study(figure, png_path)
+        print(f"\nfigure: {png_path}")
     return 0

@@ -36,6 +36,7 @@ setup(
             f"sim_cell = {PACKAGE}.ros.sim_cell_node:main",
             f"bag_recorder = {PACKAGE}.ros.bag_recorder:main",
             f"bag_player = {PACKAGE}.ros.bag_player:main",
+            f"segmenter_node = {PACKAGE}.ros.segmenter_node:main",
             f"modal-servo = {PACKAGE}.cli:main",
         ],
     },

@@ -194,6 +194,7 @@ def cmd_demo(args) -> int:
     from .tools.demo import run_demo
 
     return run_demo(scenario_name=args.scenario, duration=args.duration, bag=args.bag,
+                    raw=args.raw,
                     json_path=args.json, png_path=args.png, full_duration=args.full_duration,
                     timeout=args.timeout, domain_id=args.domain_id,
                     overrides=_servo_overrides(args))
@@ -251,6 +252,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration", type=float, default=None, help="simulated seconds (default: scenario's)"
     )
     sp.add_argument("--timeout", type=float, default=None, help="wall-clock limit in seconds")
+    sp.add_argument("--raw", action="store_true",
+                    help="the raw scene (table, clutter, grippers) through segmenter_node")
     sp.add_argument(
         "--full-duration",
         action="store_true",

@@ -149,3 +149,51 @@ def encode_xyz(points, frame_id: str = "", stamp=None, msg_type=None):
     msg.is_dense = bool(np.isfinite(pts).all())
     msg.data = pts.tobytes()
     return msg
+
+
+def decode_rgb(msg) -> np.ndarray | None:
+    """
+    Return (height * width, 3) colours in [0, 1] from a packed `rgb`/`rgba` field, or None.
+
+    The packed field (FLOAT32 or UINT32, as PCL writes it) holds B, G, R(, A) bytes in
+    little-endian order; rows follow row_step. Call after decode_xyz has accepted the message.
+    """
+    fields = {f.name: f for f in msg.fields}
+    f = fields.get("rgb") or fields.get("rgba")
+    if f is None or f.datatype not in (FLOAT32, UINT32) or f.offset + 4 > msg.point_step:
+        return None
+    height, width = int(msg.height), int(msg.width)
+    step, row = int(msg.point_step), int(msg.row_step)
+    buf = np.frombuffer(bytes(msg.data), dtype=np.uint8)
+    if len(buf) < (height - 1) * row + width * step:
+        return None
+    starts = (np.arange(height)[:, None] * row + np.arange(width)[None] * step + f.offset).ravel()
+    bgr = buf[starts[:, None] + np.arange(3)[None]]  # (n, 3) B, G, R bytes
+    if bool(msg.is_bigendian):
+        bgr = buf[starts[:, None] + np.arange(3, 0, -1)[None]]
+    return bgr[:, ::-1].astype(float) / 255.0
+
+
+def encode_xyzrgb(points, rgb, frame_id: str = "", stamp=None, msg_type=None):
+    """(l, 3) points and (l, 3) colours in [0, 1] -> PointCloud2 with x, y, z and packed rgb."""
+    if msg_type is None:
+        from sensor_msgs.msg import PointCloud2 as msg_type  # noqa: N813
+    from sensor_msgs.msg import PointField
+
+    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    table = np.zeros(len(pts), dtype=[("xyz", "<f4", 3), ("rgb", "u1", 4)])
+    table["xyz"] = pts
+    table["rgb"][:, :3] = np.clip(np.round(np.asarray(rgb)[:, ::-1] * 255), 0, 255)  # B, G, R
+    msg = msg_type()
+    msg.header.frame_id = frame_id
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.height, msg.width = 1, len(pts)
+    msg.fields = [PointField(name=a, offset=4 * i, datatype=FLOAT32, count=1)
+                  for i, a in enumerate("xyz")]
+    msg.fields.append(PointField(name="rgb", offset=12, datatype=FLOAT32, count=1))
+    msg.is_bigendian = False
+    msg.point_step, msg.row_step = 16, 16 * len(pts)
+    msg.is_dense = bool(np.isfinite(pts).all())
+    msg.data = table.tobytes()
+    return msg

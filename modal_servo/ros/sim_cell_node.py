@@ -24,7 +24,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from ..core.frames import quaternion_xyzw
-from ..msgs.pointcloud import encode_xyz
+from ..msgs.pointcloud import encode_xyz, encode_xyzrgb
 from ..sim.loop import GroundTruth, make_goal
 from ..sim.scenario import load_scenario
 from .run import run_node
@@ -43,6 +43,8 @@ SIM_PARAMETERS = {  # name: (default, description)
     "frames.base_frame": ("base_link", "frame of ee_pose and of twist_cmd (as servo_node's)"),
     "frames.camera_frame": ("camera_optical_frame", "frame_id of points (as servo_node's)"),
     "gripper": (0, "which gripper the single-arm topics drive"),
+    "raw_scene": (False, "publish the raw scene (table, clutter, grippers, colour) on raw_points "
+                  "instead of the segmented object on points"),
     "make_goal_after": (
         0.0,
         "s after start-up to make and publish the goal by itself; 0: on ~/make_goal only",
@@ -81,6 +83,7 @@ class SimCellNode(Node):
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
         self.points_pub = self.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
+        self.raw_pub = self.create_publisher(PointCloud2, "raw_points", qos_profile_sensor_data)
         self.pose_pub = self.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
         self.goal_pub = self.create_publisher(PointCloud2, "goal_points", LATCHED)
         self.metrics_pub = self.create_publisher(String, "~/metrics", 10)
@@ -137,9 +140,14 @@ class SimCellNode(Node):
         return response
 
     def _step(self):
-        pts_cam, pixels = self.cell.observe()
-        stamp = self.get_clock().now().to_msg()
-        self.points_pub.publish(encode_xyz(pts_cam, self.params["frames.camera_frame"], stamp))
+        stamp, frame = self.get_clock().now().to_msg(), self.params["frames.camera_frame"]
+        if self.params["raw_scene"]:  # the whole scene with colour; the truth from its object
+            pts_cam, pixels, kinds, rgb = self.cell.observe_raw()
+            self.raw_pub.publish(encode_xyzrgb(pts_cam, rgb, frame, stamp))
+            pts_cam, pixels = pts_cam[kinds == 0], pixels[kinds == 0]
+        else:
+            pts_cam, pixels = self.cell.observe()
+            self.points_pub.publish(encode_xyz(pts_cam, frame, stamp))
         if self.truth is not None:
             m = self.truth.frame(pts_cam, pixels)
             m.update(

@@ -70,12 +70,15 @@ class DepthCamera:
         occluders=(),
         noise: bool = True,
         pixels: np.ndarray | None = None,
+        scenery=(),
     ):
         """
         Segmented object points (l, 3) in the camera frame, and the pixel index of each point.
 
         object_vertices: (N, 3) m base frame; object_faces: (F, 3); occluders: list of
-        (vertices, faces) that block rays but are not part of the segmented object.
+        (vertices, faces) that block rays but are not part of the segmented object. scenery: more
+        (vertices, faces) that are seen too (a raw, unsegmented scene); then a third array gives
+        each point's label: 0 the object, i + 1 scenery[i].
         """
         import open3d as o3d
 
@@ -89,6 +92,11 @@ class DepthCamera:
                 o3d.core.Tensor(np.asarray(verts, np.float32)),
                 o3d.core.Tensor(np.asarray(faces, np.uint32)),
             )
+        label_of = {object_id: 0}
+        for i, (verts, faces) in enumerate(scenery):
+            gid = scene.add_triangles(o3d.core.Tensor(np.asarray(verts, np.float32)),
+                                      o3d.core.Tensor(np.asarray(faces, np.uint32)))
+            label_of[gid] = i + 1
         R, t = self.camera_to_base[:3, :3], self.camera_to_base[:3, 3]
         dirs = self.ray_dirs_cam if pixels is None else self.ray_dirs_cam[pixels]
         rays = np.concatenate([np.broadcast_to(t, dirs.shape), dirs @ R.T], axis=1).astype(
@@ -98,7 +106,7 @@ class DepthCamera:
         depth = hit["t_hit"].numpy().astype(float)
         geom = hit["geometry_ids"].numpy()
         ok = (
-            (geom == object_id)
+            np.isin(geom, list(label_of))
             & np.isfinite(depth)
             & (depth > self.spec.min_range)
             & (depth < self.spec.max_range)
@@ -113,6 +121,10 @@ class DepthCamera:
                 pick = np.sort(self.rng.choice(len(index), self.spec.sample_count, replace=False))
                 index, rng_depth = index[pick], rng_depth[pick]
         points_cam = dirs[index] * rng_depth[:, None]
+        if scenery:
+            labels = np.vectorize(label_of.get, otypes=[int])(geom[index]) if len(index) else \
+                np.zeros(0, int)
+            return points_cam, index, labels
         return points_cam, index
 
 
@@ -129,3 +141,12 @@ def card(center, normal, size=(0.1, 0.1)):
         [c - hx * a - hy * b, c + hx * a - hy * b, c + hx * a + hy * b, c - hx * a + hy * b]
     )
     return verts, np.array([[0, 1, 2], [0, 2, 3]])
+
+
+def box(center, size):
+    """Make an axis-aligned box: (vertices (8, 3), faces (12, 3)), base frame (m)."""
+    c, h = np.asarray(center, float), 0.5 * np.asarray(size, float)
+    corners = c + h * np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+    faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                      [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    return corners, faces

@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from ..core.frames import transform_points
 from ..core.tetmesh import boundary_faces
-from .camera import CameraSpec, DepthCamera, card
+from .camera import CameraSpec, DepthCamera, box, card
 from .fem import InversionError, QuasiStaticSolver
 from .objects import DeformableObject
 
@@ -203,6 +203,37 @@ class SimulatedCell:
             pts = np.concatenate([pts, transform_points(np.linalg.inv(self.camera_to_base), leak)])
             pixels = np.concatenate([pixels, np.full(e.count, -1)])
         return pts, pixels
+
+    def observe_raw(self, noise: bool = True):
+        """
+        Observe the raw scene: the object, a table under it, clutter on the table, the grippers.
+
+        Returns (points (n, 3) camera frame, pixels (n,), labels (n,): 0 the object, 1 the table,
+        2 clutter, 3 grippers, and colours (n, 3) in [0, 1]: the object orange, the rest not).
+        """
+        lo, hi = self.x.min(axis=0), self.x.max(axis=0)
+        centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        table_z = lo[2] - 0.01  # 1 cm below the object's lowest point
+        reach = np.linalg.norm(half[:2]) + 0.08
+        side = 2 * reach + 0.3
+        scenery = [(box([centre[0], centre[1], table_z - 0.005], [side, side, 0.01]), 1)]
+        for angle in (0.3, 2.4, 4.2):  # clutter around the object, on the table
+            c = centre[:2] + reach * np.array([np.cos(angle), np.sin(angle)])
+            scenery.append((box([c[0], c[1], table_z + 0.02], [0.04, 0.05, 0.04]), 2))
+        for grip in self.grippers:  # the gripper's body, beside the grasp and outward (touching
+            out = grip.position[:2] - centre[:2]  # the object, not hiding it from the camera)
+            out = 0.02 * out / max(np.linalg.norm(out), 1e-9)
+            body = [grip.position[0] + out[0], grip.position[1] + out[1], grip.position[2]]
+            scenery.append((box(body, [0.02, 0.02, 0.03]), 3))
+        occluders = [card(e.center, self.camera.spec.position - np.asarray(e.center), e.size)
+                     for e in self._active("occluder")]
+        pts, pixels, part = self.camera.capture(self.x, self.faces, occluders, noise=noise,
+                                                scenery=[mesh for mesh, _ in scenery])
+        kinds = np.r_[0, [k for _, k in scenery]][part]
+        palette = np.array([[0.95, 0.55, 0.1], [0.55, 0.55, 0.55], [0.2, 0.4, 0.9],
+                            [0.15, 0.15, 0.15]])
+        rgb = np.clip(palette[kinds] + self.rng.normal(0, 0.03, (len(kinds), 3)), 0, 1)
+        return pts, pixels, kinds, rgb
 
     def surface_points(self) -> np.ndarray:
         """Noise-free dense surface samples (vertices of the boundary faces), base frame."""

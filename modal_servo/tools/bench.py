@@ -21,10 +21,11 @@ from ..core.features import FeatureExtractor
 from ..core.frames import pose_from_xyzquat, transform_points
 from ..core.graph import GraphSpec, build_graph
 from ..msgs.pointcloud import decode_xyz
+from ..core.segment import SegmentParams, segment
 from ..core.servo import ShapeServo, servoed
 from ..msgs.messages import twist_message
 from .processes import rss_kb
-from .synthetic import CAMERA_TO_BASE, latency_stats, synthetic_sheet
+from .synthetic import CAMERA_TO_BASE, latency_stats, raw_scene, synthetic_sheet
 
 SIZES = (100, 300, 3000, 307200)  # 307200 = 640 x 480 organized, with NaN holes
 VARIANTS = 4  # noisy clouds cycled through, so that no stage sees the same input twice in a row
@@ -219,6 +220,7 @@ def run_bench(*, quick: bool = False, json_path: str | None = None, dds: bool = 
         results["graphs"][str(n_nodes)] = entry
     bar(1.0, "done")
     bar.done()
+    results["segmenter"] = bench_segmenter(max(5, repeats // 10), rng)
     if record:
         from ..core.config import config_dir
         from .record_probe import measure_in_subprocess
@@ -243,6 +245,23 @@ def run_bench(*, quick: bool = False, json_path: str | None = None, dds: bool = 
     print_table(results)
     _write_json(json_path, results)
     return 0
+
+
+def bench_segmenter(repeats: int, rng) -> dict:
+    """Time the segmenter (crop, 5 mm voxels, plane, clustering) on raw scenes by size."""
+    params = SegmentParams(crop_min=(-0.35, -0.35, -0.1), crop_max=(0.35, 0.35, 0.3),
+                           voxel_size=0.005, cluster_tolerance=0.012)
+    out = {}
+    for count in (300, 30_000, 307_200):
+        scenes = [raw_scene(count, rng) for _ in range(3)]
+        params_n = params if count > 3000 else SegmentParams(**{**params.__dict__,
+                                                                "voxel_size": 0.0,
+                                                                "cluster_tolerance": 0.05,
+                                                                "cluster_min_points": 5})
+        row = latency_stats(_time(lambda p: segment(p, params_n), repeats, scenes))
+        row["points_out"] = int(len(segment(scenes[0], params_n).indices))
+        out[str(count)] = row
+    return out
 
 
 def print_table(results: dict):
@@ -289,6 +308,9 @@ def print_table(results: dict):
             f"sent {r['sent']}, recorded {r['recorded']}, dropped {r['dropped']} "
             f"({r['bag_mb']:.0f} MB, {r['mb_per_s']:.1f} MB/s; {Path(r['fastdds_profile']).name})"
         )
+    for count, row in results.get("segmenter", {}).items():
+        print(f"segmenter, {count} raw points: p50 {row['p50']:.2f} ms, p99 {row['p99']:.2f} ms, "
+              f"max {row['max']:.2f} ms ({row['points_out']} object points)")
     print(f"RSS {results['rss_mb_start']:.0f} MB at start, {results['rss_mb_end']:.0f} MB at end")
     print(
         "(dense x: shipped features vs the dense Kronecker reference; cart x: whole step / "

@@ -39,9 +39,32 @@ def servo_params_file(scenario, overrides: dict, directory: Path) -> Path:
     return path
 
 
-def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_id=None):
+def segmenter_params_file(scenario, directory: Path) -> Path:
     """
-    Start sim_cell, servo_node and bag_recorder as processes on localhost DDS.
+    Write the segmenter's parameters for the simulated raw scene.
+
+    The crop box is the object's rest bounding box grown by 15 cm, the camera extrinsic the
+    simulated camera's, the colour window the simulated object's orange, and the cluster
+    tolerance twice the camera lattice's spacing.
+    """
+    cell = scenario.make_cell()
+    T = cell.camera_to_base
+    lo, hi = cell.x.min(axis=0) - 0.15, cell.x.max(axis=0) + 0.15
+    pose = [float(v) for v in list(T[:3, 3]) + list(quaternion_xyzw(T))]
+    values = {"frames.camera_to_base": pose,
+              "frames.camera_frame": "camera_optical_frame",
+              "crop.min": [float(v) for v in lo], "crop.max": [float(v) for v in hi],
+              "colour.enabled": True, "colour.hue_min": 0.03, "colour.hue_max": 0.13,
+              "colour.saturation_min": 0.5, "cluster.tolerance": 0.03, "cluster.min_points": 10}
+    path = directory / "segmenter_demo.yaml"
+    path.write_text(dump_yaml(values, node_name="segmenter"))
+    return path
+
+
+def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_id=None,
+                raw: bool = False):
+    """
+    Start sim_cell, servo_node and bag_recorder (with raw: and the segmenter) on localhost DDS.
 
     Returns (Processes, the servo's params file).
     """
@@ -50,13 +73,13 @@ def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_
     params = servo_params_file(scenario, overrides, work)
     print(f"  DDS localhost only, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}; logs in {work}")
     procs = Processes(env, work)
-    procs.start(
-        "sim_cell",
-        "modal_servo.ros.sim_cell_node",
-        "--ros-args",
-        "-p",
-        f"scenario:={scenario_arg}",
-    )
+    sim = ["--ros-args", "-p", f"scenario:={scenario_arg}"]
+    sim += ["-p", "raw_scene:=true"] if raw else []
+    procs.start("sim_cell", "modal_servo.ros.sim_cell_node", *sim)
+    if raw:  # the raw scene goes through the segmenter to the servo's points
+        seg = segmenter_params_file(scenario, work)
+        procs.start("segmenter", "modal_servo.ros.segmenter_node", "--ros-args",
+                    "--params-file", str(seg))
     procs.start(
         "servo_node", "modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params)
     )
@@ -65,6 +88,7 @@ def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_
 
 
 def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | None = None,
+             raw: bool = False,
              json_path: str | None = None, png_path: str | None = None,
              full_duration: bool = False, timeout: float | None = None,
              domain_id: int | None = None, overrides: dict | None = None) -> int:
@@ -81,7 +105,7 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
 
         shutil.rmtree(bag)
     print(f"demo: {scenario.name} - {scenario.description}")
-    procs, params = start_stack(scenario, scenario_name, overrides or {}, bag, domain_id)
+    procs, params = start_stack(scenario, scenario_name, overrides or {}, bag, domain_id, raw)
     try:
         from .demo_driver import drive
 

@@ -1,0 +1,116 @@
+"""
+segmenter_node: the camera's raw PointCloud2 in, the object's points out (core/segment.py).
+
+Subscribes `raw_points` (organized or not, XYZ with optional packed rgb/rgba) and publishes the
+object's points on `points`, in the input's frame with the input's stamp, for servo_node. An empty
+result is published as an empty cloud (servo_node then holds still) and `~/status` (JSON) says why.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data as SENSOR
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+
+from ..core.frames import pose_from_xyzquat, transform_points
+from ..core.segment import SegmentParams, segment
+from ..msgs.messages import stamp_ns
+from ..msgs.pointcloud import decode_rgb, decode_xyz, encode_xyz
+from .run import run_node
+from .tf_lookup import tf_lookup
+
+D = SegmentParams()
+SEGMENTER_PARAMETERS = {  # ROS name: (SegmentParams field or None, default, description)
+    "frames.base_frame": (None, "base_link", "frame of the crop box and the plane test"),
+    "frames.camera_frame": (None, "", "expected frame_id of raw_points; empty accepts any"),
+    "frames.camera_to_base": (None, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+                              "camera pose in the base frame [x, y, z, qx, qy, qz, qw]"),
+    "frames.source": (None, "parameter", "'parameter' (frames.camera_to_base) or 'tf'"),
+    "crop.min": ("crop_min", list(D.crop_min), "crop box corner, base frame (m)"),
+    "crop.max": ("crop_max", list(D.crop_max), "crop box corner, base frame (m)"),
+    "voxel.size": ("voxel_size", D.voxel_size, "voxel grid size (m); 0: none"),
+    "plane.enabled": ("plane_enabled", D.plane_enabled, "remove the dominant level plane (table)"),
+    "plane.threshold": ("plane_threshold", D.plane_threshold, "distance to the plane (m)"),
+    "plane.max_tilt": ("plane_max_tilt", D.plane_max_tilt, "deg from level for the table"),
+    "plane.min_fraction": ("plane_min_fraction", D.plane_min_fraction,
+                           "smallest share of the points a plane must hold to be removed"),
+    "plane.iterations": ("plane_iterations", D.plane_iterations, "RANSAC hypotheses"),
+    "colour.enabled": ("colour_enabled", D.colour_enabled, "HSV window, when rgb is present"),
+    "colour.hue_min": ("hue_min", D.hue_min, "0-1; above hue_max: the window wraps through red"),
+    "colour.hue_max": ("hue_max", D.hue_max, "0-1"),
+    "colour.saturation_min": ("saturation_min", D.saturation_min, "0-1"),
+    "colour.value_min": ("value_min", D.value_min, "0-1"),
+    "cluster.tolerance": ("cluster_tolerance", D.cluster_tolerance, "neighbour distance (m)"),
+    "cluster.min_points": ("cluster_min_points", D.cluster_min_points, "smallest cluster kept"),
+    "cluster.select": ("cluster_select", D.cluster_select, "'largest' or 'nearest'"),
+    "cluster.near_point": ("near_point", list(D.near_point), "base frame (m), for 'nearest'"),
+}
+
+
+class SegmenterNode(Node):
+    def __init__(self, transform_lookup=None, **node_options):
+        super().__init__("segmenter", **node_options)
+        self.values = {name: self.declare_parameter(name, default, ParameterDescriptor(
+            description=text)).value for name, (_, default, text) in SEGMENTER_PARAMETERS.items()}
+        self.params = SegmentParams(**{field: tuple(v) if isinstance(v, list) else v
+                                       for name, v in self.values.items()
+                                       if (field := SEGMENTER_PARAMETERS[name][0])})
+        self.camera_to_base = pose_from_xyzquat(self.values["frames.camera_to_base"])
+        self.lookup = None
+        if self.values["frames.source"] == "tf":
+            self.lookup = transform_lookup or tf_lookup(self)
+        self.create_subscription(PointCloud2, "raw_points", self._on_raw, SENSOR)
+        self.points_pub = self.create_publisher(PointCloud2, "points", SENSOR)
+        self.status_pub = self.create_publisher(String, "~/status", 10)
+
+    def _on_raw(self, msg: PointCloud2):
+        t0 = time.perf_counter()
+        expected = self.values["frames.camera_frame"]
+        problem, kept = "", np.empty((0, 3))
+        if expected and msg.header.frame_id != expected:
+            problem = f"frame_id '{msg.header.frame_id}' is not frames.camera_frame '{expected}'"
+        else:
+            grid, problem = decode_xyz(msg, organized=True)
+        counts = {}
+        if not problem:
+            points = grid.reshape(-1, 3)
+            finite = np.isfinite(points).all(axis=1)
+            rgb = decode_rgb(msg)
+            to_base, problem = self._to_base(msg)
+            problem = problem or ("" if finite.any() else "cloud has no finite points")
+            if not problem:
+                result = segment(transform_points(to_base, points[finite]), self.params,
+                                 None if rgb is None else rgb[finite])
+                kept = points[finite][result.indices]
+                problem, counts = result.problem, result.counts
+        self.points_pub.publish(encode_xyz(kept, msg.header.frame_id, msg.header.stamp))
+        status = {"points_in": int(msg.height * msg.width), "points_out": len(kept),
+                  "stages": counts, "problem": problem,
+                  "ms": round(1e3 * (time.perf_counter() - t0), 2)}
+        self.status_pub.publish(String(data=json.dumps(status)))
+        if problem:
+            self.get_logger().warning(f"no object: {problem}", throttle_duration_sec=2.0)
+
+    def _to_base(self, msg) -> tuple:
+        if self.lookup is None:
+            return self.camera_to_base, ""
+        try:
+            return self.lookup(self.values["frames.base_frame"], msg.header.frame_id,
+                               stamp_ns(msg.header)), ""
+        except LookupError as exc:
+            return None, f"camera -> base: {exc}"
+
+
+def main(args=None):
+    return run_node(SegmenterNode, "segmenter_node", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

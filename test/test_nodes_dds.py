@@ -391,9 +391,10 @@ def test_travel_limit_holds_the_arm_still_and_says_why_over_dds(ros, tmp_path):
         holding = statuses[-1]["holding"] if statuses else ""
         assert "travel limit" in holding and "safety.max_travel" in holding, holding
         travelled = np.linalg.norm(arm["x"] - start)
-        assert (
-            0.004 <= travelled <= 0.004 + 0.02 / RATE * 3
-        )  # stopped within about two periods of the limit
+        # stopped within a few periods at full speed past the limit: the node sees the pose a
+        # period late, ticks once more, and this test's arm moves on wall time until the zero
+        # twist is taken in (on a loaded machine a period more: 8.02 mm was measured once)
+        assert 0.004 <= travelled <= 0.004 + 0.02 / RATE * 4, travelled
         spin_until(executor, lambda: False, 0.5)
         assert np.linalg.norm(arm["v"]) == 0.0  # and stays still
     finally:

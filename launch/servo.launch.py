@@ -10,7 +10,8 @@ camera_to_base (x y z qx qy qz qw, the hand-eye calibration: the camera frame's 
 frame) sets frames.camera_to_base and also publishes it as a static transform base -> camera, so
 that RViz and other nodes see the same camera. With frames_source:=tf the node looks the camera up
 in TF instead. For MoveIt Servo: twist_stamped:=true twist_cmd:=/servo_node/delta_twist_cmds
-(README, "MoveIt Servo").
+(README, "MoveIt Servo"). segmenter_params:=FILE also starts segmenter_node, from raw_points to
+the servo's points (README, "From the camera's raw cloud").
 """
 
 from launch import LaunchDescription
@@ -37,6 +38,9 @@ ARGUMENTS = {  # name: (default, description)
     ),
     "frames_source": ("parameter", "frames.source: parameter or tf"),
     "use_sim_time": ("false", "run on /clock (a bag played with bag_player --clock)"),
+    "segmenter_params": ("", "a segmenter_node parameter file: also start segmenter_node, from "
+                             "raw_points to the servo's points; empty: the points come segmented"),
+    "raw_points": ("raw_points", "the camera's raw cloud, for the segmenter"),
 }
 
 
@@ -73,6 +77,14 @@ def servo_actions(context):
                     + ["--frame-id", arg("base_frame"), "--child-frame-id", arg("camera_frame")],
                 )
             )
+    if arg("segmenter_params"):  # the object's points from the camera's raw cloud
+        frames = ("frames.base_frame", "frames.camera_frame", "frames.camera_to_base",
+                  "frames.source", "use_sim_time")
+        same = {k: v for k, v in overrides.items() if k in frames}  # as the servo's
+        actions.append(Node(package="modal_servo", executable="segmenter_node", name="segmenter",
+                            output="screen", parameters=[arg("segmenter_params"), same],
+                            remappings=[("raw_points", arg("raw_points")),
+                                        ("points", arg("points"))]))
     actions.append(
         Node(
             package="modal_servo",

@@ -123,6 +123,17 @@ def test_servo_launch_starts_the_servo_node_with_known_parameters(launch_api):
     assert "frames.camera_to_base" not in parameters(nodes[0])
     with pytest.raises(ValueError, match="camera_to_base"):
         run("servo.launch.py", camera_to_base="1 2 3")
+    # with a segmenter parameter file, segmenter_node feeds the servo's points from the raw cloud
+    from modal_servo.ros.segmenter_node import SEGMENTER_PARAMETERS
+
+    nodes = run("servo.launch.py", segmenter_params="/seg.yaml", points="/object",
+                raw_points="/camera/points", camera_to_base="0.5 0 0.6 0 0 0 1")
+    seg = [n for n in nodes if n["executable"] == "segmenter_node"]
+    assert len(seg) == 1 and seg[0]["executable"] in executables
+    assert set(parameters(seg[0])) - {"use_sim_time"} <= set(SEGMENTER_PARAMETERS)
+    assert parameters(seg[0])["frames.camera_to_base"] == [0.5, 0, 0.6, 0, 0, 0, 1]
+    assert ("points", "/object") in seg[0]["remappings"]
+    assert ("raw_points", "/camera/points") in seg[0]["remappings"]
 
 
 def test_sim_demo_launch_starts_what_the_demo_starts(launch_api, tmp_path):

@@ -91,15 +91,19 @@ def test_nothing_imports_the_command_line():
     assert offenders == []
 
 
-def test_core_sim_and_msgs_import_no_rclpy():
+def test_rclpy_only_in_the_ros_shell():
+    """Core and sim import no ROS module at all; msgs, bag and tools no rclpy (messages only)."""
     offenders = []
-    for name in ("core", "sim", "msgs"):
+    for name in ("core", "sim", "msgs", "bag", "tools"):
         for path in (PACKAGE / name).rglob("*.py"):
             _, others = imported_layers(path)
-            allowed = set(ROS) - {"rclpy"} if name == "msgs" else set()  # message classes, lazily
-            bad = (others & set(ROS)) - allowed
+            forbidden = set(ROS) if name in ("core", "sim") else {"rclpy"}
+            bad = others & forbidden
             if bad:
                 offenders.append(f"{path.relative_to(PACKAGE)}: {sorted(bad)}")
+    for path in (PACKAGE / "cli.py", PACKAGE / "__main__.py"):
+        if "rclpy" in imported_layers(path)[1]:
+            offenders.append(f"{path.name}: rclpy")
     assert offenders == []
 
 

@@ -24,8 +24,8 @@ from ..msgs.pointcloud import decode_xyz
 from ..core.segment import SegmentParams, segment
 from ..core.servo import ShapeServo, servoed
 from ..msgs.messages import twist_message
-from .processes import rss_kb
-from .synthetic import CAMERA_TO_BASE, latency_stats, raw_scene, synthetic_sheet
+from ..ros.processes import rss_kb
+from ..sim.synthetic import CAMERA_TO_BASE, latency_stats, raw_scene, synthetic_sheet
 
 SIZES = (100, 300, 3000, 307200)  # 307200 = 640 x 480 organized, with NaN holes
 VARIANTS = 4  # noisy clouds cycled through, so that no stage sees the same input twice in a row
@@ -223,7 +223,7 @@ def run_bench(*, quick: bool = False, json_path: str | None = None, dds: bool = 
     results["segmenter"] = bench_segmenter(max(5, repeats // 10), rng)
     if record:
         from ..core.config import config_dir
-        from .record_probe import measure_in_subprocess
+        from ..ros.record_probe import measure_in_subprocess
 
         large = str(config_dir() / "fastdds_large_clouds.xml")
         results["record"] = [
@@ -233,7 +233,7 @@ def run_bench(*, quick: bool = False, json_path: str | None = None, dds: bool = 
         ]
     if dds:
         from ..core.config import config_dir
-        from .latency_probe import measure_in_subprocess
+        from ..ros.latency_probe import measure_in_subprocess
 
         seconds, large = (10 if quick else 30), str(config_dir() / "fastdds_large_clouds.xml")
         results["dds"] = [

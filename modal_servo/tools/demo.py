@@ -13,7 +13,7 @@ from pathlib import Path
 
 from ..core.config import NODE_NAME, config_dir, dump_yaml, load_yaml, validate
 from ..core.frames import quaternion_xyzw
-from .processes import Processes, use_localhost_dds
+from ..ros.processes import Processes, use_localhost_dds
 
 RECORDED = [
     "points",
@@ -107,7 +107,7 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
     print(f"demo: {scenario.name} - {scenario.description}")
     procs, params = start_stack(scenario, scenario_name, overrides or {}, bag, domain_id, raw)
     try:
-        from .demo_driver import drive
+        from ..ros.demo_driver import drive
 
         result, history = drive(
             scenario,

@@ -52,7 +52,7 @@ def run_soak(*, scenario_name: str, minutes: float, bag: str | None = None,
     """Loop the demo stack for `minutes`: missed ticks, RSS growth, recorder drops."""
     from .console import Progress, write_json as _write_json
     from .demo import start_stack
-    from .demo_driver import soak
+    from ..ros.demo_driver import soak
     from ..sim.scenario import load_scenario
 
     scenario = load_scenario(scenario_name)

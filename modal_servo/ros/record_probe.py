@@ -127,7 +127,7 @@ def measure_recording(
 def measure_in_subprocess(points: int, seconds: float, fastdds_profile: str | None = None) -> dict:
     """Run measure_recording in a fresh process, with an optional Fast DDS profile."""
     return run_probe(
-        "modal_servo.tools.record_probe",
+        "modal_servo.ros.record_probe",
         ["--points", points, "--seconds", seconds],
         fastdds_profile,
     )

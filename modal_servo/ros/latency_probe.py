@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .synthetic import CAMERA_TO_BASE, latency_stats, synthetic_sheet
+from ..sim.synthetic import CAMERA_TO_BASE, latency_stats, synthetic_sheet
 from ..core.config import dump_yaml
 from ..core.frames import pose_from_xyzquat, transform_points
 from ..msgs.pointcloud import encode_xyz
@@ -137,7 +137,7 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
 def measure_in_subprocess(points: int, seconds: float, fastdds_profile: str | None = None) -> dict:
     """Run measure_latency in a fresh process, with an optional Fast DDS profile."""
     return run_probe(
-        "modal_servo.tools.latency_probe",
+        "modal_servo.ros.latency_probe",
         ["--points", points, "--seconds", seconds],
         fastdds_profile,
     )

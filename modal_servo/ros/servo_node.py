@@ -166,8 +166,8 @@ class ServoNode(Node):
             self._warn_throttled(f"hold:{holding.reason.name}", f"holding still: {holding}")
         self._publish_twist(twist)
         self._publish_status(self.session.status(out, inputs, twist))
-        points = self.session.graph_points() if out is not None else None
-        if points is not None and self.session.tick_count % self._graph_every == 0:
+        if self.session.tick_count % self._graph_every == 0 and \
+                (points := self.session.graph_points()) is not None:  # 2 Hz, only when sent
             frame, stamp = self.values["frames.base_frame"], self.get_clock().now().to_msg()
             self.graph_pub.publish(encode_xyz(points, frame, stamp))
 

@@ -25,6 +25,8 @@ ARGUMENTS = {  # name: (default, description)
         "scenario name (config/scenarios) or path to a scenario YAML",
     ),
     "make_goal_after": ("3.0", "s before sim_cell makes the goal"),
+    "lockstep": ("true", "sim_cell steps on servo_node's answer to each frame and the servo ticks "
+                 "on each cloud, as in the demo; false: both on their own timers"),
     "bag": ("", "record the demo's topics into this new bag folder; empty: no recording"),
 }
 
@@ -38,8 +40,11 @@ def demo_actions(context):
         return LaunchConfiguration(name).perform(context)
 
     scenario = load_scenario(arg("scenario"))
+    lockstep = arg("lockstep").lower() == "true"
     params = servo_params_file(
-        scenario, {"autostart": True}, Path(tempfile.mkdtemp(prefix="modal_servo_launch_"))
+        scenario,
+        {"autostart": True, "controller.tick_on_cloud": lockstep},
+        Path(tempfile.mkdtemp(prefix="modal_servo_launch_")),
     )
     actions = [
         Node(
@@ -48,7 +53,11 @@ def demo_actions(context):
             name="sim_cell",
             output="screen",
             parameters=[
-                {"scenario": arg("scenario"), "make_goal_after": float(arg("make_goal_after"))}
+                {
+                    "scenario": arg("scenario"),
+                    "make_goal_after": float(arg("make_goal_after")),
+                    "lockstep": lockstep,
+                }
             ],
         ),
         Node(

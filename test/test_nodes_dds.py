@@ -157,12 +157,13 @@ def test_bad_parameter_file_fails_naming_the_parameter(tmp_path, bad, name):
     assert name in out and "Traceback" not in out
 
 
-def test_demo_over_dds_matches_the_core_loop(tmp_path):
+@pytest.mark.parametrize("raw", [False, True], ids=["segmented", "raw_scene"])
+def test_demo_over_dds_matches_the_core_loop(tmp_path, raw):
     """
     Reach the core loop's Chamfer distance with the nodes as processes, within 1.0 mm.
 
-    sim_cell, servo_node and bag_recorder; both CDs: per-pixel mean of the last 10 frames vs the
-    goal cloud.
+    sim_cell (lockstep), servo_node and bag_recorder, and with raw: sim_cell's raw scene through
+    segmenter_node; both CDs: per-pixel mean of the last 10 frames vs the goal cloud.
     """
     import json
     import subprocess
@@ -188,6 +189,7 @@ def test_demo_over_dds_matches_the_core_loop(tmp_path):
             str(bag),
             "--domain-id",
             DOMAIN_ID,
+            *(["--raw"] if raw else []),
         ],
         env=dds_env(),
         capture_output=True,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import sys
+import threading
 import time
 
 import numpy as np
@@ -49,6 +50,11 @@ SIM_PARAMETERS = {  # name: (default, description)
         0.0,
         "s after start-up to make and publish the goal by itself; 0: on ~/make_goal only",
     ),
+    "lockstep": (False, "step the simulation only once servo_node has answered the last frame, "
+                 "on that answer's command (its ~/status): a loaded machine runs the same loop, "
+                 "only slower"),
+    "lockstep_timeout": (0.5, "s to wait for the answer before stepping on the newest twist_cmd"),
+    "servo_status": ("/modal_servo/status", "servo_node's ~/status topic (lockstep)"),
 }
 
 
@@ -61,7 +67,7 @@ class SimCellNode(Node):
             ).value
             for name, (default, text) in SIM_PARAMETERS.items()
         }
-        for name in ("camera_rate_hz", "pose_rate_hz"):
+        for name in ("camera_rate_hz", "pose_rate_hz", "lockstep_timeout"):
             if not self.params[name] > 0:
                 raise ValueError(f"parameter '{name}' must be > 0, got {self.params[name]}")
         if not self.params["make_goal_after"] >= 0:
@@ -90,7 +96,20 @@ class SimCellNode(Node):
         self.create_service(Trigger, "~/make_goal", self._srv_make_goal)
         self.create_service(Trigger, "~/reset", self._srv_reset)
         self.dt = 1.0 / self.params["camera_rate_hz"]
-        self.create_timer(self.dt, self._step)
+        # The simulation runs in its own thread, not in an executor callback: a long callback
+        # with messages waiting for its group makes rclpy's MultiThreadedExecutor spin hot and
+        # the step several times slower. The lock keeps goals and resets out of a step.
+        self.cell_lock = threading.Lock()
+        self.answered = threading.Event()  # lockstep: the awaited frame has its answer
+        self.awaited = None  # lockstep: (stamp ns, servo tick count) of the frame awaiting it
+        self.answer = np.zeros(6)  # lockstep: the command that answered it
+        self.latest_twist = np.zeros(6)  # the newest twist_cmd
+        self.servo_tick = 0  # lockstep: the newest servo status's tick count
+        if self.params["lockstep"]:
+            self.create_subscription(String, self.params["servo_status"], self._on_servo_status,
+                                     10, callback_group=MutuallyExclusiveCallbackGroup())
+        self.running = True
+        self.sim_thread = threading.Thread(target=self._simulate, name="simulation", daemon=True)
         # poses keep flowing while a simulation step or a goal is being computed (own thread)
         self.create_timer(
             1.0 / self.params["pose_rate_hz"],
@@ -102,20 +121,44 @@ class SimCellNode(Node):
             self._goal_timer = self.create_timer(
                 self.params["make_goal_after"], self._make_goal_once
             )
-        self.get_logger().info(f"simulating {self.scenario.name}: {self.scenario.description}")
+        self.get_logger().info(f"simulating {self.scenario.name}: {self.scenario.description}"
+                               f"{' (lockstep)' if self.params['lockstep'] else ''}")
+        self.sim_thread.start()
+
+    def destroy_node(self):
+        self.running = False
+        self.answered.set()
+        self.sim_thread.join(timeout=5.0)
+        return super().destroy_node()
 
     def _on_twist(self, msg):
         t = msg.twist if isinstance(msg, TwistStamped) else msg
-        tw = np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z])
-        twists = np.zeros((len(self.cell.grippers), 6))
-        twists[self.params["gripper"]] = tw
-        self.cell.command(twists)
+        self.latest_twist = np.array(
+            [t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z]
+        )
+
+    def _on_servo_status(self, msg: String):
+        """
+        Lockstep: take the command of the status that answers the awaited frame.
+
+        That is the first control tick after the frame (its tick count grew): it names the frame's
+        stamp among its inputs when it stepped the servo, and none when it held still.
+        """
+        status = json.loads(msg.data)
+        awaited, tick = self.awaited, int(status.get("tick", 0))
+        self.servo_tick = max(self.servo_tick, tick)
+        if awaited is not None and tick > awaited[1] and not self.answered.is_set():
+            inputs = status.get("inputs")
+            if not inputs or inputs[0] == awaited[0]:
+                self.answer = np.asarray(status.get("twist", np.zeros(6)), float)
+                self.answered.set()
 
     def _make_goal(self) -> str:
         """Make the scenario's goal (deform, record, return to rest) and publish it, latched."""
         t0 = time.perf_counter()
-        self.goal = make_goal(self.cell, self.scenario)
-        self.truth = GroundTruth(self.cell, self.goal, self.scenario.goal_frames)
+        with self.cell_lock:
+            self.goal = make_goal(self.cell, self.scenario)
+            self.truth = GroundTruth(self.cell, self.goal, self.scenario.goal_frames)
         self.goal_pub.publish(
             encode_xyz(
                 self.goal.cloud_base,
@@ -135,12 +178,42 @@ class SimCellNode(Node):
         return response
 
     def _srv_reset(self, request, response):
-        self.cell.reset()
+        with self.cell_lock:
+            self.cell.reset()
         response.success, response.message = True, "cell at rest"
         return response
 
-    def _step(self):
-        stamp, frame = self.get_clock().now().to_msg(), self.params["frames.camera_frame"]
+    def _simulate(self):
+        """
+        The simulation thread: a frame, then a step of dt, every dt (or slower, never faster).
+
+        Free-running, the step uses the newest twist_cmd at once. In lockstep it waits for the
+        servo's answer to the frame (at most lockstep_timeout, then the newest twist_cmd).
+        """
+        lockstep, due = self.params["lockstep"], time.monotonic()
+        while self.running:
+            with self.cell_lock:
+                now = self.get_clock().now()
+                if lockstep:  # the pose of this frame first, then the frame awaits its answer
+                    self._publish_pose()
+                    self.answered.clear()
+                    self.awaited = (now.nanoseconds, self.servo_tick)
+                self._publish_frame(now)
+            if lockstep and self.answered.wait(self.params["lockstep_timeout"]):
+                twist = self.answer
+            else:
+                twist = self.latest_twist
+            with self.cell_lock:
+                twists = np.zeros((len(self.cell.grippers), 6))
+                twists[self.params["gripper"]] = twist
+                self.cell.command(twists)
+                self.cell.step(self.dt)
+            due = max(due + self.dt, time.monotonic())
+            time.sleep(max(0.0, due - time.monotonic()))
+
+    def _publish_frame(self, now):
+        """Publish the camera's frame stamped `now` (rclpy Time) and the truth's metrics."""
+        stamp, frame = now.to_msg(), self.params["frames.camera_frame"]
         if self.params["raw_scene"]:  # the whole scene with colour; the truth from its object
             pts_cam, pixels, kinds, rgb = self.cell.observe_raw()
             self.raw_pub.publish(encode_xyzrgb(pts_cam, rgb, frame, stamp))
@@ -158,7 +231,6 @@ class SimCellNode(Node):
                 stalls=self.cell.stalls,
             )
             self.metrics_pub.publish(String(data=json.dumps(m)))
-        self.cell.step(self.dt)
 
     def _publish_pose(self):
         T = self.cell.gripper_pose(self.params["gripper"])
@@ -179,7 +251,7 @@ class SimCellNode(Node):
 
 
 def main(args=None):
-    return run_node(SimCellNode, "sim_cell", args, lambda: MultiThreadedExecutor(num_threads=3))
+    return run_node(SimCellNode, "sim_cell", args)
 
 
 if __name__ == "__main__":

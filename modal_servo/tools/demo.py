@@ -62,19 +62,24 @@ def segmenter_params_file(scenario, directory: Path) -> Path:
 
 
 def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_id=None,
-                raw: bool = False):
+                raw: bool = False, lockstep: bool = False):
     """
     Start sim_cell, servo_node and bag_recorder (with raw: and the segmenter) on localhost DDS.
 
-    Returns (Processes, the servo's params file).
+    lockstep: the simulation steps once the servo has answered each frame, and the servo ticks on
+    each cloud (controller.tick_on_cloud), so that CPU load slows the run down instead of changing
+    it. Returns (Processes, the servo's params file).
     """
     work = Path(tempfile.mkdtemp(prefix="modal_servo_demo_"))
     env = use_localhost_dds(domain_id)
+    if lockstep:
+        overrides = {"controller.tick_on_cloud": True, **overrides}
     params = servo_params_file(scenario, overrides, work)
     print(f"  DDS localhost only, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}; logs in {work}")
     procs = Processes(env, work)
     sim = ["--ros-args", "-p", f"scenario:={scenario_arg}"]
     sim += ["-p", "raw_scene:=true"] if raw else []
+    sim += ["-p", "lockstep:=true"] if lockstep else []
     procs.start("sim_cell", "modal_servo.ros.sim_cell_node", *sim)
     if raw:  # the raw scene goes through the segmenter to the servo's points
         seg = segmenter_params_file(scenario, work)
@@ -88,7 +93,7 @@ def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_
 
 
 def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | None = None,
-             raw: bool = False,
+             raw: bool = False, lockstep: bool = True,
              json_path: str | None = None, png_path: str | None = None,
              full_duration: bool = False, timeout: float | None = None,
              domain_id: int | None = None, overrides: dict | None = None) -> int:
@@ -104,8 +109,10 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
         import shutil
 
         shutil.rmtree(bag)
-    print(f"demo: {scenario.name} - {scenario.description}")
-    procs, params = start_stack(scenario, scenario_name, overrides or {}, bag, domain_id, raw)
+    print(f"demo: {scenario.name} - {scenario.description}"
+          f"{'' if lockstep else ' (free-running)'}")
+    procs, params = start_stack(scenario, scenario_name, overrides or {}, bag, domain_id, raw,
+                                lockstep)
     try:
         from ..ros.demo_driver import drive
 

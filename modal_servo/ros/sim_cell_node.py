@@ -185,7 +185,7 @@ class SimCellNode(Node):
 
     def _simulate(self):
         """
-        The simulation thread: a frame, then a step of dt, every dt (or slower, never faster).
+        Run the simulation thread: a frame, then a step of dt, every dt (or slower, not faster).
 
         Free-running, the step uses the newest twist_cmd at once. In lockstep it waits for the
         servo's answer to the frame (at most lockstep_timeout, then the newest twist_cmd).

@@ -25,8 +25,8 @@ ARGUMENTS = {  # name: (default, description)
         "scenario name (config/scenarios) or path to a scenario YAML",
     ),
     "make_goal_after": ("3.0", "s before sim_cell makes the goal"),
-    "lockstep": ("true", "sim_cell steps on servo_node's answer to each frame and the servo ticks "
-                 "on each cloud, as in the demo; false: both on their own timers"),
+    "lockstep": ("false", "true: sim_cell steps on servo_node's answer to each frame and the "
+                 "servo ticks on each cloud (as demo --lockstep); false: both on their timers"),
     "bag": ("", "record the demo's topics into this new bag folder; empty: no recording"),
 }
 

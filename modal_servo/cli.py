@@ -194,7 +194,7 @@ def cmd_demo(args) -> int:
     from .tools.demo import run_demo
 
     return run_demo(scenario_name=args.scenario, duration=args.duration, bag=args.bag,
-                    raw=args.raw, lockstep=not args.free_running,
+                    raw=args.raw, lockstep=args.lockstep,
                     json_path=args.json, png_path=args.png, full_duration=args.full_duration,
                     timeout=args.timeout, domain_id=args.domain_id,
                     overrides=_servo_overrides(args))
@@ -254,9 +254,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--timeout", type=float, default=None, help="wall-clock limit in seconds")
     sp.add_argument("--raw", action="store_true",
                     help="the raw scene (table, clutter, grippers) through segmenter_node")
-    sp.add_argument("--free-running", action="store_true",
-                    help="step the simulation on its own timer, not in lockstep with the servo's "
-                         "answers (the servo ticks on its timer; results then depend on CPU load)")
+    sp.add_argument("--lockstep", action="store_true",
+                    help="step the simulation once the servo has answered each frame (the servo "
+                         "ticks on each cloud): CPU load slows the run instead of changing it")
     sp.add_argument(
         "--full-duration",
         action="store_true",

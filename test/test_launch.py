@@ -152,6 +152,9 @@ def test_sim_demo_launch_starts_what_the_demo_starts(launch_api, tmp_path):
     servo_values = load_yaml(nodes[1]["parameters"][0])
     assert servo_values["autostart"] is True and set(servo_values) <= set(PARAMETER_TABLE)
     assert servo_values["frames.camera_frame"] == SIM_PARAMETERS["frames.camera_frame"][0]
-    assert parameters(nodes[0])["lockstep"] is True  # as the demo: lockstep, ticks on clouds
-    assert servo_values["controller.tick_on_cloud"] is True
+    assert parameters(nodes[0])["lockstep"] is False  # as the demo: both on their timers
+    assert servo_values["controller.tick_on_cloud"] is False
+    lockstep = run("sim_demo.launch.py", lockstep="true")
+    assert parameters(lockstep[0])["lockstep"] is True
+    assert load_yaml(lockstep[1]["parameters"][0])["controller.tick_on_cloud"] is True
     assert [n["executable"] for n in run("sim_demo.launch.py")] == ["sim_cell", "servo_node"]

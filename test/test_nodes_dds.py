@@ -162,7 +162,7 @@ def test_demo_over_dds_matches_the_core_loop(tmp_path, raw):
     """
     Reach the core loop's Chamfer distance with the nodes as processes, within 1.0 mm.
 
-    sim_cell (lockstep), servo_node and bag_recorder, and with raw: sim_cell's raw scene through
+    sim_cell, servo_node and bag_recorder, and with raw: sim_cell's raw scene through
     segmenter_node; both CDs: per-pixel mean of the last 10 frames vs the goal cloud.
     """
     import json

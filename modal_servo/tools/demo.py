@@ -93,7 +93,7 @@ def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_
 
 
 def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | None = None,
-             raw: bool = False, lockstep: bool = True,
+             raw: bool = False, lockstep: bool = False,
              json_path: str | None = None, png_path: str | None = None,
              full_duration: bool = False, timeout: float | None = None,
              domain_id: int | None = None, overrides: dict | None = None) -> int:
@@ -109,8 +109,7 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
         import shutil
 
         shutil.rmtree(bag)
-    print(f"demo: {scenario.name} - {scenario.description}"
-          f"{'' if lockstep else ' (free-running)'}")
+    print(f"demo: {scenario.name} - {scenario.description}{' (lockstep)' if lockstep else ''}")
     procs, params = start_stack(scenario, scenario_name, overrides or {}, bag, domain_id, raw,
                                 lockstep)
     try:

@@ -16,8 +16,6 @@ import time
 import numpy as np
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
@@ -79,15 +77,8 @@ class SimCellNode(Node):
         self.goal = None
         self.truth = None
         twist_type = TwistStamped if self.params["twist_stamped"] else Twist
-        # commands run beside the simulation step (own group) and never queue up: only the newest
-        # counts
-        self.create_subscription(
-            twist_type,
-            "twist_cmd",
-            self._on_twist,
-            1,
-            callback_group=MutuallyExclusiveCallbackGroup(),
-        )
+        # commands never queue up: only the newest counts
+        self.create_subscription(twist_type, "twist_cmd", self._on_twist, 1)
         self.points_pub = self.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
         self.raw_pub = self.create_publisher(PointCloud2, "raw_points", qos_profile_sensor_data)
         self.pose_pub = self.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
@@ -96,9 +87,10 @@ class SimCellNode(Node):
         self.create_service(Trigger, "~/make_goal", self._srv_make_goal)
         self.create_service(Trigger, "~/reset", self._srv_reset)
         self.dt = 1.0 / self.params["camera_rate_hz"]
-        # The simulation runs in its own thread, not in an executor callback: a long callback
-        # with messages waiting for its group makes rclpy's MultiThreadedExecutor spin hot and
-        # the step several times slower. The lock keeps goals and resets out of a step.
+        # The simulation runs in its own thread, not in an executor callback (spun by one
+        # thread): a long callback with messages waiting for its group made rclpy's
+        # MultiThreadedExecutor spin hot and the step several times slower. Callbacks stay short
+        # (a goal excepted); the lock keeps goals and resets out of a step.
         self.cell_lock = threading.Lock()
         self.answered = threading.Event()  # lockstep: the awaited frame has its answer
         self.awaited = None  # lockstep: (stamp ns, servo tick count) of the frame awaiting it
@@ -107,15 +99,11 @@ class SimCellNode(Node):
         self.servo_tick = 0  # lockstep: the newest servo status's tick count
         if self.params["lockstep"]:
             self.create_subscription(String, self.params["servo_status"], self._on_servo_status,
-                                     10, callback_group=MutuallyExclusiveCallbackGroup())
+                                     10)
         self.running = True
         self.sim_thread = threading.Thread(target=self._simulate, name="simulation", daemon=True)
-        # poses keep flowing while a simulation step or a goal is being computed (own thread)
-        self.create_timer(
-            1.0 / self.params["pose_rate_hz"],
-            self._publish_pose,
-            callback_group=MutuallyExclusiveCallbackGroup(),
-        )
+        # poses keep flowing while the simulation thread steps (not while a goal is made)
+        self.create_timer(1.0 / self.params["pose_rate_hz"], self._publish_pose)
         self._goal_timer = None
         if self.params["make_goal_after"] > 0:
             self._goal_timer = self.create_timer(

@@ -96,6 +96,22 @@ def test_voxel_grid_and_nearest_cluster():
     assert precision_recall(segment(points, params).indices, labels)[0] >= 0.95
 
 
+def test_voxel_grid_keeps_one_point_per_occupied_voxel(monkeypatch):
+    from modal_servo.core import segment as seg
+
+    rng = np.random.default_rng(3)
+    points = rng.uniform(-0.1, 0.1, (5000, 3))
+    size = 0.02
+    kept = seg.voxel_representatives(points, size)
+    assert (np.diff(kept) > 0).all()  # sorted, no repeats
+    cells = np.floor((points - points.min(axis=0)) / size).astype(int)
+    occupied = {tuple(c) for c in cells}
+    assert {tuple(c) for c in cells[kept]} == occupied and len(kept) == len(occupied)
+    monkeypatch.setattr(seg, "DENSE_VOXELS", 0)  # the sorted path: the same voxels
+    sorted_kept = seg.voxel_representatives(points, size)
+    assert {tuple(c) for c in cells[sorted_kept]} == occupied and len(sorted_kept) == len(kept)
+
+
 def test_empty_results_say_why():
     points, _, _ = scene(5)
     far = SegmentParams(crop_min=(5, 5, 5), crop_max=(6, 6, 6))

@@ -246,9 +246,14 @@ def test_runtime_parameter_changes_are_validated_and_refused_whole(ros, tmp_path
         )
 
     def call(client, request):
-        future = client.call_async(request)
-        assert spin_until(executor, future.done, 20)
-        return future.result()
+        # a request sent as the service appears can be lost before its response reader matches
+        # (service_is_ready is true a little early): these calls are idempotent, so ask again
+        for _ in range(3):
+            future = client.call_async(request)
+            if spin_until(executor, future.done, 8):
+                return future.result()
+            client.remove_pending_request(future)
+        raise AssertionError(f"no answer from {client.service_name} in 3 tries of 8 s")
 
     def get(name):
         return call(get_cli, GetParameters.Request(names=[name])).values[0].double_value

@@ -11,7 +11,7 @@ import pytest
 
 hypothesis = pytest.importorskip("hypothesis")
 rclpy = pytest.importorskip("rclpy")
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import HealthCheck, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 
@@ -139,11 +139,16 @@ def test_hostile_clouds_never_raise_and_never_reach_the_servo_when_rejected(node
     seed=st.integers(0, 2**16),
     mix=st.booleans(),
 )
+@example(scale=1e3, n=1, seed=686, mix=True)  # once one point at 42 m, centroid 0.14 m off
 def test_absurd_coordinates_give_a_zero_twist_and_say_why(node, scale, n, seed, mix):
     rng = np.random.default_rng(seed)
     pts = rng.uniform(-1, 1, (n, 3)) * scale
-    if mix:  # a few absurd points among a good cloud
-        pts = np.vstack([sheet(rng), pts[: max(1, n // 10)]])
+    if mix:  # a few absurd points among a good cloud, all one way, so that its centroid is
+        # >= 3 m off (a far point that leaves the centroid within features.outlier_radius is
+        # dropped by the extractor instead, and the arm may move on the good points)
+        way = rng.normal(size=3)
+        far = way / np.linalg.norm(way) * scale * rng.uniform(1, 2, (max(1, n // 10), 1))
+        pts = np.vstack([sheet(rng), far])
     node._on_points(encode_xyz(pts, "camera"))
     node.published.clear()
     node._control()

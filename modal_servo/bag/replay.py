@@ -25,7 +25,7 @@ import numpy as np
 from ..core.config import LEGACY_NODE_NAME, NODE_NAME, ServoConfig, load_yaml
 from ..core.servo import cloud_tick_due
 from ..core.session import ServoSession
-from ..msgs.messages import stamp_ns
+from ..msgs.messages import stamp_ns, twist_vector
 from ..msgs.pointcloud import decode_xyz
 from .io import TYPESTORE, BagError, read_messages
 
@@ -52,11 +52,6 @@ class Replay:
     )
     mode: str = ""  # 'status' or 'cloud'
     problem: str = ""  # damage found in the bag (what was read before it is still replayed)
-
-
-def _twist_vector(msg) -> np.ndarray:
-    t = getattr(msg, "twist", msg)
-    return np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z])
 
 
 class _Recent(OrderedDict):
@@ -232,4 +227,4 @@ def _nearest_twist(twists, times, stamp, window_ns):
     if abs(times[j] - stamp) > window_ns:
         return None
     _, raw, msgtype = twists[j]
-    return _twist_vector(TYPESTORE.deserialize_cdr(raw, msgtype))
+    return twist_vector(TYPESTORE.deserialize_cdr(raw, msgtype))

@@ -1,8 +1,8 @@
 """
 ROS message helpers without rclpy.
 
-Header stamps, and geometry_msgs/Twist or TwistStamped from a (6,) [vx vy vz wx wy wz] command
-(message classes are imported lazily so the core stays ROS-free).
+Header stamps, and geometry_msgs/Twist or TwistStamped to and from a (6,) [vx vy vz wx wy wz]
+command (message classes are imported lazily so the core stays ROS-free).
 """
 
 from __future__ import annotations
@@ -25,6 +25,12 @@ def twist_message(v: np.ndarray, stamped: bool = False, frame_id: str = "", stam
         msg.header.stamp = stamp
     msg.twist = t
     return msg
+
+
+def twist_vector(msg) -> np.ndarray:
+    """Twist or TwistStamped (either message class, or rosbags' deserialised one) -> (6,)."""
+    t = getattr(msg, "twist", msg)
+    return np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z])
 
 
 def stamp_ns(header) -> int:

@@ -23,6 +23,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from ..core.frames import quaternion_xyzw
+from ..msgs.messages import twist_vector
 from ..msgs.pointcloud import encode_xyz, encode_xyzrgb
 from ..sim.loop import GroundTruth, make_goal
 from ..sim.scenario import load_scenario
@@ -120,10 +121,7 @@ class SimCellNode(Node):
         return super().destroy_node()
 
     def _on_twist(self, msg):
-        t = msg.twist if isinstance(msg, TwistStamped) else msg
-        self.latest_twist = np.array(
-            [t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z]
-        )
+        self.latest_twist = twist_vector(msg)
 
     def _on_servo_status(self, msg: String):
         """

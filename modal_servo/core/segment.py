@@ -130,11 +130,12 @@ def in_box(points: np.ndarray, lo, hi) -> np.ndarray:
 
 def voxel_representatives(points: np.ndarray, size: float) -> np.ndarray:
     """
-    Sorted indices of one point per occupied voxel of edge `size` (m): the last one in the cloud.
+    Sorted indices of one point per occupied voxel of edge `size` (m).
 
     Up to DENSE_VOXELS voxels in the points' (n, 3) extent, a dense key grid is written once and
-    read back (no sort, no fill); beyond that, the keys are sorted. Column by column throughout
-    (3x faster than on the (n, 3) array at 640x480).
+    read back (no sort, no fill) and a voxel's last point in the cloud is kept; beyond that, the
+    keys are sorted and its first point is kept. Column by column throughout (3x faster than on
+    the (n, 3) array at 640x480).
     """
     cells = []
     for axis in range(3):

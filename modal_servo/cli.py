@@ -178,7 +178,8 @@ def cmd_sweep(args) -> int:
         bar(fraction, text)
 
     summary, records = run_sweep(
-        runs, args.seed, duration, values, workers=args.workers, progress=progress
+        runs, args.seed, duration, values, workers=args.workers, progress=progress,
+        oracle=args.oracle,
     )
     bar.done()
     print(format_tables(summary, records))
@@ -321,6 +322,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulated seconds per run (default 20; " "--quick: 12)",
     )
     sp.add_argument("--quick", action="store_true", help="6 short runs (a few minutes)")
+    sp.add_argument(
+        "--oracle",
+        action="store_true",
+        help="also move each cell's grasps straight to their goal (simulation truth) and report "
+        "which goals grasp positions alone can reach (twice the time)",
+    )
     sp.add_argument("--workers", type=int, default=2, help="processes running cells in parallel")
     sp.add_argument("--json")
     sp.add_argument("--png")

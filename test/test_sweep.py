@@ -65,3 +65,40 @@ def test_sweep_cli_refuses_zero_runs(tmp_path):
         timeout=120,
     )
     assert proc.returncode == 2 and "--runs" in proc.stderr
+
+
+def test_oracle_moves_the_grasps_to_their_goal_and_reaches_a_reachable_goal():
+    """sheet_pull_right: the oracle ends on the goal grasp and the goal's surface (simulation)."""
+    from dataclasses import replace
+
+    from modal_servo.sim.loop import run_scenario
+    from modal_servo.sim.scenario import load_scenario
+
+    scenario = replace(load_scenario("sheet_pull_right"), duration=4.0)
+    result = run_scenario(scenario, {"safety.max_linear_speed": 0.03}, controller="oracle")
+    h = result.history
+    assert h["e_d_mm"][0] > 10.0 and h["e_d_mm"][-1] < 0.1
+    assert max(h["speed"]) <= 0.03 + 1e-12
+    assert h["true_cd_mm"][-1] < 0.1 * h["true_cd_mm"][0]
+
+
+def test_summary_counts_reachable_goals_only_when_the_oracle_ran():
+    def record(success, reachable=None):
+        r = {
+            "success": success,
+            "tail_cd_mm": 1.0 if success else 5.0,
+            "runaway": False,
+            "gated_fraction": 0.0,
+            "tail_median_speed_mm_s": 0.0,
+            "draw": {"points": 1},
+        }
+        if reachable is not None:
+            r["reachable"] = reachable
+        return r
+
+    plain = summarize([record(True), record(False)])
+    assert plain["reachable_runs"] is None and plain["success_rate_reachable"] is None
+    s = summarize([record(True, True), record(False, True), record(False, False)])
+    assert s["reachable_runs"] == 2
+    assert s["success_rate_reachable"] == 0.5
+    assert s["success_rate"] == 1 / 3

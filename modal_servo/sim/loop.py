@@ -159,7 +159,8 @@ def run_scenario(
     """
     Run one scenario to its duration.
 
-    controller: 'modal' | 'modal_plain' | 'cartesian' | 'online_basis'.
+    controller: 'modal' | 'modal_plain' | 'cartesian' | 'online_basis' | 'oracle' (the grasps
+    moved straight to their goal positions, simulation truth: is the goal reachable at all?).
 
     progress: optional callable(fraction, history) called every tick.
     effects: the point stream, cloud latency and robot tracking of a real cell (default: none).
@@ -189,6 +190,10 @@ def run_scenario(
         from ..core.baselines.online_basis import OnlineBasisModal
 
         law = OnlineBasisModal(cell.object, cell.faces, goal.cloud_base, config.values)
+    elif controller == "oracle":
+        from .oracle import GraspOracle
+
+        law = GraspOracle(goal.grasp_positions, config.values["safety.max_linear_speed"])
     else:
         law = ShapeServo(config, graph or build_graph(config.graph))
         law.set_goal(goal.cloud_base)
@@ -205,6 +210,9 @@ def run_scenario(
         phase = ""  # the law's phase (controller.law = local_jacobian: probe, step, polish, done)
         if controller in ("cartesian", "online_basis"):
             twists, e_norm, z_norm, holding = law.step(pts, pix, ee)
+        elif controller == "oracle":
+            twists, holding = law.twists([g.position for g in cell.grippers]), ""
+            e_norm = z_norm = float("nan")
         else:
             if not law.started:
                 law.start(pts, ee, cell.camera.spec.position)

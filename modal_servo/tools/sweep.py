@@ -32,11 +32,12 @@ def plan_draws(runs: int, seed: int, duration: float) -> list[dict]:
     return [dict(draw_cell(rng, points[i], duration), run=int(j)) for j, i in enumerate(order)]
 
 
-def run_one(draw: dict, servo_values: dict) -> dict:
+def run_one(draw: dict, servo_values: dict, oracle: bool = False) -> dict:
     """
     One sweep run: the draw's cell with `servo_values`.
 
-    Returns the run's record (JSON-ready).
+    Returns the run's record (JSON-ready). oracle: also run the cell with the grasps moved straight
+    to their goal positions (sim/oracle.py) and record its tail CD: is the goal reachable at all?
     """
     from ..core.features import FeatureError
     from ..sim.fem import InversionError
@@ -63,7 +64,12 @@ def run_one(draw: dict, servo_values: dict) -> dict:
             return {"draw": draw, "error": f"{type(exc).__name__}: {exc}"}
     else:
         return {"draw": draw, "error": "goal not reachable without inverting the mesh"}
-    return dict(score_run(result), draw=draw, wall_seconds=time.perf_counter() - t0)
+    record = dict(score_run(result), draw=draw)
+    if oracle:
+        truth = score_run(run_scenario(scenario, values, controller="oracle", effects=effects))
+        record["oracle_tail_cd_mm"] = truth["tail_cd_mm"]
+        record["reachable"] = truth["success"]
+    return dict(record, wall_seconds=time.perf_counter() - t0)
 
 
 def score_run(result) -> dict:
@@ -106,6 +112,8 @@ def summarize(records: list[dict]) -> dict:
         sel = [r["success"] for r in ok if str(r["draw"]["points"]) == k]
         by_points[k] = float(np.mean(sel)) if sel else None
     winners = [r for r in ok if r["success"]]
+    oracle = bool(ok) and all("reachable" in r for r in ok)  # sweep --oracle
+    reachable = [r for r in ok if r["reachable"]] if oracle else None
     return {
         "runs": len(records),
         "success_rate": float(np.mean([r["success"] for r in ok])) if ok else 0.0,
@@ -118,6 +126,12 @@ def summarize(records: list[dict]) -> dict:
             float(np.median([r["tail_median_speed_mm_s"] for r in winners])) if winners else None
         ),
         "errors": len(records) - len(ok),
+        # with --oracle: the cells whose goal the grasp positions alone reach, and the success
+        # rate on those
+        "reachable_runs": None if reachable is None else len(reachable),
+        "success_rate_reachable": (
+            float(np.mean([r["success"] for r in reachable])) if reachable else None
+        ),
     }
 
 
@@ -154,7 +168,7 @@ def by_condition(records: list[dict]) -> list[tuple[str, str, int, float, float]
 def format_tables(summary: dict, records: list[dict]) -> str:
     lines = [
         "run  object  k  stream   lat  lag_ms  scale  stiff  tail_CD_mm  2mm_at_s  gated  "
-        "speed_mm_s  drift_mm  result"
+        "speed_mm_s  drift_mm  oracle_mm  result"
     ]
     for r in records:
         d = r["draw"]
@@ -168,7 +182,9 @@ def format_tables(summary: dict, records: list[dict]) -> str:
             f"{1e3 * d['robot_lag']:6.0f}  {d['scale']:5.2f}  {d['stiffness']:5.2f}  "
             f"{r['tail_cd_mm']:10.2f}  {t2:>8s}  {r['gated_fraction']:5.2f}  "
             f"{r['tail_median_speed_mm_s']:10.2f}  {r['tail_grasp_drift_mm']:8.2f}  "
+            f"{_num(r.get('oracle_tail_cd_mm')):>9s}  "
             f"{'ok' if r['success'] else 'FAIL'}{' RUNAWAY' if r['runaway'] else ''}"
+            f"{' UNREACHABLE' if r.get('reachable') is False else ''}"
         )
     lines.append("")
     lines.append("condition  value      runs  success  median_tail_CD_mm")
@@ -185,6 +201,12 @@ def format_tables(summary: dict, records: list[dict]) -> str:
         f"{100 * (s['gated_fraction_clean'] or 0):.1f}% of ticks; tail speed of successful runs "
         f"{_num(s['median_tail_speed_success_mm_s'])} mm/s"
     )
+    if s.get("reachable_runs") is not None:
+        lines.append(
+            f"oracle (grasps moved straight to their goal): {s['reachable_runs']} of "
+            f"{s['runs'] - s['errors']} goals reachable by grasp positions alone; success on "
+            f"those {_pct(s['success_rate_reachable'])}"
+        )
     return "\n".join(lines)
 
 
@@ -197,16 +219,26 @@ def _num(x):
 
 
 def _worker(job):
-    draw, values = job
-    return run_one(draw, values)
+    draw, values, oracle = job
+    return run_one(draw, values, oracle)
 
 
 def run_sweep(
-    runs: int, seed: int, duration: float, servo_values: dict, workers: int = 2, progress=None
+    runs: int,
+    seed: int,
+    duration: float,
+    servo_values: dict,
+    workers: int = 2,
+    progress=None,
+    oracle: bool = False,
 ) -> tuple[dict, list[dict]]:
-    """Run `runs` randomized cells (in `workers` processes); returns (summary, records by run)."""
+    """
+    Run `runs` randomized cells (in `workers` processes); returns (summary, records by run).
+
+    oracle: also run each cell with the grasps moved straight to their goal (twice the time).
+    """
     draws = plan_draws(runs, seed, duration)
-    jobs = [(d, servo_values) for d in draws]
+    jobs = [(d, servo_values, oracle) for d in draws]
     records = []
     if workers <= 1:
         for job in jobs:

@@ -87,6 +87,7 @@ def test_summary_counts_reachable_goals_only_when_the_oracle_ran():
         r = {
             "success": success,
             "tail_cd_mm": 1.0 if success else 5.0,
+            "tail_node_cd_mm": 3.0,
             "runaway": False,
             "gated_fraction": 0.0,
             "tail_median_speed_mm_s": 0.0,
@@ -102,3 +103,4 @@ def test_summary_counts_reachable_goals_only_when_the_oracle_ran():
     assert s["reachable_runs"] == 2
     assert s["success_rate_reachable"] == 0.5
     assert s["success_rate"] == 1 / 3
+    assert s["success_rate_node_cd"] == 0.0 and s["median_tail_node_cd_mm"] == 3.0

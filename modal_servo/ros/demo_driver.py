@@ -121,6 +121,7 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
     result = {  # the noise-free surface Chamfer distance first: the shape error that counts
         "final_true_cd_mm": float(last["true_cd_mm"]),
         "initial_true_cd_mm": float(metrics[0]["true_cd_mm"]),
+        "final_node_cd_mm": float(last.get("node_cd_mm", float("nan"))),
         "scenario": scenario.name,
         "converged": newest[0].converged,
         "final_cd_mm": float(last["mean_cd_mm"]),

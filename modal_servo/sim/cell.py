@@ -236,5 +236,5 @@ class SimulatedCell:
         return pts, pixels, kinds, rgb
 
     def surface_points(self) -> np.ndarray:
-        """Noise-free dense surface samples (vertices of the boundary faces), base frame."""
+        """Noise-free vertices of the boundary faces (n, 3), base frame."""
         return self.x[np.unique(self.faces)]

@@ -19,6 +19,7 @@ class RunHistory:
     z: list = field(default_factory=list)  # ||z||, filtered feature error
     cd_mm: list = field(default_factory=list)  # camera cloud's Chamfer distance to the goal
     true_cd_mm: list = field(default_factory=list)  # noise-free surface CD (simulation truth)
+    node_cd_mm: list = field(default_factory=list)  # nearest-vertex CD of the mesh nodes (truth)
     e_x: list = field(default_factory=list)  # mesh error (m^2, summed over nodes)
     mesh_rms_mm: list = field(default_factory=list)  # rms node distance to the goal mesh
     e_d_mm: list = field(default_factory=list)  # largest grasp distance to its goal position

@@ -15,6 +15,7 @@ from ..core.servo import ShapeServo
 from .effects import CellEffects, EffectsRuntime
 from .history import RunHistory
 from .scenario import Scenario, make_events
+from .surface_distance import SurfaceDistance
 
 
 @dataclass
@@ -68,13 +69,15 @@ class GroundTruth:
     """
     Metrics the simulation knows and a real cell does not.
 
-    Per-frame and per-pixel-mean Chamfer distance to the goal cloud, noise-free surface CD, mesh
-    error e_x, grasp error e_d.
+    Per-frame and per-pixel-mean Chamfer distance to the goal cloud, noise-free surface CD
+    (surface_distance.py) and the nearest-vertex CD of the mesh nodes, mesh error e_x, grasp
+    error e_d.
     """
 
     def __init__(self, cell, goal: Goal, mean_frames: int = 10):
         self.cell, self.goal, self.mean_frames = cell, goal, mean_frames
         self.goal_surface = goal.mesh_nodes[np.unique(cell.faces)]
+        self.surface = SurfaceDistance(cell.faces, goal.mesh_nodes)
         self.recent = []  # last observations (points camera frame, pixels)
 
     def frame(self, pts_cam: np.ndarray, pixels: np.ndarray) -> dict:
@@ -85,7 +88,8 @@ class GroundTruth:
         return {
             "cd_mm": 1e3
             * chamfer_distance(transform_points(cell.camera_to_base, pts_cam), goal.cloud_base),
-            "true_cd_mm": 1e3 * chamfer_distance(cell.surface_points(), self.goal_surface),
+            "true_cd_mm": 1e3 * self.surface.chamfer(cell.x),
+            "node_cd_mm": 1e3 * chamfer_distance(cell.surface_points(), self.goal_surface),
             "e_x": e_x,
             "mesh_rms_mm": 1e3 * np.sqrt(e_x / len(cell.x)),
             "e_d_mm": 1e3 * float(np.linalg.norm(grasp - goal.grasp_positions)),
@@ -128,6 +132,7 @@ class RunResult:
         return {  # the noise-free surface Chamfer distance first: the shape error that counts
             "final_true_cd_mm": self.final("true_cd_mm"),
             "initial_true_cd_mm": float(h["true_cd_mm"][0]) if h["true_cd_mm"] else float("nan"),
+            "final_node_cd_mm": self.final("node_cd_mm"),
             "scenario": self.scenario,
             "controller": self.controller,
             "converged": self.converged,

@@ -87,10 +87,13 @@ def score_run(result) -> dict:
     speed = np.asarray(h["speed"])
     i_tail = np.flatnonzero(tail)[0]
     tail_cd = float(np.median(cd[tail]))
+    node_cd = np.asarray(h["node_cd_mm"])
     return {
         "success": bool(tail_cd <= SUCCESS_CD_MM),
         "tail_cd_mm": tail_cd,
         "initial_cd_mm": float(cd[0]),
+        # nearest-vertex CD of the mesh nodes: also counts material sliding along the surface
+        "tail_node_cd_mm": float(np.median(node_cd[tail])),
         "time_to_2mm_s": float(t[below[0]]) if len(below) else None,
         "runaway": bool(excess > RUNAWAY_MM),
         "max_excess_distance_mm": float(excess),
@@ -121,6 +124,14 @@ def summarize(records: list[dict]) -> dict:
         "runaways": int(sum(r["runaway"] for r in ok)),
         "p90_tail_cd_mm": float(np.percentile([r["tail_cd_mm"] for r in ok], 90)) if ok else None,
         "median_tail_cd_mm": float(np.median([r["tail_cd_mm"] for r in ok])) if ok else None,
+        "median_tail_node_cd_mm": (
+            float(np.median([r["tail_node_cd_mm"] for r in ok])) if ok else None
+        ),
+        # success judged on the nearest-vertex CD of the nodes instead (the metric before
+        # session 11)
+        "success_rate_node_cd": (
+            float(np.mean([r["tail_node_cd_mm"] <= SUCCESS_CD_MM for r in ok])) if ok else None
+        ),
         "gated_fraction_clean": float(np.mean([r["gated_fraction"] for r in ok])) if ok else None,
         "median_tail_speed_success_mm_s": (
             float(np.median([r["tail_median_speed_mm_s"] for r in winners])) if winners else None

@@ -104,7 +104,7 @@ def _print_summary(s: dict):
     )
     print(
         f"  noise-free surface Chamfer distance {s['initial_true_cd_mm']:.2f} -> "
-        f"{s['final_true_cd_mm']:.2f} mm; "
+        f"{s['final_true_cd_mm']:.2f} mm (mesh nodes {s['final_node_cd_mm']:.2f} mm); "
         f"camera cloud's {s['initial_cd_mm']:.2f} -> {s['final_cd_mm']:.2f} mm (per frame "
         f"{s['final_frame_cd_mm']:.2f} mm)"
     )

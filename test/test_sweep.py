@@ -28,7 +28,8 @@ def test_quick_sweep_on_the_shipped_defaults_does_not_regress(quick):
     assert summary["runaways"] == 0
     assert summary["success_rate"] >= 0.75
     assert summary["gated_fraction_clean"] < 0.05
-    assert summary["median_tail_cd_mm"] < 2.5  # measured 1.46 mm (region means; 1.66 mm modal)
+    # measured 0.53 mm (exact surface distances; the mesh nodes' nearest-vertex CD: 1.21 mm)
+    assert summary["median_tail_cd_mm"] < 1.0
 
 
 def test_sweep_records_and_summary_have_the_documented_fields(quick):

@@ -135,7 +135,9 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
     )
     print(
         f"  noise-free surface Chamfer distance {result['initial_true_cd_mm']:.2f} -> "
-        f"{result['final_true_cd_mm']:.2f} mm; grasp error {result['final_grasp_error_mm']:.2f} mm"
+        f"{result['final_true_cd_mm']:.2f} mm (mesh nodes' nearest-vertex CD "
+        f"{result['final_node_cd_mm']:.2f} mm); "
+        f"grasp error {result['final_grasp_error_mm']:.2f} mm"
     )
     print(
         f"  camera cloud's Chamfer distance {result['initial_cd_mm']:.2f} -> "

@@ -212,6 +212,11 @@ def format_tables(summary: dict, records: list[dict]) -> str:
         f"{100 * (s['gated_fraction_clean'] or 0):.1f}% of ticks; tail speed of successful runs "
         f"{_num(s['median_tail_speed_success_mm_s'])} mm/s"
     )
+    lines.append(
+        f"by the mesh nodes' nearest-vertex CD instead (it also counts material sliding inside "
+        f"the surface): success {_pct(s['success_rate_node_cd'])}, median tail "
+        f"{_num(s['median_tail_node_cd_mm'])} mm"
+    )
     if s.get("reachable_runs") is not None:
         lines.append(
             f"oracle (grasps moved straight to their goal): {s['reachable_runs']} of "

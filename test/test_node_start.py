@@ -131,9 +131,8 @@ def test_start_keeps_ticking_zero_twists_and_answers_when_running(cell):
     assert servo.session.servo.started
     during = [t for t, _ in twists if t0 <= t <= t1]
     assert len(during) >= 0.8 * SLOW_START_S * RATE, "the ticks stopped while the servo started"
-    assert (
-        max(np.diff([t0] + during + [t1])) < SLOW_START_S / 3
-    )  # a blocked executor: one 1.5 s gap
+    # a blocked executor leaves one 1.5 s gap; a loaded 2-core machine has shown 0.6 s once
+    assert max(np.diff([t0] + during + [t1])) < 2 * SLOW_START_S / 3
     assert all(
         v == 0.0 for t, v in twists if t < t0 + SLOW_START_S
     )  # (a tick may commit it before the answer)

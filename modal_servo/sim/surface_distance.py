@@ -12,7 +12,6 @@ changes it only where the outline changes. The nearest-vertex distance between t
 from __future__ import annotations
 
 import numpy as np
-import open3d as o3d
 
 # barycentric coordinates of the samples in each triangle: Strang and Fix's three-point rule
 # (exact to degree 2, equal positive weights)
@@ -21,6 +20,8 @@ SAMPLE_WEIGHTS = np.full(3, 1 / 3)
 
 
 def _scene(nodes: np.ndarray, faces: np.ndarray):
+    import open3d as o3d  # imported where used, as camera.py does (0.6 s to import)
+
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
         o3d.core.Tensor(np.asarray(nodes, np.float32)), o3d.core.Tensor(faces.astype(np.uint32))
@@ -33,9 +34,9 @@ class SurfaceDistance:
 
     def __init__(self, faces: np.ndarray, goal_nodes: np.ndarray):
         self.faces = np.asarray(faces)
-        self.goal_nodes = np.asarray(goal_nodes, float)
-        self.goal_scene = _scene(self.goal_nodes, self.faces)
-        self.goal_samples, self.goal_weights = self._samples(self.goal_nodes)
+        goal_nodes = np.asarray(goal_nodes, float)
+        self.goal_scene = _scene(goal_nodes, self.faces)
+        self.goal_samples, self.goal_weights = self._samples(goal_nodes)
 
     def _samples(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(3F, 3) sample points and (3F,) weights summing to 1 (area x quadrature weight)."""
@@ -47,6 +48,8 @@ class SurfaceDistance:
 
     def chamfer(self, nodes: np.ndarray) -> float:
         """Surface Chamfer distance (m) of the pose `nodes` (N, 3) to the goal pose."""
+        import open3d as o3d
+
         nodes = np.asarray(nodes, float)
         points, weights = self._samples(nodes)
         to_goal = self.goal_scene.compute_distance(o3d.core.Tensor(points.astype(np.float32)))

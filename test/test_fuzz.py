@@ -51,6 +51,7 @@ def node():
     p = PoseStamped()
     p.header.frame_id, p.pose.position.x, p.pose.orientation.w = "base_link", 0.03, 1.0
     n._on_pose(p)
+    n.refresh_pose = lambda: n._on_pose(p)  # a slow machine may take > pose_timeout to get here
     n._on_points(encode_xyz(sheet(rng), "camera"))
     assert n.session.launch_start(*n._times()) == ""
     n.session.start_job.future.result()
@@ -124,6 +125,7 @@ def test_hostile_clouds_never_raise_and_never_reach_the_servo_when_rejected(node
         said = node.warnings[-1]
         assert (problem and problem in said) or "frame_id" in said
     node.published.clear()
+    node.refresh_pose()
     node._control()  # a tick on whatever is stored: never raises, command bounded
     (v,) = node.published
     assert np.isfinite(v).all()
@@ -151,6 +153,7 @@ def test_absurd_coordinates_give_a_zero_twist_and_say_why(node, scale, n, seed, 
         pts = np.vstack([sheet(rng), far])
     node._on_points(encode_xyz(pts, "camera"))
     node.published.clear()
+    node.refresh_pose()
     node._control()
     (v,) = node.published
     assert not v.any()

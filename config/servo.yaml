@@ -39,7 +39,7 @@ modal_servo:
       time_constant: 0.1
       noise_threshold: 1.0
       converge_noise: 1.5
-      regions: 24
+      regions: 8
       region_time_constant: 0.15
       modal_term: never
       converge_rel_tol: 0.1

@@ -143,8 +143,7 @@ def test_gate_holds_still_through_artifacts(name, start, end):
     Hold still through occluding cards and background leaks with the gate (the default).
 
     The grasp moves at most 3 mm while the card covers half of the sheet or background points
-    leak in. With the gate off the artifact drives the loop: the shipped one 2.7 mm (the leak; 4.3
-    mm with 8 regions) to 11.7 mm (the card), the paper's 60-64 mm.
+    leak in; the paper's loop (gate off) follows the artifact.
     """
     h = run(name).history
     t = np.asarray(h["t"])
@@ -158,7 +157,7 @@ def test_gate_holds_still_through_artifacts(name, start, end):
     off = run_scenario(sc, {"gate.enabled": False}).history
     g_off = np.asarray(off["grasp"])
     moved_off = np.linalg.norm(g_off[during[: len(g_off)]] - g_off[i0], axis=1).max()
-    assert moved_off > 0.002  # the artifact does drive the ungated loop
+    assert moved_off > 0.003  # the artifact does drive the ungated loop
 
 
 @pytest.mark.parametrize("name", CARDS)

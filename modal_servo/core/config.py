@@ -120,7 +120,7 @@ PARAMETERS = [
     Param("controller.converge_noise", CALIBRATION.converge_noise, "calibrated law: converged "
           "when rho, averaged over 1 s, stays below this for controller.converge_ticks ticks", 0.1,
           1e6, runtime=False),
-    Param("controller.regions", 24, "calibrated law: > 0 also servos the means of this many "
+    Param("controller.regions", 8, "calibrated law: > 0 also servos the means of this many "
           "regions of the goal cloud (k-means), each manipulation point moving against the error "
           "of the regions near it (regions.py); 0: the modal features only, as the paper", 0, 200,
           runtime=False),

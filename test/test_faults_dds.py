@@ -104,13 +104,27 @@ def start(node, executor, attempts=3):
     return response
 
 
-def call(node, executor, name, timeout=30.0):
-    client = node.create_client(Trigger, name)
-    assert spin_until(executor, client.service_is_ready, timeout), f"{name} not available"
-    future = client.call_async(Trigger.Request())
-    assert spin_until(executor, future.done, timeout)
-    node.destroy_client(client)
-    return future.result()
+def call(node, executor, name, timeout=30.0, attempt=5.0):
+    """
+    Call a Trigger service; send it again, from a new client, when no answer came in `attempt` s.
+
+    After a SIGKILL the dead server stays discovered until its lease runs out, so a new client can
+    be "ready" with only the dead server matched, and its request is then never answered. The
+    services called here are idempotent, so a second request is safe.
+    """
+    end = time.monotonic() + timeout
+    while True:
+        client = node.create_client(Trigger, name)
+        try:
+            assert spin_until(
+                executor, client.service_is_ready, max(0.0, end - time.monotonic())
+            ), f"{name} not available"
+            future = client.call_async(Trigger.Request())
+            if spin_until(executor, future.done, min(attempt, max(0.0, end - time.monotonic()))):
+                return future.result()
+            assert time.monotonic() < end, f"{name}: no answer in {timeout:.0f} s"
+        finally:
+            node.destroy_client(client)
 
 
 def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):

@@ -42,6 +42,7 @@ modal_servo:
       regions: 8
       region_time_constant: 0.15
       modal_term: never
+      stall_travel: 0.01
       converge_rel_tol: 0.1
       converge_speed: 0.05
       converge_ticks: 15

@@ -77,3 +77,35 @@ def test_calibrated_law_reaches_the_goal_then_holds_still_at_the_noise_floor():
     rng = np.random.default_rng(1)  # the same loop without the noise factor: driven by the noise
     speeds, _, _ = closed_loop(rng, noise_threshold=0.0)
     assert np.median(speeds[-150:]) > 1e-4
+
+
+def test_motion_that_does_not_lower_the_error_is_a_stall_and_a_new_error_resumes():
+    """The features are blind to x, the model is not: the law pushes along x and nothing moves."""
+    rng = np.random.default_rng(2)
+    H, A, J = plant(rng)
+    J[:, 0] = 0.0
+    u = (H / A)[0]  # the features the model says x moves
+    seen = np.linalg.svd(J)[0][:, :2]  # what y and z do move
+    unreachable = u - seen @ (seen.T @ u)
+    s_star = J @ rng.normal(0, 0.01, 3 * K) - 2e-3 * unreachable / np.linalg.norm(unreachable)
+    runaway = {}
+    for stall_travel in (0.0, 0.01):
+        ctl = law(H, A, s_star, stall_travel=stall_travel)
+        r, held = np.zeros(3 * K), False
+        for _ in range(450):
+            st = ctl.step(J @ r + rng.normal(0, 2e-4, M), adapt=not held, grasp=r)
+            held = held or st.stalled  # ShapeServo holds from the first stall
+            r = r + (0.0 if held else st.v / 15.0)
+        assert not st.converged
+        assert held == (stall_travel > 0)
+        runaway[stall_travel] = abs(r[0])
+    assert runaway[0.0] > 0.05  # without the rule the blind axis runs away
+    assert runaway[0.01] < 0.5 * runaway[0.0]
+    # held one tick (at most 20 mm/s) after going stall_travel without a 10 % fall
+    assert np.linalg.norm(r - ctl.plateau_grasp) < 0.01 + 0.02 / 15
+    assert not ctl.disturbed(2.0, stalled=True)
+    for _ in range(30):  # the object is pushed: the error grows far beyond the plateau
+        ctl.step(J @ (r + 0.03) + rng.normal(0, 2e-4, M), adapt=False, grasp=r)
+    assert ctl.disturbed(2.0, stalled=True)
+    ctl.resume()
+    assert not ctl.step(J @ r, adapt=False, grasp=r).stalled

@@ -1,4 +1,4 @@
-"""ShapeServo (the whole servo step without ROS): thinning of large clouds."""
+"""ShapeServo (the whole servo step without ROS): thinning of large clouds, holds."""
 
 import numpy as np
 import pytest
@@ -92,3 +92,38 @@ def test_a_prepared_start_changes_nothing_until_committed_and_follows_a_new_goal
     np.testing.assert_allclose(
         servo.controller.s_star[m:], servo.regions.means(other_g).ravel(), atol=1e-12
     )
+
+
+@pytest.mark.parametrize("stall_travel", [0.0, 0.01])
+def test_moving_without_progress_stalls_and_a_push_servos_again(stall_travel):
+    """The cloud never follows the arm: it stops stall_travel on and says why, until disturbed."""
+    from clouds import sheet
+
+    rng = np.random.default_rng(6)
+    servo = ShapeServo(
+        ServoConfig.from_values(
+            {"graph.fit": False, "gate.enabled": False, "controller.stall_travel": stall_travel,
+             "safety.max_travel": 0.0}
+        )
+    )
+    servo.set_goal(sheet(rng, bump=0.01))
+    ee = np.eye(4)[None].copy()
+    servo.start(sheet(rng), ee, np.array([0.0, 0.0, 0.3]))
+    holds, moved = [], []
+    for tick in range(150):
+        out = servo.step(sheet(rng), ee)
+        holds.append(out.holding)
+        ee[0, :3, 3] += out.twists[0, :3] / 15.0
+        moved.append(float(np.linalg.norm(ee[0, :3, 3])))
+    stalled = [h.startswith("stalled") for h in holds]
+    if not stall_travel:
+        assert not any(stalled) and moved[-1] > 0.05  # it runs on at the speed cap
+        return
+    first = stalled.index(True)
+    assert "controller.stall_travel" in holds[first]
+    assert all(stalled[first:])  # and holds from then on
+    assert 0.01 < moved[first] < 0.01 + 2 * 2.5 * 0.02  # 2 s at most past the plateau
+    assert moved[-1] == moved[first]
+    for _ in range(30):  # the object is lifted 3 cm: a new error, far beyond the plateau's
+        out = servo.step(sheet(rng) + [0.0, 0.0, 0.03], ee)
+    assert not out.holding.startswith("stalled") and np.abs(out.twists).max() > 0

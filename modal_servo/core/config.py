@@ -130,6 +130,11 @@ PARAMETERS = [
           "controller.regions: 'always' servo the modal features too, 'after_regions' only while "
           "the region means are at their noise floor, 'never': region means only",
           choices=("always", "after_regions", "never"), runtime=False),
+    Param("controller.stall_travel", CALIBRATION.stall_travel, "calibrated law: hold still, as "
+          "when converged, once a manipulation point has moved this far (m) since rho (averaged "
+          "over 1 s) last fell by 10 %, and 2 s have passed since: the law is moving without "
+          "progress; servo again when rho grows controller.resume_factor^2 times; 0: never", 0.0,
+          10.0, runtime=False),
     Param("controller.converge_rel_tol", 0.1, "converged when ||z|| < this x ||e_s(t0)|| ...", 0.0,
           1.0),
     Param("controller.converge_speed", 0.05, "... and the unsaturated command speed < this (m/s) "
@@ -376,6 +381,7 @@ class ServoConfig:
                 converge_noise=v["controller.converge_noise"],
                 region_time_constant=v["controller.region_time_constant"],
                 modal_term=v["controller.modal_term"],
+                stall_travel=v["controller.stall_travel"],
             )
         return cls(
             graph,

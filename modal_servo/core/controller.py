@@ -22,7 +22,11 @@ changes what a user's cell needs:
   the m modal features in s (and count in rho), and every manipulation point moves against the
   weighted mean error of the regions near it at 1 / region_time_constant, scaled by the same
   noise factor. The modal term then runs always, never, or only while the regions' own rho,
-  averaged, is at most converge_noise (off again above twice that): modal_term.
+  averaged, is at most converge_noise (off again above twice that): modal_term;
+- with stall_travel > 0, a law moving without progress stops: once a manipulation point is
+  stall_travel from where it was when rho, averaged, last fell by 10 % (and 2 average_times have
+  passed since), the state says `stalled`, ShapeServo holds still as when converged, and servoes
+  again when rho grows beyond resume_factor^2 x that plateau.
 """
 
 from __future__ import annotations
@@ -88,6 +92,7 @@ class LoopCalibration:
     modal_term: str = (
         "never"  # with regions: 'always', 'after_regions' (once they settle) or 'never'
     )
+    stall_travel: float = 0.01  # m: stop once a point moved this far since rho fell 10 % (0: off)
 
     def __post_init__(self):
         if not (np.isfinite(self.time_constant) and self.time_constant > 0):
@@ -106,6 +111,7 @@ class ControllerState:
     v: np.ndarray  # (3k,) or (6k,) applied command (graph frame)
     saturation: float = 1.0  # factor applied to the raw command (1: not saturated)
     converged: bool = False
+    stalled: bool = False  # calibrated law: moved stall_travel since rho last fell 10 %
     # calibrated law: mean((z / sigma_z)^2), 1 at the noise floor
     noise_ratio: float = float("nan")
     phase: Phase = Phase.PAPER  # controller.law = local_jacobian moves through the phases
@@ -224,6 +230,9 @@ class AdaptiveRobustController:
         self.modal_on = (
             False  # modal_term = after_regions: the modal term is on (the regions have settled)
         )
+        self.plateau = float("nan")  # calibrated: rho averaged, when it last fell 10 %
+        self.plateau_grasp = None  # (3k,) the manipulation points then, graph frame (m)
+        self.plateau_ticks = 0  # ticks since then
 
     def set_goal(self, s_star: np.ndarray):
         self.s_star = np.asarray(s_star, dtype=float).copy()
@@ -249,20 +258,43 @@ class AdaptiveRobustController:
             * max(self.fastest_rate, 1e-300)
         )
 
-    def disturbed(self, resume_factor: float) -> bool:
+    def disturbed(self, resume_factor: float, stalled: bool = False) -> bool:
         """
-        Tell whether, after convergence, the error has grown enough to servo again.
+        Tell whether, after convergence (or a stall), the error has grown enough to servo again.
 
         Paper: ||z|| beyond resume_factor x the convergence threshold; calibrated: rho averaged
-        over average_time beyond resume_factor^2 x converge_noise.
+        over average_time beyond resume_factor^2 x converge_noise (x the plateau's rho).
         """
         if self.calibration is not None and np.isfinite(self.average_ratio):
-            return self.average_ratio > resume_factor**2 * self.calibration.converge_noise
+            level = self.plateau if stalled else self.calibration.converge_noise
+            return self.average_ratio > resume_factor**2 * level
         return float(np.linalg.norm(self.z)) > resume_factor * self.resume_threshold()
 
     def resume(self):
-        """Servo again after convergence (a disturbance)."""
+        """Servo again after convergence or a stall (a disturbance)."""
         self.convergence.reset()
+        self.plateau, self.plateau_grasp, self.plateau_ticks = float("nan"), None, 0
+
+    def _stalled(self, grasp: np.ndarray | None) -> bool:
+        """
+        Calibrated law: whether a manipulation point has moved stall_travel since rho fell 10 %.
+
+        Not before twice average_time since then, for the average to show what the motion did.
+        grasp: (3k,) manipulation points, graph frame (m); None: no stall can be told.
+        """
+        if not (
+            self.calibration.stall_travel > 0
+            and grasp is not None
+            and np.isfinite(self.average_ratio)
+        ):
+            return False
+        self.plateau_ticks += 1
+        if not self.average_ratio >= 0.9 * self.plateau:  # also the first finite value
+            self.plateau, self.plateau_grasp = self.average_ratio, np.array(grasp, float)
+            self.plateau_ticks = 0
+        travel = np.linalg.norm((grasp - self.plateau_grasp).reshape(-1, 3), axis=1).max()
+        waited = self.plateau_ticks * self.dt >= 2 * self.calibration.average_time
+        return bool(waited and travel > self.calibration.stall_travel)
 
     def predicted_rate(self, v: np.ndarray) -> np.ndarray:
         """(m,) feature rate the law's model predicts for the command v: W H^T v."""
@@ -297,7 +329,8 @@ class AdaptiveRobustController:
         """
         One control tick with features s (m,); returns the state with the applied command v.
 
-        grasp: (3k,) manipulation points in the graph frame, unused by the paper's law.
+        grasp: (3k,) manipulation points in the graph frame, m (controller.stall_travel); unused
+        by the paper's law.
         """
         s = np.asarray(s, dtype=float)
         e = s - self.s_star
@@ -340,12 +373,14 @@ class AdaptiveRobustController:
                 self.theta - self.dt / g.gamma * Y * e_modal, g.theta_min, g.theta_max
             )
         speed = float(np.linalg.norm(v_raw.reshape(-1, self.rows_per_point)[:, :3], axis=1).max())
+        stalled = False
         if self.calibration is None:
             converged = self.convergence.update(float(np.linalg.norm(self.z)), self.e0_norm, speed)
         else:
             converged = self.convergence.count(
                 self.average_ratio <= self.calibration.converge_noise
             )
+            stalled = self._stalled(grasp)
         self.state = ControllerState(
             s,
             self.s_star,
@@ -355,6 +390,7 @@ class AdaptiveRobustController:
             v,
             factor,
             converged,
+            stalled,
             self.noise_ratio,
         )
         return self.state

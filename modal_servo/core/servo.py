@@ -56,7 +56,7 @@ class ShapeServo:
         self.goal_points: np.ndarray | None = None  # (l*, 3) base frame
         self.base_to_graph: np.ndarray | None = None
         self.graph_to_base: np.ndarray | None = None
-        self.converged = False
+        self.converged = self.stalled = False
         self.gate = MeasurementGate(config.gate, config.rate_hz)
         self._last_v = None  # (3k,) or (6k,) graph-frame command actually sent last tick
         self.travel_origin = (
@@ -91,7 +91,7 @@ class ShapeServo:
             self.controller.set_goal(
                 servoed(self.extractor.features(goal_g), goal_g, self.regions)
             )
-            self.converged = False
+            self.converged = self.stalled = False
 
     def manipulation_points(self, ee_poses: np.ndarray) -> np.ndarray:
         """(k, 3) base frame: each end-effector pose applied to its grasp offset."""
@@ -215,7 +215,7 @@ class ShapeServo:
         self.graph_to_base, self.base_to_graph = plan.graph_to_base, plan.base_to_graph
         self.extractor, self.controller = plan.extractor, plan.controller
         self.regions, self.grasp0 = plan.regions, plan.grasp0
-        self.converged = False
+        self.converged = self.stalled = False
         self.gate.reset()
         self._last_v = np.zeros(plan.controller.H.shape[0])
         self.travel_origin = None
@@ -234,7 +234,7 @@ class ShapeServo:
     def stop(self):
         self.controller = None
         self.extractor = None
-        self.converged = False
+        self.converged = self.stalled = False
 
     def make_regions(self, goal_graph_frame: np.ndarray) -> RegionMeans:
         """controller.regions goal regions of a goal cloud (graph frame)."""
@@ -314,7 +314,9 @@ class ShapeServo:
         grasp_g = transform_points(self.base_to_graph, r).ravel()
         state = self.controller.step(
             servoed(result, finite, self.regions),
-            adapt=adapt and not (outside or too_far) and not (self.converged and stop_when_done),
+            adapt=adapt
+            and not (outside or too_far)
+            and not ((self.converged or self.stalled) and stop_when_done),
             grasp=grasp_g,
         )
         if outside:
@@ -327,11 +329,19 @@ class ShapeServo:
         if stop_when_done:
             if state.converged:
                 self.converged = True
-            elif self.converged and ctl.disturbed(v["controller.resume_factor"]):
-                self.converged = False  # disturbed after convergence: servo again
+            elif state.stalled and not self.converged:
+                self.stalled = True
+            if (self.converged or self.stalled) and ctl.disturbed(
+                v["controller.resume_factor"], stalled=not self.converged
+            ):
+                self.converged = self.stalled = False  # disturbed: servo again
                 ctl.resume()
             if self.converged:
                 return self.hold_still(k, Holding(Hold.CONVERGED), state, result.points_used)
+            if self.stalled:
+                why = Holding(Hold.STALLED, "moved controller.stall_travel = "
+                              f"{v['controller.stall_travel']} m and the error did not fall 10 %")
+                return self.hold_still(k, why, state, result.points_used)
         per_point = state.v.reshape(k, rows)
         R = self.graph_to_base[:3, :3]
         lin = per_point[:, :3] @ R.T

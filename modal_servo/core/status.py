@@ -33,6 +33,7 @@ class Hold(str, Enum):
     WORKSPACE = "manipulation point outside safety.workspace bounds"
     TRAVEL = "travel limit"
     CONVERGED = "converged"
+    STALLED = "stalled"
     NON_FINITE = "non-finite command suppressed"
     OTHER = "held"  # a text of no known kind (read from an older bag)
 
@@ -88,6 +89,7 @@ class Mode(str, Enum):
     IDLE = "idle"
     RUNNING = "running"
     CONVERGED = "converged"
+    STALLED = "stalled"
 
 
 @dataclass

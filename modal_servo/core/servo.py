@@ -56,7 +56,7 @@ class ShapeServo:
         self.goal_points: np.ndarray | None = None  # (l*, 3) base frame
         self.base_to_graph: np.ndarray | None = None
         self.graph_to_base: np.ndarray | None = None
-        self.converged = self.stalled = False
+        self.converged = self.stalled = False  # holding as converged, or as stalled
         self.gate = MeasurementGate(config.gate, config.rate_hz)
         self._last_v = None  # (3k,) or (6k,) graph-frame command actually sent last tick
         self.travel_origin = (

@@ -104,7 +104,7 @@ def start(node, executor, attempts=3):
     return response
 
 
-def call(node, executor, name, timeout=30.0, attempt=5.0):
+def call(node, executor, name, tries=6, attempt=5.0):
     """
     Call a Trigger service; send it again, from a new client, when no answer came in `attempt` s.
 
@@ -112,19 +112,17 @@ def call(node, executor, name, timeout=30.0, attempt=5.0):
     be "ready" with only the dead server matched, and its request is then never answered. The
     services called here are idempotent, so a second request is safe.
     """
-    end = time.monotonic() + timeout
-    while True:
+    for _ in range(tries):
         client = node.create_client(Trigger, name)
         try:
-            assert spin_until(
-                executor, client.service_is_ready, max(0.0, end - time.monotonic())
-            ), f"{name} not available"
+            if not spin_until(executor, client.service_is_ready, attempt):
+                continue
             future = client.call_async(Trigger.Request())
-            if spin_until(executor, future.done, min(attempt, max(0.0, end - time.monotonic()))):
+            if spin_until(executor, future.done, attempt):
                 return future.result()
-            assert time.monotonic() < end, f"{name}: no answer in {timeout:.0f} s"
         finally:
             node.destroy_client(client)
+    pytest.fail(f"{name}: not answered in {tries} tries")
 
 
 def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):

@@ -40,6 +40,7 @@ modal_servo:
       noise_threshold: 1.0
       converge_noise: 1.5
       regions: 8
+      residual_share: 0.5
       region_time_constant: 0.15
       modal_term: never
       stall_travel: 0.01

@@ -85,12 +85,12 @@ def test_a_prepared_start_changes_nothing_until_committed_and_follows_a_new_goal
     servo.set_goal(other)  # a goal that arrives while the start is being prepared
     servo.commit_start(plan)
     assert servo.started
-    m = servo.graph.num_modes  # s_star: the modal features, then the region means of the new goal
+    m = servo.graph.num_modes  # s_star: modal features, then the new goal's position features
     np.testing.assert_allclose(servo.controller.s_star[:m], servo.features(other), atol=1e-12)
     assert np.linalg.norm(servo.features(other) - servo.features(goal)) > 0
     other_g = transform_points(servo.base_to_graph, servo.goal_points)
     np.testing.assert_allclose(
-        servo.controller.s_star[m:], servo.regions.means(other_g).ravel(), atol=1e-12
+        servo.controller.s_star[m:], servo.positions.values(other_g), atol=1e-12
     )
 
 

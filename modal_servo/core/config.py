@@ -124,6 +124,11 @@ PARAMETERS = [
           "regions of the goal cloud (k-means), each manipulation point moving against the error "
           "of the regions near it (regions.py); 0: the modal features only, as the paper", 0, 200,
           runtime=False),
+    Param("controller.residual_share", 0.5, "calibrated law with controller.regions: share of "
+          "each manipulation point's position command that comes from its surface residual "
+          "(the seen surface's offset from the goal's along the goal's normals, near the point; "
+          "surface_residuals.py), the rest from the region means; 0: region means only",
+          0.0, 1.0, runtime=False),
     Param("controller.region_time_constant", CALIBRATION.region_time_constant, "calibrated law: "
           "time constant (s) of the region-mean term", 0.05, 600.0, runtime=False),
     Param("controller.modal_term", CALIBRATION.modal_term, "calibrated law with "

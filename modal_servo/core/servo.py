@@ -20,7 +20,7 @@ from .frames import graph_pose_end_effector, graph_pose_moments, invert, transfo
 from .gate import MeasurementGate
 from .graph import ModalGraph, build_graph
 from .local_jacobian import LocalJacobianController
-from .regions import RegionMeans
+from .position_features import PositionFeatures
 from .status import MOVING, Hold, Holding
 
 
@@ -43,7 +43,7 @@ class StartPlan:
     extractor: FeatureExtractor
     controller: AdaptiveRobustController
     goal_points: np.ndarray  # (l*, 3) the goal s* was computed from, base frame
-    regions: RegionMeans | None  # goal regions (graph frame) when controller.regions > 0
+    positions: PositionFeatures | None  # graph frame, when controller.regions > 0
     grasp0: np.ndarray  # (k, 3) graph frame, the manipulation points at start
 
 
@@ -65,9 +65,7 @@ class ShapeServo:
         self.stride = (
             1  # index stride thinning clouds to about features.max_points, fixed at start
         )
-        self.regions: RegionMeans | None = (
-            None  # goal regions, graph frame (controller.regions > 0)
-        )
+        self.positions: PositionFeatures | None = None  # graph frame (controller.regions > 0)
         self.grasp0 = None  # (k, 3) graph frame, the manipulation points at start
 
     def _stride_for(self, count: int) -> int:
@@ -85,11 +83,11 @@ class ShapeServo:
         self.goal_points = pts[:: self._stride_for(len(pts))]
         if self.started:  # new goal while running: re-target without re-initialising the graph
             goal_g = transform_points(self.base_to_graph, self.goal_points)
-            if self.regions is not None:
-                self.regions = self.make_regions(goal_g)
-                self.controller.region_weights = self.regions.weights(self.grasp0)
+            if self.positions is not None:
+                self.positions = self.make_positions(goal_g, self.grasp0)
+                self.controller.region_weights = self.positions.weights
             self.controller.set_goal(
-                servoed(self.extractor.features(goal_g), goal_g, self.regions)
+                servoed(self.extractor.features(goal_g), goal_g, self.positions)
             )
             self.converged = self.stalled = False
 
@@ -165,13 +163,13 @@ class ShapeServo:
         ex.initialize(pts_g)
         goal_g = transform_points(base_to_graph, goal)
         grasp_g = transform_points(base_to_graph, self.manipulation_points(ee_poses))
-        # region means need the calibrated law (config.calibration is set for it alone)
-        regions = (
-            self.make_regions(goal_g)
+        # position features need the calibrated law (config.calibration is set for it alone)
+        positions = (
+            self.make_positions(goal_g, grasp_g)
             if v["controller.regions"] and config.calibration is not None
             else None
         )
-        s_star = servoed(ex.features(goal_g), goal_g, regions)
+        s_star = servoed(ex.features(goal_g), goal_g, positions)
         rotation = bool(v["controller.rotation"])
         H = ex.inversion(grasp_g, pts_g, rotation=rotation)
         rule = ConvergenceRule(
@@ -189,7 +187,7 @@ class ShapeServo:
             if law is LocalJacobianController
             else {
                 "calibration": config.calibration,
-                "region_weights": None if regions is None else regions.weights(grasp_g),
+                "region_weights": None if positions is None else positions.weights,
             }
         )
         try:
@@ -207,14 +205,16 @@ class ShapeServo:
             )
         except ValueError as exc:
             raise FeatureError(str(exc)) from exc
-        return StartPlan(graph, stride, T, base_to_graph, ex, controller, goal, regions, grasp_g)
+        return StartPlan(
+            graph, stride, T, base_to_graph, ex, controller, goal, positions, grasp_g
+        )
 
     def commit_start(self, plan: StartPlan):
         """Make a prepared start current (re-targeted if the goal changed meanwhile)."""
         self.graph, self.stride = plan.graph, plan.stride
         self.graph_to_base, self.base_to_graph = plan.graph_to_base, plan.base_to_graph
         self.extractor, self.controller = plan.extractor, plan.controller
-        self.regions, self.grasp0 = plan.regions, plan.grasp0
+        self.positions, self.grasp0 = plan.positions, plan.grasp0
         self.converged = self.stalled = False
         self.gate.reset()
         self._last_v = np.zeros(plan.controller.H.shape[0])
@@ -236,9 +236,12 @@ class ShapeServo:
         self.extractor = None
         self.converged = self.stalled = False
 
-    def make_regions(self, goal_graph_frame: np.ndarray) -> RegionMeans:
-        """controller.regions goal regions of a goal cloud (graph frame)."""
-        return RegionMeans(goal_graph_frame, self.config.values["controller.regions"])
+    def make_positions(self, goal_graph_frame: np.ndarray, grasp: np.ndarray) -> PositionFeatures:
+        """Position features of a goal cloud (l, 3) and the grasps (k, 3), graph frame."""
+        v = self.config.values
+        return PositionFeatures(
+            goal_graph_frame, grasp, v["controller.regions"], v["controller.residual_share"]
+        )
 
     def features(self, points_base: np.ndarray) -> np.ndarray:
         """(m,) features of a base-frame cloud, thinned by the stride fixed at start."""
@@ -313,7 +316,7 @@ class ShapeServo:
         # theta adapts only from motion that is really applied
         grasp_g = transform_points(self.base_to_graph, r).ravel()
         state = self.controller.step(
-            servoed(result, finite, self.regions),
+            servoed(result, finite, self.positions),
             adapt=adapt
             and not (outside or too_far)
             and not ((self.converged or self.stalled) and stop_when_done),
@@ -360,17 +363,17 @@ class ShapeServo:
         )
 
 
-def servoed(result, points_graph: np.ndarray, regions: RegionMeans | None) -> np.ndarray:
+def servoed(result, points_graph: np.ndarray, positions: PositionFeatures | None) -> np.ndarray:
     """
     Return the vector the law servos.
 
-    The m modal features of `result`, then, with regions, the (K, 3) region means of the same cloud
-    (l, 3, graph frame) flattened; s* is this of the goal cloud.
+    The m modal features of `result`, then, with position features, the region means and surface
+    residuals of the same cloud (l, 3, graph frame) flattened; s* is this of the goal cloud.
     """
     return (
         result.s
-        if regions is None
-        else np.concatenate([result.s, regions.means(points_graph).ravel()])
+        if positions is None
+        else np.concatenate([result.s, positions.values(points_graph)])
     )
 
 

@@ -120,7 +120,7 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
     strided = [np.ascontiguousarray(p[:: servo.stride]) for p in decoded]
     thinned = [transform_points(camera_to_graph, p) for p in strided]  # graph frame
     ex, ctl = servo.extractor, servo.controller
-    s_values = [servoed(ex.features(p), p, servo.regions) for p in thinned]  # modal + regions
+    s_values = [servoed(ex.features(p), p, servo.positions) for p in thinned]  # modal + positions
     raw = bytes(msgs[0].data)
 
     def coords_and_supports(
@@ -151,8 +151,8 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
         ),
         "coords_supports": latency_stats(_time(coords_and_supports, repeats, thinned)),
         "features": latency_stats(_time(ex.features, repeats, thinned)),
-        "region_means": latency_stats(
-            _time(servo.regions.means if servo.regions else len, repeats, thinned)
+        "position_features": latency_stats(
+            _time(servo.positions.values if servo.positions else len, repeats, thinned)
         ),
         "controller": latency_stats(_time(ctl.step, repeats, s_values)),
         "encode_twist": latency_stats(
@@ -271,7 +271,7 @@ def print_table(results: dict):
         "transform",
         "coords_supports",
         "features",
-        "region_means",
+        "position_features",
         "controller",
         "encode_twist",
         "whole_step",

@@ -1,0 +1,42 @@
+"""
+The position features the calibrated law servoes beside the modal ones (not in the paper).
+
+K goal-region means (regions.py), then, with controller.residual_share > 0, k surface residuals
+(surface_residuals.py), all (., 3) in the graph frame and flattened after the modal features in
+s. `weights` (k, K + k) is how AdaptiveRobustController turns their errors into each
+manipulation point's motion: (1 - share) x the region weights, then share x the identity (each
+point against its own residual), so that every row still sums to 1 and the loop's gain along a
+surface's normal, which both kinds see whole, stays that of the region means alone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .regions import RegionMeans
+from .surface_residuals import SurfaceResiduals
+
+
+class PositionFeatures:
+    """Region means and surface residuals of a goal cloud (l, 3) and the k grasps (k, 3)."""
+
+    def __init__(
+        self, goal_points: np.ndarray, grasp_points: np.ndarray, regions: int, share: float
+    ):
+        grasp = np.asarray(grasp_points, float).reshape(-1, 3)
+        self.regions = RegionMeans(goal_points, regions)
+        self.residuals = SurfaceResiduals(goal_points, grasp) if share > 0 else None
+        region_weights = self.regions.weights(grasp)
+        if self.residuals is None:
+            self.weights = region_weights  # (k, K)
+        else:
+            self.weights = np.concatenate(
+                [(1.0 - share) * region_weights, share * np.eye(len(grasp))], axis=1
+            )  # (k, K + k)
+
+    def values(self, points: np.ndarray) -> np.ndarray:
+        """(3 (K + k),) the region means, then the residuals, of a finite cloud (l, 3)."""
+        means = self.regions.means(points).ravel()
+        if self.residuals is None:
+            return means
+        return np.concatenate([means, self.residuals.residuals(points).ravel()])

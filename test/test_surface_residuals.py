@@ -1,0 +1,67 @@
+"""
+Surface residuals (surface_residuals.py) and the position features that hold them.
+
+Zero at the goal, the surface's normal offset where it moved, blind to a slide along it.
+"""
+
+import numpy as np
+import pytest
+
+from clouds import sheet
+from modal_servo.core.position_features import PositionFeatures
+from modal_servo.core.surface_residuals import SurfaceResiduals
+
+GRASPS = np.array([[0.03, 0.0, 0.0025], [-0.03, 0.04, 0.0025]])
+
+
+@pytest.fixture
+def goal():
+    return sheet(np.random.default_rng(0), n=2000)
+
+
+def test_the_goal_cloud_itself_has_no_residual_in_any_order(goal):
+    residuals = SurfaceResiduals(goal, GRASPS)
+    np.testing.assert_allclose(residuals.residuals(goal), 0.0, atol=1e-15)
+    shuffled = goal[np.random.default_rng(1).permutation(len(goal))]
+    np.testing.assert_allclose(residuals.residuals(shuffled), 0.0, atol=1e-15)
+
+
+def test_a_lift_along_the_normal_shows_whole_and_a_slide_along_the_surface_barely(goal):
+    residuals = SurfaceResiduals(goal, GRASPS)
+    other = sheet(np.random.default_rng(2), n=2000)  # the same surface, other samples and noise
+    assert np.abs(residuals.residuals(other)).max() < 5e-4
+    lifted = residuals.residuals(other + [0.0, 0.0, 0.004])
+    # the normal is z; nearest pairs between two noisy samples see 80-90 % of the lift
+    assert ((lifted[:, 2] > 0.003) & (lifted[:, 2] < 0.0045)).all()
+    assert np.abs(lifted[:, :2]).max() < 5e-4
+    slid = residuals.residuals(other + [0.008, 0.0, 0.0])  # only the strips past the edges count
+    assert np.linalg.norm(slid, axis=1).max() < 0.25 * 0.008
+
+
+def test_each_grasp_sees_the_surface_near_it(goal):
+    residuals = SurfaceResiduals(goal, GRASPS)
+    bent = sheet(np.random.default_rng(3), n=2000, bump=0.006)  # the +x edge lifted 6 mm
+    r = residuals.residuals(bent)
+    assert r[0, 2] > 0.002  # the grasp at the +x edge sees the lift
+    assert r[1, 2] < 0.5 * r[0, 2]  # the one at the -x edge far less
+
+
+def test_stray_points_and_an_empty_cloud_move_nothing(goal):
+    residuals = SurfaceResiduals(goal, GRASPS)
+    far = np.full((50, 3), 1.0)  # background a metre away: no pair is within the goal's radius
+    np.testing.assert_allclose(residuals.residuals(np.r_[goal, far]), 0.0, atol=1e-15)
+    np.testing.assert_array_equal(residuals.residuals(np.empty((0, 3))), 0.0)
+
+
+@pytest.mark.parametrize("share", [0.0, 0.5, 1.0])
+def test_position_features_split_each_grasp_between_regions_and_its_residual(goal, share):
+    positions = PositionFeatures(goal, GRASPS, 8, share)
+    k = len(GRASPS)
+    np.testing.assert_allclose(positions.weights.sum(axis=1), 1.0)
+    assert positions.weights.shape == (k, 8 + (k if share > 0 else 0))
+    values = positions.values(goal + [0.0, 0.0, 0.003])
+    assert values.shape == (3 * positions.weights.shape[1],)
+    if share > 0:
+        np.testing.assert_allclose(positions.weights[:, 8:], share * np.eye(k))
+        lift = values[24:].reshape(k, 3)[:, 2]
+        assert ((lift > 0.7 * 0.003) & (lift <= 0.003)).all()

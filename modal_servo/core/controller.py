@@ -18,10 +18,11 @@ changes what a user's cell needs:
   positive-part James-Stein factor (1 - noise_threshold / rho)+, rho = mean((z / sigma_z)^2), so
   an error that is all noise (rho about 1) moves nothing, and convergence is rho, averaged over
   average_time, staying <= converge_noise for converge_ticks ticks;
-- with region_weights (k, K), the K goal-region means (regions.py) are servoed too: they follow
-  the m modal features in s (and count in rho), and every manipulation point moves against the
-  weighted mean error of the regions near it at 1 / region_time_constant, scaled by the same
-  noise factor. The modal term then runs always, never, or only while the regions' own rho,
+- with region_weights (k, K), K position features (3 coordinates each: the goal-region means,
+  regions.py, and the surface residuals, surface_residuals.py; position_features.py) are servoed
+  too: they follow the m modal features in s (and count in rho), and every manipulation point
+  moves against its row's weighted sum of their errors at 1 / region_time_constant, scaled by
+  the same noise factor. The modal term then runs always, never, or only while the regions' own rho,
   averaged, is at most converge_noise (off again above twice that): modal_term;
 - with stall_travel > 0, a law moving without progress stops: once a manipulation point is
   stall_travel from where it was when rho, averaged, last fell by 10 % (and 2 average_times have
@@ -210,7 +211,7 @@ class AdaptiveRobustController:
 
     @property
     def feature_count(self) -> int:
-        """Length of s: the m modal features, then 3K region means if any."""
+        """Length of s: the m modal features, then 3K position features if any."""
         return len(self.A) + (
             0 if self.region_weights is None else 3 * self.region_weights.shape[1]
         )

@@ -22,8 +22,8 @@ changes what a user's cell needs:
   regions.py, and the surface residuals, surface_residuals.py; position_features.py) are servoed
   too: they follow the m modal features in s (and count in rho), and every manipulation point
   moves against its row's weighted sum of their errors at 1 / region_time_constant, scaled by
-  the same noise factor. The modal term then runs always, never, or only while the regions' own rho,
-  averaged, is at most converge_noise (off again above twice that): modal_term;
+  the same noise factor. The modal term then runs always, never, or only while the regions' own
+  rho, averaged, is at most converge_noise (off again above twice that): modal_term;
 - with stall_travel > 0, a law moving without progress stops: once a manipulation point is
   stall_travel from where it was when rho, averaged, last fell by 10 % (and 2 average_times have
   passed since), the state says `stalled`, ShapeServo holds still as when converged, and servoes

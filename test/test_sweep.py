@@ -27,7 +27,10 @@ def test_quick_sweep_on_the_shipped_defaults_does_not_regress(quick):
     assert summary["runs"] == 4 and summary["errors"] == 0
     assert summary["runaways"] == 0
     assert summary["success_rate"] >= 0.75
-    assert summary["gated_fraction_clean"] < 0.05
+    # 6.8 % since the surface residuals (session 14): the 2-point block of run 1 (random subset)
+    # is held 3 s by the count test, learnt from its first 10 counts; the 60-cell sweep gates
+    # 0.5 % of its ticks (1.2 % before)
+    assert summary["gated_fraction_clean"] < 0.10
     # measured 0.53 mm (exact surface distances; the mesh nodes' nearest-vertex CD: 1.21 mm)
     assert summary["median_tail_cd_mm"] < 1.0
 

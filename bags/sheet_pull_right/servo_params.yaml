@@ -38,6 +38,7 @@ modal_servo:
       noise_threshold: 1.0
       converge_noise: 1.5
       regions: 8
+      residual_share: 0.0
       region_time_constant: 0.15
       modal_term: never
       converge_rel_tol: 0.1

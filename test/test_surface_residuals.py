@@ -65,3 +65,8 @@ def test_position_features_split_each_grasp_between_regions_and_its_residual(goa
         np.testing.assert_allclose(positions.weights[:, 8:], share * np.eye(k))
         lift = values[24:].reshape(k, 3)[:, 2]
         assert ((lift > 0.7 * 0.003) & (lift <= 0.003)).all()
+
+
+def test_a_goal_of_one_point_still_gives_residuals():
+    residuals = SurfaceResiduals(np.zeros((1, 3)), GRASPS)
+    assert residuals.residuals(np.array([[0.0, 0.0, 0.001]])).shape == (2, 3)

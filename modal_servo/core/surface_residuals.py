@@ -37,7 +37,8 @@ class SurfaceResiduals:
         self.count = len(grasp)
         centred = self.goal - self.goal.mean(axis=0)
         self.length = float(np.sqrt((centred**2).sum(axis=1).mean()))  # m, RMS radius
-        _, near = self.tree.query(self.goal, k=min(NORMAL_NEIGHBOURS, len(self.goal)))
+        count = min(NORMAL_NEIGHBOURS, len(self.goal))
+        _, near = self.tree.query(self.goal, k=list(range(1, count + 1)))  # (G, count)
         local = self.goal[near] - self.goal[near].mean(axis=1, keepdims=True)
         _, axes = np.linalg.eigh(np.einsum("gni,gnj->gij", local, local))
         self.normals = axes[:, :, 0]  # (G, 3) the smallest principal axis, sign arbitrary

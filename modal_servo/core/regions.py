@@ -25,6 +25,11 @@ from scipy.cluster.vq import kmeans2
 from scipy.spatial import cKDTree
 
 
+def rms_radius(points: np.ndarray) -> float:
+    """RMS distance (m) of a cloud's points (l, 3) from their centroid."""
+    return float(np.sqrt(((points - points.mean(axis=0)) ** 2).sum(axis=1).mean()))
+
+
 class RegionMeans:
     """K goal regions; `means` of a cloud (l, 3) -> (K, 3), graph frame, m."""
 
@@ -34,9 +39,7 @@ class RegionMeans:
         centres, _ = kmeans2(pts, count, minit="++", seed=np.random.default_rng(seed))
         self.tree = cKDTree(centres)
         self.count = count
-        self.length = float(
-            np.sqrt(((pts - pts.mean(axis=0)) ** 2).sum(axis=1).mean())
-        )  # m, RMS radius
+        self.length = rms_radius(pts)  # m
         distance, label = self.tree.query(pts)
         radius = np.zeros(count)
         np.maximum.at(radius, label, distance)

@@ -24,6 +24,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .regions import rms_radius
+
 NORMAL_NEIGHBOURS = 12
 
 
@@ -35,8 +37,7 @@ class SurfaceResiduals:
         self.tree = cKDTree(self.goal)
         grasp = np.asarray(grasp_points, float).reshape(-1, 3)
         self.count = len(grasp)
-        centred = self.goal - self.goal.mean(axis=0)
-        self.length = float(np.sqrt((centred**2).sum(axis=1).mean()))  # m, RMS radius
+        self.length = rms_radius(self.goal)  # m
         count = min(NORMAL_NEIGHBOURS, len(self.goal))
         _, near = self.tree.query(self.goal, k=list(range(1, count + 1)))  # (G, count)
         local = self.goal[near] - self.goal[near].mean(axis=1, keepdims=True)

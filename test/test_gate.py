@@ -95,3 +95,23 @@ def test_a_stable_count_still_gates_a_loss_of_a_third():
             == ""
         )
     assert "point count" in gate.check(clouds(rng, 200), rng.normal(0, 1e-3, 6), np.zeros(6))
+
+
+def test_a_frame_ticked_again_does_not_shrink_the_learnt_count_spread():
+    """
+    A latency or a slow camera repeats the first frame: the spread is learnt from distinct frames.
+
+    Measured on the quick sweep's run 1 before: the first cloud ticked 3 times, the spread of the
+    counts read 7 points on a 50-100 % subset stream, and the gate held 3 s.
+    """
+    rng = np.random.default_rng(6)
+    gate = MeasurementGate(GateParams(), 15.0)
+    first = clouds(rng, 146)
+    answers = [gate.check(first, np.zeros(6), np.zeros(6)) for _ in range(8)]
+    answers += [
+        gate.check(
+            clouds(rng, int(190 * rng.uniform(0.5, 1.0))), rng.normal(0, 1e-3, 6), np.zeros(6)
+        )
+        for _ in range(200)
+    ]
+    assert not any("point count" in a for a in answers)

@@ -27,11 +27,11 @@ def test_quick_sweep_on_the_shipped_defaults_does_not_regress(quick):
     assert summary["runs"] == 4 and summary["errors"] == 0
     assert summary["runaways"] == 0
     assert summary["success_rate"] >= 0.75
-    # 6.8 % since the surface residuals (session 14): the 2-point block of run 1 (random subset)
-    # is held 3 s by the count test, learnt from its first 10 counts; the 60-cell sweep gates
-    # 0.5 % of its ticks (1.2 % before)
-    assert summary["gated_fraction_clean"] < 0.10
-    # measured 0.53 mm (exact surface distances; the mesh nodes' nearest-vertex CD: 1.21 mm)
+    # measured 0.0 % since the count test learns from distinct frames only (6.8 % before: the
+    # first cloud of run 1, ticked 3 times by a 2-tick latency, shrank the learnt spread)
+    assert summary["gated_fraction_clean"] < 0.05
+    # measured 0.48 mm (exact surface distances; 0.53 mm before the count test learnt from
+    # distinct frames)
     assert summary["median_tail_cd_mm"] < 1.0
 
 

@@ -5,7 +5,9 @@ Not in the paper (its error curves show bumps at occlusions). Three tests on eve
 - point count: l(t) differs from the median of the recent clean counts by more than `count_jump`
   of it and by more than `count_sigma` robust standard deviations of those counts (1.4826 MAD),
   so a stream whose count flickers by nature (a random sampling filter, a flickering mask) is
-  not taken for an artifact; the test starts once `learn_ticks` counts are known;
+  not taken for an artifact; the test starts once `learn_ticks` counts of distinct frames are
+  known (a frame ticked twice, as a camera slower than the loop or a latency gives, would shrink
+  the spread it learns);
 - innovation: the feature change is not what the commanded motion predicts (s_dot = W H^T v):
   ||s - s_good - W H^T v dt|| above `innovation` x its running mean + half the predicted change;
 - extent: more than `extent_fraction` of the points lie beyond the recent extent of the object
@@ -47,7 +49,8 @@ class MeasurementGate:
         self.reset()
 
     def reset(self):
-        self.counts = deque(maxlen=self.p.count_window)  # l(t) of the recent clean ticks
+        self.counts = deque(maxlen=self.p.count_window)  # l(t) of the recent clean frames
+        self.last_frame = None  # (count, (3,) coordinate sum) of the last frame counted
         self.innovation_scale = None  # running mean of the innovation norm on clean ticks
         self.s_good = None  # (m,) features of the last clean tick
         self.box = None  # (2, 3) bounding box of the last clean cloud
@@ -154,7 +157,11 @@ class MeasurementGate:
         a = self.p.smoothing
         if first:
             self.counts.clear()
-        self.counts.append(len(points))
+            self.last_frame = None
+        frame = (len(points), points.sum(axis=0).tobytes())
+        if frame != self.last_frame:  # the same frame again tells nothing of the count's spread
+            self.counts.append(len(points))
+            self.last_frame = frame
         if not first:
             innovation = float(np.linalg.norm(s - self.s_good - predicted_ds))
             self.innovation_scale = (

@@ -12,7 +12,7 @@ DURATIONS = {
     "tube_push_left": 10,
     "liver_1point": 12,
     "liver_2point": 14,
-    "liver_3point": 60,
+    "liver_3point": 30,
     "block_push_down_right": 10,
     "wire_lift_forward": 14,
     "sheet_unreachable": 20,
@@ -86,8 +86,9 @@ def test_three_grasp_points_reach_the_goal_with_the_local_jacobian_law():
     """
     The paper's law stalls at 4.2 mm here (docs/DECISIONS.md).
 
-    The scenario's local_jacobian law converges under 2 mm (measured: 1.01 mm, grasp error 3.6 mm,
-    converged after 49 s).
+    The scenario's local_jacobian law converges under 2 mm. Measured: at 30 s (the run here) a
+    surface CD of 0.74 mm with the grasps 4.8 mm off; over 60 s, 0.41 mm and 3.6 mm, converged
+    after 49 s (the mean-cloud CD asserted: 1.01 mm).
     """
     r = run("liver_3point")
     assert load_scenario("liver_3point").servo["controller.law"] == "local_jacobian"
@@ -128,7 +129,7 @@ def test_modal_beats_cartesian_under_random_resampling():
     for controller in ("modal", "cartesian"):
         sc = load_scenario("liver_1point")
         sc.camera = {**sc.camera, **SAMPLING_CAMERA, "sample_count": 20}
-        sc.duration = 12
+        sc.duration = 8  # measured at 8 s: modal 1.07 mm, cartesian 2.45 mm (12 s: 0.40, 2.59)
         finals[controller] = run_scenario(sc, dict(SIM_GRAPH), controller=controller).summary()[
             "final_true_cd_mm"
         ]

@@ -6,6 +6,8 @@ spin needed): whatever arrives, nothing raises, a rejected cloud never reaches t
 names the problem, and every command stays finite and inside the speed limits.
 """
 
+import os
+
 import numpy as np
 import pytest
 
@@ -22,7 +24,13 @@ from modal_servo.core.servo import ShapeServo  # noqa: E402
 from clouds import sheet  # noqa: E402
 
 MAX_LINEAR, MAX_ANGULAR = 0.02, 0.2
-FUZZ = settings(max_examples=10_000, deadline=None, suppress_health_check=list(HealthCheck))
+# examples per property: CI's budget; MODAL_SERVO_FUZZ_EXAMPLES=10000 for a deep run (the
+# cloud properties take about 8 ms an example here, the servo states about 0.2 s)
+EXAMPLES = int(os.environ.get("MODAL_SERVO_FUZZ_EXAMPLES", "3000"))
+FUZZ = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
+STATES = settings(
+    max_examples=max(1, EXAMPLES // 30), deadline=None, suppress_health_check=list(HealthCheck)
+)
 
 
 @pytest.fixture(scope="module")
@@ -185,7 +193,7 @@ def graph():
     return build_graph(ServoConfig().graph)
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck))
+@STATES
 @given(state=servo_states())
 def test_commands_are_finite_and_within_the_limits_in_any_state(graph, state):
     values, seed, bump, ticks = state

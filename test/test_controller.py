@@ -109,3 +109,36 @@ def test_motion_that_does_not_lower_the_error_is_a_stall_and_a_new_error_resumes
     assert ctl.disturbed(2.0, stalled=True)
     ctl.resume()
     assert not ctl.step(J @ r, adapt=False, grasp=r).stalled
+
+
+def test_region_means_may_slow_a_residual_pull_but_not_reverse_it():
+    """
+    One point 5 mm below its goal: its residual reads that, its region mean twice the opposite.
+
+    (The region: a face the camera sees more of as the point moves.) Summed at share 0.5 the
+    point runs away; with controller.residual_guard it does not.
+    """
+    H, A = np.zeros((3, 3)), np.ones(3)  # the modal features do not drive (modal_term never)
+    goal = np.array([0.0, 0.0, 0.005])
+    end = {}
+    for guard in (False, True):
+        rng = np.random.default_rng(8)
+        ctl = AdaptiveRobustController(
+            H,
+            A,
+            np.zeros(9),
+            ControllerGains(k_s=0.1, k_d=0.1),
+            15.0,
+            0.02,
+            calibration=LoopCalibration(residual_guard=guard),
+            region_weights=np.array([[0.5, 0.5]]),
+            residual_points=1,
+        )
+        r = np.zeros(3)
+        for _ in range(150):
+            offset = (r - goal) * [0.0, 0.0, 1.0]  # what the residual sees: the normal offset
+            seen = np.r_[np.zeros(3), -2.0 * offset, offset] + rng.normal(0, 2e-5, 9)
+            r = r + ctl.step(seen, adapt=False, grasp=r).v / 15.0
+        end[guard] = abs(r[2] - goal[2])
+    assert end[False] > 0.02  # m: reversed, it runs away
+    assert end[True] <= 0.005 + 1e-4  # never further than it started

@@ -129,6 +129,10 @@ PARAMETERS = [
           "(the seen surface's offset from the goal's along the goal's normals, near the point; "
           "surface_residuals.py), the rest from the region means; 0: region means only",
           0.0, 1.0, runtime=False),
+    Param("controller.residual_guard", True, "calibrated law with residuals: the region "
+          "means may slow a manipulation point's surface-residual pull but not reverse it (the "
+          "part of the region term against it is cut); false: the two terms simply add",
+          runtime=False),
     Param("controller.region_time_constant", CALIBRATION.region_time_constant, "calibrated law: "
           "time constant (s) of the region-mean term", 0.05, 600.0, runtime=False),
     Param("controller.modal_term", CALIBRATION.modal_term, "calibrated law with "
@@ -387,6 +391,7 @@ class ServoConfig:
                 region_time_constant=v["controller.region_time_constant"],
                 modal_term=v["controller.modal_term"],
                 stall_travel=v["controller.stall_travel"],
+                residual_guard=v["controller.residual_guard"],
             )
         return cls(
             graph,

@@ -23,7 +23,9 @@ changes what a user's cell needs:
   too: they follow the m modal features in s (and count in rho), and every manipulation point
   moves against its row's weighted sum of their errors at 1 / region_time_constant, scaled by
   the same noise factor. The modal term then runs always, never, or only while the regions' own
-  rho, averaged, is at most converge_noise (off again above twice that): modal_term;
+  rho, averaged, is at most converge_noise (off again above twice that): modal_term. With
+  residual_guard, the region part of a point's pull may slow its own residual's pull but not
+  reverse it (the component against it is cut);
 - with stall_travel > 0, a law moving without progress stops: once a manipulation point is
   stall_travel from where it was when rho, averaged, last fell by 10 % (and 2 average_times have
   passed since), the state says `stalled`, ShapeServo holds still as when converged, and servoes
@@ -94,6 +96,8 @@ class LoopCalibration:
         "never"  # with regions: 'always', 'after_regions' (once they settle) or 'never'
     )
     stall_travel: float = 0.01  # m: stop once a point moved this far since rho fell 10 % (0: off)
+    residual_guard: bool = True  # with residuals: the regions may slow a point's residual pull,
+    # not reverse it
 
     def __post_init__(self):
         if not (np.isfinite(self.time_constant) and self.time_constant > 0):
@@ -172,6 +176,7 @@ class AdaptiveRobustController:
         rotation: bool = False,
         calibration: LoopCalibration | None = None,
         region_weights: np.ndarray | None = None,
+        residual_points: int = 0,
     ):
         H = np.asarray(H, dtype=float)
         if H.ndim != 2 or H.shape[1] != len(A) or H.shape[0] % 3:
@@ -196,6 +201,9 @@ class AdaptiveRobustController:
         self.region_weights = (
             None if region_weights is None else np.asarray(region_weights, float)
         )  # (k, K)
+        # the last residual_points of the K position features are the points' own surface
+        # residuals (the rest region means): residual_guard tells them apart
+        self.residual_points = int(residual_points)
         self.modal_term = "always" if calibration is None else calibration.modal_term
         self.s_star = np.asarray(s_star, dtype=float).copy()
         if len(self.s_star) != self.feature_count:
@@ -363,7 +371,7 @@ class AdaptiveRobustController:
             per[:, :3] -= (
                 factor_noise
                 / self.calibration.region_time_constant
-                * (self.region_weights @ self.z[m:].reshape(-1, 3))
+                * self._position_pull(self.z[m:].reshape(-1, 3))
             )
         if not np.all(np.isfinite(v_raw)):
             v_raw = np.zeros_like(v_raw)
@@ -395,6 +403,25 @@ class AdaptiveRobustController:
             self.noise_ratio,
         )
         return self.state
+
+    def _position_pull(self, z_positions: np.ndarray) -> np.ndarray:
+        """
+        (k, 3) each point's weighted position error from z_positions (K, 3), m.
+
+        With residual_guard and residuals, the region part's component against the point's own
+        residual pull r (along u = r / |r|) is cut so that the sum along u stays >= 0: region
+        means, which move with what the camera sees of a face, may slow the surface's pull but
+        not reverse it (a block seen from above through a voxel grid ran away that way).
+        """
+        weights, n = self.region_weights, self.residual_points
+        if not (n and self.calibration.residual_guard):
+            return weights @ z_positions
+        regions = weights[:, :-n] @ z_positions[:-n]
+        residual = weights[:, -n:] @ z_positions[-n:]
+        size = np.linalg.norm(residual, axis=1)
+        u = residual / np.maximum(size, 1e-300)[:, None]
+        along = np.einsum("ij,ij->i", regions, u) + size
+        return regions + residual - np.minimum(0.0, along)[:, None] * u
 
     def _at_noise_floor(self, s: np.ndarray) -> float:
         """

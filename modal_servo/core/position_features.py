@@ -26,6 +26,7 @@ class PositionFeatures:
         grasp = np.asarray(grasp_points, float).reshape(-1, 3)
         self.regions = RegionMeans(goal_points, regions)
         self.residuals = SurfaceResiduals(goal_points, grasp) if share > 0 else None
+        self.residual_points = 0 if self.residuals is None else len(grasp)  # the last features
         region_weights = self.regions.weights(grasp)
         if self.residuals is None:
             self.weights = region_weights  # (k, K)

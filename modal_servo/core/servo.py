@@ -188,6 +188,7 @@ class ShapeServo:
             else {
                 "calibration": config.calibration,
                 "region_weights": None if positions is None else positions.weights,
+                "residual_points": 0 if positions is None else positions.residual_points,
             }
         )
         try:

@@ -27,10 +27,14 @@ MAX_LINEAR, MAX_ANGULAR = 0.02, 0.2
 # examples per property: CI's budget; MODAL_SERVO_FUZZ_EXAMPLES=10000 for a deep run (the
 # cloud properties take about 8 ms an example here, the servo states about 0.2 s)
 EXAMPLES = int(os.environ.get("MODAL_SERVO_FUZZ_EXAMPLES", "3000"))
-FUZZ = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
-STATES = settings(
-    max_examples=max(1, EXAMPLES // 30), deadline=None, suppress_health_check=list(HealthCheck)
-)
+
+
+def budget(examples: int):
+    """Hypothesis settings of `examples` examples, no deadline, no health checks."""
+    return settings(max_examples=examples, deadline=None, suppress_health_check=list(HealthCheck))
+
+
+FUZZ, STATES = budget(EXAMPLES), budget(max(1, EXAMPLES // 30))
 
 
 @pytest.fixture(scope="module")

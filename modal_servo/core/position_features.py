@@ -26,7 +26,6 @@ class PositionFeatures:
         grasp = np.asarray(grasp_points, float).reshape(-1, 3)
         self.regions = RegionMeans(goal_points, regions)
         self.residuals = SurfaceResiduals(goal_points, grasp) if share > 0 else None
-        self.residual_points = 0 if self.residuals is None else len(grasp)  # the last features
         region_weights = self.regions.weights(grasp)
         if self.residuals is None:
             self.weights = region_weights  # (k, K)
@@ -34,6 +33,11 @@ class PositionFeatures:
             self.weights = np.concatenate(
                 [(1.0 - share) * region_weights, share * np.eye(len(grasp))], axis=1
             )  # (k, K + k)
+
+    @property
+    def residual_points(self) -> int:
+        """How many of the last position features are surface residuals (one per grasp)."""
+        return 0 if self.residuals is None else self.residuals.count
 
     def values(self, points: np.ndarray) -> np.ndarray:
         """(3 (K + k),) the region means, then the residuals, of a finite cloud (l, 3)."""

@@ -43,6 +43,7 @@ modal_servo:
       residual_share: 0.5
       residual_guard: true
       region_time_constant: 0.15
+      rotation_time_constant: 0.5
       modal_term: never
       stall_travel: 0.01
       converge_rel_tol: 0.1
@@ -87,6 +88,7 @@ modal_servo:
       grasp_offset: [0.0, 0.0, 0.0]
     safety:
       max_travel: 0.1
+      max_turn: 0.8
       max_linear_speed: 0.02
       max_angular_speed: 0.2
       cloud_timeout: 0.5

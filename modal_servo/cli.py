@@ -109,8 +109,8 @@ def _print_summary(s: dict):
         f"{s['final_frame_cd_mm']:.2f} mm)"
     )
     print(
-        f"  grasp error {s['final_grasp_error_mm']:.2f} mm, mesh rms {s['final_mesh_rms_mm']:.2f} "
-        "mm, "
+        f"  grasp error {s['final_grasp_error_mm']:.2f} mm and "
+        f"{s['final_turn_error_deg']:.1f} deg, mesh rms {s['final_mesh_rms_mm']:.2f} mm, "
         f"max speed {1e3 * s['max_speed']:.1f} mm/s, {s['steps']} steps in "
         f"{s['wall_seconds']:.1f} s"
     )

@@ -142,3 +142,77 @@ def test_region_means_may_slow_a_residual_pull_but_not_reverse_it():
         end[guard] = abs(r[2] - goal[2])
     assert end[False] > 0.02  # m: reversed, it runs away
     assert end[True] <= 0.005 + 1e-4  # never further than it started
+
+
+def rigid_turn_loop(rotation: bool, ticks=450, seed=9):
+    """
+    Region means of an object rigidly held by one gripper at the origin, turned 25 degrees and
+    moved 1 cm off its goal; the calibrated law with region means only (modal term never).
+
+    Returns the final turn (rad) and offset (m) from the goal.
+    """
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    goal = rng.uniform(-0.05, 0.05, (8, 3)) * [1.0, 1.0, 0.2] + [0.06, 0.0, 0.0]  # (K, 3) m
+    rows = 6 if rotation else 3
+    ctl = AdaptiveRobustController(
+        np.zeros((rows, 3)),
+        np.ones(3),
+        np.r_[np.zeros(3), goal.ravel()],
+        ControllerGains(k_s=0.1, k_d=0.1),
+        15.0,
+        0.02,
+        0.2,
+        calibration=LoopCalibration(),
+        region_weights=np.full((1, 8), 1 / 8),
+        rotation=rotation,
+    )
+    turn = Rotation.from_rotvec(np.radians(25.0) * np.array([0.6, 0.8, 0.0]))
+    grasp = np.array([0.01, 0.0, 0.0])
+    for _ in range(ticks):
+        seen = turn.apply(goal) + grasp + rng.normal(0, 2e-4, goal.shape)
+        v = ctl.step(np.r_[np.zeros(3), seen.ravel()], adapt=False, grasp=grasp).v
+        grasp = grasp + v[:3] / 15.0
+        if rotation:
+            turn = Rotation.from_rotvec(v[3:] / 15.0) * turn
+    return turn.magnitude(), float(np.linalg.norm(grasp))
+
+
+def test_the_region_rotation_turns_a_held_object_back_to_its_goal():
+    angle, offset = rigid_turn_loop(rotation=True)
+    assert np.degrees(angle) < 1.0 and offset < 0.001
+    # translation alone cannot undo the turn: the grasp settles off its goal instead
+    angle, offset = rigid_turn_loop(rotation=False)
+    assert np.degrees(angle) > 24.9
+
+
+def test_a_turn_about_the_axis_the_regions_lie_on_is_not_commanded():
+    """Regions on a line (a rod) show no turn about it: that component is left out, not guessed."""
+    goal = np.stack([np.linspace(0.01, 0.2, 8), np.zeros(8), np.zeros(8)], axis=1)
+    ctl = AdaptiveRobustController(
+        np.zeros((6, 3)), np.ones(3), np.r_[np.zeros(3), goal.ravel()],
+        ControllerGains(k_s=0.1, k_d=0.1), 15.0, 0.02, 0.2,
+        calibration=LoopCalibration(), region_weights=np.full((1, 8), 1 / 8), rotation=True,
+    )
+    rng = np.random.default_rng(2)
+    errors = rng.normal(0, 1e-3, goal.shape)  # noise, and a bend about z
+    errors[:, 1] += 0.05 * goal[:, 0]
+    pull = ctl._rotation_pull(errors)
+    assert abs(pull[0, 0]) < 1e-12  # about the rod's own axis: nothing
+    assert pull[0, 2] > 0.04  # the bend about z is seen (0.05 rad)
+
+
+def test_the_paper_conversion_moves_the_grasp_with_the_graph_points_turn():
+    """7.3.7: x_dot = u_gamma_dot + w x u_gamma(r, t0), w the commanded angular velocity."""
+    rng = np.random.default_rng(4)
+    H, A = rng.normal(0, 1, (6, 9)), np.r_[np.ones(6), 2.0 + rng.uniform(0, 1, 3)]
+    u = np.array([0.0, 0.0, 0.004])  # the grasp 4 mm above its projection on the graph
+    s_star, s = np.zeros(9), rng.normal(0, 0.01, 9)
+    fast = dict(max_linear_speed=10.0, max_angular_speed=10.0)
+    kw = dict(gains=ControllerGains(k_s=0.1, k_d=0.1), rate_hz=15.0, rotation=True, **fast)
+    plain = AdaptiveRobustController(H, A, s_star, **kw).step(s, adapt=False).v
+    moved = AdaptiveRobustController(H, A, s_star, grasp_offsets=u, **kw).step(s, adapt=False).v
+    np.testing.assert_allclose(moved[3:], plain[3:])
+    np.testing.assert_allclose(moved[:3] - plain[:3], np.cross(plain[3:], u), atol=1e-15)
+    assert np.linalg.norm(np.cross(plain[3:], u)) > 0

@@ -127,3 +127,25 @@ def test_moving_without_progress_stalls_and_a_push_servos_again(stall_travel):
     for _ in range(30):  # the object is lifted 3 cm: a new error, far beyond the plateau's
         out = servo.step(sheet(rng) + [0.0, 0.0, 0.03], ee)
     assert not out.holding.startswith("stalled") and np.abs(out.twists).max() > 0
+
+
+def test_an_end_effector_turned_past_max_turn_holds_still():
+    from scipy.spatial.transform import Rotation
+
+    from modal_servo.core.status import Hold
+
+    rng = np.random.default_rng(6)
+    rest, goal = organized_sheet(rng, rows=40, cols=60), organized_sheet(rng, 0.01, rows=40, cols=60)
+    servo = ShapeServo(ServoConfig.from_values({
+        "graph.fit": False, "gate.enabled": False, "controller.rotation": True,
+        "safety.max_turn": 0.3, "frames.camera_to_base": [0, 0, 0.3, 1, 0, 0, 0]}))
+    servo.set_goal(goal)
+    servo.start(rest, np.eye(4)[None], np.array([0.0, 0.0, 0.3]))
+    pose = np.eye(4)
+    assert servo.step(rest, pose[None]).holding.reason is not Hold.TURN
+    for angle, held in ((0.25, False), (0.35, True)):
+        pose[:3, :3] = Rotation.from_rotvec([angle, 0.0, 0.0]).as_matrix()
+        out = servo.step(rest, pose[None])
+        assert (out.holding.reason is Hold.TURN) is held, out.holding
+        assert servo.turn == pytest.approx(angle)
+    assert not out.twists.any()

@@ -135,6 +135,10 @@ PARAMETERS = [
           runtime=False),
     Param("controller.region_time_constant", CALIBRATION.region_time_constant, "calibrated law: "
           "time constant (s) of the region-mean term", 0.05, 600.0, runtime=False),
+    Param("controller.rotation_time_constant", CALIBRATION.rotation_time_constant, "calibrated "
+          "law with controller.regions and controller.rotation: time constant (s) of the turn "
+          "against the goal regions' best-fit rotation about each manipulation point", 0.05,
+          600.0, runtime=False),
     Param("controller.modal_term", CALIBRATION.modal_term, "calibrated law with "
           "controller.regions: 'always' servo the modal features too, 'after_regions' only while "
           "the region means are at their noise floor, 'never': region means only",
@@ -217,6 +221,8 @@ PARAMETERS = [
     # safety
     Param("safety.max_travel", 0.10, "hold still once a manipulation point is this far (m) from "
           "where the servo started; 0: no limit", 0.0, 100.0),
+    Param("safety.max_turn", 0.8, "hold still once an end effector has turned this far (rad) "
+          "from its orientation when the servo started; 0: no limit", 0.0, 3.2),
     Param("safety.max_linear_speed", 0.02, "hard cap on commanded linear speed (m/s)", 0.0, 1.0),
     Param("safety.max_angular_speed", 0.2, "hard cap on commanded angular speed (rad/s)", 0.0,
           3.2),
@@ -392,6 +398,7 @@ class ServoConfig:
                 modal_term=v["controller.modal_term"],
                 stall_travel=v["controller.stall_travel"],
                 residual_guard=v["controller.residual_guard"],
+                rotation_time_constant=v["controller.rotation_time_constant"],
             )
         return cls(
             graph,

@@ -42,6 +42,9 @@ from .feature_noise import FeatureNoise
 from .status import Phase
 
 
+ROTATION_OBSERVABLE = 0.05  # region rotations about axes with less inertia than this share: unseen
+
+
 @dataclass(frozen=True)
 class ControllerGains:
     k_s: float = 0.1  # nominal dynamic-state feedback gain
@@ -98,12 +101,13 @@ class LoopCalibration:
     stall_travel: float = 0.01  # m: stop once a point moved this far since rho fell 10 % (0: off)
     residual_guard: bool = True  # with residuals: the regions may slow a point's residual pull,
     # not reverse it
+    rotation_time_constant: float = 0.5  # s, of the region-rotation term (controller.rotation)
 
     def __post_init__(self):
-        if not (np.isfinite(self.time_constant) and self.time_constant > 0):
-            raise ValueError(
-                f"controller.time_constant must be positive, got {self.time_constant}"
-            )
+        for name in ("time_constant", "region_time_constant", "rotation_time_constant"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"controller.{name} must be positive, got {value}")
 
 
 @dataclass
@@ -177,6 +181,7 @@ class AdaptiveRobustController:
         calibration: LoopCalibration | None = None,
         region_weights: np.ndarray | None = None,
         residual_points: int = 0,
+        grasp_offsets: np.ndarray | None = None,
     ):
         H = np.asarray(H, dtype=float)
         if H.ndim != 2 or H.shape[1] != len(A) or H.shape[0] % 3:
@@ -205,6 +210,13 @@ class AdaptiveRobustController:
         # residuals (the rest region means): residual_guard tells them apart
         self.residual_points = int(residual_points)
         self.modal_term = "always" if calibration is None else calibration.modal_term
+        # u_gamma(r, t0) (k, 3), m: each manipulation point minus its projection on the graph;
+        # with rotation, the graph point's velocity is converted to the manipulation point's
+        self.grasp_offsets = (
+            np.zeros((H.shape[0] // self.rows_per_point, 3))
+            if grasp_offsets is None
+            else np.asarray(grasp_offsets, float).reshape(-1, 3)
+        )
         self.s_star = np.asarray(s_star, dtype=float).copy()
         if len(self.s_star) != self.feature_count:
             raise ValueError(
@@ -215,6 +227,7 @@ class AdaptiveRobustController:
         linear = H.reshape(-1, self.rows_per_point, H.shape[1])[:, :3].reshape(-1, H.shape[1])
         self.fastest_rate = np.linalg.norm(linear / self.A, 2) ** 2
         self.noise = FeatureNoise(calibration.noise_window) if calibration is not None else None
+        self.turn_radius = self._region_radius()  # m, the arc a turn sweeps for stall_travel
         self.reset()
 
     @property
@@ -241,10 +254,12 @@ class AdaptiveRobustController:
         )
         self.plateau = float("nan")  # calibrated: rho averaged, when it last fell 10 %
         self.plateau_grasp = None  # (3k,) the manipulation points then, graph frame (m)
+        self.plateau_turn = None  # (k, 3, 3) their end effectors' rotations then
         self.plateau_ticks = 0  # ticks since then
 
     def set_goal(self, s_star: np.ndarray):
         self.s_star = np.asarray(s_star, dtype=float).copy()
+        self.turn_radius = self._region_radius()
         self.reset()
 
     def resume_threshold(self) -> float:
@@ -283,13 +298,16 @@ class AdaptiveRobustController:
         """Servo again after convergence or a stall (a disturbance)."""
         self.convergence.reset()
         self.plateau, self.plateau_grasp, self.plateau_ticks = float("nan"), None, 0
+        self.plateau_turn = None
 
-    def _stalled(self, grasp: np.ndarray | None) -> bool:
+    def _stalled(self, grasp: np.ndarray | None, orientations: np.ndarray | None) -> bool:
         """
         Calibrated law: whether a manipulation point has moved stall_travel since rho fell 10 %.
 
         Not before twice average_time since then, for the average to show what the motion did.
-        grasp: (3k,) manipulation points, graph frame (m); None: no stall can be told.
+        grasp: (3k,) manipulation points, graph frame (m); None: no stall can be told. A turn of
+        the end effector (orientations (k, 3, 3)) counts as the arc it sweeps at the goal
+        regions' RMS radius about their mean.
         """
         if not (
             self.calibration.stall_travel > 0
@@ -298,10 +316,16 @@ class AdaptiveRobustController:
         ):
             return False
         self.plateau_ticks += 1
+        turned = orientations is not None and self.rows_per_point == 6
         if not self.average_ratio >= 0.9 * self.plateau:  # also the first finite value
             self.plateau, self.plateau_grasp = self.average_ratio, np.array(grasp, float)
+            self.plateau_turn = np.array(orientations, float) if turned else None
             self.plateau_ticks = 0
-        travel = np.linalg.norm((grasp - self.plateau_grasp).reshape(-1, 3), axis=1).max()
+        travel = np.linalg.norm((grasp - self.plateau_grasp).reshape(-1, 3), axis=1)
+        if turned and self.plateau_turn is not None:
+            cos = 0.5 * (np.einsum("kij,kij->k", self.plateau_turn, orientations) - 1.0)
+            travel = np.maximum(travel, np.arccos(np.clip(cos, -1, 1)) * self.turn_radius)
+        travel = travel.max()
         waited = self.plateau_ticks * self.dt >= 2 * self.calibration.average_time
         return bool(waited and travel > self.calibration.stall_travel)
 
@@ -333,13 +357,17 @@ class AdaptiveRobustController:
         return v * factor, factor
 
     def step(
-        self, s: np.ndarray, adapt: bool = True, grasp: np.ndarray | None = None
+        self,
+        s: np.ndarray,
+        adapt: bool = True,
+        grasp: np.ndarray | None = None,
+        orientations: np.ndarray | None = None,
     ) -> ControllerState:
         """
         One control tick with features s (m,); returns the state with the applied command v.
 
-        grasp: (3k,) manipulation points in the graph frame, m (controller.stall_travel); unused
-        by the paper's law.
+        grasp: (3k,) manipulation points in the graph frame, m, and orientations (k, 3, 3) their
+        end effectors' rotations (controller.stall_travel); unused by the paper's law.
         """
         s = np.asarray(s, dtype=float)
         e = s - self.s_star
@@ -364,15 +392,23 @@ class AdaptiveRobustController:
             * (g.k_s * wt * z_modal + (g.k_d * wt * e_modal if g.robust else 0.0))
         )
         v_raw = -self.H @ feedback
-        if (
-            self.region_weights is not None
-        ):  # each point moves against the error of the regions near it
-            per = v_raw.reshape(-1, self.rows_per_point)
+        per = v_raw.reshape(-1, self.rows_per_point)
+        if self.rows_per_point == 6:  # 7.3.7: the graph point's velocity to the grasp's,
+            # x_dot = u_gamma_dot + w x u_gamma(r, t0) (rigid-body sign, DECISIONS: Rotation)
+            per[:, :3] += np.cross(per[:, 3:], self.grasp_offsets)
+        if self.region_weights is not None:  # each point moves against the regions near it
+            z_positions = self.z[m:].reshape(-1, 3)
             per[:, :3] -= (
                 factor_noise
                 / self.calibration.region_time_constant
-                * self._position_pull(self.z[m:].reshape(-1, 3))
+                * self._position_pull(z_positions)
             )
+            if self.rows_per_point == 6:  # and turns against their best-fit rotation
+                per[:, 3:] -= (
+                    factor_noise
+                    / self.calibration.rotation_time_constant
+                    * self._rotation_pull(z_positions)
+                )
         if not np.all(np.isfinite(v_raw)):
             v_raw = np.zeros_like(v_raw)
         v, factor = self._saturate(v_raw)
@@ -389,7 +425,7 @@ class AdaptiveRobustController:
             converged = self.convergence.count(
                 self.average_ratio <= self.calibration.converge_noise
             )
-            stalled = self._stalled(grasp)
+            stalled = self._stalled(grasp, orientations)
         self.state = ControllerState(
             s,
             self.s_star,
@@ -422,6 +458,42 @@ class AdaptiveRobustController:
         u = residual / np.maximum(size, 1e-300)[:, None]
         along = np.einsum("ij,ij->i", regions, u) + size
         return regions + residual - np.minimum(0.0, along)[:, None] * u
+
+    def _region_radius(self) -> float:
+        """RMS radius (m) of the goal region means about their mean; 0 without regions."""
+        if self.region_weights is None:
+            return 0.0
+        count = self.region_weights.shape[1] - self.residual_points
+        m = len(self.A)
+        goal = self.s_star[m : m + 3 * count].reshape(count, 3)
+        return float(np.sqrt(((goal - goal.mean(axis=0)) ** 2).sum(axis=1).mean()))
+
+    def _rotation_pull(self, z_positions: np.ndarray) -> np.ndarray:
+        """
+        (k, 3) rad: each point's weighted best-fit rotation of the goal regions onto the cloud's.
+
+        The rotation part of the weighted least-squares rigid fit (a linearised Kabsch step) of
+        the region errors e_j (z_positions, the region means' rows) against the goal means c_j,
+        both centred on the row's weighted mean: delta = J^-1 sum_j w_j (c_j - c) x (e_j - e),
+        J = sum_j w_j (|c_j - c|^2 I - (c_j - c)(c_j - c)^T). A rotation about an axis along
+        which the regions lie (a rod's own axis) is not seen: J's eigen-directions under
+        ROTATION_OBSERVABLE x its largest eigenvalue are left out, never divided by.
+        """
+        count = self.region_weights.shape[1] - self.residual_points
+        m = len(self.A)
+        goal = self.s_star[m : m + 3 * count].reshape(count, 3)
+        errors = z_positions[:count]
+        w = self.region_weights[:, :count]
+        w = w / np.maximum(w.sum(axis=1, keepdims=True), 1e-300)  # (k, K)
+        lever = goal[None] - np.einsum("kj,jd->kd", w, goal)[:, None]  # (k, K, 3)
+        error = errors[None] - (w @ errors)[:, None]  # (k, K, 3)
+        torque = np.einsum("kj,kjd->kd", w, np.cross(lever, error))  # (k, 3)
+        spread = np.einsum("kj,kjd,kje->kde", w, lever, lever)  # (k, 3, 3)
+        inertia = np.trace(spread, axis1=1, axis2=2)[:, None, None] * np.eye(3) - spread
+        values, vectors = np.linalg.eigh(inertia)
+        seen = values > ROTATION_OBSERVABLE * values[:, -1:]
+        inverse = np.where(seen, 1.0 / np.where(seen, values, 1.0), 0.0)  # (k, 3)
+        return np.einsum("kde,ke,kfe,kf->kd", vectors, inverse, vectors, torque)
 
     def _at_noise_floor(self, s: np.ndarray) -> float:
         """

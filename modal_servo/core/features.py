@@ -339,3 +339,14 @@ class FeatureExtractor:
             Hw = np.einsum("kn,njm->kjm", wn, self._b_rot[cols])
             H = np.concatenate([H, Hw], axis=1)  # (k, 6, m)
         return H.reshape(-1, H.shape[2])
+
+    def grasp_offsets(self, grasp_points0, points0) -> np.ndarray:
+        """
+        u_gamma(r, t0): (k, 3) m, each manipulation point minus its projection on the graph.
+
+        grasp_points0: (k, 3) at t0 (graph frame); points0: the cloud at t0 (its {p} origin).
+        """
+        _, origin, _, _ = self._clean(points0)
+        r = np.atleast_2d(np.asarray(grasp_points0, dtype=float))
+        _, u_gamma = self._coords_and_projection(r, origin)
+        return u_gamma

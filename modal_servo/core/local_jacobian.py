@@ -343,7 +343,11 @@ class LocalJacobianController(AdaptiveRobustController):
             self._try_step()
 
     def step(
-        self, s: np.ndarray, adapt: bool = True, grasp: np.ndarray | None = None
+        self,
+        s: np.ndarray,
+        adapt: bool = True,
+        grasp: np.ndarray | None = None,
+        orientations: np.ndarray | None = None,
     ) -> ControllerState:
         if grasp is None:
             raise ValueError(

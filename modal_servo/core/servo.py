@@ -62,6 +62,8 @@ class ShapeServo:
         self.travel_origin = (
             None  # (k, 3) base frame, where the manipulation points were at the first tick
         )
+        self.turn_origin = None  # (k, 3, 3) base frame, the end effectors' rotations then
+        self.turn = 0.0  # rad, the largest end-effector turn since then
         self.stride = (
             1  # index stride thinning clouds to about features.max_points, fixed at start
         )
@@ -189,6 +191,7 @@ class ShapeServo:
                 "calibration": config.calibration,
                 "region_weights": None if positions is None else positions.weights,
                 "residual_points": 0 if positions is None else positions.residual_points,
+                "grasp_offsets": ex.grasp_offsets(grasp_g, pts_g) if rotation else None,
             }
         )
         try:
@@ -219,7 +222,8 @@ class ShapeServo:
         self.converged = self.stalled = False
         self.gate.reset()
         self._last_v = np.zeros(plan.controller.H.shape[0])
-        self.travel_origin = None
+        self.travel_origin = self.turn_origin = None
+        self.turn = 0.0
         if not np.array_equal(self.goal_points, plan.goal_points):
             self.set_goal(self.goal_points)
 
@@ -308,20 +312,24 @@ class ShapeServo:
             return self.hold_still(k, Holding(Hold.GATED, artifact), ctl.state)
         r = self.manipulation_points(ee_poses)
         if self.travel_origin is None:
-            self.travel_origin = r.copy()
+            self.travel_origin, self.turn_origin = r.copy(), ee_poses[:, :3, :3].copy()
         lo, hi = np.asarray(v["safety.workspace_min"]), np.asarray(v["safety.workspace_max"])
         outside = bool(((r < lo) | (r > hi)).any())
         travel = float(np.linalg.norm(r - self.travel_origin, axis=1).max())
+        self.turn = float(turn_angles(self.turn_origin, ee_poses[:, :3, :3]).max())
         too_far = 0 < v["safety.max_travel"] < travel
+        turned_too_far = 0 < v["safety.max_turn"] < self.turn
         stop_when_done = v["controller.stop_on_convergence"]
         # theta adapts only from motion that is really applied
         grasp_g = transform_points(self.base_to_graph, r).ravel()
+        turn_g = np.einsum("ij,kjl->kil", self.base_to_graph[:3, :3], ee_poses[:, :3, :3])
         state = self.controller.step(
             servoed(result, finite, self.positions),
             adapt=adapt
-            and not (outside or too_far)
+            and not (outside or too_far or turned_too_far)
             and not ((self.converged or self.stalled) and stop_when_done),
             grasp=grasp_g,
+            orientations=turn_g,
         )
         if outside:
             return self.hold_still(k, Holding(Hold.WORKSPACE), state)
@@ -329,6 +337,11 @@ class ShapeServo:
             limit = v["safety.max_travel"]
             why = Holding(Hold.TRAVEL, f"a manipulation point is {travel:.3f} m from where the "
                           f"servo started (safety.max_travel = {limit} m)")
+            return self.hold_still(k, why, state)
+        if turned_too_far:
+            limit = v["safety.max_turn"]
+            why = Holding(Hold.TURN, f"an end effector has turned {self.turn:.3f} rad from where "
+                          f"the servo started (safety.max_turn = {limit} rad)")
             return self.hold_still(k, why, state)
         if stop_when_done:
             if state.converged:
@@ -376,6 +389,12 @@ def servoed(result, points_graph: np.ndarray, positions: PositionFeatures | None
         if positions is None
         else np.concatenate([result.s, positions.values(points_graph)])
     )
+
+
+def turn_angles(start: np.ndarray, now: np.ndarray) -> np.ndarray:
+    """(k,) rad: the angle of each rotation now (k, 3, 3) relative to start (k, 3, 3)."""
+    cos = 0.5 * (np.einsum("kji,kji->k", start, now) - 1.0)  # (trace(start^T now) - 1) / 2
+    return np.arccos(np.clip(cos, -1.0, 1.0))
 
 
 def clamp_twists(twists: np.ndarray, max_linear: float, max_angular: float) -> np.ndarray:

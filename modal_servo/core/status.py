@@ -32,6 +32,7 @@ class Hold(str, Enum):
     GATED = "gated"
     WORKSPACE = "manipulation point outside safety.workspace bounds"
     TRAVEL = "travel limit"
+    TURN = "turn limit"
     CONVERGED = "converged"
     STALLED = "stalled"
     NON_FINITE = "non-finite command suppressed"

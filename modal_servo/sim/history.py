@@ -23,6 +23,8 @@ class RunHistory:
     e_x: list = field(default_factory=list)  # mesh error (m^2, summed over nodes)
     mesh_rms_mm: list = field(default_factory=list)  # rms node distance to the goal mesh
     e_d_mm: list = field(default_factory=list)  # largest grasp distance to its goal position
+    turn_error_deg: list = field(default_factory=list)  # largest gripper turn from its goal's
+    angular_speed: list = field(default_factory=list)  # rad/s, largest commanded angular speed
     speed: list = field(default_factory=list)  # m/s, largest commanded linear speed
     points: list = field(default_factory=list)  # points in the cloud
     holding: list = field(default_factory=list)  # why the tick held still ('' when moving)

@@ -11,7 +11,7 @@ from ..core.config import ServoConfig
 from ..core.frames import transform_points
 from ..core.graph import ModalGraph, build_graph
 from ..core.metrics import chamfer_distance, mesh_error, oscillation_amplitude
-from ..core.servo import ShapeServo
+from ..core.servo import ShapeServo, turn_angles
 from .effects import CellEffects, EffectsRuntime
 from .history import RunHistory
 from .scenario import Scenario, make_events
@@ -24,6 +24,7 @@ class Goal:
     pixels: np.ndarray  # (l*,) lattice index of each goal point
     mesh_nodes: np.ndarray  # (N, 3) object nodes at the goal (simulation ground truth)
     grasp_positions: np.ndarray  # (k, 3)
+    grasp_rotations: np.ndarray  # (k, 3, 3) the grippers' orientations at the goal
 
 
 def make_goal(cell, scenario: Scenario) -> Goal:
@@ -39,7 +40,8 @@ def make_goal(cell, scenario: Scenario) -> Goal:
         cell.events = run_events
     frames = [cell.observe(noise=True) for _ in range(max(1, scenario.goal_frames))]
     cloud, pixels = pixel_mean_cloud(cell, frames)
-    goal = Goal(cloud, pixels, cell.x.copy(), np.array([g.position for g in cell.grippers]))
+    goal = Goal(cloud, pixels, cell.x.copy(), np.array([g.position for g in cell.grippers]),
+                np.array([g.rotation for g in cell.grippers]))
     cell.reset()
     cell.camera.rng = np.random.default_rng(
         scenario.seed + 7
@@ -93,6 +95,8 @@ class GroundTruth:
             "e_x": e_x,
             "mesh_rms_mm": 1e3 * np.sqrt(e_x / len(cell.x)),
             "e_d_mm": 1e3 * float(np.linalg.norm(grasp - goal.grasp_positions)),
+            "turn_error_deg": float(np.degrees(turn_angles(
+                goal.grasp_rotations, np.array([g.rotation for g in cell.grippers])).max())),
         }
 
     def mean_cloud(self) -> np.ndarray:
@@ -143,6 +147,7 @@ class RunResult:
             "final_mesh_error": self.final("e_x"),
             "final_mesh_rms_mm": self.final("mesh_rms_mm"),
             "final_grasp_error_mm": self.final("e_d_mm"),
+            "final_turn_error_deg": self.final("turn_error_deg"),
             "final_feature_error": self.final("e_s"),
             "oscillation_mesh_rms_mm": oscillation_amplitude(h["mesh_rms_mm"]),
             "max_speed": float(np.nanmax(h["speed"])) if h["speed"] else 0.0,
@@ -198,7 +203,11 @@ def run_scenario(
     elif controller == "oracle":
         from .oracle import GraspOracle
 
-        law = GraspOracle(goal.grasp_positions, config.values["safety.max_linear_speed"])
+        law = GraspOracle(
+            goal.grasp_positions,
+            config.values["safety.max_linear_speed"],
+            goal_rotations=goal.grasp_rotations if scenario.goal_rotation_rpy else None,
+        )
     else:
         law = ShapeServo(config, graph or build_graph(config.graph))
         law.set_goal(goal.cloud_base)
@@ -216,7 +225,9 @@ def run_scenario(
         if controller in ("cartesian", "online_basis"):
             twists, e_norm, z_norm, holding = law.step(pts, pix, ee)
         elif controller == "oracle":
-            twists, holding = law.twists([g.position for g in cell.grippers]), ""
+            grips = cell.grippers
+            twists = law.twists([g.position for g in grips], [g.rotation for g in grips])
+            holding = ""
             e_norm = z_norm = float("nan")
         else:
             if not law.started:
@@ -234,7 +245,8 @@ def run_scenario(
         history.append(**truth.frame(pts_cam, pix))
         history.append(
             t=step * dt, e_s=e_norm, z=z_norm, theta_min=theta[0], theta_max=theta[1],
-            speed=float(np.linalg.norm(twists[:, :3], axis=1).max()), points=len(pts),
+            speed=float(np.linalg.norm(twists[:, :3], axis=1).max()),
+            angular_speed=float(np.linalg.norm(twists[:, 3:], axis=1).max()), points=len(pts),
             holding=holding, phase=phase,
             grasp=np.array([g.position for g in cell.grippers]).ravel().tolist())
         cell.step(dt)

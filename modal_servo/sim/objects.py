@@ -51,14 +51,27 @@ def _near(nodes, point, radius):
     return np.flatnonzero(np.linalg.norm(nodes - point, axis=1) <= radius)
 
 
-def sheet(center=(0.0, 0.0, 0.0), size=(0.16, 0.12, 0.01), young_modulus=2e5, poisson_ratio=0.45):
-    """Silicone sheet: vise on the -x edge, gripper on the middle of the +x edge."""
+def sheet(
+    center=(0.0, 0.0, 0.0),
+    size=(0.16, 0.12, 0.01),
+    young_modulus=2e5,
+    poisson_ratio=0.45,
+    grasp_width=0.03,
+    grasp_depth=0.011,
+):
+    """
+    Silicone sheet: vise on the -x edge, gripper on the middle of the +x edge.
+
+    The gripper holds the nodes within grasp_width (m, along y) and grasp_depth (m, along x) of
+    the edge's middle: the default a short line, a wide patch so that a turn twists the sheet.
+    """
     nodes, tets = _box_mesh(size, (12, 9, 2), center)
     c = np.asarray(center)
     fixed = nodes[:, 0] <= c[0] - size[0] / 2 + 1e-6
     grasp_point = c + [size[0] / 2, 0.0, 0.0]
     grasp = np.flatnonzero(
-        (nodes[:, 0] >= c[0] + size[0] / 2 - 0.011) & (np.abs(nodes[:, 1] - c[1]) <= 0.0151)
+        (nodes[:, 0] >= c[0] + size[0] / 2 - grasp_depth)
+        & (np.abs(nodes[:, 1] - c[1]) <= grasp_width / 2 + 1e-4)
     )
     return DeformableObject(
         "sheet", nodes, tets, young_modulus, poisson_ratio, fixed, [grasp], grasp_point[None]

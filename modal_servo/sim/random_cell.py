@@ -27,6 +27,8 @@ SOLVER_TOLERANCE = (
 )
 # kinds that can hold several grasp points (a rod or a tube is grasped once)
 MULTI_GRASP = ("sheet", "liver", "block")
+TURN_SHARE = 1 / 3  # share of cells whose goal also turns the grippers
+MAX_TURN_DEG = 30.0  # such a goal turns each gripper 0-30 degrees about a random axis
 
 
 def _grasp_region(kind: str, rng) -> np.ndarray:
@@ -38,6 +40,26 @@ def _grasp_region(kind: str, rng) -> np.ndarray:
     return np.array(
         [rng.uniform(-0.35, 0.35), rng.uniform(-0.35, 0.35), 0.5]
     )  # block, liver: on top
+
+
+def draw_turns(kind: str, points: int, seed: int) -> list | None:
+    """
+    The goal's gripper turns of one cell: (points, 3) rotation vectors (rad), or None (none).
+
+    From the cell's own seed, so that adding turns left every earlier draw as it was. A turn
+    about a rod's or a tube's own axis changes no surface a camera sees (a round section turns
+    into itself), so theirs are drawn across the axis; several grippers turn about one axis, each
+    by its own angle.
+    """
+    rng = np.random.default_rng([seed, 17])
+    if rng.random() >= TURN_SHARE:
+        return None
+    axis = rng.normal(size=3)
+    if kind in ("wire", "tube"):
+        axis[0] = 0.0
+    axis /= np.linalg.norm(axis)
+    angles = np.radians(rng.uniform(0.0, MAX_TURN_DEG, points))
+    return [(a * axis).tolist() for a in angles]
 
 
 def draw_cell(rng: np.random.Generator, points: int, duration: float) -> dict:
@@ -63,7 +85,7 @@ def draw_cell(rng: np.random.Generator, points: int, duration: float) -> dict:
         for _ in range(points)
     ]
     stream = STREAMS[rng.integers(len(STREAMS))]
-    return {
+    draw = {
         "kind": kind,
         "points": points,
         "scale": scale,
@@ -90,6 +112,8 @@ def draw_cell(rng: np.random.Generator, points: int, duration: float) -> dict:
         "duration": float(duration),
         "seed": int(rng.integers(0, 2**31 - 1)),
     }
+    draw["goal_turn"] = draw_turns(kind, points, draw["seed"])
+    return draw
 
 
 def object_extent(kind: str, scale: float) -> np.ndarray:
@@ -141,6 +165,7 @@ def cell_from_draw(draw: dict) -> tuple[Scenario, CellEffects]:
         object=obj,
         camera=camera,
         goal_translation=draw["goal_translation"],
+        goal_rotation_rpy=turns_rpy(draw.get("goal_turn")),
         duration=draw["duration"],
         seed=draw["seed"],
         solver_tolerance=SOLVER_TOLERANCE,
@@ -153,3 +178,12 @@ def cell_from_draw(draw: dict) -> tuple[Scenario, CellEffects]:
         robot_gain=tuple(draw["robot_gain"]),
     )
     return scenario, effects
+
+
+def turns_rpy(turns: list | None) -> list | None:
+    """Rotation vectors (k, 3) as the scenario's goal.rotation_rpy (extrinsic x-y-z, rad)."""
+    if not turns:
+        return None
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec(np.asarray(turns, float)).as_euler("xyz").tolist()

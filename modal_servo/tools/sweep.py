@@ -18,6 +18,7 @@ from .plots import pyplot
 SUCCESS_CD_MM = 2.0  # success: median noise-free surface CD over the tail <= this
 TAIL_S = 5.0  # s, the tail over which a run is judged
 RUNAWAY_MM = 10.0  # a manipulation point ever this much further from its goal than at the start
+TURN_RUNAWAY_DEG = 10.0  # a gripper ever this much further from its goal's orientation
 POINT_SHARES = (0.5, 0.25, 0.25)  # share of runs with 1, 2, 3 grasp points
 
 
@@ -47,6 +48,7 @@ def run_one(draw: dict, servo_values: dict, oracle: bool = False) -> dict:
     draw = dict(draw)
     values = dict(servo_values)
     values["safety.max_linear_speed"] = draw["max_linear_speed"]
+    values["controller.rotation"] = bool(draw.get("goal_turn"))  # as a user sets it for a turn
     values["controller.stop_on_convergence"] = values.get("controller.stop_on_convergence", True)
     t0 = time.perf_counter()
     for _ in range(4):  # a goal the object cannot take without tearing: a smaller move
@@ -88,6 +90,8 @@ def score_run(result) -> dict:
     i_tail = np.flatnonzero(tail)[0]
     tail_cd = float(np.median(cd[tail]))
     node_cd = np.asarray(h["node_cd_mm"])
+    turn = np.asarray(h["turn_error_deg"])
+    turn_excess = float((turn - turn[0]).max())
     return {
         "success": bool(tail_cd <= SUCCESS_CD_MM),
         "tail_cd_mm": tail_cd,
@@ -95,8 +99,11 @@ def score_run(result) -> dict:
         # nearest-vertex CD of the mesh nodes: also counts material sliding along the surface
         "tail_node_cd_mm": float(np.median(node_cd[tail])),
         "time_to_2mm_s": float(t[below[0]]) if len(below) else None,
-        "runaway": bool(excess > RUNAWAY_MM),
+        "runaway": bool(excess > RUNAWAY_MM or turn_excess > TURN_RUNAWAY_DEG),
         "max_excess_distance_mm": float(excess),
+        "initial_turn_error_deg": float(turn[0]),
+        "tail_turn_error_deg": float(np.median(turn[tail])),
+        "max_excess_turn_deg": turn_excess,
         "gated_fraction": float(np.mean([str(w).startswith("gated") for w in holding])),
         "tail_median_speed_mm_s": float(1e3 * np.median(speed[tail])),
         "tail_grasp_drift_mm": float(
@@ -117,8 +124,21 @@ def summarize(records: list[dict]) -> dict:
     winners = [r for r in ok if r["success"]]
     oracle = bool(ok) and all("reachable" in r for r in ok)  # sweep --oracle
     reachable = [r for r in ok if r["reachable"]] if oracle else None
+    turning = [r for r in ok if r["draw"].get("goal_turn")]
+    turned_winners = [r["tail_turn_error_deg"] for r in turning if r["success"]]
     return {
         "runs": len(records),
+        # the cells whose goal also turns the grippers (controller.rotation: true)
+        "turn_runs": len(turning),
+        "success_rate_turn": (
+            float(np.mean([r["success"] for r in turning])) if turning else None
+        ),
+        "median_tail_turn_error_success_deg": (
+            float(np.median(turned_winners)) if turned_winners else None
+        ),
+        "p90_tail_turn_error_success_deg": (
+            float(np.percentile(turned_winners, 90)) if turned_winners else None
+        ),
         "success_rate": float(np.mean([r["success"] for r in ok])) if ok else 0.0,
         "success_rate_by_points": by_points,
         "runaways": int(sum(r["runaway"] for r in ok)),
@@ -156,6 +176,7 @@ def by_condition(records: list[dict]) -> list[tuple[str, str, int, float, float]
         "latency": lambda d: f"{d['latency_ticks']} ticks",
         "robot lag": lambda d: "< 50 ms" if d["robot_lag"] < 0.05 else ">= 50 ms",
         "scale": lambda d: "< 1" if d["scale"] < 1 else ">= 1",
+        "goal": lambda d: "turn" if d.get("goal_turn") else "translation",
     }
     rows = []
     for name, key in conditions.items():
@@ -179,7 +200,7 @@ def by_condition(records: list[dict]) -> list[tuple[str, str, int, float, float]
 def format_tables(summary: dict, records: list[dict]) -> str:
     lines = [
         "run  object  k  stream   lat  lag_ms  scale  stiff  tail_CD_mm  2mm_at_s  gated  "
-        "speed_mm_s  drift_mm  oracle_mm  result"
+        "speed_mm_s  drift_mm  oracle_mm  turn_deg  result"
     ]
     for r in records:
         d = r["draw"]
@@ -193,7 +214,7 @@ def format_tables(summary: dict, records: list[dict]) -> str:
             f"{1e3 * d['robot_lag']:6.0f}  {d['scale']:5.2f}  {d['stiffness']:5.2f}  "
             f"{r['tail_cd_mm']:10.2f}  {t2:>8s}  {r['gated_fraction']:5.2f}  "
             f"{r['tail_median_speed_mm_s']:10.2f}  {r['tail_grasp_drift_mm']:8.2f}  "
-            f"{_num(r.get('oracle_tail_cd_mm')):>9s}  "
+            f"{_num(r.get('oracle_tail_cd_mm')):>9s}  {_turn(r):>8s}  "
             f"{'ok' if r['success'] else 'FAIL'}{' RUNAWAY' if r['runaway'] else ''}"
             f"{' UNREACHABLE' if r.get('reachable') is False else ''}"
         )
@@ -217,6 +238,13 @@ def format_tables(summary: dict, records: list[dict]) -> str:
         f"the surface): success {_pct(s['success_rate_node_cd'])}, median tail "
         f"{_num(s['median_tail_node_cd_mm'])} mm"
     )
+    if s["turn_runs"]:
+        lines.append(
+            f"goals with a turn: {s['turn_runs']} runs, success {_pct(s['success_rate_turn'])}; "
+            f"tail gripper orientation error of the successful ones median "
+            f"{_num(s['median_tail_turn_error_success_deg'])} deg, p90 "
+            f"{_num(s['p90_tail_turn_error_success_deg'])} deg"
+        )
     if s.get("reachable_runs") is not None:
         lines.append(
             f"oracle (grasps moved straight to their goal): {s['reachable_runs']} of "
@@ -224,6 +252,13 @@ def format_tables(summary: dict, records: list[dict]) -> str:
             f"those {_pct(s['success_rate_reachable'])}"
         )
     return "\n".join(lines)
+
+
+def _turn(record: dict) -> str:
+    """'initial->tail' gripper orientation error (deg) of a goal with a turn, else '-'."""
+    if not record["draw"].get("goal_turn"):
+        return "-"
+    return f"{record['initial_turn_error_deg']:.0f}->{record['tail_turn_error_deg']:.1f}"
 
 
 def _pct(x):

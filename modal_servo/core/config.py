@@ -139,6 +139,11 @@ PARAMETERS = [
           "law with controller.regions and controller.rotation: time constant (s) of the turn "
           "against the goal regions' best-fit rotation about each manipulation point", 0.05,
           600.0, runtime=False),
+    Param("controller.turn_share", CALIBRATION.turn_share, "calibrated law with "
+          "controller.regions and controller.rotation: share of the turn command that comes from "
+          "the surface turns (a point-to-plane fit of the seen surface to the goal's near each "
+          "manipulation point; surface_residuals.py), the rest from the region means' best-fit "
+          "rotation", 0.0, 1.0, runtime=False),
     Param("controller.modal_term", CALIBRATION.modal_term, "calibrated law with "
           "controller.regions: 'always' servo the modal features too, 'after_regions' only while "
           "the region means are at their noise floor, 'never': region means only",
@@ -399,6 +404,7 @@ class ServoConfig:
                 stall_travel=v["controller.stall_travel"],
                 residual_guard=v["controller.residual_guard"],
                 rotation_time_constant=v["controller.rotation_time_constant"],
+                turn_share=v["controller.turn_share"],
             )
         return cls(
             graph,

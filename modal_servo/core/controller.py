@@ -101,7 +101,8 @@ class LoopCalibration:
     stall_travel: float = 0.01  # m: stop once a point moved this far since rho fell 10 % (0: off)
     residual_guard: bool = True  # with residuals: the regions may slow a point's residual pull,
     # not reverse it
-    rotation_time_constant: float = 0.5  # s, of the region-rotation term (controller.rotation)
+    rotation_time_constant: float = 0.5  # s, of the turn term (controller.rotation)
+    turn_share: float = 0.5  # share of the turn from the surface turns, the rest region means
 
     def __post_init__(self):
         for name in ("time_constant", "region_time_constant", "rotation_time_constant"):
@@ -182,6 +183,7 @@ class AdaptiveRobustController:
         region_weights: np.ndarray | None = None,
         residual_points: int = 0,
         grasp_offsets: np.ndarray | None = None,
+        turn_points: int = 0,
     ):
         H = np.asarray(H, dtype=float)
         if H.ndim != 2 or H.shape[1] != len(A) or H.shape[0] % 3:
@@ -209,6 +211,8 @@ class AdaptiveRobustController:
         # the last residual_points of the K position features are the points' own surface
         # residuals (the rest region means): residual_guard tells them apart
         self.residual_points = int(residual_points)
+        # then turn_points surface turns (rad, one per grasp) with controller.rotation
+        self.turn_points = int(turn_points)
         self.modal_term = "always" if calibration is None else calibration.modal_term
         # u_gamma(r, t0) (k, 3), m: each manipulation point minus its projection on the graph;
         # with rotation, the graph point's velocity is converted to the manipulation point's
@@ -234,7 +238,9 @@ class AdaptiveRobustController:
     def feature_count(self) -> int:
         """Length of s: the m modal features, then 3K position features if any."""
         return len(self.A) + (
-            0 if self.region_weights is None else 3 * self.region_weights.shape[1]
+            0
+            if self.region_weights is None
+            else 3 * (self.region_weights.shape[1] + self.turn_points)
         )
 
     def reset(self):
@@ -397,18 +403,19 @@ class AdaptiveRobustController:
             # x_dot = u_gamma_dot + w x u_gamma(r, t0) (rigid-body sign, DECISIONS: Rotation)
             per[:, :3] += np.cross(per[:, 3:], self.grasp_offsets)
         if self.region_weights is not None:  # each point moves against the regions near it
-            z_positions = self.z[m:].reshape(-1, 3)
+            positions = m + 3 * self.region_weights.shape[1]
+            z_positions = self.z[m:positions].reshape(-1, 3)
             per[:, :3] -= (
                 factor_noise
                 / self.calibration.region_time_constant
                 * self._position_pull(z_positions)
             )
             if self.rows_per_point == 6:  # and turns against their best-fit rotation
-                per[:, 3:] -= (
-                    factor_noise
-                    / self.calibration.rotation_time_constant
-                    * self._rotation_pull(z_positions)
-                )
+                share = self.calibration.turn_share if self.turn_points else 0.0
+                turn = (1.0 - share) * self._rotation_pull(z_positions)
+                if share:
+                    turn = turn + share * self.z[positions:].reshape(-1, 3)
+                per[:, 3:] -= factor_noise / self.calibration.rotation_time_constant * turn
         if not np.all(np.isfinite(v_raw)):
             v_raw = np.zeros_like(v_raw)
         v, factor = self._saturate(v_raw)

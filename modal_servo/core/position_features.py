@@ -2,8 +2,8 @@
 The position features the calibrated law servoes beside the modal ones (not in the paper).
 
 K goal-region means (regions.py), then, with controller.residual_share > 0, k surface residuals
-(surface_residuals.py), all (., 3) in the graph frame and flattened after the modal features in
-s. `weights` (k, K + k) is how AdaptiveRobustController turns their errors into each
+(surface_residuals.py), and with controller.rotation k surface turns (rad, the same module), all
+(., 3) in the graph frame and flattened after the modal features in s. `weights` (k, K + k) is how AdaptiveRobustController turns their errors into each
 manipulation point's motion: (1 - share) x the region weights, then share x the identity (each
 point against its own residual), so that every row still sums to 1 and the loop's gain along a
 surface's normal, which both kinds see whole, stays that of the region means alone.
@@ -21,13 +21,21 @@ class PositionFeatures:
     """Region means and surface residuals of a goal cloud (l, 3) and the k grasps (k, 3)."""
 
     def __init__(
-        self, goal_points: np.ndarray, grasp_points: np.ndarray, regions: int, share: float
+        self,
+        goal_points: np.ndarray,
+        grasp_points: np.ndarray,
+        regions: int,
+        share: float,
+        turns: bool = False,
     ):
         grasp = np.asarray(grasp_points, float).reshape(-1, 3)
+        self.grasp = grasp  # (k, 3) the centres of the surface turns
         self.regions = RegionMeans(goal_points, regions)
-        self.residuals = SurfaceResiduals(goal_points, grasp) if share > 0 else None
+        self.residuals = SurfaceResiduals(goal_points, grasp) if share > 0 or turns else None
+        self.share = share
+        self.turn_points = len(grasp) if turns else 0  # how many surface turns follow
         region_weights = self.regions.weights(grasp)
-        if self.residuals is None:
+        if share <= 0:
             self.weights = region_weights  # (k, K)
         else:
             self.weights = np.concatenate(
@@ -37,11 +45,13 @@ class PositionFeatures:
     @property
     def residual_points(self) -> int:
         """How many of the last position features are surface residuals (one per grasp)."""
-        return 0 if self.residuals is None else self.residuals.count
+        return 0 if self.share <= 0 else self.residuals.count
 
     def values(self, points: np.ndarray) -> np.ndarray:
-        """(3 (K + k),) the region means, then the residuals, of a finite cloud (l, 3)."""
-        means = self.regions.means(points).ravel()
-        if self.residuals is None:
-            return means
-        return np.concatenate([means, self.residuals.residuals(points).ravel()])
+        """(3 (K + k + k'),) region means, residuals, then turns of a finite cloud (l, 3)."""
+        parts = [self.regions.means(points).ravel()]
+        if self.residual_points:
+            parts.append(self.residuals.residuals(points).ravel())
+        if self.turn_points:
+            parts.append(self.residuals.turns(points, self.grasp).ravel())
+        return np.concatenate(parts)

@@ -192,6 +192,7 @@ class ShapeServo:
                 "region_weights": None if positions is None else positions.weights,
                 "residual_points": 0 if positions is None else positions.residual_points,
                 "grasp_offsets": ex.grasp_offsets(grasp_g, pts_g) if rotation else None,
+                "turn_points": 0 if positions is None else positions.turn_points,
             }
         )
         try:
@@ -245,7 +246,11 @@ class ShapeServo:
         """Position features of a goal cloud (l, 3) and the grasps (k, 3), graph frame."""
         v = self.config.values
         return PositionFeatures(
-            goal_graph_frame, grasp, v["controller.regions"], v["controller.residual_share"]
+            goal_graph_frame,
+            grasp,
+            v["controller.regions"],
+            v["controller.residual_share"],
+            turns=v["controller.rotation"] and v["controller.turn_share"] > 0,
         )
 
     def features(self, points_base: np.ndarray) -> np.ndarray:

@@ -27,6 +27,7 @@ from scipy.spatial import cKDTree
 from .regions import rms_radius
 
 NORMAL_NEIGHBOURS = 12
+TURN_OBSERVABLE = 0.02  # point-to-plane directions with less than this share of the largest: unseen
 
 
 class SurfaceResiduals:
@@ -50,20 +51,55 @@ class SurfaceResiduals:
         n = self.normals[goal_index]
         return np.einsum("li,li->l", offsets, n)[:, None] * n
 
-    def residuals(self, points: np.ndarray) -> np.ndarray:
-        """(k, 3) weighted normal offsets of a finite cloud (l, 3) from the goal; 0: no pairs."""
+    def pairs(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Both pairings of a finite cloud (l, 3) with the goal, strays left out.
+
+        Returns (goal index (P,), offset p - g (P, 3) m) of every cloud -> goal and goal -> cloud
+        pair.
+        """
         pts = np.asarray(points, float)
-        total = np.zeros((self.count, 3))
-        weight = np.zeros(self.count)
         if len(pts) == 0:
-            return total
+            return np.zeros(0, int), np.zeros((0, 3))
         dist, g = self.tree.query(pts)  # cloud -> goal
         near = dist <= self.length
-        g = g[near]
-        total += self.weights[g].T @ self._along_normal(pts[near] - self.goal[g], g)
-        weight += self.weights[g].sum(axis=0)
-        dist, p = cKDTree(pts).query(self.goal)  # goal -> cloud
-        g = np.flatnonzero(dist <= self.length)
-        total += self.weights[g].T @ self._along_normal(pts[p[g]] - self.goal[g], g)
-        weight += self.weights[g].sum(axis=0)
-        return total / np.maximum(weight, 1e-300)[:, None]
+        dist_back, p = cKDTree(pts).query(self.goal)  # goal -> cloud
+        back = np.flatnonzero(dist_back <= self.length)
+        index = np.concatenate([g[near], back])
+        offset = np.concatenate([pts[near] - self.goal[g[near]], pts[p[back]] - self.goal[back]])
+        return index, offset
+
+    def residuals(self, points: np.ndarray) -> np.ndarray:
+        """(k, 3) weighted normal offsets of a finite cloud (l, 3) from the goal; 0: no pairs."""
+        index, offset = self.pairs(points)
+        w = self.weights[index]  # (P, k)
+        total = w.T @ self._along_normal(offset, index)
+        return total / np.maximum(w.sum(axis=0), 1e-300)[:, None]
+
+    def turns(self, points: np.ndarray, grasp_points: np.ndarray) -> np.ndarray:
+        """
+        (k, 3) rad: each manipulation point's turn of the seen surface from the goal's.
+
+        The rotation part of a weighted point-to-plane fit (one linearised ICP step) about the
+        point's current position (grasp_points (k, 3), graph frame): the offsets d = (p - g) . n
+        of both pairings against t . n + w . ((g - grasp) x n), weights as the residuals'. A
+        turn about a flat surface's own normal, or a rod's axis, moves no surface along its
+        normal: such directions (eigenvalues under TURN_OBSERVABLE x the largest, levers in
+        units of the goal's RMS radius) are left out, never divided by. 0 where nothing is seen.
+        """
+        index, offset = self.pairs(points)
+        n = self.normals[index]  # (P, 3)
+        d = np.einsum("pi,pi->p", offset, n)  # (P,)
+        lever = self.goal[index][:, None, :] - np.asarray(grasp_points, float)[None]  # (P, k, 3)
+        rows = np.concatenate(
+            [np.broadcast_to(n[:, None], lever.shape), np.cross(lever, n[:, None]) / self.length],
+            axis=2,
+        )  # (P, k, 6)
+        w = self.weights[index]  # (P, k)
+        normal = np.einsum("pk,pki,pkj->kij", w, rows, rows)  # (k, 6, 6)
+        right = np.einsum("pk,pki,p->ki", w, rows, d)  # (k, 6)
+        values, vectors = np.linalg.eigh(normal)
+        seen = values > TURN_OBSERVABLE * np.maximum(values[:, -1:], 1e-300)
+        inverse = np.where(seen, 1.0 / np.where(seen, values, 1.0), 0.0)
+        fit = np.einsum("kij,kj,klj,kl->ki", vectors, inverse, vectors, right)  # (k, 6)
+        return fit[:, 3:] / self.length

@@ -44,7 +44,7 @@ modal_servo:
       residual_guard: true
       region_time_constant: 0.15
       rotation_time_constant: 0.5
-      turn_share: 0.5
+      turn_share: 1.0
       modal_term: never
       stall_travel: 0.01
       converge_rel_tol: 0.1

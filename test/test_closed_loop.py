@@ -19,6 +19,7 @@ DURATIONS = {
     "sheet_push_midrun": 20,
     "sheet_occluding_card": 14,
     "sheet_translate_rotate": 14,
+    "sheet_roll": 10,
     "sheet_background_leak": 12,
     **{f"sheet_card_{f}_{side}": 14 for f in (30, 50, 70) for side in ("far", "grasp")},
 }
@@ -68,6 +69,22 @@ def test_reachable_scenarios_converge_and_stay_bounded(name):
     if name != "sheet_push_midrun":  # a push really deforms the object for 3 s
         half = len(cd) // 2
         assert cd[half:].max() < cd[0]
+
+
+def test_a_turned_and_lifted_sheet_end_is_reached_in_shape_and_in_turn():
+    """
+    sheet_roll: the gripper turned 25 degrees about the long axis and lifted 2 cm.
+
+    The default law turns the gripper back to within 3 degrees and the shape to within 2.5 mm
+    (measured at 10 s: 0.43 mm, 1.8 degrees).
+    """
+    h = run("sheet_roll").history
+    turn = np.asarray(h["turn_error_deg"])
+    assert turn[0] == pytest.approx(25.0, abs=0.1)
+    assert np.max(h["angular_speed"]) > 0.1  # rad/s: the turn is commanded, not left to the shape
+    assert np.mean(h["true_cd_mm"][-15:]) < 2.5
+    assert turn[-15:].mean() < 3.0
+    assert turn[-len(turn) // 2:].max() < 5.0
 
 
 @pytest.mark.parametrize("name", sorted(DISTURBED))

@@ -146,8 +146,10 @@ def test_region_means_may_slow_a_residual_pull_but_not_reverse_it():
 
 def rigid_turn_loop(rotation: bool, ticks=450, seed=9):
     """
-    Region means of an object rigidly held by one gripper at the origin, turned 25 degrees and
-    moved 1 cm off its goal; the calibrated law with region means only (modal term never).
+    Servo the region means of an object rigidly held by one gripper, turned 25 degrees.
+
+    The gripper starts 1 cm and 25 degrees off its goal; the calibrated law, region means only
+    (modal term never).
 
     Returns the final turn (rad) and offset (m) from the goal.
     """

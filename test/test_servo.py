@@ -135,7 +135,8 @@ def test_an_end_effector_turned_past_max_turn_holds_still():
     from modal_servo.core.status import Hold
 
     rng = np.random.default_rng(6)
-    rest, goal = organized_sheet(rng, rows=40, cols=60), organized_sheet(rng, 0.01, rows=40, cols=60)
+    rest = organized_sheet(rng, rows=40, cols=60)
+    goal = organized_sheet(rng, 0.01, rows=40, cols=60)
     servo = ShapeServo(ServoConfig.from_values({
         "graph.fit": False, "gate.enabled": False, "controller.rotation": True,
         "safety.max_turn": 0.3, "frames.camera_to_base": [0, 0, 0.3, 1, 0, 0, 0]}))

@@ -70,3 +70,35 @@ def test_position_features_split_each_grasp_between_regions_and_its_residual(goa
 def test_a_goal_of_one_point_still_gives_residuals():
     residuals = SurfaceResiduals(np.zeros((1, 3)), GRASPS)
     assert residuals.residuals(np.array([[0.0, 0.0, 0.001]])).shape == (2, 3)
+
+
+def tilted(points, rotvec, centre):
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec(rotvec).apply(points - centre) + centre
+
+
+def test_a_tilt_about_a_grasp_shows_as_its_surface_turn_and_a_turn_in_plane_does_not(goal):
+    """
+    The point-to-plane fit reads a 3 degree tilt about x or y; about the normal it sees none.
+
+    One linearised step on noisy normals reads a tilt short (measured: 81 %), never reversed or
+    about another axis; in closed loop that is gain, not where the loop settles.
+    """
+    turns = SurfaceResiduals(goal, GRASPS)
+    np.testing.assert_allclose(turns.turns(goal, GRASPS), 0.0, atol=1e-12)
+    angle = np.radians(3.0)
+    for axis in ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0]):
+        seen = turns.turns(tilted(goal, angle * np.array(axis), GRASPS[0]), GRASPS)[0]
+        assert 0.7 * angle < seen @ axis < 1.05 * angle
+        assert np.linalg.norm(np.cross(seen, axis)) < 0.05 * angle
+    in_plane = turns.turns(tilted(goal, [0.0, 0.0, angle], GRASPS[0]), GRASPS)
+    assert np.abs(in_plane).max() < 0.05 * angle  # a flat sheet turned in its plane: unseen
+
+
+def test_the_surface_turns_follow_the_region_means_and_residuals_with_rotation(goal):
+    features = PositionFeatures(goal, GRASPS, regions=8, share=0.5, turns=True)
+    assert features.residual_points == 2 and features.turn_points == 2
+    values = features.values(tilted(goal, [0.05, 0.0, 0.0], GRASPS[0]))
+    assert values.shape == (3 * (8 + 2 + 2),)
+    assert 0.7 * 0.05 < values[-6] < 1.05 * 0.05  # grasp 0's turn about x, rad

@@ -102,7 +102,7 @@ class LoopCalibration:
     residual_guard: bool = True  # with residuals: the regions may slow a point's residual pull,
     # not reverse it
     rotation_time_constant: float = 0.5  # s, of the turn term (controller.rotation)
-    turn_share: float = 0.5  # share of the turn from the surface turns, the rest region means
+    turn_share: float = 1.0  # share of the turn from the surface turns, the rest region means
 
     def __post_init__(self):
         for name in ("time_constant", "region_time_constant", "rotation_time_constant"):
@@ -472,7 +472,7 @@ class AdaptiveRobustController:
             return 0.0
         count = self.region_weights.shape[1] - self.residual_points
         m = len(self.A)
-        goal = self.s_star[m : m + 3 * count].reshape(count, 3)
+        goal = self.s_star[m:][: 3 * count].reshape(count, 3)
         return float(np.sqrt(((goal - goal.mean(axis=0)) ** 2).sum(axis=1).mean()))
 
     def _rotation_pull(self, z_positions: np.ndarray) -> np.ndarray:
@@ -488,7 +488,7 @@ class AdaptiveRobustController:
         """
         count = self.region_weights.shape[1] - self.residual_points
         m = len(self.A)
-        goal = self.s_star[m : m + 3 * count].reshape(count, 3)
+        goal = self.s_star[m:][: 3 * count].reshape(count, 3)
         errors = z_positions[:count]
         w = self.region_weights[:, :count]
         w = w / np.maximum(w.sum(axis=1, keepdims=True), 1e-300)  # (k, K)

@@ -3,10 +3,12 @@ The position features the calibrated law servoes beside the modal ones (not in t
 
 K goal-region means (regions.py), then, with controller.residual_share > 0, k surface residuals
 (surface_residuals.py), and with controller.rotation k surface turns (rad, the same module), all
-(., 3) in the graph frame and flattened after the modal features in s. `weights` (k, K + k) is how AdaptiveRobustController turns their errors into each
-manipulation point's motion: (1 - share) x the region weights, then share x the identity (each
-point against its own residual), so that every row still sums to 1 and the loop's gain along a
-surface's normal, which both kinds see whole, stays that of the region means alone.
+(., 3) in the graph frame and flattened after the modal features in s. `weights` (k, K + k) is
+how AdaptiveRobustController turns the position errors into each manipulation point's motion:
+(1 - share) x the region weights, then share x the identity (each point against its own
+residual), so that every row still sums to 1 and the loop's gain along a surface's normal, which
+both kinds see whole, stays that of the region means alone. Each point turns against its own
+surface turn (controller.turn_share).
 """
 
 from __future__ import annotations

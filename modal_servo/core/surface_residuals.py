@@ -27,7 +27,7 @@ from scipy.spatial import cKDTree
 from .regions import rms_radius
 
 NORMAL_NEIGHBOURS = 12
-TURN_OBSERVABLE = 0.02  # point-to-plane directions with less than this share of the largest: unseen
+TURN_OBSERVABLE = 0.02  # point-to-plane directions under this share of the largest: unseen
 
 
 class SurfaceResiduals:

@@ -44,7 +44,7 @@ def _grasp_region(kind: str, rng) -> np.ndarray:
 
 def draw_turns(kind: str, points: int, seed: int) -> list | None:
     """
-    The goal's gripper turns of one cell: (points, 3) rotation vectors (rad), or None (none).
+    Draw the goal's gripper turns of one cell: (points, 3) rotation vectors (rad), or None.
 
     From the cell's own seed, so that adding turns left every earlier draw as it was. A turn
     about a rod's or a tube's own axis changes no surface a camera sees (a round section turns

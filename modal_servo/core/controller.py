@@ -26,6 +26,10 @@ changes what a user's cell needs:
   rho, averaged, is at most converge_noise (off again above twice that): modal_term. With
   residual_guard, the region part of a point's pull may slow its own residual's pull but not
   reverse it (the component against it is cut);
+- with rotation (6 rows per point) and position features, every point also turns against its
+  error's rotation at 1 / rotation_time_constant: turn_share x its surface turn (a point-to-plane
+  fit near it, surface_residuals.py) plus the rest x the region means' best-fit rotation
+  (_rotation_pull); the paper's law turns along its modal rotation rows (7.3.7);
 - with stall_travel > 0, a law moving without progress stops: once a manipulation point is
   stall_travel from where it was when rho, averaged, last fell by 10 % (and 2 average_times have
   passed since), the state says `stalled`, ShapeServo holds still as when converged, and servoes

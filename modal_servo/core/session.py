@@ -347,7 +347,7 @@ class ServoSession:
                 "theta_min": float(state.theta.min()), "theta_max": float(state.theta.max()),
                 "saturation": float(state.saturation), "law_phase": state.phase.value,
                 "noise_ratio": noise, "s": state.s.tolist(), "s_star": state.s_star.tolist(),
-                "v": state.v.tolist()}
+                "v": state.v.tolist(), "turn_rad": float(self.servo.turn)}
         return status
 
     def graph_points(self) -> np.ndarray | None:

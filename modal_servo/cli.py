@@ -179,7 +179,7 @@ def cmd_sweep(args) -> int:
 
     summary, records = run_sweep(
         runs, args.seed, duration, values, workers=args.workers, progress=progress,
-        oracle=args.oracle,
+        oracle=args.oracle, turn_share=args.turn_share,
     )
     bar.done()
     print(format_tables(summary, records))
@@ -329,6 +329,9 @@ def build_parser() -> argparse.ArgumentParser:
         "which goals grasp positions alone can reach (twice the time)",
     )
     sp.add_argument("--workers", type=int, default=2, help="processes running cells in parallel")
+    sp.add_argument("--turn-share", type=float, default=None,
+                    help="share of cells whose goal also turns the grippers (default 1/3; 0: "
+                    "translations only, as before turns were drawn)")
     sp.add_argument("--json")
     sp.add_argument("--png")
     servo_args(sp)

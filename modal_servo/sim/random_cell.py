@@ -42,7 +42,7 @@ def _grasp_region(kind: str, rng) -> np.ndarray:
     )  # block, liver: on top
 
 
-def draw_turns(kind: str, points: int, seed: int) -> list | None:
+def draw_turns(kind: str, points: int, seed: int, share: float = TURN_SHARE) -> list | None:
     """
     Draw the goal's gripper turns of one cell: (points, 3) rotation vectors (rad), or None.
 
@@ -52,7 +52,7 @@ def draw_turns(kind: str, points: int, seed: int) -> list | None:
     by its own angle.
     """
     rng = np.random.default_rng([seed, 17])
-    if rng.random() >= TURN_SHARE:
+    if rng.random() >= share:
         return None
     axis = rng.normal(size=3)
     if kind in ("wire", "tube"):
@@ -62,8 +62,10 @@ def draw_turns(kind: str, points: int, seed: int) -> list | None:
     return [(a * axis).tolist() for a in angles]
 
 
-def draw_cell(rng: np.random.Generator, points: int, duration: float) -> dict:
-    """One random cell with `points` grasp points (1-3)."""
+def draw_cell(
+    rng: np.random.Generator, points: int, duration: float, turn_share: float = TURN_SHARE
+) -> dict:
+    """One random cell with `points` grasp points (1-3); turn_share: see draw_turns."""
     kinds = list(NOMINAL) if points == 1 else list(MULTI_GRASP)
     kind = kinds[rng.integers(len(kinds))]
     scale = float(np.exp(rng.uniform(np.log(0.5), np.log(2.0))))
@@ -112,7 +114,7 @@ def draw_cell(rng: np.random.Generator, points: int, duration: float) -> dict:
         "duration": float(duration),
         "seed": int(rng.integers(0, 2**31 - 1)),
     }
-    draw["goal_turn"] = draw_turns(kind, points, draw["seed"])
+    draw["goal_turn"] = draw_turns(kind, points, draw["seed"], turn_share)
     return draw
 
 

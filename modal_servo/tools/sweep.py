@@ -22,15 +22,25 @@ TURN_RUNAWAY_DEG = 10.0  # a gripper ever this much further from its goal's orie
 POINT_SHARES = (0.5, 0.25, 0.25)  # share of runs with 1, 2, 3 grasp points
 
 
-def plan_draws(runs: int, seed: int, duration: float) -> list[dict]:
-    """Draw `runs` cells from one seed; grasp-point counts in POINT_SHARES, interleaved."""
-    from ..sim.random_cell import draw_cell
+def plan_draws(
+    runs: int, seed: int, duration: float, turn_share: float | None = None
+) -> list[dict]:
+    """
+    Draw `runs` cells from one seed; grasp-point counts in POINT_SHARES, interleaved.
+
+    turn_share: share of cells whose goal also turns the grippers (default TURN_SHARE).
+    """
+    from ..sim.random_cell import TURN_SHARE, draw_cell
+
+    share = TURN_SHARE if turn_share is None else turn_share
 
     rng = np.random.default_rng(seed)
     counts = np.round(np.cumsum(POINT_SHARES) * runs).astype(int)
     points = [1 + int(np.searchsorted(counts, i, side="right")) for i in range(runs)]
     order = np.argsort([(i * 0.618034) % 1.0 for i in range(runs)], kind="stable")
-    return [dict(draw_cell(rng, points[i], duration), run=int(j)) for j, i in enumerate(order)]
+    return [
+        dict(draw_cell(rng, points[i], duration, share), run=int(j)) for j, i in enumerate(order)
+    ]
 
 
 def run_one(draw: dict, servo_values: dict, oracle: bool = False) -> dict:
@@ -282,13 +292,14 @@ def run_sweep(
     workers: int = 2,
     progress=None,
     oracle: bool = False,
+    turn_share: float | None = None,
 ) -> tuple[dict, list[dict]]:
     """
     Run `runs` randomized cells (in `workers` processes); returns (summary, records by run).
 
     oracle: also run each cell with the grasps moved straight to their goal (twice the time).
     """
-    draws = plan_draws(runs, seed, duration)
+    draws = plan_draws(runs, seed, duration, turn_share)
     jobs = [(d, servo_values, oracle) for d in draws]
     records = []
     if workers <= 1:

@@ -1,5 +1,5 @@
 """
-Adaptive robust (ISS) shape-servo controller (paper Section 5, METHOD.md 6).
+Adaptive robust (ISS) shape-servo controller (paper Section 5, docs/method.md 6).
 
 Discrete at rate f with one tick dt = 1/f seconds: z      <- (1 - q) z + q e_s
 (backward Euler of z = -k zdot + e_s, q = 1/(1+k)) v      =  -k_s H W^T z - k_d H W^T e_s

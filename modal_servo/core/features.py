@@ -1,5 +1,5 @@
 """
-Correspondence-free modal features (paper Sections 4.2-4.4, METHOD.md 2-5).
+Correspondence-free modal features (paper Sections 4.2-4.4, docs/method.md 2-5).
 
 All points are (l, 3) metres in the graph frame {g}. The point-cloud frame {p}(t) has the axes of
 {g} and its origin at the cloud centroid offset by a_z along -z (the measured, camera-facing

@@ -1,5 +1,5 @@
 """
-Rigid transforms and the graph-frame rules (paper Section 7.1, METHOD.md 2).
+Rigid transforms and the graph-frame rules (paper Section 7.1, docs/method.md 2).
 
 Poses are 4x4 homogeneous matrices T_a_b (frame b expressed in frame a); quaternions are ROS order
 [x, y, z, w]. The graph frame {g} is fixed at t0 with +z toward the camera.

@@ -1,5 +1,5 @@
 """
-The modal graph (paper Section 4.1, METHOD.md 1): nodes, boundary coordinates, low-frequency modes.
+The modal graph (paper Section 4.1, docs/method.md 1): nodes, boundary coordinates, modes.
 
 Modes are M-orthonormal solutions of K phi = lambda M phi for a linear-elastic P1 FEM model of a
 superquadric solid with arbitrary material. The six rigid modes are replaced by an explicit
@@ -214,7 +214,7 @@ def solve_modes(K, M, nodes: np.ndarray, count: int, shift_scale: float):
     Lowest `count` M-orthonormal modes (3N, count) and eigenvalues, rigid block explicit.
 
     shift_scale: an estimate of the first elastic eigenvalue (E / (rho L^2)); the shift-invert
-    shift is -1e-2 of it, which resolves the elastic eigenvalues reproducibly (METHOD.md 1).
+    shift is -1e-2 of it, which resolves the elastic eigenvalues reproducibly (docs/method.md 1).
     """
     n_dof = K.shape[0]
     rigid = rigid_basis(nodes, M)

@@ -1,4 +1,4 @@
-"""Evaluation metrics (METHOD.md 7)."""
+"""Evaluation metrics (docs/method.md 7)."""
 
 from __future__ import annotations
 

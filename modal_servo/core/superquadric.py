@@ -1,5 +1,5 @@
 """
-Superquadric primitive (paper Eq. global_elip, METHOD.md 1-2).
+Superquadric primitive (paper Eq. global_elip, docs/method.md 1-2).
 
 gamma(zeta, sigma) = [a_x C(zeta)^a1 C(sigma)^a2, a_y C(zeta)^a1 S(sigma)^a2, a_z S(zeta)^a1]
 with signed powers. Latitude zeta in [-pi/2, pi/2], longitude sigma in [-pi, pi).
@@ -63,7 +63,7 @@ class Superquadric:
 
     def parametric_coords(self, local_points, camera_facing: bool = False) -> np.ndarray:
         """
-        Inverse parametrisation (METHOD.md 2).
+        Inverse parametrisation (docs/method.md 2).
 
         (l, 3) m in the object frame -> (l, 2) (zeta, sigma).
 

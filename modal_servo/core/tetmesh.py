@@ -1,5 +1,5 @@
 """
-Tetrahedral discretisation of a superquadric solid (METHOD.md 1).
+Tetrahedral discretisation of a superquadric solid (docs/method.md 1).
 
 Boundary nodes sit on a latitude/longitude grid (so each carries its parametric coordinates);
 interior nodes fill nested inner shells on golden-spiral directions so that the node count hits

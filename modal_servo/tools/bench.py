@@ -44,7 +44,7 @@ def _time(fn, repeats, inputs=(None,)):
 
 def dense_reference_features(ex: FeatureExtractor, points: np.ndarray) -> np.ndarray:
     """
-    Compute the features of METHOD.md 3-4 written out plainly, with explicit matrices.
+    Compute the features of docs/method.md 3-4 written out plainly, with explicit matrices.
 
     For the speed ratio and as an independent check: Psi = Wn kron I3 (3l x 3n0), Phi(n_p) (3n0 x
     m), s = (K~ + I6)^-1 Phi^T Psi^T u.

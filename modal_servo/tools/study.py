@@ -1,8 +1,8 @@
 """
 `modal-servo study`.
 
-The paper's simulation studies (Section 6, METHOD.md 8) on the liver-like object, with l points
-randomly sampled each frame from about 30 front-surface lattice points.
+The paper's simulation studies (Section 6, docs/method.md 8) on the liver-like object, with l
+points randomly sampled each frame from about 30 front-surface lattice points.
 """
 
 from __future__ import annotations

@@ -157,8 +157,7 @@ def summarize(records: list[dict]) -> dict:
         "median_tail_node_cd_mm": (
             float(np.median([r["tail_node_cd_mm"] for r in ok])) if ok else None
         ),
-        # success judged on the nearest-vertex CD of the nodes instead (the metric before
-        # session 11)
+        # success judged on the nearest-vertex CD of the nodes instead (the earlier metric)
         "success_rate_node_cd": (
             float(np.mean([r["tail_node_cd_mm"] <= SUCCESS_CD_MM for r in ok])) if ok else None
         ),

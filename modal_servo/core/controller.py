@@ -43,6 +43,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .feature_noise import FeatureNoise
+from .frames import turn_angles
+from .surface_residuals import solve_seen
 from .status import Phase
 
 
@@ -333,8 +335,9 @@ class AdaptiveRobustController:
             self.plateau_ticks = 0
         travel = np.linalg.norm((grasp - self.plateau_grasp).reshape(-1, 3), axis=1)
         if turned and self.plateau_turn is not None:
-            cos = 0.5 * (np.einsum("kij,kij->k", self.plateau_turn, orientations) - 1.0)
-            travel = np.maximum(travel, np.arccos(np.clip(cos, -1, 1)) * self.turn_radius)
+            travel = np.maximum(
+                travel, turn_angles(self.plateau_turn, orientations) * self.turn_radius
+            )
         travel = travel.max()
         waited = self.plateau_ticks * self.dt >= 2 * self.calibration.average_time
         return bool(waited and travel > self.calibration.stall_travel)
@@ -470,13 +473,16 @@ class AdaptiveRobustController:
         along = np.einsum("ij,ij->i", regions, u) + size
         return regions + residual - np.minimum(0.0, along)[:, None] * u
 
+    def _goal_region_means(self) -> np.ndarray:
+        """(K, 3) m, the region means of the goal (the start of s*'s position features)."""
+        count = self.region_weights.shape[1] - self.residual_points
+        return self.s_star[len(self.A):][: 3 * count].reshape(count, 3)
+
     def _region_radius(self) -> float:
         """RMS radius (m) of the goal region means about their mean; 0 without regions."""
         if self.region_weights is None:
             return 0.0
-        count = self.region_weights.shape[1] - self.residual_points
-        m = len(self.A)
-        goal = self.s_star[m:][: 3 * count].reshape(count, 3)
+        goal = self._goal_region_means()
         return float(np.sqrt(((goal - goal.mean(axis=0)) ** 2).sum(axis=1).mean()))
 
     def _rotation_pull(self, z_positions: np.ndarray) -> np.ndarray:
@@ -490,9 +496,8 @@ class AdaptiveRobustController:
         which the regions lie (a rod's own axis) is not seen: J's eigen-directions under
         ROTATION_OBSERVABLE x its largest eigenvalue are left out, never divided by.
         """
-        count = self.region_weights.shape[1] - self.residual_points
-        m = len(self.A)
-        goal = self.s_star[m:][: 3 * count].reshape(count, 3)
+        goal = self._goal_region_means()
+        count = len(goal)
         errors = z_positions[:count]
         w = self.region_weights[:, :count]
         w = w / np.maximum(w.sum(axis=1, keepdims=True), 1e-300)  # (k, K)
@@ -501,10 +506,7 @@ class AdaptiveRobustController:
         torque = np.einsum("kj,kjd->kd", w, np.cross(lever, error))  # (k, 3)
         spread = np.einsum("kj,kjd,kje->kde", w, lever, lever)  # (k, 3, 3)
         inertia = np.trace(spread, axis1=1, axis2=2)[:, None, None] * np.eye(3) - spread
-        values, vectors = np.linalg.eigh(inertia)
-        seen = values > ROTATION_OBSERVABLE * values[:, -1:]
-        inverse = np.where(seen, 1.0 / np.where(seen, values, 1.0), 0.0)  # (k, 3)
-        return np.einsum("kde,ke,kfe,kf->kd", vectors, inverse, vectors, torque)
+        return solve_seen(inertia, torque, ROTATION_OBSERVABLE)
 
     def _at_noise_floor(self, s: np.ndarray) -> float:
         """

@@ -48,6 +48,12 @@ def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
     return points @ T[:3, :3].T + T[:3, 3]
 
 
+def turn_angles(start: np.ndarray, now: np.ndarray) -> np.ndarray:
+    """(k,) rad: the angle of each rotation now (k, 3, 3) relative to start (k, 3, 3)."""
+    cos = 0.5 * (np.einsum("kij,kij->k", start, now) - 1.0)  # (trace(start^T now) - 1) / 2
+    return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
 def look_at(position, target, up) -> np.ndarray:
     """Camera optical frame (z forward, x right, y down) at `position` looking at `target`."""
     z = np.asarray(target, float) - position

@@ -52,8 +52,11 @@ class PositionFeatures:
     def values(self, points: np.ndarray) -> np.ndarray:
         """(3 (K + k + k'),) region means, residuals, then turns of a finite cloud (l, 3)."""
         parts = [self.regions.means(points).ravel()]
+        if self.residuals is None:
+            return parts[0]
+        pairs = self.residuals.pairs(points)  # one pairing for the residuals and the turns
         if self.residual_points:
-            parts.append(self.residuals.residuals(points).ravel())
+            parts.append(self.residuals.residuals(points, pairs).ravel())
         if self.turn_points:
-            parts.append(self.residuals.turns(points, self.grasp).ravel())
+            parts.append(self.residuals.turns(points, self.grasp, pairs).ravel())
         return np.concatenate(parts)

@@ -16,7 +16,13 @@ from .config import ServoConfig
 from .controller import AdaptiveRobustController, ControllerState, ConvergenceRule
 from .features import FeatureError, FeatureExtractor
 from .fit import fitted_graph_spec
-from .frames import graph_pose_end_effector, graph_pose_moments, invert, transform_points
+from .frames import (
+    graph_pose_end_effector,
+    graph_pose_moments,
+    invert,
+    transform_points,
+    turn_angles,
+)
 from .gate import MeasurementGate
 from .graph import ModalGraph, build_graph
 from .local_jacobian import LocalJacobianController
@@ -394,12 +400,6 @@ def servoed(result, points_graph: np.ndarray, positions: PositionFeatures | None
         if positions is None
         else np.concatenate([result.s, positions.values(points_graph)])
     )
-
-
-def turn_angles(start: np.ndarray, now: np.ndarray) -> np.ndarray:
-    """(k,) rad: the angle of each rotation now (k, 3, 3) relative to start (k, 3, 3)."""
-    cos = 0.5 * (np.einsum("kji,kji->k", start, now) - 1.0)  # (trace(start^T now) - 1) / 2
-    return np.arccos(np.clip(cos, -1.0, 1.0))
 
 
 def clamp_twists(twists: np.ndarray, max_linear: float, max_angular: float) -> np.ndarray:

@@ -69,14 +69,18 @@ class SurfaceResiduals:
         offset = np.concatenate([pts[near] - self.goal[g[near]], pts[p[back]] - self.goal[back]])
         return index, offset
 
-    def residuals(self, points: np.ndarray) -> np.ndarray:
-        """(k, 3) weighted normal offsets of a finite cloud (l, 3) from the goal; 0: no pairs."""
-        index, offset = self.pairs(points)
+    def residuals(self, points: np.ndarray, pairs=None) -> np.ndarray:
+        """
+        (k, 3) weighted normal offsets of a finite cloud (l, 3) from the goal; 0: no pairs.
+
+        pairs: `self.pairs(points)` where already made.
+        """
+        index, offset = self.pairs(points) if pairs is None else pairs
         w = self.weights[index]  # (P, k)
         total = w.T @ self._along_normal(offset, index)
         return total / np.maximum(w.sum(axis=0), 1e-300)[:, None]
 
-    def turns(self, points: np.ndarray, grasp_points: np.ndarray) -> np.ndarray:
+    def turns(self, points: np.ndarray, grasp_points: np.ndarray, pairs=None) -> np.ndarray:
         """
         (k, 3) rad: each manipulation point's turn of the seen surface from the goal's.
 
@@ -86,8 +90,9 @@ class SurfaceResiduals:
         turn about a flat surface's own normal, or a rod's axis, moves no surface along its
         normal: such directions (eigenvalues under TURN_OBSERVABLE x the largest, levers in
         units of the goal's RMS radius) are left out, never divided by. 0 where nothing is seen.
+        pairs: `self.pairs(points)` where already made.
         """
-        index, offset = self.pairs(points)
+        index, offset = self.pairs(points) if pairs is None else pairs
         n = self.normals[index]  # (P, 3)
         d = np.einsum("pi,pi->p", offset, n)  # (P,)
         lever = self.goal[index][:, None, :] - np.asarray(grasp_points, float)[None]  # (P, k, 3)
@@ -98,8 +103,17 @@ class SurfaceResiduals:
         w = self.weights[index]  # (P, k)
         normal = np.einsum("pk,pki,pkj->kij", w, rows, rows)  # (k, 6, 6)
         right = np.einsum("pk,pki,p->ki", w, rows, d)  # (k, 6)
-        values, vectors = np.linalg.eigh(normal)
-        seen = values > TURN_OBSERVABLE * np.maximum(values[:, -1:], 1e-300)
-        inverse = np.where(seen, 1.0 / np.where(seen, values, 1.0), 0.0)
-        fit = np.einsum("kij,kj,klj,kl->ki", vectors, inverse, vectors, right)  # (k, 6)
-        return fit[:, 3:] / self.length
+        return solve_seen(normal, right, TURN_OBSERVABLE)[:, 3:] / self.length
+
+
+def solve_seen(matrices: np.ndarray, right: np.ndarray, cut: float) -> np.ndarray:
+    """
+    (k, n): x solving each symmetric (n, n) system of matrices (k, n, n) = right (k, n).
+
+    Only in the directions it sees: eigen-directions with eigenvalues under cut x the largest
+    are left out (x has no part along them), never divided by.
+    """
+    values, vectors = np.linalg.eigh(matrices)
+    seen = values > cut * np.maximum(values[:, -1:], 1e-300)
+    inverse = np.where(seen, 1.0 / np.where(seen, values, 1.0), 0.0)  # (k, n)
+    return np.einsum("kij,kj,klj,kl->ki", vectors, inverse, vectors, right)

@@ -8,10 +8,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.config import ServoConfig
-from ..core.frames import transform_points
+from ..core.frames import transform_points, turn_angles
 from ..core.graph import ModalGraph, build_graph
 from ..core.metrics import chamfer_distance, mesh_error, oscillation_amplitude
-from ..core.servo import ShapeServo, turn_angles
+from ..core.servo import ShapeServo
 from .effects import CellEffects, EffectsRuntime
 from .history import RunHistory
 from .scenario import Scenario, make_events

@@ -48,6 +48,8 @@ from .surface_residuals import solve_seen
 from .status import Phase
 
 
+TURN_STEP = np.radians(1.0)  # rad of end-effector turn behind one step of the turn gain
+TURN_LEARNING = 0.5  # share of a turn-gain step taken
 ROTATION_OBSERVABLE = 0.05  # region rotations about axes with less inertia than this share: unseen
 
 
@@ -267,6 +269,8 @@ class AdaptiveRobustController:
         self.plateau = float("nan")  # calibrated: rho averaged, when it last fell 10 %
         self.plateau_grasp = None  # (3k,) the manipulation points then, graph frame (m)
         self.plateau_turn = None  # (k, 3, 3) their end effectors' rotations then
+        self.turn_gains = None  # (k, 3, 3) learnt turn gain per point (_turn_gain)
+        self._turn_mark = None  # (orientations (k, 3, 3), turn errors (k, 3)) at its last step
         self.plateau_ticks = 0  # ticks since then
 
     def set_goal(self, s_star: np.ndarray):
@@ -422,6 +426,7 @@ class AdaptiveRobustController:
                 turn = (1.0 - share) * self._rotation_pull(z_positions)
                 if share:
                     turn = turn + share * self.z[positions:].reshape(-1, 3)
+                turn = np.einsum("kji,kj->ki", self._turn_gain(orientations, turn), turn)
                 per[:, 3:] -= factor_noise / self.calibration.rotation_time_constant * turn
         if not np.all(np.isfinite(v_raw)):
             v_raw = np.zeros_like(v_raw)
@@ -477,6 +482,46 @@ class AdaptiveRobustController:
         """(K, 3) m, the region means of the goal (the start of s*'s position features)."""
         count = self.region_weights.shape[1] - self.residual_points
         return self.s_star[len(self.A):][: 3 * count].reshape(count, 3)
+
+    def _turn_gain(self, orientations: np.ndarray | None, turn: np.ndarray) -> np.ndarray:
+        """
+        (k, 3, 3): how much each point's turn error changes per radian its end effector turns.
+
+        Starts at I (the surface near a grasp turns with it) and learns by Broyden steps, each
+        over TURN_STEP of the end effector's own turn (orientations (k, 3, 3), graph frame; turn
+        (k, 3) the error now): G += TURN_LEARNING ((d turn - G d angle) d angle^T) / |d angle|^2,
+        its singular values kept in [0, 1]. The command is then G^T x the error: a turn that
+        moves nothing the camera sees is no longer pushed (a small grasp on a soft block turned
+        25 degrees that way, chasing the tilt that its own translation made).
+        """
+        k = len(turn)
+        if self.turn_gains is None or len(self.turn_gains) != k:
+            self.turn_gains = np.repeat(np.eye(3)[None], k, axis=0)
+        if orientations is None:
+            return self.turn_gains
+        if self._turn_mark is None:
+            self._turn_mark = (np.array(orientations, float), turn.copy())
+            return self.turn_gains
+        from scipy.spatial.transform import Rotation
+
+        marked, marked_turn = self._turn_mark
+        angle = Rotation.from_matrix(
+            np.einsum("kij,klj->kil", orientations, marked)
+        ).as_rotvec()  # (k, 3) rad, graph frame
+        size = np.linalg.norm(angle, axis=1)
+        moved = size >= TURN_STEP
+        if moved.any():
+            a, change = angle[moved], turn[moved] - marked_turn[moved]
+            miss = change - np.einsum("kij,kj->ki", self.turn_gains[moved], a)
+            gain = self.turn_gains[moved] + TURN_LEARNING * np.einsum(
+                "ki,kj->kij", miss, a / (size[moved, None] ** 2)
+            )
+            u, sv, vt = np.linalg.svd(gain)
+            self.turn_gains[moved] = np.einsum("kij,kj,kjl->kil", u, np.clip(sv, 0.0, 1.0), vt)
+            marked = np.where(moved[:, None, None], orientations, marked)
+            marked_turn = np.where(moved[:, None], turn, marked_turn)
+            self._turn_mark = (marked, marked_turn)
+        return self.turn_gains
 
     def _region_radius(self) -> float:
         """RMS radius (m) of the goal region means about their mean; 0 without regions."""

@@ -27,6 +27,7 @@ from scipy.spatial import cKDTree
 from .regions import rms_radius
 
 NORMAL_NEIGHBOURS = 12
+TURN_LENGTH = 0.3  # the turns' weights fall off over this share of the goal's RMS radius
 TURN_OBSERVABLE = 0.02  # point-to-plane directions under this share of the largest: unseen
 
 
@@ -45,7 +46,10 @@ class SurfaceResiduals:
         _, axes = np.linalg.eigh(np.einsum("gni,gnj->gij", local, local))
         self.normals = axes[:, :, 0]  # (G, 3) the smallest principal axis, sign arbitrary
         d = np.linalg.norm(self.goal[:, None, :] - grasp[None], axis=2)
-        self.weights = np.exp(-(d - d.min(axis=0)) / max(self.length, 1e-9))  # (G, k)
+        near = d - d.min(axis=0)
+        self.weights = np.exp(-near / max(self.length, 1e-9))  # (G, k)
+        # the turns weigh the surface closer to the grasp: what turns with the gripper
+        self.turn_weights = np.exp(-near / max(TURN_LENGTH * self.length, 1e-9))  # (G, k)
 
     def _along_normal(self, offsets: np.ndarray, goal_index: np.ndarray) -> np.ndarray:
         n = self.normals[goal_index]
@@ -100,7 +104,7 @@ class SurfaceResiduals:
             [np.broadcast_to(n[:, None], lever.shape), np.cross(lever, n[:, None]) / self.length],
             axis=2,
         )  # (P, k, 6)
-        w = self.weights[index]  # (P, k)
+        w = self.turn_weights[index]  # (P, k)
         normal = np.einsum("pk,pki,pkj->kij", w, rows, rows)  # (k, 6, 6)
         right = np.einsum("pk,pki,p->ki", w, rows, d)  # (k, 6)
         return solve_seen(normal, right, TURN_OBSERVABLE)[:, 3:] / self.length

@@ -5,6 +5,7 @@ The paper's law and controller.law = calibrated.
 """
 
 import numpy as np
+import pytest
 
 from modal_servo.core.controller import AdaptiveRobustController, ControllerGains, LoopCalibration
 
@@ -174,7 +175,10 @@ def rigid_turn_loop(rotation: bool, ticks=450, seed=9):
     grasp = np.array([0.01, 0.0, 0.0])
     for _ in range(ticks):
         seen = turn.apply(goal) + grasp + rng.normal(0, 2e-4, goal.shape)
-        v = ctl.step(np.r_[np.zeros(3), seen.ravel()], adapt=False, grasp=grasp).v
+        v = ctl.step(
+            np.r_[np.zeros(3), seen.ravel()], adapt=False, grasp=grasp,
+            orientations=turn.as_matrix()[None],
+        ).v
         grasp = grasp + v[:3] / 15.0
         if rotation:
             turn = Rotation.from_rotvec(v[3:] / 15.0) * turn
@@ -218,3 +222,35 @@ def test_the_paper_conversion_moves_the_grasp_with_the_graph_points_turn():
     np.testing.assert_allclose(moved[3:], plain[3:])
     np.testing.assert_allclose(moved[:3] - plain[:3], np.cross(plain[3:], u), atol=1e-15)
     assert np.linalg.norm(np.cross(plain[3:], u)) > 0
+
+
+def test_a_turn_that_changes_nothing_seen_is_not_pushed_on():
+    """
+    Stop turning where a surface turn reads 3 degrees whatever the gripper does.
+
+    (A tilt its own translation made.) The learnt turn gain falls along it.
+
+    Measured over 30 s: 8 degrees; with the gain held at 1, past 180 degrees.
+    """
+    from scipy.spatial.transform import Rotation
+
+    goal = np.random.default_rng(3).uniform(-0.05, 0.05, (8, 3))
+    ctl = AdaptiveRobustController(
+        np.zeros((6, 3)), np.ones(3), np.r_[np.zeros(3), goal.ravel(), np.zeros(6)],
+        ControllerGains(k_s=0.1, k_d=0.1), 15.0, 0.02, 1.0,
+        calibration=LoopCalibration(residual_guard=False),
+        region_weights=np.array([[1.0] * 8 + [0.0]]),
+        residual_points=1, rotation=True, turn_points=1,
+    )
+    rng = np.random.default_rng(5)
+    turned = Rotation.identity()
+    bias = np.radians([3.0, 0.0, 0.0])
+    for _ in range(450):
+        seen = np.r_[np.zeros(3), goal.ravel(), np.zeros(3), bias] + rng.normal(0, 2e-4, 33)
+        pose = turned.as_matrix()[None]
+        v = ctl.step(seen, adapt=False, grasp=np.zeros(3), orientations=pose).v
+        turned = Rotation.from_rotvec(v[3:] / 15.0) * turned
+    assert np.degrees(turned.magnitude()) < 15.0
+    assert ctl.turn_gains[0, 0, 0] < 0.2  # learnt: turning about x changes nothing seen
+    # no turn about y was tried: still the rigid guess
+    assert ctl.turn_gains[0, 1, 1] == pytest.approx(1.0, abs=0.01)

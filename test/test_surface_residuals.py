@@ -82,8 +82,10 @@ def test_a_tilt_about_a_grasp_shows_as_its_surface_turn_and_a_turn_in_plane_does
     """
     The point-to-plane fit reads a 3 degree tilt about x or y; about the normal it sees none.
 
-    One linearised step on noisy normals reads a tilt short (measured: 81 %), never reversed or
-    about another axis; in closed loop that is gain, not where the loop settles.
+    One linearised step on noisy normals reads a tilt short, never reversed or about another
+    axis; in closed loop that is gain, not where the loop settles. The other grasp, 7 cm away
+    near the sheet's edge, is slid 3.6 mm in the plane by the in-plane turn, and its near-weighted
+    fit reads the edge's move as a small tilt (measured: 18 % of the turn).
     """
     turns = SurfaceResiduals(goal, GRASPS)
     np.testing.assert_allclose(turns.turns(goal, GRASPS), 0.0, atol=1e-12)
@@ -93,7 +95,8 @@ def test_a_tilt_about_a_grasp_shows_as_its_surface_turn_and_a_turn_in_plane_does
         assert 0.7 * angle < seen @ axis < 1.05 * angle
         assert np.linalg.norm(np.cross(seen, axis)) < 0.05 * angle
     in_plane = turns.turns(tilted(goal, [0.0, 0.0, angle], GRASPS[0]), GRASPS)
-    assert np.abs(in_plane).max() < 0.05 * angle  # a flat sheet turned in its plane: unseen
+    assert np.abs(in_plane[0]).max() < 0.05 * angle  # a flat sheet turned in its plane: unseen
+    assert np.abs(in_plane[1]).max() < 0.25 * angle
 
 
 def test_the_surface_turns_follow_the_region_means_and_residuals_with_rotation(goal):

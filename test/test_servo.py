@@ -175,7 +175,7 @@ def test_the_workspace_box_is_cut_to_the_start_plus_max_travel():
     assert not out.twists.any()
 
 
-def test_ticks_on_a_reused_cloud_are_counted_in_the_status():
+def test_ticks_on_a_reused_cloud_are_counted_and_slowed_with_its_age():
     from clouds import sheet
 
     from modal_servo.core.session import ServoSession
@@ -198,14 +198,19 @@ def test_ticks_on_a_reused_cloud_are_counted_in_the_status():
     assert s.launch_start(t0, t0 * 1e-9) == "" and s.settle_start() == ""
     for k in range(1, 15):
         feed(t0 + k * period)
-        s.tick(t0 + k * period, (t0 + k * period) * 1e-9)
+        twist = s.tick(t0 + k * period, (t0 + k * period) * 1e-9)[0]
         assert s.open_loop_ticks == 0
+    cap = 0.02  # safety.max_linear_speed: this far from the goal the law runs at it
+    assert np.linalg.norm(twist[:3]) > 0.9 * cap
     last = t0 + 14 * period
     for reused in (1, 2, 3):  # no new cloud (the poses keep coming): open loop
         now = last + reused * period
         pose(now)
         twist, out, _ = s.tick(now, now * 1e-9)
         assert s.open_loop_ticks == reused
+        scale = 1.0 - reused * period * 1e-9 / 0.5  # the cap falls to 0 at safety.cloud_timeout
+        assert np.linalg.norm(twist[:3]) <= scale * cap + 1e-12
+        assert s.status(out, [last, last], twist).law["speed_scale"] == pytest.approx(scale)
     assert s.status(out, [last, last], twist).law["open_loop_ticks"] == 3
 
 

@@ -218,6 +218,7 @@ class AdaptiveRobustController:
         self.dt = 1.0 / rate_hz
         self.max_linear_speed = float(max_linear_speed)
         self.max_angular_speed = float(max_angular_speed)
+        self.speed_scale = 1.0  # this tick's share of both caps, in [0, 1] (the cloud's age)
         self.convergence = convergence or ConvergenceRule()
         self.rows_per_point = 6 if rotation else 3
         if H.shape[0] % self.rows_per_point:
@@ -425,15 +426,18 @@ class AdaptiveRobustController:
             self.z = (1.0 - self.gains.q) * self.z + self.gains.q * e
 
     def _saturate(self, v: np.ndarray) -> tuple[np.ndarray, float]:
+        """Scale v (3k or 6k,) under the speed caps times speed_scale -> (v, factor <= 1)."""
         per = v.reshape(-1, self.rows_per_point)
         lin = np.linalg.norm(per[:, :3], axis=1).max()
+        max_linear = self.max_linear_speed * self.speed_scale
+        max_angular = self.max_angular_speed * self.speed_scale
         factor = 1.0
-        if lin > self.max_linear_speed:
-            factor = self.max_linear_speed / lin
+        if lin > max_linear:
+            factor = max_linear / lin
         if self.rows_per_point == 6:
             ang = np.linalg.norm(per[:, 3:], axis=1).max()
-            if ang * factor > self.max_angular_speed:
-                factor = self.max_angular_speed / ang
+            if ang * factor > max_angular:
+                factor = max_angular / ang
         return v * factor, factor
 
     def step(

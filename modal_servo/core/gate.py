@@ -61,6 +61,8 @@ class MeasurementGate:
         self.s_previous = None
         self.gated_change = None  # running mean of the feature change between ticks
         self.reason = ""
+        self.checked_frame = None  # (count, coordinate sum) of the last cloud checked ...
+        self.verdict = ""  # ... and what check() said of it
 
     @property
     def gated(self) -> bool:
@@ -101,12 +103,22 @@ class MeasurementGate:
 
     def check(self, points: np.ndarray, s: np.ndarray, predicted_ds: np.ndarray) -> str:
         """
-        points: (l, 3) graph frame; s: (m,); predicted_ds: (m,) W H^T v dt of the last command.
+        points: (l, 3) graph frame; s: (m,); predicted_ds: (m,) W H^T v times the time since
+        the previous cloud checked.
 
-        Returns '' when the measurement may drive the robot, else why it may not.
+        Returns '' when the measurement may drive the robot, else why it may not. The same cloud
+        again (a tick faster than the camera) gets the same answer and teaches nothing.
         """
         if not self.p.enabled:
             return ""
+        frame = (len(points), points.sum(axis=0).tobytes())
+        if frame != self.checked_frame:
+            self.checked_frame = frame
+            self.verdict = self._check(points, s, predicted_ds)
+        return self.verdict
+
+    def _check(self, points: np.ndarray, s: np.ndarray, predicted_ds: np.ndarray) -> str:
+        """Check a new cloud (see check)."""
         if self.s_good is None:
             self._accept(points, s, predicted_ds, first=True)
             return ""

@@ -300,12 +300,16 @@ class ShapeServo:
         ee_poses: np.ndarray,
         adapt: bool = True,
         points_to_base: np.ndarray | None = None,
+        speed_scale: float = 1.0,
+        cloud_gap: float | None = None,
     ) -> ServoOutput:
         """
         One control tick. Never raises on bad data: holds still and says why.
 
         points: (l, 3) in the base frame, or in the frame points_to_base maps to it (transformed
-        after thinning).
+        after thinning). speed_scale in [0, 1] multiplies both speed caps for this tick.
+        cloud_gap: s between this cloud's stamp and the previous new cloud's, over which the gate
+        predicts the features' change (None: one control period, a new cloud every tick).
         """
         ee_poses = np.asarray(ee_poses, float).reshape(-1, 4, 4)
         k = len(ee_poses)
@@ -340,7 +344,8 @@ class ShapeServo:
         except FeatureError as exc:
             return self.hold_still(k, Holding(Hold.CLOUD_REJECTED, str(exc)))
         ctl = self.controller
-        predicted = ctl.predicted_rate(self._last_v) * ctl.dt
+        gap = ctl.dt if cloud_gap is None or not np.isfinite(cloud_gap) else max(cloud_gap, 0.0)
+        predicted = ctl.predicted_rate(self._last_v) * gap
         artifact = self.gate.check(finite, result.s, predicted)
         if artifact:
             return self.hold_still(k, Holding(Hold.GATED, artifact), ctl.state)
@@ -357,6 +362,8 @@ class ShapeServo:
         # theta adapts only from motion that is really applied
         grasp_g = transform_points(self.base_to_graph, r).ravel()
         turn_g = np.einsum("ij,kjl->kil", self.base_to_graph[:3, :3], ee_poses[:, :3, :3])
+        scale = float(speed_scale)
+        self.controller.speed_scale = min(max(scale, 0.0), 1.0) if np.isfinite(scale) else 0.0
         state = self.controller.step(
             servoed(result, finite, self.positions),
             adapt=adapt
@@ -406,7 +413,8 @@ class ShapeServo:
             return self.hold_still(k, Holding(Hold.NON_FINITE), state)
         self._last_v = state.v.copy()
         return ServoOutput(
-            clamp_twists(twists, v["safety.max_linear_speed"], v["safety.max_angular_speed"]),
+            clamp_twists(twists, v["safety.max_linear_speed"] * self.controller.speed_scale,
+                         v["safety.max_angular_speed"] * self.controller.speed_scale),
             MOVING,
             state,
             result.points_used,

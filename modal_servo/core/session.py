@@ -105,7 +105,7 @@ class ServoSession:
         self.tick_count = 0
         self.late_twists, self.max_twist_gap, self._last_twist = 0, 0.0, None
         self._last_cloud_tick = None  # header stamp (ns) of the last cloud that ticked
-        self._stepped_cloud = None  # header stamp (ns) of the cloud the servo last stepped on
+        self._stepped_cloud = None  # (header stamp ns, arrival s) of the cloud last stepped on
         self.open_loop_ticks = 0  # ticks in a row that stepped on that same cloud again
         self.tick_clock_ns = 0  # the node clock at the last tick (ns)
         self.driver_halt = MOVING  # why the robot driver halted (on_driver_status), if it did
@@ -368,14 +368,29 @@ class ServoSession:
             self.holding = problem
             return np.zeros(6), None, None
         out: ServoOutput = self.servo.step(
-            self.cloud.value, self.pose.value, points_to_base=self.cloud.to_base
+            self.cloud.value, self.pose.value, points_to_base=self.cloud.to_base,
+            speed_scale=self.speed_scale(clock_ns, now), cloud_gap=self._cloud_gap(),
         )
         self.holding = out.holding
-        reused = self.cloud.stamp_ns == self._stepped_cloud
-        self.open_loop_ticks = self.open_loop_ticks + 1 if reused else 0
-        self._stepped_cloud = self.cloud.stamp_ns
+        cloud = (self.cloud.stamp_ns, self.cloud.received)
+        self.open_loop_ticks = self.open_loop_ticks + 1 if cloud == self._stepped_cloud else 0
+        self._stepped_cloud = cloud
         twist = np.zeros(6) if out.holding else out.twists[0]
         return twist, out, [self.cloud.stamp_ns, self.pose.stamp_ns]
+
+    def _cloud_gap(self) -> float | None:
+        """Return the seconds since the cloud last stepped on (stamps, else arrivals), or None."""
+        if self._stepped_cloud is None:
+            return None
+        stamp_ns, received = self._stepped_cloud
+        if self.cloud.stamp_ns and stamp_ns:
+            return (self.cloud.stamp_ns - stamp_ns) * 1e-9
+        return self.cloud.received - received
+
+    def speed_scale(self, clock_ns: int, now: float) -> float:
+        """Share of the speed caps for the cloud's age: 1 at its stamp, 0 at cloud_timeout."""
+        age = self.cloud.age(clock_ns, now)
+        return float(np.clip(1.0 - age / self.values["safety.cloud_timeout"], 0.0, 1.0))
 
     def idle_tick(self, clock_ns: int, now: float):
         """controller.tick_on_cloud with no cloud for 1.5 periods: hold still -> Status."""
@@ -421,7 +436,8 @@ class ServoSession:
                 "theta_min": float(state.theta.min()), "theta_max": float(state.theta.max()),
                 "saturation": float(state.saturation), "law_phase": state.phase.value,
                 "noise_ratio": noise, "s": state.s.tolist(), "s_star": state.s_star.tolist(),
-                "v": state.v.tolist(), "turn_rad": float(self.servo.turn)}
+                "v": state.v.tolist(), "turn_rad": float(self.servo.turn),
+                "speed_scale": self.servo.controller.speed_scale}
             lo, hi, bound = self.servo.workspace()
             status.law.update(workspace_min=lo.tolist(), workspace_max=hi.tolist(),
                               workspace_bound=bound, open_loop_ticks=self.open_loop_ticks)

@@ -259,7 +259,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument(
         "--duration", type=float, default=None, help="simulated seconds (default: scenario's)"
     )
-    sp.add_argument("--timeout", type=float, default=None, help="wall-clock limit in seconds")
+    sp.add_argument("--timeout", type=float, default=None,
+                    help="wall-clock limit in seconds (default: 8 x the scenario's duration + 60)")
     sp.add_argument("--raw", action="store_true",
                     help="the raw scene (table, clutter, grippers) through segmenter_node")
     sp.add_argument("--lockstep", action="store_true",
@@ -301,7 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=1,
         help="run every case with this many noise and sampling seeds; the table gives the "
-        "mean and its 95 % interval (Student t; the JSON also has the range; default 1: seed 0)",
+        "mean and its 95 %% interval (Student t; the JSON also has the range; default 1: seed 0)",
     )
     sp.add_argument(
         "--set",

@@ -88,6 +88,7 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
         t_start = None
         bar = Progress("  servo", 30)
         converged_since = None
+        stopped = "wall-clock limit (--timeout)"
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.05)
             procs.check()
@@ -104,10 +105,12 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
             if newest[0].converged:
                 converged_since = converged_since or time.monotonic()
                 if stop_when_converged and time.monotonic() - converged_since > 1.0:
+                    stopped = "converged"
                     break
             else:
                 converged_since = None
             if elapsed >= scenario.duration:
+                stopped = "scenario duration"
                 break
         bar.done()
         call(f"/{NODE_NAME}/stop")
@@ -131,6 +134,7 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
         "final_feature_error": float(newest[0].law.get("e_s_norm", float("nan"))),
         "sim_time_s": float(last["t"] - metrics[0]["t"]),
         "steps": len(metrics),
+        "stopped_by": stopped,
     }
     return result, history
 

@@ -118,7 +118,7 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
         result, history = drive(
             scenario,
             procs,
-            timeout or 3.0 * scenario.duration + 60.0,
+            timeout or 8.0 * scenario.duration + 60.0,  # sim_cell runs at 0.1-0.5x real time
             Progress,
             stop_when_converged=not full_duration,
         )
@@ -131,7 +131,8 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
     result["bag"] = str(bag)
     print(
         f"{scenario.name}: {'converged' if result['converged'] else 'not converged'} after "
-        f"{result['sim_time_s']:.1f} s simulated ({result['steps']} control steps)"
+        f"{result['sim_time_s']:.1f} s simulated ({result['steps']} control steps; stopped by "
+        f"{result['stopped_by']})"
     )
     print(
         f"  noise-free surface Chamfer distance {result['initial_true_cd_mm']:.2f} -> "

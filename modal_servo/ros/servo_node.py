@@ -63,7 +63,7 @@ class ServoNode(Node):
         self.session = ServoSession(ServoConfig.from_values(v), lookup, self._start_worker.submit)
         g, ms = self.session.servo.graph, 1e3 * (time.perf_counter() - t0)
         self.get_logger().info(f"graph: {g.num_nodes} nodes, {g.num_modes} modes in {ms:.0f} ms")
-        self._last_tick, self._last_log = -1e9, {}  # monotonic s of the last tick; log times
+        self._last_tick, self._last_log = -1e9, {}  # node-clock s of the last tick; log times
         self._graph_every = max(1, int(v["controller.rate_hz"] // 2))  # ticks (2 Hz)
         watch_parameters(self, v, lambda: self.session.servo.started,
                          lambda values: self.session.apply_config(ServoConfig.from_values(values)))
@@ -100,6 +100,10 @@ class ServoNode(Node):
 
     def _times(self) -> tuple[int, float]:  # node clock (ns; sim time under use_sim_time), s
         return self.get_clock().now().nanoseconds, time.monotonic()
+
+    def _clock_s(self) -> float:
+        """Return the node clock in s: the loop's own time (sim time under use_sim_time)."""
+        return self.get_clock().now().nanoseconds * 1e-9
 
     def _warn_throttled(self, key: str, text: str, period: float = 2.0):
         if time.monotonic() - self._last_log.get(key, -1e9) >= period:
@@ -184,13 +188,13 @@ class ServoNode(Node):
         """Tick; with controller.tick_on_cloud, only a zero twist once the clouds have stopped."""
         if not self.values["controller.tick_on_cloud"]:
             return self._control()
-        if time.monotonic() - self._last_tick >= 1.5 / self.values["controller.rate_hz"]:
+        if self._clock_s() - self._last_tick >= 1.5 / self.values["controller.rate_hz"]:
             self._publish_twist(np.zeros(6))
             self._publish_status(self.session.idle_tick(*self._times()))
 
     def _control(self):
         """One control tick: step the session, publish twist, status and (2 Hz) the graph."""
-        self._last_tick = time.monotonic()
+        self._last_tick = self._clock_s()
         self._settle()
         twist, out, inputs = self.session.tick(*self._times(), autostart=self.values["autostart"])
         holding = self.session.holding
@@ -204,7 +208,7 @@ class ServoNode(Node):
             self.graph_pub.publish(encode_xyz(points, frame, stamp))
 
     def _publish_twist(self, v):
-        late = self.session.note_twist(time.monotonic())
+        late = self.session.note_twist(self._clock_s())
         if late:
             self._warn_throttled("late", late)
         stamped, frame = self.values["twist_stamped"], self.values["frames.base_frame"]

@@ -17,6 +17,8 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
@@ -54,6 +56,10 @@ SIM_PARAMETERS = {  # name: (default, description)
                  "only slower"),
     "lockstep_timeout": (0.5, "s to wait for the answer before stepping on the newest twist_cmd"),
     "servo_status": ("/modal_servo/status", "servo_node's ~/status topic (lockstep)"),
+    "clock": (False, "publish the simulation's own time on /clock, 1 / camera_rate_hz more each "
+              "frame, and stamp points, poses and the goal with it: run the other nodes with "
+              "use_sim_time:=true, and a machine slower than real time slows the loop instead "
+              "of changing it"),
 }
 
 
@@ -85,10 +91,15 @@ class SimCellNode(Node):
         self.pose_pub = self.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
         self.goal_pub = self.create_publisher(PointCloud2, "goal_points", LATCHED)
         self.metrics_pub = self.create_publisher(String, "~/metrics", 10)
+        self.dt = 1.0 / self.params["camera_rate_hz"]
+        # clock: the simulation's time (ns), from the wall time at start-up on
+        self.sim_ns = self.get_clock().now().nanoseconds
+        self.clock_pub = (
+            self.create_publisher(Clock, "/clock", 10) if self.params["clock"] else None
+        )
         self._publish_camera_tf()
         self.create_service(Trigger, "~/make_goal", self._srv_make_goal)
         self.create_service(Trigger, "~/reset", self._srv_reset)
-        self.dt = 1.0 / self.params["camera_rate_hz"]
         # The simulation runs in its own thread, not in an executor callback (spun by one
         # thread): a long callback with messages waiting for its group made rclpy's
         # MultiThreadedExecutor spin hot and the step several times slower. Callbacks stay short
@@ -150,7 +161,7 @@ class SimCellNode(Node):
             encode_xyz(
                 self.goal.cloud_base,
                 self.params["frames.base_frame"],
-                self.get_clock().now().to_msg(),
+                self._now().to_msg(),
             )
         )
         seconds = time.perf_counter() - t0
@@ -172,7 +183,7 @@ class SimCellNode(Node):
         self.tf_static_pub = self.create_publisher(TFMessage, "/tf_static", static)
         self.tf_static_pub.publish(TFMessage(transforms=[camera_transform(
             self.params["frames.base_frame"], self.params["frames.camera_frame"],
-            self.cell.camera_to_base, self.get_clock().now().to_msg())]))
+            self.cell.camera_to_base, self._now().to_msg())]))
 
     def _srv_make_goal(self, request, response):
         response.success, response.message = True, self._make_goal()
@@ -194,12 +205,15 @@ class SimCellNode(Node):
         lockstep, due = self.params["lockstep"], time.monotonic()
         while self.running:
             with self.cell_lock:
-                now = self.get_clock().now()
-                if lockstep:  # the pose of this frame first, then the frame awaits its answer
+                now = self._now()
+                if lockstep or self.clock_pub:  # the pose of this frame first
                     self._publish_pose()
+                if lockstep:  # then the frame awaits its answer
                     self.answered.clear()
                     self.awaited = (now.nanoseconds, self.servo_tick)
                 self._publish_frame(now)
+                if self.clock_pub:  # the frame is out before its time comes: no stale tick
+                    self.clock_pub.publish(Clock(clock=now.to_msg()))
             if lockstep and self.answered.wait(self.params["lockstep_timeout"]):
                 twist = self.answer
             else:
@@ -209,6 +223,7 @@ class SimCellNode(Node):
                 twists[self.params["gripper"]] = twist
                 self.cell.command(twists)
                 self.cell.step(self.dt)
+                self.sim_ns += round(self.dt * 1e9)
             due = max(due + self.dt, time.monotonic())
             time.sleep(max(0.0, due - time.monotonic()))
 
@@ -233,10 +248,14 @@ class SimCellNode(Node):
             )
             self.metrics_pub.publish(String(data=json.dumps(m)))
 
+    def _now(self) -> Time:
+        """Return the time to stamp with: the simulation's (clock), else the node clock's."""
+        return Time(nanoseconds=self.sim_ns) if self.clock_pub else self.get_clock().now()
+
     def _publish_pose(self):
         T = self.cell.gripper_pose(self.params["gripper"])
         msg = PoseStamped()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = self._now().to_msg()
         msg.header.frame_id = self.params["frames.base_frame"]
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (
             float(v) for v in T[:3, 3]

@@ -77,18 +77,23 @@ def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_
     params = servo_params_file(scenario, overrides, work)
     print(f"  DDS localhost only, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}; logs in {work}")
     procs = Processes(env, work)
-    sim = ["--ros-args", "-p", f"scenario:={scenario_arg}"]
+    # sim_cell's clock drives every node (use_sim_time): a step slower than real time slows the
+    # loop instead of changing it
+    sim_time = ["-p", "use_sim_time:=true"]
+    sim = ["--ros-args", "-p", f"scenario:={scenario_arg}", "-p", "clock:=true"]
     sim += ["-p", "raw_scene:=true"] if raw else []
     sim += ["-p", "lockstep:=true"] if lockstep else []
     procs.start("sim_cell", "modal_servo.ros.sim_cell_node", *sim)
     if raw:  # the raw scene goes through the segmenter to the servo's points
         seg = segmenter_params_file(scenario, work)
         procs.start("segmenter", "modal_servo.ros.segmenter_node", "--ros-args",
-                    "--params-file", str(seg))
+                    "--params-file", str(seg), *sim_time)
     procs.start(
-        "servo_node", "modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params)
+        "servo_node", "modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params),
+        *sim_time,
     )
-    procs.start("bag_recorder", "modal_servo.ros.bag_recorder", "-o", str(bag), *RECORDED)
+    procs.start("bag_recorder", "modal_servo.ros.bag_recorder", "-o", str(bag), *RECORDED,
+                "--ros-args", *sim_time)
     return procs, params
 
 

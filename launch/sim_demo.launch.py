@@ -5,7 +5,8 @@ The processes of `modal-servo demo`: the simulated cell, the servo node and the 
 
 As the demo: the servo's parameters are config/servo.yaml with the scenario's overrides and the
 simulated camera's extrinsic; sim_cell makes the goal by itself after make_goal_after seconds and
-the servo starts on its own once goal, cloud and pose are in (autostart). What the demo adds, the
+the servo starts on its own once goal, cloud and pose are in (autostart). Every node runs on
+sim_cell's clock (/clock, use_sim_time), so a machine slower than real time slows the loop. What the demo adds, the
 progress line, the noise-free Chamfer distance in its JSON and the report, is not a node: watch
 /sim_cell/metrics (JSON, true_cd_mm) and /modal_servo/status instead, or run `modal-servo report`
 on the bag.
@@ -57,6 +58,7 @@ def demo_actions(context):
                     "scenario": arg("scenario"),
                     "make_goal_after": float(arg("make_goal_after")),
                     "lockstep": lockstep,
+                    "clock": True,  # the simulation's time on /clock: the others use_sim_time
                 }
             ],
         ),
@@ -65,7 +67,7 @@ def demo_actions(context):
             executable="servo_node",
             name="modal_servo",
             output="screen",
-            parameters=[str(params)],
+            parameters=[str(params), {"use_sim_time": True}],
         ),
     ]
     if arg("bag"):
@@ -76,6 +78,7 @@ def demo_actions(context):
                 name="bag_recorder",
                 output="screen",
                 arguments=["-o", arg("bag"), *RECORDED],
+                parameters=[{"use_sim_time": True}],
             )
         )
     return actions

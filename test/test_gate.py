@@ -115,3 +115,18 @@ def test_a_frame_ticked_again_does_not_shrink_the_learnt_count_spread():
         for _ in range(200)
     ]
     assert not any("point count" in a for a in answers)
+
+
+def test_a_cloud_ticked_again_gets_its_first_answer_and_teaches_nothing():
+    """A tick faster than the camera: the same cloud, with motion commanded since."""
+    rng = np.random.default_rng(6)
+    gate = warmed_gate(rng)
+    cloud, s, step = clouds(rng), rng.normal(0, 1e-3, 6), np.full(6, 0.01)
+    assert gate.check(cloud, s, np.zeros(6)) == ""
+    scale = gate.innovation_scale
+    for _ in range(3):  # the command moved the object, but this cloud cannot show it
+        assert gate.check(cloud, s, step) == ""
+    assert gate.innovation_scale == scale
+    occluded = clouds(rng, 60)
+    assert "point count" in gate.check(occluded, s, np.zeros(6))
+    assert "point count" in gate.check(occluded, s, np.zeros(6))  # gated while it lasts

@@ -159,6 +159,7 @@ def test_sim_demo_launch_starts_what_the_demo_starts(launch_api, tmp_path):
     assert servo_values["autostart"] is True and set(servo_values) <= set(PARAMETER_TABLE)
     assert servo_values["frames.camera_frame"] == SIM_PARAMETERS["frames.camera_frame"][0]
     assert parameters(nodes[0])["lockstep"] is False  # as the demo: both on their timers
+    assert parameters(nodes[0])["clock"] is True and parameters(nodes[1])["use_sim_time"] is True
     assert servo_values["controller.tick_on_cloud"] is False
     lockstep = run("sim_demo.launch.py", lockstep="true")
     assert parameters(lockstep[0])["lockstep"] is True

@@ -235,6 +235,21 @@ def test_demo_over_dds_matches_the_core_loop(tmp_path, raw):
     with open(next(bag.glob("*.mcap")), "rb") as fh:
         n_mcap = sum(1 for _ in make_reader(fh).iter_messages())
     assert n_rosbags == n_mcap > 100
+    # on sim_cell's clock the servo ticks once per frame (on wall-clock stamps 65-80 % of its
+    # ticks reused a cloud; the segmenter's delay makes a few), and the gate lets a clean stream
+    # pass
+    from modal_servo.bag.io import TYPESTORE, read_messages
+
+    moving = [
+        json.loads(TYPESTORE.deserialize_cdr(raw, msgtype).data)
+        for _, msgtype, _, raw in read_messages(bag, {f"/{NODE_NAME}/status"})
+    ]
+    moving = [st for st in moving if st["mode"] == "running"]
+    reused = sum(st.get("open_loop_ticks", 0) > 0 for st in moving)
+    gated = sum(st["holding"].startswith("gated") for st in moving)
+    assert len(moving) > 50 and reused <= 0.25 * len(moving) and gated <= 0.05 * len(moving), (
+        f"{reused} ticks on a reused cloud, {gated} gated, of {len(moving)}"
+    )
 
 
 def test_runtime_parameter_changes_are_validated_and_refused_whole(ros, tmp_path):

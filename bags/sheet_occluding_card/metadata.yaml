@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 46974846077
+    nanoseconds: 1797564735254503195
   files:
   - duration:
-      nanoseconds: 46974846077
-    message_count: 3523
+      nanoseconds: 1797564735254503195
+    message_count: 2249
     path: sheet_occluding_card.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797546652155708984
-  message_count: 3523
+      nanoseconds_since_epoch: 0
+  message_count: 2249
   relative_file_paths:
   - sheet_occluding_card.mcap
   ros_distro: jazzy
   starting_time:
-    nanoseconds_since_epoch: 1797546652155708984
+    nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 1805
+  - message_count: 1631
     topic_metadata:
       name: /ee_pose
       offered_qos_profiles:
@@ -65,7 +65,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 705
+  - message_count: 154
     topic_metadata:
       name: /modal_servo/status
       offered_qos_profiles:
@@ -88,7 +88,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 153
+  - message_count: 154
     topic_metadata:
       name: /points
       offered_qos_profiles:
@@ -111,7 +111,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 153
+  - message_count: 154
     topic_metadata:
       name: /sim_cell/metrics
       offered_qos_profiles:
@@ -134,7 +134,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 706
+  - message_count: 155
     topic_metadata:
       name: /twist_cmd
       offered_qos_profiles:

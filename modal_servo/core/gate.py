@@ -103,11 +103,11 @@ class MeasurementGate:
 
     def check(self, points: np.ndarray, s: np.ndarray, predicted_ds: np.ndarray) -> str:
         """
-        points: (l, 3) graph frame; s: (m,); predicted_ds: (m,) W H^T v times the time since
-        the previous cloud checked.
+        Return '' when the measurement may drive the robot, else why it may not.
 
-        Returns '' when the measurement may drive the robot, else why it may not. The same cloud
-        again (a tick faster than the camera) gets the same answer and teaches nothing.
+        points: (l, 3) graph frame; s: (m,); predicted_ds: (m,) W H^T v times the time since
+        the previous cloud checked. The same cloud again (a tick faster than the camera) gets the
+        same answer and teaches nothing.
         """
         if not self.p.enabled:
             return ""

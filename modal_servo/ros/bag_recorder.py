@@ -23,6 +23,7 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -52,7 +53,10 @@ class BagRecorder(Node):
         self.problem = ""  # why the recording stopped (a write failed), once it has
         self.status_pub = self.create_publisher(String, "~/status", 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_timer(1.0, self._report)
+        # discovery and reports run on the steady clock: a /clock that stands still (use_sim_time
+        # while a simulation is busy) must not stop the recording from finding its topics
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0, self._report, clock=steady)
         self.pending = (
             queue.SimpleQueue()
         )  # (connection, receive stamp ns, bytes), or None to finish
@@ -60,7 +64,7 @@ class BagRecorder(Node):
             target=self._write_loop, name="bag_writer", daemon=True
         )
         self.writer_thread.start()
-        self.create_timer(0.2, self._discover)
+        self.create_timer(0.2, self._discover, clock=steady)
         self._discover()
 
     def _discover(self):

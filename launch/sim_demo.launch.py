@@ -6,10 +6,10 @@ The processes of `modal-servo demo`: the simulated cell, the servo node and the 
 As the demo: the servo's parameters are config/servo.yaml with the scenario's overrides and the
 simulated camera's extrinsic; sim_cell makes the goal by itself after make_goal_after seconds and
 the servo starts on its own once goal, cloud and pose are in (autostart). Every node runs on
-sim_cell's clock (/clock, use_sim_time), so a machine slower than real time slows the loop. What the demo adds, the
-progress line, the noise-free Chamfer distance in its JSON and the report, is not a node: watch
-/sim_cell/metrics (JSON, true_cd_mm) and /modal_servo/status instead, or run `modal-servo report`
-on the bag.
+sim_cell's clock (/clock, use_sim_time), so a machine slower than real time slows the loop. What
+the demo adds, the progress line, the noise-free Chamfer distance in its JSON and the report, is
+not a node: watch /sim_cell/metrics (JSON, true_cd_mm) and /modal_servo/status instead, or run
+`modal-servo report` on the bag.
 """
 
 import tempfile

@@ -241,7 +241,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     def servo_args(sp):
         sp.add_argument(
-            "--params", help="servo parameters YAML (servo_node: ros__parameters: ...)"
+            "--params",
+            help="servo parameters YAML (modal_servo: ros__parameters: ..., as config/servo.yaml)",
         )
         sp.add_argument(
             "--set", action="append", metavar="NAME=VALUE", help="override one servo parameter"

@@ -83,8 +83,8 @@ PARAMETERS = [
     Param("features.camera_facing", True, "map visible points to the camera-facing hemisphere",
           runtime=False),
     Param("features.factored", True, "with r_s_running = inf on a lattice graph, factor the "
-          "weights (same features to 1e-13, about 2.5x faster at 300 points); false: the (l, n0) "
-          "weight matrix", runtime=False),
+          "weights (the same features to 1e-13, faster); false: the (l, n0) weight matrix",
+          runtime=False),
     Param("features.outlier_radius", 10.0, "drop points beyond this many graph max-semi-axes", 1.0,
           1e3, runtime=False),
     Param("features.min_points", 10, "hold still when fewer points than this remain", 1, 100000),
@@ -157,14 +157,16 @@ PARAMETERS = [
           "over 1 s) last fell by 10 %, and 2 s have passed since: the law is moving without "
           "progress; servo again when rho grows controller.resume_factor^2 times; 0: never", 0.0,
           10.0, runtime=False),
-    Param("controller.converge_rel_tol", 0.1, "converged when ||z|| < this x ||e_s(t0)|| ...", 0.0,
-          1.0),
-    Param("controller.converge_speed", 0.05, "... and the unsaturated command speed < this (m/s) "
-          "...", 0.0, 10.0),
-    Param("controller.converge_ticks", 15, "... for this many consecutive ticks", 1, 100000),
-    Param("controller.stop_on_convergence", True, "hold still once converged ...", runtime=True),
-    Param("controller.resume_factor", 2.0, "... until ||z|| exceeds this x the convergence "
-          "threshold", 1.0, 100.0),
+    Param("controller.converge_rel_tol", 0.1, "paper's law: converged when ||z|| < this x "
+          "||e_s(t0)||, with controller.converge_speed, for controller.converge_ticks", 0.0, 1.0),
+    Param("controller.converge_speed", 0.05, "paper's law: converged only while the unsaturated "
+          "command speed is < this (m/s)", 0.0, 10.0),
+    Param("controller.converge_ticks", 15, "converged after this many consecutive ticks that "
+          "meet the convergence rule", 1, 100000),
+    Param("controller.stop_on_convergence", True, "hold still once converged (or stalled), until "
+          "the error grows past controller.resume_factor", runtime=True),
+    Param("controller.resume_factor", 2.0, "a converged servo moves again when the error exceeds "
+          "this x the convergence threshold for 0.5 s", 1.0, 100.0),
     # local-Jacobian refinement (controller.law = local_jacobian; not in the paper; fixed once
     # started)
     *[Param(f"local_jacobian.{name}", getattr(LOCAL, name), text, *limits, runtime=False)
@@ -184,13 +186,15 @@ PARAMETERS = [
          1e-4, 1.0),
         ("min_step", "a Gauss-Newton step shorter than this (m, per point) ends the steps: "
          "polish", 0.0, 0.1),
-        ("stall_window", "s over which the paper's law must reduce ||z|| ...", 0.1, 600.0),
-        ("stall_fraction", "... by this share, else it has stalled and probing starts", 0.0, 1.0),
+        ("stall_window", "s over which the paper's law must reduce ||z|| by "
+         "local_jacobian.stall_fraction, else probing starts", 0.1, 600.0),
+        ("stall_fraction", "share by which ||z|| must fall over local_jacobian.stall_window, "
+         "else the paper's law has stalled and probing starts", 0.0, 1.0),
         ("polish_gain", "gain of the continuous Gauss-Newton that ends the refinement (1/s)",
          1e-4, 100.0),
         ("stall_motion", "polishing is done when no point moved this far (m, net) over "
-         "stall_window ...", 0.0, 0.1),
-        ("polish_time", "... or after this long (s)", 0.0, 600.0),
+         "local_jacobian.stall_window", 0.0, 0.1),
+        ("polish_time", "polishing is done after this long at most (s)", 0.0, 600.0),
         ("max_probes", "probe rounds per goal", 1, 1000),
         ("max_travel", "no step ends further than this from where refinement began (m, per "
          "point)", 1e-3, 10.0),
@@ -202,15 +206,16 @@ PARAMETERS = [
     Param("gate.enabled", GATE.enabled, "hold still while a cloud looks like an artifact, not a "
           "shape change"),
     Param("gate.count_jump", GATE.count_jump, "a point-count change smaller than this share of "
-          "its recent median never flags an artifact ...", 0.01, 10.0),
-    Param("gate.count_sigma", GATE.count_sigma, "... nor one within this many robust standard "
-          "deviations (1.4826 MAD) of the recent counts", 0.0, 1000.0),
+          "its recent median never flags an artifact", 0.01, 10.0),
+    Param("gate.count_sigma", GATE.count_sigma, "a point-count change within this many robust "
+          "standard deviations (1.4826 MAD) of the recent counts never flags an artifact", 0.0,
+          1000.0),
     Param("gate.innovation", GATE.innovation, "feature change beyond this x its running mean "
           "(after the predicted one) flags an artifact", 1.0, 1000.0),
-    Param("gate.extent_margin", GATE.extent_margin, "points beyond the recent extent grown by "
-          "this fraction of its size ...", 0.0, 10.0),
-    Param("gate.extent_fraction", GATE.extent_fraction, "... flag an artifact when more than this "
-          "share of the cloud", 0.0, 1.0),
+    Param("gate.extent_margin", GATE.extent_margin, "the object's recent extent is grown by this "
+          "fraction of its size before points beyond it count (gate.extent_fraction)", 0.0, 10.0),
+    Param("gate.extent_fraction", GATE.extent_fraction, "flag an artifact when more than this "
+          "share of the cloud lies beyond the grown extent (gate.extent_margin)", 0.0, 1.0),
     Param("gate.settle_ticks", GATE.settle_ticks, "clean ticks before servoing resumes", 1, 1000),
     Param("gate.max_hold", GATE.max_hold, "s of self-consistent gated measurements before they "
           "are accepted", 0.1, 600.0),

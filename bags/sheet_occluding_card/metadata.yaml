@@ -3,15 +3,15 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 1797564735254503195
+    nanoseconds: 1797568308106641206
   files:
   - duration:
-      nanoseconds: 1797564735254503195
-    message_count: 2249
+      nanoseconds: 1797568308106641206
+    message_count: 778
     path: sheet_occluding_card.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 2249
+  message_count: 778
   relative_file_paths:
   - sheet_occluding_card.mcap
   ros_distro: jazzy
@@ -19,7 +19,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 1631
+  - message_count: 156
     topic_metadata:
       name: /ee_pose
       offered_qos_profiles:
@@ -65,7 +65,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 154
+  - message_count: 155
     topic_metadata:
       name: /modal_servo/status
       offered_qos_profiles:
@@ -88,7 +88,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 154
+  - message_count: 155
     topic_metadata:
       name: /points
       offered_qos_profiles:
@@ -111,7 +111,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 154
+  - message_count: 155
     topic_metadata:
       name: /sim_cell/metrics
       offered_qos_profiles:
@@ -134,7 +134,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 155
+  - message_count: 156
     topic_metadata:
       name: /twist_cmd
       offered_qos_profiles:

@@ -3,69 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 10533333386
+    nanoseconds: 11066666722
   files:
   - duration:
-      nanoseconds: 10533333386
-    message_count: 2579
+      nanoseconds: 11066666722
+    message_count: 833
     path: sheet_pull_right.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797564665479688691
-  message_count: 2579
+      nanoseconds_since_epoch: 1797568241381707907
+  message_count: 833
   relative_file_paths:
   - sheet_pull_right.mcap
   ros_distro: jazzy
   starting_time:
-    nanoseconds_since_epoch: 1797564665479688691
+    nanoseconds_since_epoch: 1797568241381707907
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 159
-    topic_metadata:
-      name: /modal_servo/status
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 4294967295
-          sec: 2147483647
-        depth: 0
-        durability: volatile
-        history: unknown
-        lifespan:
-          nsec: 4294967295
-          sec: 2147483647
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 4294967295
-          sec: 2147483647
-        reliability: reliable
-      serialization_format: cdr
-      type: std_msgs/msg/String
-      type_description_hash: 
-        RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 160
-    topic_metadata:
-      name: /twist_cmd
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 4294967295
-          sec: 2147483647
-        depth: 0
-        durability: volatile
-        history: unknown
-        lifespan:
-          nsec: 4294967295
-          sec: 2147483647
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 4294967295
-          sec: 2147483647
-        reliability: reliable
-      serialization_format: cdr
-      type: geometry_msgs/msg/Twist
-      type_description_hash: 
-        RIHS01_9c45bf16fe0983d80e3cfe750d6835843d265a9a6c46bd2e609fcddde6fb8d2a
-  - message_count: 1942
+  - message_count: 166
     topic_metadata:
       name: /ee_pose
       offered_qos_profiles:
@@ -111,7 +65,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 159
+  - message_count: 167
     topic_metadata:
       name: /points
       offered_qos_profiles:
@@ -134,7 +88,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 158
+  - message_count: 166
     topic_metadata:
       name: /sim_cell/metrics
       offered_qos_profiles:
@@ -157,4 +111,50 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
+  - message_count: 166
+    topic_metadata:
+      name: /modal_servo/status
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 4294967295
+          sec: 2147483647
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 4294967295
+          sec: 2147483647
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 4294967295
+          sec: 2147483647
+        reliability: reliable
+      serialization_format: cdr
+      type: std_msgs/msg/String
+      type_description_hash: 
+        RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
+  - message_count: 167
+    topic_metadata:
+      name: /twist_cmd
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 4294967295
+          sec: 2147483647
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 4294967295
+          sec: 2147483647
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 4294967295
+          sec: 2147483647
+        reliability: reliable
+      serialization_format: cdr
+      type: geometry_msgs/msg/Twist
+      type_description_hash: 
+        RIHS01_9c45bf16fe0983d80e3cfe750d6835843d265a9a6c46bd2e609fcddde6fb8d2a
   version: 9

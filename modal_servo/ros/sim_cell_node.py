@@ -40,7 +40,7 @@ SIM_PARAMETERS = {  # name: (default, description)
         "scenario name (config/scenarios) or path to a scenario YAML",
     ),
     "camera_rate_hz": (15.0, "rate of points and of the simulation step (Hz)"),
-    "pose_rate_hz": (50.0, "rate of ee_pose (Hz)"),
+    "pose_rate_hz": (50.0, "rate of ee_pose (Hz; with clock, one pose with each frame)"),
     "twist_stamped": (False, "subscribe TwistStamped instead of Twist"),
     "frames.base_frame": ("base_link", "frame of ee_pose and of twist_cmd (as servo_node's)"),
     "frames.camera_frame": ("camera_optical_frame", "frame_id of points (as servo_node's)"),
@@ -115,8 +115,10 @@ class SimCellNode(Node):
                                      10)
         self.running = True
         self.sim_thread = threading.Thread(target=self._simulate, name="simulation", daemon=True)
-        # poses keep flowing while the simulation thread steps (not while a goal is made)
-        self.create_timer(1.0 / self.params["pose_rate_hz"], self._publish_pose)
+        # poses keep flowing while the simulation thread steps (not while a goal is made); on the
+        # simulation's clock, time stands still between frames: one pose with each frame
+        if not self.clock_pub:
+            self.create_timer(1.0 / self.params["pose_rate_hz"], self._publish_pose)
         self._goal_timer = None
         if self.params["make_goal_after"] > 0:
             self._goal_timer = self.create_timer(

@@ -170,7 +170,7 @@ class MeasurementGate:
         if first:
             self.counts.clear()
             self.last_frame = None
-        frame = (len(points), points.sum(axis=0).tobytes())
+        frame = self.checked_frame  # this cloud's fingerprint, made by check()
         if frame != self.last_frame:  # the same frame again tells nothing of the count's spread
             self.counts.append(len(points))
             self.last_frame = frame

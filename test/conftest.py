@@ -4,7 +4,9 @@ Shared fixtures: graphs built once per session into a temporary cache, and the D
 DDS stays on this host with a domain id of this test process (dds.py).
 """
 
+import glob
 import os
+import signal
 import sys
 import tempfile
 
@@ -24,6 +26,53 @@ def pytest_configure(config):
     config.addinivalue_line(
         "markers", "runs(*jobs): closed-loop runs a test reads (test_closed_loop.run_job)"
     )
+
+
+_exit_status = []  # the session's, once it has finished
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _exit_status.append(int(exitstatus))
+
+
+def _children() -> list:
+    """Return (pid, command line) of this process's living children."""
+    pids = []
+    for path in glob.glob(f"/proc/{os.getpid()}/task/*/children"):
+        with open(path) as fh:
+            pids += [int(p) for p in fh.read().split()]
+    found = []
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as fh:
+                found.append((pid, fh.read().replace(b"\0", b" ").decode(errors="replace")))
+        except OSError:
+            pass
+    return found
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """
+    End the test process once pytest has reported, with the suite's exit status.
+
+    Children still alive (a start worker, multiprocessing's resource tracker) are named and
+    killed first. Nothing the tests left behind (a worker, a DDS participant's threads) can then
+    keep the process, or the output it shares with CI, open after the summary.
+    """
+    if not _exit_status:
+        return
+    for pid, command in _children():
+        if "resource_tracker" not in command:  # multiprocessing's own, there after any pool
+            print(f"conftest: stopping pid {pid} left running by the tests: {command[:160]}",
+                  file=sys.stderr)
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(_exit_status[-1])
 
 
 @pytest.fixture(scope="session")

@@ -207,4 +207,37 @@ def test_a_goal_from_a_volatile_or_a_latched_publisher_is_taken_once(durability)
         assert len(taken) == 1 and servo.session.servo.goal_points is not None
     finally:
         executor.shutdown()
+        servo.destroy_node()
         rclpy.try_shutdown()
+
+
+def test_a_worker_whose_node_exits_before_it_is_up_ends_too():
+    """A node that fails right after start-up must not leave its worker behind."""
+    import subprocess
+    import sys
+
+    code = (
+        "import os\n"
+        "from modal_servo.ros.start_worker import StartWorker\n"
+        "worker = StartWorker()\n"
+        "print(*worker._pool._processes, flush=True)\n"
+        "os._exit(0)\n"  # gone before the worker has imported anything
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60)
+    (pid,) = map(int, out.stdout.split())
+
+    def running() -> bool:  # a zombie waiting for its new parent to reap it has ended
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+        except OSError:
+            return False
+
+    end = time.monotonic() + 60
+    while time.monotonic() < end and running():
+        time.sleep(0.2)
+    alive = running()
+    if alive:
+        os.kill(pid, signal.SIGKILL)
+    assert not alive, "the worker outlived its node"

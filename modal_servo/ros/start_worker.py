@@ -35,11 +35,18 @@ def _exit_with_parent(parent: int, period: float = 0.5):
     os._exit(0)
 
 
-def _initialize(niceness: int, preload: bool):
+def _initialize(parent: int, niceness: int, preload: bool):
+    """
+    Set the worker up: no SIGINT, gone with `parent` (the node's pid, from the node), niceness.
+
+    The pid comes from the node, not from os.getppid() here: a node that exits while its worker
+    still imports has already handed the worker to another parent, and the worker would wait
+    for that one forever, holding the node's output open.
+    """
     signal.signal(
         signal.SIGINT, signal.SIG_IGN
     )  # Ctrl-C is the node's to handle, not the worker's
-    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
     if niceness:
         os.nice(niceness)
     if preload:
@@ -60,7 +67,7 @@ class StartWorker:
 
     def __init__(self, niceness: int = 10, preload: bool = False, prepare=prepare_start):
         self.prepare = prepare  # a module-level function (it is pickled by name)
-        self._initargs = (niceness, preload)
+        self._initargs = (os.getpid(), niceness, preload)
         self._pool = self._spawn()
 
     def _spawn(self) -> ProcessPoolExecutor:

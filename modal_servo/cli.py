@@ -115,6 +115,11 @@ def _print_summary(s: dict):
         f"camera cloud's {s['initial_cd_mm']:.2f} -> {s['final_cd_mm']:.2f} mm (per frame "
         f"{s['final_frame_cd_mm']:.2f} mm)"
     )
+    if len(s["stage_final_true_cd_mm"]) > 1:
+        print("  stage by stage, to each stage's goal: " + ", ".join(
+            f"{a:.2f} -> {b:.2f} mm"
+            for a, b in zip(s["stage_initial_true_cd_mm"], s["stage_final_true_cd_mm"])
+        ))
     print(
         f"  grasp error {s['final_grasp_error_mm']:.2f} mm and "
         f"{s['final_turn_error_deg']:.1f} deg, mesh rms {s['final_mesh_rms_mm']:.2f} mm, "
@@ -286,7 +291,8 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["modal", "modal_plain", "cartesian", "online_basis"],
     )
     sp.add_argument(
-        "--duration", type=float, default=None, help="simulated seconds (default: scenario's)"
+        "--duration", type=float, default=None,
+        help="simulated seconds (default: scenario's; a staged task's first stage)"
     )
     sp.add_argument("--json")
     sp.add_argument("--png")

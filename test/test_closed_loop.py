@@ -30,6 +30,8 @@ DURATIONS = {
     "sheet_translate_rotate": 14,
     "sheet_roll": 10,
     "sheet_push_to_clamp": 8,
+    "sheet_two_stage": 28,  # 14 s a stage
+    "sheet_released_end": 20,
     "sheet_background_leak": 12,
     **{f"sheet_card_{f}_{side}": 14 for f in (30, 50, 70) for side in ("far", "grasp")},
 }
@@ -48,8 +50,10 @@ FIGURES = {  # mm, noise-free surface CD over the last second at DURATIONS (READ
     "sheet_occluding_card": 0.34,
     "sheet_pull_right": 0.29,
     "sheet_push_midrun": 0.59,
+    "sheet_released_end": 3.06,
     "sheet_roll": 0.29,
     "sheet_translate_rotate": 0.25,
+    "sheet_two_stage": 0.20,
     "tube_push_left": 0.04,
     "wire_lift_forward": 0.65,
 }
@@ -70,7 +74,8 @@ def run_job(job):
     """
     if isinstance(job, str):
         sc = load_scenario(job)
-        sc.duration = DURATIONS[job]
+        later = sum(float(stage.get("duration", sc.duration)) for stage in sc.stages)
+        sc.duration = DURATIONS[job] - later  # a staged task: its later stages as written
         return run_scenario(sc)
     name, variant = job
     sc = load_scenario(name)
@@ -132,7 +137,7 @@ def test_the_readme_table_gives_the_figures_asserted_here():
     assert table == FIGURES
 
 
-REACHABLE = [n for n in sorted(DURATIONS) if n != "sheet_unreachable"]
+REACHABLE = [n for n in sorted(DURATIONS) if load_scenario(n).reachable]
 
 
 CARDS = [f"sheet_card_{f}_{side}" for f in (30, 50, 70) for side in ("far", "grasp")]
@@ -215,6 +220,42 @@ def test_three_grasp_points_reach_the_goal_with_the_local_jacobian_law():
     assert load_scenario("liver_3point").servo["controller.law"] == "local_jacobian"
     assert r.final_mean_cd_mm < 2.5
     assert r.summary()["final_grasp_error_mm"] < 8.0  # the paper's law: 15.7 mm
+
+
+@pytest.mark.runs("sheet_two_stage")
+def test_a_two_stage_task_reaches_each_stage_goal_with_a_new_grasp_and_hold():
+    """
+    Paper 7.3.5: the pulled edge fixed, the middle grasped, the servo started again.
+
+    Each stage ends within 2.5 mm of its own goal (the paper: 3.52 and 2.69 mm; measured 0.29
+    and 0.20 mm), and the second starts far from its goal, so that it has work to do.
+    """
+    r = run("sheet_two_stage")
+    s = r.summary()
+    assert sorted(set(r.history["stage"])) == [0, 1]
+    assert s["stage_initial_true_cd_mm"][1] > 5.0
+    assert max(s["stage_final_true_cd_mm"]) < 2.5
+    assert r.converged  # both stages
+
+
+@pytest.mark.runs("sheet_released_end")
+def test_a_sheet_whose_vise_lets_go_ends_near_its_goal_without_running_away():
+    """
+    Paper 7.3.4: the clamped edge released 4 s in; the sheet hangs flat from the gripper.
+
+    The bent goal is out of reach, so the run ends at the README's figure (3.06 mm, with the
+    gripper tilted; the paper's ribbon: 7.73 mm), far below the CD just after the release, and
+    the grasp never leaves 3 cm around its goal.
+    """
+    r = run("sheet_released_end")
+    h = r.history
+    cd, t = np.asarray(h["true_cd_mm"]), np.asarray(h["t"])
+    released = cd[(t > 4.0) & (t < 4.5)].max()
+    final = r.summary()["final_true_cd_mm"]
+    assert released > 10.0 and final < 0.5 * released
+    assert final <= 1.5 * FIGURES["sheet_released_end"] + 0.2
+    grasp = np.asarray(h["grasp"])
+    assert np.linalg.norm(grasp - r.goal_grasp.ravel(), axis=1).max() < 0.03
 
 
 @pytest.mark.runs("sheet_unreachable")

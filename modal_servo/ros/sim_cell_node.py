@@ -80,6 +80,11 @@ class SimCellNode(Node):
                 f"parameter 'make_goal_after' must be >= 0, got {self.params['make_goal_after']}"
             )
         self.scenario = load_scenario(self.params["scenario"])
+        if self.scenario.stages:
+            self.get_logger().warn(
+                f"scenario {self.scenario.name}: sim_cell runs its first stage only; its "
+                f"{len(self.scenario.stages)} later stage(s) run in `modal-servo run`"
+            )
         self.cell = self.scenario.make_cell()
         self.goal = None
         self.truth = None

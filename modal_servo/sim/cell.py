@@ -20,7 +20,12 @@ from .objects import DeformableObject
 
 @dataclass
 class Event:
-    """Scripted disturbance active on [start, end) s. kind: 'occluder', 'push' or 'leak'."""
+    """
+    Scripted disturbance active on [start, end) s.
+
+    kind: 'occluder', 'push', 'leak' or 'release' (the vise lets go of its nodes within `radius`
+    of `center`, the paper's end tucked into the vise and pulled out (7.3.4); end it at .inf).
+    """
 
     kind: str
     start: float
@@ -32,12 +37,15 @@ class Event:
     )  # occluder centre / push contact point / leak centre (base frame, m)
     size: tuple = (0.06, 0.06)  # occluder card size (m)
     displacement: tuple = (0.0, 0.0, 0.0)  # push: probe displacement at full depth (m)
-    radius: float = 0.015  # push: contact radius (m); leak: spread of background points (m)
+    radius: float = 0.015  # push: contact radius; leak: spread of background points; release:
+    # reach of the let-go (m)
     count: int = 40  # leak: number of background points
 
     def __post_init__(self):
-        if self.kind not in ("occluder", "push", "leak"):
-            raise ValueError(f"event.kind must be occluder, push or leak, got {self.kind!r}")
+        if self.kind not in ("occluder", "push", "leak", "release"):
+            raise ValueError(
+                f"event.kind must be occluder, push, leak or release, got {self.kind!r}"
+            )
         if not self.end > self.start:
             raise ValueError(
                 f"event {self.kind}: end ({self.end}) must be after start ({self.start})"
@@ -50,6 +58,18 @@ class Gripper:
     rotation: np.ndarray  # (3, 3)
     command: np.ndarray = field(default_factory=lambda: np.zeros(6))  # [vx vy vz wx wy wz]
     command_age: float = np.inf  # s since the command arrived
+
+
+@dataclass
+class Hold:
+    """What holds the object through one stage, and where the stage starts."""
+
+    fixed: np.ndarray  # (N,) bool, nodes held by the vise
+    fixed_at: np.ndarray  # (N, 3) m, where the vise holds them
+    groups: list  # k arrays of node indices, the nodes each gripper holds
+    rel: list  # k (n_i, 3) m, those nodes from the grasp point, at the start orientation
+    points: np.ndarray  # (k, 3) m, the grasp points at the stage's start
+    x: np.ndarray  # (N, 3) m, the nodes at the stage's start
 
 
 class SimulatedCell:
@@ -87,14 +107,19 @@ class SimulatedCell:
         self.command_timeout = command_timeout
         self.events = list(events or [])
         self.rng = np.random.default_rng(seed + 1)
-        self._grasp_rel = [obj.nodes[g] - p for g, p in zip(obj.grasp_groups, obj.grasp_points)]
+        self.hold = Hold(
+            obj.fixed.copy(), obj.nodes.copy(), list(obj.grasp_groups),
+            [obj.nodes[g] - p for g, p in zip(obj.grasp_groups, obj.grasp_points)],
+            np.asarray(obj.grasp_points, float).copy(), obj.nodes.copy(),
+        )
         self.reset()
 
     # ---- state ---------------------------------------------------------------------------
     def reset(self):
+        """Return to the start of the stage: its nodes, its grasp points, no turn, time 0."""
         self.time = 0.0
-        self.x = self.object.nodes.copy()
-        self.grippers = [Gripper(p.copy(), np.eye(3)) for p in self.object.grasp_points]
+        self.x = self.hold.x.copy()
+        self.grippers = [Gripper(p.copy(), np.eye(3)) for p in self.hold.points]
         self._push_origin = {}
         self._last_motion = np.zeros_like(self.x)
         self.stalls = 0  # steps in which the grippers could not move without tearing the object
@@ -112,10 +137,34 @@ class SimulatedCell:
     def _active(self, kind):
         return [e for e in self.events if e.kind == kind and e.start <= self.time < e.end]
 
+    def begin_stage(self, grasp_at, fix_grasped: bool = True, events: list | None = None):
+        """
+        Change the hold where the object is now, for the next stage of a staged task (7.3.5).
+
+        fix_grasped: the grippers' nodes join the vise where they are. The grippers then let go
+        and take new grasps at grasp_at (fractions of the object's rest bounding box, as
+        object.grasp_at), at no turn. The stage starts here (reset comes back to it), with its
+        own events.
+        """
+        from .objects import grasp_nodes
+
+        fixed = self.hold.fixed.copy()
+        if fix_grasped:
+            fixed[np.concatenate(self.hold.groups)] = True
+        groups, centres = grasp_nodes(self.object.nodes, ~fixed, grasp_at)
+        points = self.x[centres].copy()
+        rel = [self.x[g] - p for g, p in zip(groups, points)]
+        self.hold = Hold(fixed, self.x.copy(), groups, rel, points, self.x.copy())
+        self.events = list(events or [])
+        self.reset()
+
     def _constraints(self):
-        constrained = self.object.fixed.copy()
-        prescribed = self.object.nodes.copy()
-        for g, rel, grip in zip(self.object.grasp_groups, self._grasp_rel, self.grippers):
+        constrained = self.hold.fixed.copy()
+        for e in self._active("release"):
+            constrained &= np.linalg.norm(self.hold.fixed_at - np.asarray(e.center),
+                                          axis=1) > e.radius
+        prescribed = self.hold.fixed_at.copy()
+        for g, rel, grip in zip(self.hold.groups, self.hold.rel, self.grippers):
             constrained[g] = True
             prescribed[g] = grip.position + rel @ grip.rotation.T
         for e in self._active("push"):

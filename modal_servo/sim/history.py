@@ -15,6 +15,7 @@ class RunHistory:
     """
 
     t: list = field(default_factory=list)  # s since the run began
+    stage: list = field(default_factory=list)  # stage of a staged task (0: the first)
     e_s: list = field(default_factory=list)  # ||e_s||, feature error
     z: list = field(default_factory=list)  # ||z||, filtered feature error
     cd_mm: list = field(default_factory=list)  # camera cloud's Chamfer distance to the goal

@@ -132,11 +132,26 @@ class RunResult:
         v = v[np.isfinite(v)]
         return float(v.mean()) if len(v) else float("nan")
 
+    def stage_values(self, key: str = "true_cd_mm", tail_ticks: int = 15) -> tuple[list, list]:
+        """Return `key` at each stage's first tick and its mean over the stage's last ticks."""
+        stage = np.asarray(self.history["stage"])
+        v = np.asarray(self.history[key], dtype=float)
+        starts, finals = [], []
+        for s in np.unique(stage):
+            starts.append(float(v[stage == s][0]))
+            tail = v[stage == s][-tail_ticks:]
+            tail = tail[np.isfinite(tail)]
+            finals.append(float(tail.mean()) if len(tail) else float("nan"))
+        return starts, finals
+
     def summary(self) -> dict:
         h = self.history
+        stage_starts, stage_finals = self.stage_values()
         return {  # the noise-free surface Chamfer distance first: the shape error that counts
             "final_true_cd_mm": self.final("true_cd_mm"),
             "initial_true_cd_mm": float(h["true_cd_mm"][0]) if h["true_cd_mm"] else float("nan"),
+            "stage_final_true_cd_mm": stage_finals,  # a staged task's, stage by stage
+            "stage_initial_true_cd_mm": stage_starts,
             "final_node_cd_mm": self.final("node_cd_mm"),
             "scenario": self.scenario,
             "controller": self.controller,
@@ -169,13 +184,19 @@ def run_scenario(
     effects: CellEffects | None = None,
 ) -> RunResult:
     """
-    Run one scenario to its duration.
+    Run one scenario to its duration, stage after stage for a staged task.
 
     controller: 'modal' | 'modal_plain' | 'cartesian' | 'online_basis' | 'oracle' (the grasps
     moved straight to their goal positions, simulation truth: is the goal reachable at all?).
 
     progress: optional callable(fraction, history) called every tick.
+    stop_on_convergence: a stage ends when the law says it converged (the run, at the last).
     effects: the point stream, cloud latency and robot tracking of a real cell (default: none).
+
+    A later stage changes the hold where the object is (SimulatedCell.begin_stage), makes its
+    goal the paper's way from there and starts a new law on the same graph: the paper's 7.3.5.
+    The history's `stage` says which stage each tick belongs to; the result's goal and clouds
+    are the last stage's.
     """
     t_wall = time.perf_counter()
     values = dict(scenario.servo)
@@ -186,40 +207,81 @@ def run_scenario(
         from dataclasses import replace
 
         config.gains = replace(config.gains, adaptive=False, robust=False)
+    if controller in ("modal", "modal_plain"):
+        graph = graph or build_graph(config.graph)
     cell = scenario.make_cell()
-    goal = make_goal(cell, scenario)
-    rate = config.rate_hz
-    dt = 1.0 / rate
-    T_cb = cell.camera_to_base
-    k = len(cell.grippers)
-    real = EffectsRuntime(effects or CellEffects(), k, scenario.seed)
+    real = EffectsRuntime(effects or CellEffects(), len(cell.grippers), scenario.seed)
+    plan = scenario.stage_plan()
+    total_steps = sum(int(round(stage.duration * config.rate_hz)) for stage, _ in plan)
+    history = RunHistory()
+    converge_time, converged = float("nan"), True
 
+    def tick_progress(history):
+        if progress is not None:
+            progress(len(history["t"]) / total_steps, history)
+
+    for index, (stage, hold) in enumerate(plan):
+        if hold is not None:
+            cell.begin_stage(**hold)
+        goal = make_goal(cell, stage)
+        law = make_law(controller, config, graph, goal, cell, stage)
+        truth = GroundTruth(cell, goal, stage.goal_frames)
+        unturned = unturned_cd_mm(cell, goal, truth) if stage.goal_rotation_rpy else float("nan")
+        converge_time = servo_stage(cell, law, controller, truth, real, stage, config.rate_hz,
+                                    history, index, tick_progress, stop_on_convergence)
+        converged &= not np.isnan(converge_time)
+    return RunResult(
+        scenario.name,
+        controller,
+        converged,
+        converge_time if converged else float("nan"),
+        history,
+        time.perf_counter() - t_wall,
+        truth.mean_cd_mm(),
+        goal.cloud_base,
+        truth.mean_cloud(),
+        goal.grasp_positions,
+        unturned,
+    )
+
+
+def make_law(controller: str, config: ServoConfig, graph, goal: Goal, cell, scenario):
+    """Return the law a run servoes with, set on its goal (run_scenario's `controller`)."""
     if controller == "cartesian":
         from ..core.baselines.cartesian import CartesianDiminishingRigidity
 
-        law = CartesianDiminishingRigidity(goal.cloud_base, goal.pixels, config.values)
-    elif controller == "online_basis":
+        return CartesianDiminishingRigidity(goal.cloud_base, goal.pixels, config.values)
+    if controller == "online_basis":
         from ..core.baselines.online_basis import OnlineBasisModal
 
-        law = OnlineBasisModal(cell.object, cell.faces, goal.cloud_base, config.values)
-    elif controller == "oracle":
+        return OnlineBasisModal(cell.object, cell.faces, goal.cloud_base, config.values)
+    if controller == "oracle":
         from .oracle import GraspOracle
 
-        law = GraspOracle(
+        return GraspOracle(
             goal.grasp_positions,
             config.values["safety.max_linear_speed"],
             goal_rotations=goal.grasp_rotations if scenario.goal_rotation_rpy else None,
         )
-    else:
-        law = ShapeServo(config, graph or build_graph(config.graph))
-        law.set_goal(goal.cloud_base)
+    law = ShapeServo(config, graph)
+    law.set_goal(goal.cloud_base)
+    return law
 
-    history = RunHistory()
-    truth = GroundTruth(cell, goal, scenario.goal_frames)
-    unturned = unturned_cd_mm(cell, goal, truth) if scenario.goal_rotation_rpy else float("nan")
+
+def servo_stage(cell, law, controller: str, truth: GroundTruth, real: EffectsRuntime,
+                stage: Scenario, rate: float, history: RunHistory, index: int, progress,
+                stop_on_convergence: bool) -> float:
+    """
+    Servo one stage for its duration, a tick per camera frame, into `history`.
+
+    Return the time (s since the run began) at which the law said it converged, nan if never.
+    """
+    dt = 1.0 / rate
+    T_cb = cell.camera_to_base
+    k = len(cell.grippers)
+    t0 = history["t"][-1] + dt if history["t"] else 0.0
     converge_time = float("nan")
-    n_steps = int(round(scenario.duration * rate))
-    for step in range(n_steps):
+    for step in range(int(round(stage.duration * rate))):
         pts_cam, pix = real.delayed(real.stream(*cell.observe()))
         pts = transform_points(T_cb, pts_cam)
         ee = np.stack([cell.gripper_pose(i) for i in range(k)])
@@ -243,33 +305,20 @@ def run_scenario(
                 theta = (float(st.theta.min()), float(st.theta.max()))
                 phase = st.phase
                 if st.converged and np.isnan(converge_time):
-                    converge_time = step * dt
+                    converge_time = t0 + step * dt
         cell.command(real.actuate(twists, dt))
         history.append(**truth.frame(pts_cam, pix))
         history.append(
-            t=step * dt, e_s=e_norm, z=z_norm, theta_min=theta[0], theta_max=theta[1],
-            speed=float(np.linalg.norm(twists[:, :3], axis=1).max()),
+            t=t0 + step * dt, stage=index, e_s=e_norm, z=z_norm, theta_min=theta[0],
+            theta_max=theta[1], speed=float(np.linalg.norm(twists[:, :3], axis=1).max()),
             angular_speed=float(np.linalg.norm(twists[:, 3:], axis=1).max()), points=len(pts),
             holding=holding, phase=phase,
             grasp=np.array([g.position for g in cell.grippers]).ravel().tolist())
         cell.step(dt)
-        if progress is not None:
-            progress((step + 1) / n_steps, history)
+        progress(history)
         if stop_on_convergence and not np.isnan(converge_time):
             break
-    return RunResult(
-        scenario.name,
-        controller,
-        not np.isnan(converge_time),
-        converge_time,
-        history,
-        time.perf_counter() - t_wall,
-        truth.mean_cd_mm(),
-        goal.cloud_base,
-        truth.mean_cloud(),
-        goal.grasp_positions,
-        unturned,
-    )
+    return converge_time
 
 
 def unturned_cd_mm(cell, goal: Goal, truth: GroundTruth) -> float:

@@ -187,21 +187,23 @@ def liver(
 OBJECTS = {"sheet": sheet, "wire": wire, "tube": tube, "block": block, "liver": liver}
 
 
-def regrasp(obj: DeformableObject, grasp_at) -> DeformableObject:
+def grasp_nodes(nodes: np.ndarray, free: np.ndarray, grasp_at) -> tuple[list, np.ndarray]:
     """
-    Return the object grasped at other points.
+    Return the grasped node groups and the node index of each grasp point.
 
-    grasp_at (k, 3) are fractions of its bounding box from its centre (-0.5..0.5 per axis); each
-    grasp is the nearest free node and the free nodes within 10 % of the box's largest side (6-15
-    mm) around it, less where two grasps would overlap.
+    nodes (N, 3): rest positions; free (N,) bool: nodes a gripper may take. grasp_at (k, 3) are
+    fractions of the bounding box from its centre (-0.5..0.5 per axis); each grasp is the nearest
+    free node and the free nodes within 10 % of the box's largest side (6-15 mm) around it, less
+    where two grasps would overlap.
     """
     frac = np.asarray(grasp_at, float).reshape(-1, 3)
-    lo, hi = obj.nodes.min(axis=0), obj.nodes.max(axis=0)
+    lo, hi = nodes.min(axis=0), nodes.max(axis=0)
     targets = 0.5 * (lo + hi) + frac * (hi - lo)
-    free = np.flatnonzero(~obj.fixed)
-    points = np.array(
-        [obj.nodes[free[np.argmin(np.linalg.norm(obj.nodes[free] - t, axis=1))]] for t in targets]
+    candidates = np.flatnonzero(free)
+    centres = np.array(
+        [candidates[np.argmin(np.linalg.norm(nodes[candidates] - t, axis=1))] for t in targets]
     )
+    points = nodes[centres]
     radius = float(np.clip(0.1 * (hi - lo).max(), 0.006, 0.015))
     if len(points) > 1:  # grasps never overlap: at most 45 % of the distance between two of them
         gaps = np.linalg.norm(points[:, None] - points[None], axis=2)[
@@ -209,11 +211,18 @@ def regrasp(obj: DeformableObject, grasp_at) -> DeformableObject:
         ]
         radius = min(radius, 0.45 * float(gaps.min()))
     groups = [
-        free[np.linalg.norm(obj.nodes[free] - centre, axis=1) <= radius] for centre in points
+        candidates[np.linalg.norm(nodes[candidates] - centre, axis=1) <= radius]
+        for centre in points
     ]
     taken = np.concatenate(groups)
     if len(np.unique(taken)) < len(taken):
         raise ValueError("object.grasp_at: two grasps share nodes; place them further apart")
+    return groups, centres
+
+
+def regrasp(obj: DeformableObject, grasp_at) -> DeformableObject:
+    """Return the object grasped at other points (grasp_at: see `grasp_nodes`)."""
+    groups, centres = grasp_nodes(obj.nodes, ~obj.fixed, grasp_at)
     return DeformableObject(
         obj.name,
         obj.nodes,
@@ -222,7 +231,7 @@ def regrasp(obj: DeformableObject, grasp_at) -> DeformableObject:
         obj.poisson_ratio,
         obj.fixed,
         groups,
-        points,
+        obj.nodes[centres],
     )
 
 

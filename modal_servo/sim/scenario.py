@@ -2,12 +2,13 @@
 Scenarios.
 
 The files config/scenarios/*.yaml describe an object, a camera, a goal made the paper's way (move
-the grasp to a target, record the cloud, return to rest), disturbances and servo overrides.
+the grasp to a target, record the cloud, return to rest), disturbances and servo overrides, and
+for a staged task (paper 7.3.5) the later stages: a new hold, a new goal, the servo started again.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +53,7 @@ class Scenario:
     formulation: str = "neohookean"
     seed: int = 0
     solver_tolerance: float = 5e-5  # m, FEM Newton step at which equilibrium is reached
+    stages: list = field(default_factory=list)  # later stages of a staged task (STAGE_KEYS)
 
     @classmethod
     def from_dict(cls, d: dict) -> "Scenario":
@@ -70,10 +72,18 @@ class Scenario:
             "reachable",
             "formulation",
             "seed",
+            "stages",
         }
         unknown = set(d) - known
         if unknown:
             raise ValueError(f"scenario {d.get('name', '?')}: unknown keys {sorted(unknown)}")
+        for i, stage in enumerate(d.get("stages", [])):
+            wrong = set(stage) - STAGE_KEYS
+            if wrong or "grasp_at" not in stage:
+                raise ValueError(
+                    f"scenario {d['name']}: stages[{i}] needs grasp_at and takes only "
+                    f"{sorted(STAGE_KEYS)}; got {sorted(stage)}"
+                )
         return cls(
             name=d["name"],
             description=d.get("description", ""),
@@ -89,7 +99,36 @@ class Scenario:
             reachable=bool(d.get("reachable", True)),
             formulation=d.get("formulation", "neohookean"),
             seed=int(d.get("seed", 0)),
+            stages=[dict(stage) for stage in d.get("stages", [])],
         )
+
+    def stage_plan(self) -> list:
+        """
+        Return the stages as (scenario of the stage's goal and duration, hold change or None).
+
+        The first stage is this scenario with no hold change; each later one is a dict of
+        SimulatedCell.begin_stage's arguments.
+        """
+        plan = [(replace(self, stages=[]), None)]
+        for stage in self.stages:
+            goal = stage.get("goal", {})
+            plan.append((
+                replace(
+                    self,
+                    description=stage.get("description", ""),
+                    goal_translation=goal.get("translation", [[0.0, 0.0, 0.0]]),
+                    goal_rotation_rpy=goal.get("rotation_rpy"),
+                    duration=float(stage.get("duration", self.duration)),
+                    events=list(stage.get("events", [])),
+                    stages=[],
+                ),
+                {
+                    "grasp_at": stage["grasp_at"],
+                    "fix_grasped": bool(stage.get("fix_grasped", True)),
+                    "events": make_events(stage.get("events", [])),
+                },
+            ))
+        return plan
 
     def make_cell(self, seed: int | None = None) -> SimulatedCell:
         obj_kw = dict(self.object)
@@ -121,6 +160,9 @@ class Scenario:
             rpy = np.asarray(self.goal_rotation_rpy, float).reshape(-1, 3)
             rots = [Rotation.from_euler("xyz", r).as_matrix() for r in rpy]
         return start + trans, rots
+
+
+STAGE_KEYS = {"description", "grasp_at", "fix_grasped", "goal", "duration", "events"}
 
 
 def make_events(specs: list) -> list:

@@ -252,6 +252,33 @@ def test_demo_over_dds_matches_the_core_loop(tmp_path, raw):
     )
 
 
+def test_a_two_stage_task_runs_over_dds_stage_by_stage(tmp_path):
+    """
+    sheet_two_stage over DDS: the demo stops the servo, sim_cell changes the hold.
+
+    sim_cell then makes the second goal and servo_node starts again. Each stage ends within
+    1 mm of its own goal (the core loop: 0.29 and 0.20 mm; measured here 0.37 and 0.28 mm).
+    """
+    import json
+    import subprocess
+    import sys
+
+    from dds import dds_env
+
+    out = tmp_path / "demo.json"
+    proc = subprocess.run(
+        [sys.executable, "-m", "modal_servo", "demo", "--scenario", "sheet_two_stage", "--json",
+         str(out), "--bag", str(tmp_path / "bag"), "--domain-id", DOMAIN_ID],
+        env=dds_env(), capture_output=True, text=True, timeout=600,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "stage 2 of 2" in proc.stdout
+    demo = json.loads(out.read_text())
+    starts, finals = demo["stage_initial_true_cd_mm"], demo["stage_final_true_cd_mm"]
+    assert len(finals) == 2 and starts[1] > 5.0, demo
+    assert max(finals) < 1.0, demo
+
+
 def test_runtime_parameter_changes_are_validated_and_refused_whole(ros, tmp_path):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import GetParameters, SetParametersAtomically

@@ -36,17 +36,24 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
     """
     Drive the demo from its own node.
 
-    Make the goal, start the servo, watch status and metrics until the scenario's duration has
-    passed (or 1 s after convergence when stop_when_converged).
+    Make the goal, start the servo, watch status and metrics until the stage's duration has
+    passed (or 1 s after convergence when stop_when_converged). A staged scenario then stops the
+    servo, has sim_cell change the hold and make the next goal (~/next_stage), and starts the
+    servo again, which re-initialises its graph and grasps, for every later stage.
     """
     import rclpy
+    from sensor_msgs.msg import PointCloud2
     from std_msgs.msg import String
+
+    from .sim_cell_node import LATCHED
 
     rclpy.init()
     node = rclpy.create_node("modal_servo_demo")
-    metrics = []
+    metrics, stage_metrics = [], []  # this stage's; every finished stage's
     history = RunHistory()
     newest = [Status.from_json('{"mode": "idle"}')]  # the newest ~/status
+    goals = []  # stamps of the goals sim_cell published
+    offset = [0.0]  # s of the stages before this one (sim_cell's time starts again each stage)
 
     def on_status(msg):
         newest[0] = Status.from_json(msg.data)
@@ -54,89 +61,121 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
     def on_metrics(msg):
         m = json.loads(msg.data)
         metrics.append(m)
-        for key in ("t", "cd_mm", "true_cd_mm", "mesh_rms_mm", "e_d_mm", "speed", "points"):
+        for key in ("cd_mm", "true_cd_mm", "mesh_rms_mm", "e_d_mm", "speed", "points"):
             history[key].append(m[key])
+        history["t"].append(m["t"] + offset[0])
+        history["stage"].append(m.get("stage", 0))
         history["e_s"].append(newest[0].law.get("e_s_norm", float("nan")))
         history["z"].append(newest[0].law.get("z_norm", float("nan")))
 
     node.create_subscription(String, f"/{NODE_NAME}/status", on_status, 10)
     node.create_subscription(String, "/sim_cell/metrics", on_metrics, 50)
+    node.create_subscription(PointCloud2, "goal_points",
+                             lambda m: goals.append(m.header.stamp), LATCHED)
     deadline = time.monotonic() + timeout
+    plan = scenario.stage_plan()
 
     def call(name):
         return call_trigger(node, name, procs)
 
-    try:
-        res = call("/sim_cell/make_goal")
-        print(f"  sim_cell: {res.message}")
-        t_end = time.monotonic() + 30.0
-        while not newest[0].goal:
+    def spin_until(done, seconds: float, what: str):
+        t_end = time.monotonic() + seconds
+        while not done():
             rclpy.spin_once(node, timeout_sec=0.1)
             procs.check()
             if time.monotonic() > t_end:
-                raise RuntimeError("servo_node did not receive the goal within 30 s")
-        while True:
-            res = call(f"/{NODE_NAME}/start")
-            if res.success:
-                break
-            if time.monotonic() > t_end:
-                raise RuntimeError(f"servo_node refused to start: {res.message}")
-            time.sleep(0.2)
-        print("  servo_node: servoing")
-        metrics.clear()
-        history.clear()
-        t_start = None
-        bar = Progress("  servo", 30)
-        converged_since = None
-        stopped = "wall-clock limit (--timeout)"
-        while time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.05)
-            procs.check()
-            if not metrics:
-                continue
-            m = metrics[-1]
-            t_start = metrics[0]["t"] if t_start is None else t_start
-            elapsed = m["t"] - t_start
-            bar(
-                min(1.0, elapsed / scenario.duration),
-                f"t={elapsed:5.1f}s CD={m['cd_mm']:5.2f}mm e_d={m['e_d_mm']:5.1f}mm "
-                f"{newest[0].mode.value} {newest[0].holding[:40]}",
-            )
-            if newest[0].converged:
-                converged_since = converged_since or time.monotonic()
-                if stop_when_converged and time.monotonic() - converged_since > 1.0:
-                    stopped = "converged"
+                raise RuntimeError(what)
+
+    stopped = "wall-clock limit (--timeout)"
+    try:
+        for index, (stage, _) in enumerate(plan):
+            res = call("/sim_cell/make_goal" if index == 0 else "/sim_cell/next_stage")
+            print(f"  sim_cell: {res.message}")
+            if not res.success:
+                raise RuntimeError(f"sim_cell: {res.message}")
+            spin_until(lambda: len(goals) > index and newest[0].goal, 30.0,
+                       "servo_node did not receive the goal within 30 s")
+            t_end = time.monotonic() + 30.0
+            while True:
+                res = call(f"/{NODE_NAME}/start")
+                if res.success:
                     break
-            else:
-                converged_since = None
-            if elapsed >= scenario.duration:
-                stopped = "scenario duration"
+                if time.monotonic() > t_end:
+                    raise RuntimeError(f"servo_node refused to start: {res.message}")
+                time.sleep(0.2)
+            print("  servo_node: servoing" + (f" (stage {index + 1} of {len(plan)})"
+                                              if len(plan) > 1 else ""))
+            if index == 0:
+                history.clear()
+            metrics.clear()
+            stopped = watch(node, procs, stage, metrics, newest, deadline, Progress,
+                            stop_when_converged)
+            call(f"/{NODE_NAME}/stop")
+            if not metrics:
+                raise RuntimeError("no metrics received from sim_cell")
+            stage_metrics.append(list(metrics))
+            offset[0] = history["t"][-1] if history["t"] else 0.0
+            if stopped.startswith("wall-clock"):
                 break
-        bar.done()
-        call(f"/{NODE_NAME}/stop")
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    if not metrics:
-        raise RuntimeError("no metrics received from sim_cell")
-    last = metrics[-1]
-    tail = [x["cd_mm"] for x in metrics[-15:]]
+    first, last = stage_metrics[0], stage_metrics[-1]
+    tail = [x["cd_mm"] for x in last[-15:]]
     result = {  # the noise-free surface Chamfer distance first: the shape error that counts
-        "final_true_cd_mm": float(last["true_cd_mm"]),
-        "initial_true_cd_mm": float(metrics[0]["true_cd_mm"]),
-        "final_node_cd_mm": float(last.get("node_cd_mm", float("nan"))),
+        "final_true_cd_mm": float(last[-1]["true_cd_mm"]),
+        "initial_true_cd_mm": float(first[0]["true_cd_mm"]),
+        "stage_final_true_cd_mm": [float(m[-1]["true_cd_mm"]) for m in stage_metrics],
+        "stage_initial_true_cd_mm": [float(m[0]["true_cd_mm"]) for m in stage_metrics],
+        "final_node_cd_mm": float(last[-1].get("node_cd_mm", float("nan"))),
         "scenario": scenario.name,
         "converged": newest[0].converged,
-        "final_cd_mm": float(last["mean_cd_mm"]),
+        "final_cd_mm": float(last[-1]["mean_cd_mm"]),
         "final_frame_cd_mm": float(np.mean(tail)),
-        "initial_cd_mm": float(metrics[0]["cd_mm"]),
-        "final_grasp_error_mm": float(last["e_d_mm"]),
+        "initial_cd_mm": float(first[0]["cd_mm"]),
+        "final_grasp_error_mm": float(last[-1]["e_d_mm"]),
         "final_feature_error": float(newest[0].law.get("e_s_norm", float("nan"))),
-        "sim_time_s": float(last["t"] - metrics[0]["t"]),
-        "steps": len(metrics),
+        "sim_time_s": float(sum(m[-1]["t"] - m[0]["t"] for m in stage_metrics)),
+        "steps": sum(len(m) for m in stage_metrics),
         "stopped_by": stopped,
     }
     return result, history
+
+
+def watch(node, procs, stage, metrics, newest, deadline: float, Progress,
+          stop_when_converged: bool) -> str:
+    """Follow one stage's metrics until it ends; return what ended it."""
+    import rclpy
+
+    t_start = None
+    bar = Progress("  servo", 30)
+    converged_since = None
+    stopped = "wall-clock limit (--timeout)"
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        procs.check()
+        if not metrics:
+            continue
+        m = metrics[-1]
+        t_start = metrics[0]["t"] if t_start is None else t_start
+        elapsed = m["t"] - t_start
+        bar(
+            min(1.0, elapsed / stage.duration),
+            f"t={elapsed:5.1f}s CD={m['cd_mm']:5.2f}mm e_d={m['e_d_mm']:5.1f}mm "
+            f"{newest[0].mode.value} {newest[0].holding[:40]}",
+        )
+        if newest[0].converged:
+            converged_since = converged_since or time.monotonic()
+            if stop_when_converged and time.monotonic() - converged_since > 1.0:
+                stopped = "converged"
+                break
+        else:
+            converged_since = None
+        if elapsed >= stage.duration:
+            stopped = "scenario duration"
+            break
+    bar.done()
+    return stopped
 
 
 def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> dict:

@@ -3,7 +3,8 @@ sim_cell: the simulated robot-camera cell behind real ROS interfaces.
 
 Subscribes twist_cmd (Twist or TwistStamped, base frame, velocity of the end effector); publishes
 points (camera frame) at camera_rate_hz, ee_pose (base frame) at pose_rate_hz, the goal on
-goal_points (latched) after ~/make_goal, and simulation ground truth on ~/metrics (JSON).
+goal_points (latched) after ~/make_goal, and simulation ground truth on ~/metrics (JSON). A
+staged scenario's ~/next_stage changes the hold and publishes the next stage's goal.
 """
 
 from __future__ import annotations
@@ -80,11 +81,8 @@ class SimCellNode(Node):
                 f"parameter 'make_goal_after' must be >= 0, got {self.params['make_goal_after']}"
             )
         self.scenario = load_scenario(self.params["scenario"])
-        if self.scenario.stages:
-            self.get_logger().warn(
-                f"scenario {self.scenario.name}: sim_cell runs its first stage only; its "
-                f"{len(self.scenario.stages)} later stage(s) run in `modal-servo run`"
-            )
+        self.stages = self.scenario.stage_plan()  # [(stage's scenario, hold change or None)]
+        self.stage = 0  # the stage the cell is in
         self.cell = self.scenario.make_cell()
         self.goal = None
         self.truth = None
@@ -105,6 +103,7 @@ class SimCellNode(Node):
         self._publish_camera_tf()
         self.create_service(Trigger, "~/make_goal", self._srv_make_goal)
         self.create_service(Trigger, "~/reset", self._srv_reset)
+        self.create_service(Trigger, "~/next_stage", self._srv_next_stage)
         # The simulation runs in its own thread, not in an executor callback (spun by one
         # thread): a long callback with messages waiting for its group made rclpy's
         # MultiThreadedExecutor spin hot and the step several times slower. Callbacks stay short
@@ -159,11 +158,12 @@ class SimCellNode(Node):
                 self.answered.set()
 
     def _make_goal(self) -> str:
-        """Make the scenario's goal (deform, record, return to rest) and publish it, latched."""
+        """Make the stage's goal (deform, record, return to its start) and publish it, latched."""
         t0 = time.perf_counter()
+        stage = self.stages[self.stage][0]
         with self.cell_lock:
-            self.goal = make_goal(self.cell, self.scenario)
-            self.truth = GroundTruth(self.cell, self.goal, self.scenario.goal_frames)
+            self.goal = make_goal(self.cell, stage)
+            self.truth = GroundTruth(self.cell, self.goal, stage.goal_frames)
         self.goal_pub.publish(
             encode_xyz(
                 self.goal.cloud_base,
@@ -196,10 +196,26 @@ class SimCellNode(Node):
         response.success, response.message = True, self._make_goal()
         return response
 
+    def _srv_next_stage(self, request, response):
+        """Change the hold where the object is now (a staged task) and make the next goal."""
+        if self.stage + 1 >= len(self.stages):
+            response.success = False
+            response.message = f"no later stage: scenario {self.scenario.name} has " + (
+                f"{len(self.stages)} stages" if len(self.stages) > 1 else "one stage")
+            return response
+        with self.cell_lock:
+            self.stage += 1
+            self.cell.begin_stage(**self.stages[self.stage][1])
+        response.success = True
+        response.message = f"stage {self.stage + 1} of {len(self.stages)}: " + self._make_goal()
+        return response
+
     def _srv_reset(self, request, response):
         with self.cell_lock:
             self.cell.reset()
-        response.success, response.message = True, "cell at rest"
+        response.success = True
+        response.message = f"cell at the start of stage {self.stage + 1}" if self.stage else (
+            "cell at rest")
         return response
 
     def _simulate(self):
@@ -248,6 +264,7 @@ class SimCellNode(Node):
             m = self.truth.frame(pts_cam, pixels)
             m.update(
                 t=self.cell.time,
+                stage=self.stage,
                 points=len(pts_cam),
                 mean_cd_mm=self.truth.mean_cd_mm(),
                 speed=float(np.linalg.norm(self.cell.grippers[0].command[:3])),

@@ -123,7 +123,8 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
         result, history = drive(
             scenario,
             procs,
-            timeout or 8.0 * scenario.duration + 60.0,  # sim_cell runs at 0.1-0.5x real time
+            # sim_cell runs at 0.1-0.5x real time
+            timeout or 8.0 * sum(stage.duration for stage, _ in scenario.stage_plan()) + 60.0,
             Progress,
             stop_when_converged=not full_duration,
         )
@@ -145,6 +146,11 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
         f"{result['final_node_cd_mm']:.2f} mm); "
         f"grasp error {result['final_grasp_error_mm']:.2f} mm"
     )
+    if len(result["stage_final_true_cd_mm"]) > 1:
+        print("  stage by stage, to each stage's goal: " + ", ".join(
+            f"{a:.2f} -> {b:.2f} mm"
+            for a, b in zip(result["stage_initial_true_cd_mm"], result["stage_final_true_cd_mm"])
+        ))
     print(
         f"  camera cloud's Chamfer distance {result['initial_cd_mm']:.2f} -> "
         f"{result['final_cd_mm']:.2f} mm "

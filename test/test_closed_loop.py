@@ -61,6 +61,9 @@ KNOWN_FAILING = {  # scenario -> why it is expected to fail (strict xfail)
     "sheet_push_to_clamp": "the compressed sheet buckles up and every law raises the grasp "
     "(docs/DECISIONS.md, known limits)",
 }
+# the paper's exact law on sharper features: the graph's propagation c and mode count m are the
+# paper's own parameters (6.3), and at c = 2, m = 20 its turn stops 13 degrees short on sheet_roll
+PAPER_SHARP = {"controller.law": "paper", "propagation.c": 0.5, "graph.num_modes": 40}
 GATE_WINDOWS = {"sheet_occluding_card": (4.0, 8.0), "sheet_background_leak": (5.0, 8.0)}  # s
 _runs = {}
 
@@ -70,7 +73,8 @@ def run_job(job):
     Run one job in a worker process.
 
     A shipped scenario's name (for its test duration), or (name, variant): "gate_off" to the end
-    of its gate window, or "modal"/"cartesian" resampled at l = 20 (paper 6.2.2).
+    of its gate window, "paper_sharp" (the paper's law on sharper features, PAPER_SHARP) or
+    "modal"/"cartesian" resampled at l = 20 (paper 6.2.2).
     """
     if isinstance(job, str):
         sc = load_scenario(job)
@@ -82,6 +86,9 @@ def run_job(job):
     if variant == "gate_off":
         sc.duration = GATE_WINDOWS[name][1] + 0.5
         return run_scenario(sc, {"gate.enabled": False})
+    if variant == "paper_sharp":
+        sc.duration = 30
+        return run_scenario(sc, PAPER_SHARP)
     from modal_servo.tools.study import SAMPLING_CAMERA, SIM_GRAPH
 
     sc.camera = {**sc.camera, **SAMPLING_CAMERA, "sample_count": 20}
@@ -91,7 +98,7 @@ def run_job(job):
 
 def job_seconds(job) -> float:
     """Return the simulated seconds of a job, to start the longest first."""
-    return DURATIONS[job] if isinstance(job, str) else 8.0
+    return DURATIONS[job] if isinstance(job, str) else 30.0 if job[1] == "paper_sharp" else 8.0
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -191,6 +198,21 @@ def test_a_turned_and_lifted_sheet_end_is_reached_in_shape_and_in_turn():
     assert np.mean(h["true_cd_mm"][-15:]) < 2.5
     assert turn[-15:].mean() < 3.0
     assert turn[-len(turn) // 2:].max() < 5.0
+
+
+@pytest.mark.runs(("sheet_roll", "paper_sharp"))
+def test_the_papers_law_turns_and_lifts_the_sheet_end_on_sharper_features():
+    """
+    sheet_roll with the paper's law (7.3.7 rotation rows), c = 0.5 and 40 modes, 30 s.
+
+    Within 2.5 mm and 3 degrees (measured over scenario seeds 0-3: 0.30-0.70 mm and 0.5-1.7
+    degrees); with the shipped c = 2 and 20 modes it stops at 3.3 mm and 13 degrees.
+    """
+    r = run(("sheet_roll", "paper_sharp"))
+    turn = np.asarray(r.history["turn_error_deg"])
+    assert np.max(r.history["angular_speed"]) > 0.1
+    assert np.mean(r.history["true_cd_mm"][-15:]) < 2.5
+    assert turn[-15:].mean() < 3.0
 
 
 @pytest.mark.runs("sheet_pull_right")

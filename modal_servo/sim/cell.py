@@ -37,8 +37,7 @@ class Event:
     )  # occluder centre / push contact point / leak centre (base frame, m)
     size: tuple = (0.06, 0.06)  # occluder card size (m)
     displacement: tuple = (0.0, 0.0, 0.0)  # push: probe displacement at full depth (m)
-    radius: float = 0.015  # push: contact radius; leak: spread of background points; release:
-    # reach of the let-go (m)
+    radius: float = 0.015  # m: push contact radius, leak spread, release reach
     count: int = 40  # leak: number of background points
 
     def __post_init__(self):

@@ -146,7 +146,8 @@ def run_case(case: dict, seed: int = 0) -> dict:
     )
     return {
         **{k: case[k] for k in ("study", "label", "scenario", "controller", "l")},
-        "final_cd_mm": s["final_cd_mm"],
+        "final_true_cd_mm": s["final_true_cd_mm"],  # noise-free surface CD: the error that counts
+        "final_cd_mm": s["final_cd_mm"],  # the camera cloud's (per-pixel mean), as the paper's
         "final_mesh_error": s["final_mesh_error"],
         "final_mesh_rms_mm": s["final_mesh_rms_mm"],
         "oscillation_mm": oscillation_amplitude(h["mesh_rms_mm"]),
@@ -158,6 +159,7 @@ def run_case(case: dict, seed: int = 0) -> dict:
 
 
 SEED_AVERAGED = (
+    "final_true_cd_mm",
     "final_cd_mm",
     "final_mesh_error",
     "final_mesh_rms_mm",
@@ -237,22 +239,23 @@ def run_studies(*, only=None, quick: bool = False, seeds: int = 1, json_path: st
         {**over_seeds(runs[setting(c)]), "study": c["study"], "label": c["label"]} for c in cases
     ]
     rows, figure = [], []
-    spread = f"{'CD 95 % CI':>14}" if seeds > 1 else ""
+    spread = f"{'95 % CI':>12}" if seeds > 1 else ""
     print(
-        f"\n{'study':<6}{'case':<52}{'CD mm':>8}{spread}{'e_x m^2':>11}"
+        f"\n{'study':<6}{'case':<44}{'surface CD':>11}{spread}{'cloud CD':>9}{'e_x m^2':>11}"
         f"{'rms mm':>8}{'osc mm':>8}{'t_conv s':>9}"
-        + (f"   (means over {seeds} seeds)" if seeds > 1 else "")
+        + (f"   (mm; means over {seeds} seeds)" if seeds > 1 else "   (mm)")
     )
     for sid in ids:
         title, finding, _ = studies[sid]
         mine = [r for r in results if r["study"] == sid]
         print(f"-- {title}\n   paper: {finding}")
         for r in mine:
-            low, high = r["final_cd_mm_ci95"]
-            cd_range = f"{f'{low:.2f}-{high:.2f}':>14}" if seeds > 1 else ""
+            low, high = r["final_true_cd_mm_ci95"]
+            cd_range = f"{f'{low:.2f}-{high:.2f}':>12}" if seeds > 1 else ""
             print(
-                f"{sid:<6}{r['label'][:51]:<52}{r['final_cd_mm']:8.2f}{cd_range}"
-                f"{r['final_mesh_error']:11.2e}{r['final_mesh_rms_mm']:8.2f}"
+                f"{sid:<6}{r['label'][:43]:<44}{r['final_true_cd_mm']:11.2f}{cd_range}"
+                f"{r['final_cd_mm']:9.2f}{r['final_mesh_error']:11.2e}"
+                f"{r['final_mesh_rms_mm']:8.2f}"
                 f"{r['oscillation_mm']:8.2f}{r['time_to_converge_s']:9.1f}"
             )
         figure.append(

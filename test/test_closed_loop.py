@@ -62,7 +62,8 @@ KNOWN_FAILING = {  # scenario -> why it is expected to fail (strict xfail)
     "(docs/DECISIONS.md, known limits)",
 }
 # the paper's exact law on sharper features: the graph's propagation c and mode count m are the
-# paper's own parameters (6.3), and at c = 2, m = 20 its turn stops 13 degrees short on sheet_roll
+# paper's own parameters (6.3); at c = 2, m = 20 its turn stops 13 degrees short on sheet_roll's
+# seed 0 (it reaches 0.8-2.1 degrees on seeds 1-4)
 PAPER_SHARP = {"controller.law": "paper", "propagation.c": 0.5, "graph.num_modes": 40}
 GATE_WINDOWS = {"sheet_occluding_card": (4.0, 8.0), "sheet_background_leak": (5.0, 8.0)}  # s
 _runs = {}
@@ -205,8 +206,9 @@ def test_the_papers_law_turns_and_lifts_the_sheet_end_on_sharper_features():
     """
     sheet_roll with the paper's law (7.3.7 rotation rows), c = 0.5 and 40 modes, 30 s.
 
-    Within 2.5 mm and 3 degrees (measured over scenario seeds 0-3: 0.30-0.70 mm and 0.5-1.7
-    degrees); with the shipped c = 2 and 20 modes it stops at 3.3 mm and 13 degrees.
+    Within 2.5 mm and 3 degrees (measured over scenario seeds 0-4: 0.30-0.80 mm and 0.5-2.6
+    degrees); with the shipped c = 2 and 20 modes, seed 0 (this one) stops at 3.3 mm and 13
+    degrees.
     """
     r = run(("sheet_roll", "paper_sharp"))
     turn = np.asarray(r.history["turn_error_deg"])

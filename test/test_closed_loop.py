@@ -269,7 +269,7 @@ def test_a_sheet_whose_vise_lets_go_ends_near_its_goal_without_running_away():
 
     The bent goal is out of reach, so the run ends at the README's figure (3.06 mm, with the
     gripper tilted; the paper's ribbon: 7.73 mm), far below the CD just after the release, and
-    the grasp never leaves 3 cm around its goal.
+    the grasp never gets 10 mm further from its goal than it started (the sweep's runaway).
     """
     r = run("sheet_released_end")
     h = r.history
@@ -278,8 +278,8 @@ def test_a_sheet_whose_vise_lets_go_ends_near_its_goal_without_running_away():
     final = r.summary()["final_true_cd_mm"]
     assert released > 10.0 and final < 0.5 * released
     assert final <= 1.5 * FIGURES["sheet_released_end"] + 0.2
-    grasp = np.asarray(h["grasp"])
-    assert np.linalg.norm(grasp - r.goal_grasp.ravel(), axis=1).max() < 0.03
+    away = np.linalg.norm(np.asarray(h["grasp"]) - r.goal_grasp.ravel(), axis=1)
+    assert away.max() <= away[0] + 0.01
 
 
 @pytest.mark.runs("sheet_unreachable")

@@ -4,7 +4,6 @@ Shared fixtures: graphs built once per session into a temporary cache, and the D
 DDS stays on this host with a domain id of this test process (dds.py).
 """
 
-import glob
 import os
 import signal
 import sys
@@ -35,22 +34,6 @@ def pytest_sessionfinish(session, exitstatus):
     _exit_status.append(int(exitstatus))
 
 
-def _children() -> list:
-    """Return (pid, command line) of this process's living children."""
-    pids = []
-    for path in glob.glob(f"/proc/{os.getpid()}/task/*/children"):
-        with open(path) as fh:
-            pids += [int(p) for p in fh.read().split()]
-    found = []
-    for pid in pids:
-        try:
-            with open(f"/proc/{pid}/cmdline", "rb") as fh:
-                found.append((pid, fh.read().replace(b"\0", b" ").decode(errors="replace")))
-        except OSError:
-            pass
-    return found
-
-
 @pytest.hookimpl(trylast=True)
 def pytest_unconfigure(config):
     """
@@ -62,7 +45,9 @@ def pytest_unconfigure(config):
     """
     if not _exit_status:
         return
-    for pid, command in _children():
+    from modal_servo.ros.processes import child_processes
+
+    for pid, command in child_processes(os.getpid()):
         if "resource_tracker" not in command:  # multiprocessing's own, there after any pool
             print(f"conftest: stopping pid {pid} left running by the tests: {command[:160]}",
                   file=sys.stderr)

@@ -24,7 +24,6 @@ def test_a_new_stage_holds_the_old_grasp_where_it_is_and_starts_from_there():
     start = cell.x.copy()
     np.testing.assert_allclose(cell.grippers[0].position, start[cell.hold.groups[0]].mean(0),
                                atol=0.01)
-    cell.command([[0.0, 0.0, 0.02, 0.0, 0.0, 0.0]])
     for _ in range(15):  # 1 s at 2 cm/s: the middle rises, the old grasp stays put
         cell.command([[0.0, 0.0, 0.02, 0.0, 0.0, 0.0]])
         cell.step(1 / 15)

@@ -50,23 +50,17 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
     rclpy.init()
     node = rclpy.create_node("modal_servo_demo")
     metrics, stage_metrics = [], []  # this stage's; every finished stage's
-    history = RunHistory()
     newest = [Status.from_json('{"mode": "idle"}')]  # the newest ~/status
     goals = []  # stamps of the goals sim_cell published
-    offset = [0.0]  # s of the stages before this one (sim_cell's time starts again each stage)
 
     def on_status(msg):
         newest[0] = Status.from_json(msg.data)
 
-    def on_metrics(msg):
+    def on_metrics(msg):  # with the law's errors of the newest status
         m = json.loads(msg.data)
+        m["e_s"] = newest[0].law.get("e_s_norm", float("nan"))
+        m["z"] = newest[0].law.get("z_norm", float("nan"))
         metrics.append(m)
-        for key in ("cd_mm", "true_cd_mm", "mesh_rms_mm", "e_d_mm", "speed", "points"):
-            history[key].append(m[key])
-        history["t"].append(m["t"] + offset[0])
-        history["stage"].append(m.get("stage", 0))
-        history["e_s"].append(newest[0].law.get("e_s_norm", float("nan")))
-        history["z"].append(newest[0].law.get("z_norm", float("nan")))
 
     node.create_subscription(String, f"/{NODE_NAME}/status", on_status, 10)
     node.create_subscription(String, "/sim_cell/metrics", on_metrics, 50)
@@ -105,8 +99,6 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
                 time.sleep(0.2)
             print("  servo_node: servoing" + (f" (stage {index + 1} of {len(plan)})"
                                               if len(plan) > 1 else ""))
-            if index == 0:
-                history.clear()
             metrics.clear()
             stopped = watch(node, procs, stage, metrics, newest, deadline, Progress,
                             stop_when_converged)
@@ -114,7 +106,6 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
             if not metrics:
                 raise RuntimeError("no metrics received from sim_cell")
             stage_metrics.append(list(metrics))
-            offset[0] = history["t"][-1] if history["t"] else 0.0
             if stopped.startswith("wall-clock"):
                 break
     finally:
@@ -139,7 +130,26 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
         "steps": sum(len(m) for m in stage_metrics),
         "stopped_by": stopped,
     }
-    return result, history
+    return result, stage_history(stage_metrics)
+
+
+def stage_history(stage_metrics: list) -> RunHistory:
+    """
+    Return the curves of the stages' servoing ticks, on one time axis.
+
+    The first stage keeps sim_cell's time; sim_cell's time starts again at each later stage, whose
+    ticks are put after the last one's.
+    """
+    history = RunHistory()
+    for index, metrics in enumerate(stage_metrics):
+        start = history["t"][-1] - metrics[0]["t"] if index else 0.0
+        for m in metrics:
+            for key in ("cd_mm", "true_cd_mm", "mesh_rms_mm", "e_d_mm", "speed", "points",
+                        "e_s", "z"):
+                history[key].append(m[key])
+            history["t"].append(m["t"] + start)
+            history["stage"].append(index)
+    return history
 
 
 def watch(node, procs, stage, metrics, newest, deadline: float, Progress,

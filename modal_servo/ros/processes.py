@@ -80,19 +80,27 @@ def rss_kb(pid="self") -> int:
         return 0
 
 
-def spawned_children(pid: int) -> list[int]:
-    """Child processes of `pid` started by multiprocessing's spawn (servo_node's start worker)."""
-    try:
-        with open(f"/proc/{pid}/task/{pid}/children") as fh:
-            children = [int(c) for c in fh.read().split()]
-    except OSError:
-        return []
-    spawned = []
+def child_processes(pid: int) -> list[tuple[int, str]]:
+    """Return (pid, command line) of the living children of `pid`, from any of its threads."""
+    import glob
+
+    children = []
+    for path in glob.glob(f"/proc/{pid}/task/*/children"):
+        try:
+            with open(path) as fh:
+                children += [int(c) for c in fh.read().split()]
+        except OSError:
+            pass
+    found = []
     for child in children:
         try:
             with open(f"/proc/{child}/cmdline", "rb") as fh:
-                if b"spawn_main" in fh.read():
-                    spawned.append(child)
+                found.append((child, fh.read().replace(b"\0", b" ").decode(errors="replace")))
         except OSError:
             pass
-    return spawned
+    return found
+
+
+def spawned_children(pid: int) -> list[int]:
+    """Child processes of `pid` started by multiprocessing's spawn (servo_node's start worker)."""
+    return [child for child, command in child_processes(pid) if "spawn_main" in command]

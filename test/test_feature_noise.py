@@ -60,3 +60,20 @@ def test_clouds_without_data_add_no_sample():
         noise.update(s)
     assert np.isnan(noise.sigma[1])  # never three fresh clouds in a row: no second difference
     np.testing.assert_allclose(noise.sigma[0], 1e-3, rtol=0.35)
+
+
+def test_features_with_gaps_take_the_median_of_the_samples_they_have():
+    rng = np.random.default_rng(3)
+    noise = FeatureNoise(window=40, min_samples=8)
+    stream = rng.normal(0.0, 1.0, (40, 6))
+    stream[rng.random((40, 6)) < 0.15] = np.nan  # clouds that saw no data there
+    stream[:, 5] = np.nan  # a feature never seen
+    stream[5:, 4] = np.nan  # a feature seen too seldom
+    for s in stream:
+        noise.update(s)
+    d2 = np.asarray(noise.d2)
+    counted = np.isfinite(d2).sum(axis=0)
+    assert counted[0] >= 8 and counted[4] < 8
+    expected = 1.4826 * np.nanmedian(d2[:, :4], axis=0) / np.sqrt(6.0)
+    np.testing.assert_allclose(noise._median()[:4], expected)
+    assert np.isnan(noise._median()[4:]).all()

@@ -60,12 +60,12 @@ class FeatureNoise:
 
     def _median(self) -> np.ndarray:
         """(m,) MAD sigma of each feature's samples; NaN where it has fewer than min_samples."""
-        d2 = np.asarray(self.d2)
+        d2 = np.sort(np.asarray(self.d2), axis=0)  # NaN (no data) sorts last
         counted = np.isfinite(d2).sum(axis=0)
-        sigma = np.full(d2.shape[1], np.nan)
         some = counted >= self.min_samples
-        sigma[some] = MAD_TO_SIGMA * np.nanmedian(d2[:, some], axis=0) / np.sqrt(6.0)
-        return sigma
+        low = np.take_along_axis(d2, np.maximum(counted - 1, 0)[None] // 2, axis=0)[0]
+        high = np.take_along_axis(d2, (counted // 2)[None], axis=0)[0]  # median of the finite
+        return np.where(some, MAD_TO_SIGMA * 0.5 * (low + high) / np.sqrt(6.0), np.nan)
 
     def _floored(self, sigma: np.ndarray) -> np.ndarray:
         for block in self.blocks:

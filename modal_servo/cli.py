@@ -311,12 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="run every case with this many noise and sampling seeds; the table gives the "
         "mean and its 95 %% interval (Student t; the JSON also has the range; default 1: seed 0)",
     )
-    sp.add_argument(
-        "--set",
-        action="append",
-        metavar="NAME=VALUE",
-        help="override one servo parameter in every case (e.g. controller.k_s=0.5)",
-    )
+    servo_args(sp)  # applied to every case, over its own settings
     sp.set_defaults(func=cmd_study)
 
     sp = sub.add_parser(

@@ -21,3 +21,17 @@ def test_every_command_prints_its_help(command):
         build_parser().parse_args([command, "--help"])
     assert done.value.code == 0
     assert out.getvalue().startswith(f"usage: modal-servo {command}")
+
+
+@pytest.mark.parametrize("command", ["run", "study", "sweep", "demo"])
+def test_servo_commands_read_a_params_file_then_set(command, tmp_path):
+    from modal_servo.cli import _servo_overrides
+
+    params = tmp_path / "servo.yaml"
+    params.write_text(
+        "modal_servo:\n  ros__parameters:\n    controller: {k_s: 0.7, rotation: true}\n"
+    )
+    args = build_parser().parse_args(
+        [command, "--params", str(params), "--set", "controller.k_s=0.2"]
+    )
+    assert _servo_overrides(args) == {"controller.k_s": 0.2, "controller.rotation": True}

@@ -392,5 +392,37 @@ def test_a_turn_that_changes_nothing_seen_is_not_pushed_on():
         turned = Rotation.from_rotvec(v[3:] / 15.0) * turned
     assert np.degrees(turned.magnitude()) < 15.0
     assert ctl.turn_gains[0, 0, 0] < 0.2  # learnt: turning about x changes nothing seen
-    # no turn about y was tried: still the rigid guess
-    assert ctl.turn_gains[0, 1, 1] == pytest.approx(1.0, abs=0.01)
+    gain = ctl.turn_gains[0]
+    np.testing.assert_allclose(gain, gain.T, atol=1e-12)
+    assert (np.linalg.eigvalsh(gain) > -1e-12).all()
+
+
+def test_the_gripper_never_turns_along_its_turn_error():
+    """
+    A surface turn that falls as the gripper turns with it (a drift, not the grasp) is not chased.
+
+    The material at a grasp turns with the gripper, never against it: the learnt gain stays
+    symmetric with eigenvalues in [0, 1], so each command turns against the error or not at all.
+    A gain free to turn negative learnt -0.92 here and turned 3 degrees along the error.
+    """
+    from scipy.spatial.transform import Rotation
+
+    goal = np.random.default_rng(3).uniform(-0.05, 0.05, (8, 3))
+    ctl = AdaptiveRobustController(
+        np.zeros((6, 3)), np.ones(3), np.r_[np.zeros(3), goal.ravel(), np.zeros(6)],
+        ControllerGains(k_s=0.1, k_d=0.1), 15.0, 0.02, 1.0,
+        calibration=LoopCalibration(residual_guard=False),
+        region_weights=np.array([[1.0] * 8 + [0.0]]),
+        residual_points=1, rotation=True, turn_points=1,
+    )
+    rng = np.random.default_rng(5)
+    turned = Rotation.identity()
+    along = []
+    for _ in range(450):
+        reading = np.radians([6.0, 0.0, 0.0]) - 2.0 * turned.as_rotvec()  # falls as it turns
+        seen = np.r_[np.zeros(3), goal.ravel(), np.zeros(3), reading] + rng.normal(0, 2e-4, 33)
+        v = ctl.step(seen, adapt=False, grasp=np.zeros(3),
+                     orientations=turned.as_matrix()[None]).v
+        along.append(float(v[3:] @ ctl.z[-3:]))  # > 0: turning along the filtered error
+        turned = Rotation.from_rotvec(v[3:] / 15.0) * turned
+    assert max(along) <= 1e-12

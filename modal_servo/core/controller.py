@@ -577,9 +577,10 @@ class AdaptiveRobustController:
         Starts at I (the surface near a grasp turns with it) and learns by Broyden steps, each
         over TURN_STEP of the end effector's own turn (orientations (k, 3, 3), graph frame; turn
         (k, 3) the error now): G += TURN_LEARNING ((d turn - G d angle) d angle^T) / |d angle|^2,
-        its singular values kept in [0, 1]. The command is then G^T x the error: a turn that
-        moves nothing the camera sees is no longer pushed (a small grasp on a soft block turned
-        25 degrees that way, chasing the tilt that its own translation made).
+        then G is made symmetric with its eigenvalues kept in [0, 1]. The command is then G^T x
+        the error: a turn that moves nothing the camera sees is no longer pushed (a small grasp
+        on a soft block turned 25 degrees that way, chasing the tilt that its own translation
+        made), and no turn is ever pushed along the error.
         """
         k = len(turn)
         if self.turn_gains is None or len(self.turn_gains) != k:
@@ -603,8 +604,13 @@ class AdaptiveRobustController:
             gain = self.turn_gains[moved] + TURN_LEARNING * np.einsum(
                 "ki,kj->kij", miss, a / (size[moved, None] ** 2)
             )
-            u, sv, vt = np.linalg.svd(gain)
-            self.turn_gains[moved] = np.einsum("kij,kj,kjl->kil", u, np.clip(sv, 0.0, 1.0), vt)
+            # kept symmetric, eigenvalues in [0, 1]: the gripper turns against its turn error
+            # or not at all, never along it (a gain that also rotates can feed the turn back)
+            sym = 0.5 * (gain + np.swapaxes(gain, 1, 2))
+            values, vectors = np.linalg.eigh(sym)
+            self.turn_gains[moved] = np.einsum(
+                "kij,kj,klj->kil", vectors, np.clip(values, 0.0, 1.0), vectors
+            )
             marked = np.where(moved[:, None, None], orientations, marked)
             marked_turn = np.where(moved[:, None], turn, marked_turn)
             self._turn_mark = (marked, marked_turn)

@@ -92,6 +92,7 @@ modal_servo:
     safety:
       max_travel: 0.1
       max_turn: 0.8
+      min_separation: 0.03
       max_linear_speed: 0.02
       max_angular_speed: 0.2
       cloud_timeout: 0.5
@@ -102,6 +103,7 @@ modal_servo:
       workspace_max: [10.0, 10.0, 10.0]
     moveit:
       status_topic: ''
+    manipulators: ['']
     twist_stamped: false
     goal:
       store: ''

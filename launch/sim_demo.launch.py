@@ -34,7 +34,7 @@ ARGUMENTS = {  # name: (default, description)
 
 def demo_actions(context):
     """sim_cell, servo_node (autostart) and, with bag, bag_recorder."""
-    from modal_servo.tools.demo import RECORDED, servo_params_file
+    from modal_servo.tools.demo import RECORDED, arm_topics, demo_arms, servo_params_file
     from modal_servo.sim.scenario import load_scenario
 
     def arg(name):
@@ -42,6 +42,7 @@ def demo_actions(context):
 
     scenario = load_scenario(arg("scenario"))
     lockstep = arg("lockstep").lower() == "true"
+    arms = demo_arms(scenario)  # one arm per gripper of the scenario, as the servo's params say
     params = servo_params_file(
         scenario,
         {"autostart": True, "controller.tick_on_cloud": lockstep},
@@ -59,6 +60,7 @@ def demo_actions(context):
                     "make_goal_after": float(arg("make_goal_after")),
                     "lockstep": lockstep,
                     "clock": True,  # the simulation's time on /clock: the others use_sim_time
+                    "manipulators": arms,
                 }
             ],
         ),
@@ -77,7 +79,7 @@ def demo_actions(context):
                 executable="bag_recorder",
                 name="bag_recorder",
                 output="screen",
-                arguments=["-o", arg("bag"), *RECORDED],
+                arguments=["-o", arg("bag"), *RECORDED, *arm_topics(arms)],
                 parameters=[{"use_sim_time": True}],
             )
         )

@@ -279,6 +279,43 @@ def test_a_two_stage_task_runs_over_dds_stage_by_stage(tmp_path):
     assert max(finals) < 1.0, demo
 
 
+def test_two_arms_over_dds_end_where_the_core_loop_ends(tmp_path):
+    """
+    liver_2point over DDS: servo_node drives arm0 and arm1, sim_cell a gripper each.
+
+    The noise-free surface CD ends within 0.5 mm of the core loop's on the same scenario and
+    duration, and the bag holds both arms' topics.
+    """
+    import json
+    import subprocess
+    import sys
+
+    from dds import dds_env
+    from rosbags.rosbag2 import Reader
+
+    from modal_servo.sim.loop import run_scenario
+    from modal_servo.sim.scenario import load_scenario
+
+    seconds = 16.0
+    scenario = load_scenario("liver_2point")
+    scenario.duration = seconds
+    core = run_scenario(scenario, {"controller.stop_on_convergence": True}).summary()
+    out, bag = tmp_path / "demo.json", tmp_path / "bag"
+    proc = subprocess.run(
+        [sys.executable, "-m", "modal_servo", "demo", "--scenario", "liver_2point",
+         "--duration", str(seconds), "--json", str(out), "--bag", str(bag),
+         "--domain-id", DOMAIN_ID],
+        env=dds_env(), capture_output=True, text=True, timeout=600,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    demo = json.loads(out.read_text())
+    assert demo["final_true_cd_mm"] < 0.5 * demo["initial_true_cd_mm"], demo
+    assert abs(demo["final_true_cd_mm"] - core["final_true_cd_mm"]) < 0.5, (demo, core)
+    with Reader(bag) as reader:
+        topics = {c.topic for c in reader.connections}
+    assert {"/arm0/ee_pose", "/arm1/ee_pose", "/arm0/twist_cmd", "/arm1/twist_cmd"} <= topics
+
+
 def test_runtime_parameter_changes_are_validated_and_refused_whole(ros, tmp_path):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import GetParameters, SetParametersAtomically

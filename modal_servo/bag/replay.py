@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.config import LEGACY_NODE_NAME, NODE_NAME, ServoConfig, load_yaml
+from ..core.config import LEGACY_NODE_NAME, NODE_NAME, ConfigError, ServoConfig, load_yaml
 from ..core.servo import cloud_tick_due
 from ..core.session import ServoSession
 from ..msgs.messages import stamp_ns, twist_vector
@@ -90,6 +90,11 @@ def replay_bag(
     if values is None:
         values = load_yaml(bag / PARAMS_FILE) if (bag / PARAMS_FILE).exists() else {}
     config = ServoConfig.from_values(values)
+    if len(config.values["manipulators"]) > 1:
+        raise ConfigError(
+            f"replay drives one arm; this bag's servo had manipulators "
+            f"{config.values['manipulators']}"
+        )
     period_ns = 1e9 / config.rate_hz
     session = ServoSession(config)  # the node's decisions, starts inline
     out = Replay()
@@ -136,6 +141,7 @@ def replay_bag(
         use(cloud_stamp, pose_stamp)
         clock = max(cloud_stamp, pose_stamp) if clock is None else clock
         twist, res, _ = session.tick(clock, clock * 1e-9)
+        twist = twist[0]  # one arm: replay reads the bag's ee_pose and twist_cmd
         out.t.append((stamp - t0) * 1e-9)
         out.inputs.append([cloud_stamp, pose_stamp])
         out.twists.append(twist)

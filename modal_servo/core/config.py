@@ -11,6 +11,7 @@ value raises ConfigError naming the parameter.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -239,6 +240,9 @@ PARAMETERS = [
           "where the servo started; 0: no limit", 0.0, 100.0),
     Param("safety.max_turn", 0.8, "hold still once an end effector has turned this far (rad) "
           "from its orientation when the servo started; 0: no limit", 0.0, 3.2),
+    Param("safety.min_separation", 0.03, "with several manipulators: the part of two "
+          "manipulation points' velocities that brings them closer is taken out while they are "
+          "within this distance (m) of each other; 0: off", 0.0, 10.0),
     Param("safety.max_linear_speed", 0.02, "hard cap on commanded linear speed (m/s)", 0.0, 1.0),
     Param("safety.max_angular_speed", 0.2, "hard cap on commanded angular speed (rad/s)", 0.0,
           3.2),
@@ -259,6 +263,10 @@ PARAMETERS = [
     Param("moveit.status_topic", "", "MoveIt Servo's status (moveit_msgs/ServoStatus, e.g. "
           "/servo_node/status): hold while it halts for a singularity, a collision or a joint "
           "bound; empty: off", runtime=False),
+    Param("manipulators", [""], "names of the arms whose end effectors the servo drives, one "
+          "manipulation point each, in order: each reads <name>/ee_pose and publishes "
+          "<name>/twist_cmd (remappable); [''] (default): one arm on ee_pose and twist_cmd",
+          runtime=False),
     Param("twist_stamped", False, "publish TwistStamped (MoveIt Servo) instead of Twist",
           runtime=False),
     Param("goal.store", "", "folder where every goal set or captured is written at once, "
@@ -288,6 +296,10 @@ def _check(p: Param, value):
                 f"parameter '{p.name}' must be one of {list(p.choices)}, got {value!r}"
             )
         return value
+    if isinstance(d, list) and d and isinstance(d[0], str):  # a list of names
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(f"parameter '{p.name}' must be a list of strings, got {value!r}")
+        return list(value)
     if isinstance(d, list):
         if not isinstance(value, (list, tuple)) or any(isinstance(v, bool) for v in value):
             raise ConfigError(f"parameter '{p.name}' must be a list of numbers, got {value!r}")
@@ -329,6 +341,9 @@ def flatten(tree: dict, prefix: str = "") -> dict:
     return out
 
 
+ARM_NAME = r"[A-Za-z_][A-Za-z0-9_]*"  # a manipulator's name: one ROS name token
+
+
 def validate(values: dict) -> dict:
     """Defaults overlaid with `values` (flat), every value checked; unknown names refused."""
     unknown = sorted(set(values) - set(PARAMETER_TABLE))
@@ -341,6 +356,14 @@ def validate(values: dict) -> dict:
     if any(a >= b for a, b in zip(lo, hi)):
         raise ConfigError(
             "parameter 'safety.workspace_min' must be below 'safety.workspace_max' on every axis"
+        )
+    arms = merged["manipulators"]
+    if not arms or len(set(arms)) != len(arms) or not all(
+        re.fullmatch(ARM_NAME, a) or a == "" and len(arms) == 1 for a in arms
+    ):
+        raise ConfigError(
+            f"parameter 'manipulators' must be distinct names of letters, digits and _ (not "
+            f"starting with a digit), or [''] for one unnamed arm; got {arms}"
         )
     if merged["controller.theta_min"] > 1.0 or merged["controller.theta_max"] < 1.0:
         raise ConfigError(

@@ -406,6 +406,7 @@ class ShapeServo:
         R = self.graph_to_base[:3, :3]
         lin = per_point[:, :3] @ R.T
         ang = per_point[:, 3:] @ R.T if rows == 6 else np.zeros((k, 3))
+        lin = keep_apart(r, lin, v["safety.min_separation"])
         # the command is the velocity of the manipulation point: move it to the end-effector origin
         lever = r - ee_poses[:, :3, 3]
         twists = np.concatenate([lin - np.cross(ang, lever), ang], axis=1)
@@ -433,6 +434,28 @@ def servoed(result, points_graph: np.ndarray, positions: PositionFeatures | None
         if positions is None
         else np.concatenate([result.s, positions.values(points_graph)])
     )
+
+
+def keep_apart(points: np.ndarray, velocities: np.ndarray, distance: float) -> np.ndarray:
+    """
+    Velocities (k, 3) with no part that brings two points (k, 3) within `distance` closer.
+
+    For every pair nearer than `distance` (m) that approaches, half of the approach speed along
+    the line between them is taken from each; pairs apart, or separating, are left as they are.
+    """
+    k = len(points)
+    if k < 2 or distance <= 0:
+        return velocities
+    i, j = np.triu_indices(k, 1)
+    gap = points[i] - points[j]  # (P, 3)
+    size = np.linalg.norm(gap, axis=1)
+    u = gap / np.maximum(size, 1e-12)[:, None]
+    closing = np.minimum(np.einsum("pd,pd->p", velocities[i] - velocities[j], u), 0.0)
+    closing = np.where(size < distance, closing, 0.0)  # m/s, <= 0 where they approach
+    out = velocities.copy()
+    np.add.at(out, i, -0.5 * closing[:, None] * u)
+    np.add.at(out, j, 0.5 * closing[:, None] * u)
+    return out
 
 
 def clamp_twists(twists: np.ndarray, max_linear: float, max_angular: float) -> np.ndarray:

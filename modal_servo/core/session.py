@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import ServoConfig
+from .config import ConfigError, ServoConfig
 from .features import FeatureError
 from .frames import pose_from_xyzquat, pose_matrix, transform_points
 from .goal_store import read_goal, store_folder, write_goal
@@ -94,9 +94,15 @@ class ServoSession:
         self.camera_to_base = pose_from_xyzquat(self.values["frames.camera_to_base"])
         self.lookup = lookup if self.values["frames.source"] == "tf" else None
         self.ee_from_tf = self.lookup is not None and bool(self.values["frames.ee_frame"])
+        self.arms = list(self.values["manipulators"])  # one manipulation point each, in order
+        if self.ee_from_tf and len(self.arms) > 1:
+            raise ConfigError(
+                "frames.ee_frame gives one end effector from TF, but 'manipulators' names "
+                f"{len(self.arms)}: leave frames.ee_frame empty and publish each <name>/ee_pose"
+            )
         self.submit = submit
         self.cloud: Stamped | None = None  # (l, 3) camera frame
-        self.pose: Stamped | None = None  # (1, 4, 4) end effector, base frame
+        self.poses: list = [None] * len(self.arms)  # Stamped (1, 4, 4) per arm, base frame
         self.cloud_frame = ""  # frame_id of the clouds (a goal in it is a camera-frame goal)
         self.start_inputs = None  # (cloud, pose) header stamps the servo started from
         self.start_job: StartJob | None = None
@@ -117,6 +123,28 @@ class ServoSession:
             stored = read_goal(store_folder(self.values["goal.store"]))
             if stored is not None:
                 self.servo.set_goal(stored[0])
+
+    @property
+    def pose(self) -> Stamped | None:
+        """
+        Every arm's end effector as one input: (k, 4, 4), the oldest stamp; None if one is missing.
+
+        Assigning sets the one arm's (replay, TF).
+        """
+        if any(p is None for p in self.poses):
+            return None
+        if len(self.poses) == 1:
+            return self.poses[0]
+        oldest = min(self.poses, key=lambda p: (p.stamp_ns, p.received))
+        problem = next((p.problem for p in self.poses if p.problem), MOVING)
+        value = np.concatenate([p.value for p in self.poses])
+        return Stamped(value, oldest.received, oldest.stamp_ns, problem=problem)
+
+    @pose.setter
+    def pose(self, stamped: Stamped | None):
+        if len(self.poses) != 1:
+            raise ValueError("with several manipulators, set each arm's pose (on_pose)")
+        self.poses[0] = stamped
 
     @property
     def rate_hz(self) -> float:
@@ -173,8 +201,10 @@ class ServoSession:
         except LookupError as exc:
             return None, Holding(Hold.TRANSFORM, f"camera -> base: {exc}")
 
-    def on_pose(self, position, quaternion, frame_id: str, stamp_ns: int, now: float) -> str:
-        """Keep an end-effector pose (base frame); '' or why it was refused."""
+    def on_pose(
+        self, position, quaternion, frame_id: str, stamp_ns: int, now: float, arm: int = 0
+    ) -> str:
+        """Keep arm `arm`'s end-effector pose (base frame); '' or why it was refused."""
         base = self.values["frames.base_frame"]
         if frame_id and frame_id != base:
             return f"frame_id '{frame_id}' is not frames.base_frame '{base}'"
@@ -184,7 +214,7 @@ class ServoSession:
             return str(exc)
         if not np.isfinite(T).all():
             return "non-finite position"
-        self.pose = Stamped(T[None], now, stamp_ns)
+        self.poses[arm] = Stamped(T[None], now, stamp_ns)
         return ""
 
     def on_goal(self, points: np.ndarray, frame_id: str, stamp_ns: int) -> str:
@@ -271,26 +301,34 @@ class ServoSession:
             return disabled
         if self.cloud is None:
             return Holding(Hold.NO_CLOUD)
-        if self.pose is None:
-            return Holding(Hold.NO_POSE)
-        if self.cloud.problem or self.pose.problem:
-            return self.cloud.problem or self.pose.problem
-        return self._stale("cloud", self.cloud, clock_ns, now) or self._stale(
-            "pose", self.pose, clock_ns, now
-        )
+        for name, pose in zip(self.arms, self.poses):
+            if pose is None:
+                return Holding(Hold.NO_POSE, f"'{name}'") if name else Holding(Hold.NO_POSE)
+        if self.cloud.problem:
+            return self.cloud.problem
+        for pose in self.poses:
+            if pose.problem:
+                return pose.problem
+        stale = self._stale("cloud", self.cloud, clock_ns, now)
+        for name, pose in zip(self.arms, self.poses):  # a stale arm holds every arm
+            stale = stale or self._stale("pose", pose, clock_ns, now, name)
+        return stale
 
-    def _stale(self, name: str, item: Stamped, clock_ns: int, now: float) -> Holding:
-        """Return MOVING when `item` is no older than its timeout, else why not."""
+    def _stale(
+        self, name: str, item: Stamped, clock_ns: int, now: float, arm: str = ""
+    ) -> Holding:
+        """Return MOVING when `item` is no older than its timeout, else why not (arm: whose)."""
         timeout = f"safety.{name}_timeout"
         age, limit = item.age(clock_ns, now), self.values[timeout]
+        whose = f"'{arm}': " if arm else ""
         if age > limit:
             kind = Hold.STALE_CLOUD if name == "cloud" else Hold.STALE_POSE
-            return Holding(kind, f"{age:.2f} s > {timeout}")
+            return Holding(kind, f"{whose}{age:.2f} s > {timeout}")
         if age < -limit:
             return Holding(
                 Hold.CLOCK,
-                f"the {name}, by {-age:.2f} s (clocks not synchronised, "
-                f"or use_sim_time without /clock)",
+                f"the {name}{' of ' + repr(arm) if arm else ''}, by {-age:.2f} s (clocks not "
+                "synchronised, or use_sim_time without /clock)",
             )
         return MOVING
 
@@ -308,7 +346,7 @@ class ServoSession:
         future = self.submit(
             self.servo, self.cloud.value, self.pose.value, to_base[:3, 3], to_base
         )
-        inputs = [self.cloud.stamp_ns, self.pose.stamp_ns]
+        inputs = self._inputs()
         self.start_job = StartJob(future, inputs, self.generation, autostart)
         return MOVING
 
@@ -342,8 +380,17 @@ class ServoSession:
         self.servo.stop()
 
     # ---- ticks --------------------------------------------------------------------------------
+    def _inputs(self) -> list:
+        """Header stamps (ns) of the inputs in use: [cloud, every arm's pose]."""
+        return [self.cloud.stamp_ns] + [p.stamp_ns for p in self.poses]
+
     def tick(self, clock_ns: int, now: float, autostart: bool = False) -> tuple:
-        """One control tick on the freshest inputs -> (twist (6,), ServoOutput or None, inputs)."""
+        """
+        One control tick on the freshest inputs.
+
+        Returns (twists (k, 6), one per arm, ServoOutput or None, the inputs' stamps or None).
+        """
+        hold = np.zeros((len(self.arms), 6))
         self.tick_count += 1
         self.tick_clock_ns = int(clock_ns)
         if self.lookup is not None and self.cloud is not None and (
@@ -363,10 +410,10 @@ class ServoSession:
                 elif self.servo.goal_points is None:
                     problem = NO_GOAL
                 self.holding = problem or Holding(Hold.NOT_STARTED, "call ~/start")
-                return np.zeros(6), None, None
+                return hold, None, None
         if problem:
             self.holding = problem
-            return np.zeros(6), None, None
+            return hold, None, None
         out: ServoOutput = self.servo.step(
             self.cloud.value, self.pose.value, points_to_base=self.cloud.to_base,
             speed_scale=self.speed_scale(clock_ns, now), cloud_gap=self._cloud_gap(),
@@ -375,8 +422,8 @@ class ServoSession:
         cloud = (self.cloud.stamp_ns, self.cloud.received)
         self.open_loop_ticks = self.open_loop_ticks + 1 if cloud == self._stepped_cloud else 0
         self._stepped_cloud = cloud
-        twist = np.zeros(6) if out.holding else out.twists[0]
-        return twist, out, [self.cloud.stamp_ns, self.pose.stamp_ns]
+        twists = hold if out.holding else out.twists
+        return twists, out, self._inputs()
 
     def _cloud_gap(self) -> float | None:
         """Return the seconds since the cloud last stepped on (stamps, else arrivals), or None."""
@@ -425,7 +472,7 @@ class ServoSession:
                         round(1e3 * self.max_twist_gap, 1))
         if inputs is not None:
             status.inputs, status.start_inputs = inputs, self.start_inputs
-            status.twist = [float(a) for a in twist]
+            status.twist = [float(a) for a in np.ravel(twist)]
             status.clock_ns = self.tick_clock_ns
         state = out.state if out is not None else None
         if state is not None:

@@ -107,9 +107,9 @@ class Status:
     tick: int
     late_twists: int  # twists published more than two periods after the previous one
     max_twist_gap_ms: float
-    inputs: list | None = None  # [cloud, pose] header stamps (ns) this tick stepped on
-    start_inputs: list | None = None  # [cloud, pose] header stamps (ns) the servo started from
-    twist: list | None = None  # (6,) the command published
+    inputs: list | None = None  # [cloud, pose per arm] header stamps (ns) this tick stepped on
+    start_inputs: list | None = None  # the same the servo started from
+    twist: list | None = None  # (6 k,) the commands published, arm after arm
     clock_ns: int | None = None  # the node clock at the tick that stepped (replay ticks on it)
     law: dict = field(default_factory=dict)  # e_s_norm, z_norm, theta, phase, noise_ratio, s ...
 

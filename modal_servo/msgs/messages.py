@@ -10,6 +10,11 @@ from __future__ import annotations
 import numpy as np
 
 
+def arm_topic(arm: str, topic: str) -> str:
+    """Return an arm's topic: <arm>/<topic>, or <topic> for the one unnamed arm ('')."""
+    return f"{arm}/{topic}" if arm else topic
+
+
 def twist_message(v: np.ndarray, stamped: bool = False, frame_id: str = "", stamp=None):
     """(6,) m/s and rad/s -> Twist, or TwistStamped with header (frame_id, stamp) when stamped."""
     from geometry_msgs.msg import Twist, TwistStamped

@@ -25,7 +25,13 @@ from std_srvs.srv import Trigger
 from ..core.config import NODE_NAME, ServoConfig
 from ..core.session import ServoSession
 from ..core.status import Hold
-from ..msgs.messages import diagnostic_array, moveit_servo_halt, stamp_ns, twist_message
+from ..msgs.messages import (
+    arm_topic,
+    diagnostic_array,
+    moveit_servo_halt,
+    stamp_ns,
+    twist_message,
+)
 from ..msgs.pointcloud import decode_xyz, encode_xyz
 from .params import declare_all, watch_parameters
 from .run import run_node, wrap_future
@@ -69,7 +75,9 @@ class ServoNode(Node):
                          lambda values: self.session.apply_config(ServoConfig.from_values(values)))
         self.create_subscription(PointCloud2, "points", self._on_points, NEWEST_CLOUD)
         if not self.session.ee_from_tf:  # else the end effector comes from TF
-            self.create_subscription(PoseStamped, "ee_pose", self._on_pose, SENSOR)
+            for arm, name in enumerate(self.session.arms):
+                self.create_subscription(PoseStamped, arm_topic(name, "ee_pose"),
+                                         lambda m, arm=arm: self._on_pose(m, arm), SENSOR)
         # a latched goal (transient local) and a plain one (volatile) both arrive; the second
         # copy of a latched one is dropped by its stamp and size
         self._last_goal = None
@@ -82,7 +90,8 @@ class ServoNode(Node):
             self.create_subscription(moveit_status_type(), v["moveit.status_topic"],
                                      self._on_moveit_status, 10)
         twist_type = TwistStamped if v["twist_stamped"] else Twist
-        self.twist_pub = self.create_publisher(twist_type, "twist_cmd", 10)
+        self.twist_pubs = [self.create_publisher(twist_type, arm_topic(name, "twist_cmd"), 10)
+                           for name in self.session.arms]
         self.status_pub = self.create_publisher(String, "~/status", 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.graph_pub = self.create_publisher(PointCloud2, "~/graph_points", 1)
@@ -120,12 +129,14 @@ class ServoNode(Node):
                 self.session.cloud_tick_due(time.monotonic_ns()):
             self._control()
 
-    def _on_pose(self, msg: PoseStamped):
+    def _on_pose(self, msg: PoseStamped, arm: int = 0):
         p, q = msg.pose.position, msg.pose.orientation
         problem = self.session.on_pose([p.x, p.y, p.z], [q.x, q.y, q.z, q.w], msg.header.frame_id,
-                                       stamp_ns(msg.header), time.monotonic())
+                                       stamp_ns(msg.header), time.monotonic(), arm)
         if problem:
-            self._warn_throttled("pose", f"pose rejected: {problem}")
+            name = self.session.arms[arm]
+            self._warn_throttled(f"pose{arm}", f"pose{' of ' + name if name else ''} rejected: "
+                                 f"{problem}")
 
     def _on_goal(self, msg: PointCloud2):
         stamp = stamp_ns(msg.header)
@@ -171,7 +182,7 @@ class ServoNode(Node):
 
     def _srv_stop(self, request, response):
         self.session.stop()
-        self._publish_twist(np.zeros(6))
+        self._publish_twist(self._zero())
         response.success, response.message = True, "stopped"
         return response
 
@@ -189,7 +200,7 @@ class ServoNode(Node):
         if not self.values["controller.tick_on_cloud"]:
             return self._control()
         if self._clock_s() - self._last_tick >= 1.5 / self.values["controller.rate_hz"]:
-            self._publish_twist(np.zeros(6))
+            self._publish_twist(self._zero())
             self._publish_status(self.session.idle_tick(*self._times()))
 
     def _control(self):
@@ -207,13 +218,19 @@ class ServoNode(Node):
             frame, stamp = self.values["frames.base_frame"], self.get_clock().now().to_msg()
             self.graph_pub.publish(encode_xyz(points, frame, stamp))
 
-    def _publish_twist(self, v):
+    def _zero(self) -> np.ndarray:
+        """(k, 6) zero twists, one per arm."""
+        return np.zeros((len(self.twist_pubs), 6))
+
+    def _publish_twist(self, twists):
+        """Publish each arm's twist of `twists` (k, 6), base frame."""
         late = self.session.note_twist(self._clock_s())
         if late:
             self._warn_throttled("late", late)
         stamped, frame = self.values["twist_stamped"], self.values["frames.base_frame"]
         stamp = self.get_clock().now().to_msg() if stamped else None
-        self.twist_pub.publish(twist_message(v, stamped, frame, stamp))
+        for pub, v in zip(self.twist_pubs, np.reshape(twists, (-1, 6))):
+            pub.publish(twist_message(v, stamped, frame, stamp))
 
     def _publish_status(self, status):
         self.status_pub.publish(String(data=status.to_json()))
@@ -242,7 +259,7 @@ def moveit_status_type():
 def main(args=None):
     # send from the publishing thread (docs/DECISIONS.md, "Publication mode"), unless set
     os.environ.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
-    return run_node(ServoNode, "servo_node", args, on_exit=lambda n: n._publish_twist(np.zeros(6)))
+    return run_node(ServoNode, "servo_node", args, on_exit=lambda n: n._publish_twist(n._zero()))
 
 
 if __name__ == "__main__":

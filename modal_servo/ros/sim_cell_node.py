@@ -2,7 +2,8 @@
 sim_cell: the simulated robot-camera cell behind real ROS interfaces.
 
 Subscribes twist_cmd (Twist or TwistStamped, base frame, velocity of the end effector); publishes
-points (camera frame) at camera_rate_hz, ee_pose (base frame) at pose_rate_hz, the goal on
+points (camera frame) at camera_rate_hz, ee_pose (base frame) at pose_rate_hz (with
+`manipulators`, <name>/twist_cmd and <name>/ee_pose for gripper after gripper), the goal on
 goal_points (latched) after ~/make_goal, and simulation ground truth on ~/metrics (JSON). A
 staged scenario's ~/next_stage changes the hold and publishes the next stage's goal.
 """
@@ -26,7 +27,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from ..core.frames import quaternion_xyzw
-from ..msgs.messages import twist_vector
+from ..msgs.messages import arm_topic, twist_vector
 from ..msgs.pointcloud import encode_xyz, encode_xyzrgb
 from ..sim.loop import GroundTruth, make_goal
 from ..sim.scenario import load_scenario
@@ -46,6 +47,9 @@ SIM_PARAMETERS = {  # name: (default, description)
     "frames.base_frame": ("base_link", "frame of ee_pose and of twist_cmd (as servo_node's)"),
     "frames.camera_frame": ("camera_optical_frame", "frame_id of points (as servo_node's)"),
     "gripper": (0, "which gripper the single-arm topics drive"),
+    "manipulators": ([""], "names of the arms, one gripper each in order: <name>/twist_cmd and "
+                     "<name>/ee_pose (as servo_node's); ['']: one arm on twist_cmd and ee_pose, "
+                     "gripper `gripper`"),
     "raw_scene": (False, "publish the raw scene (table, clutter, grippers, colour) on raw_points "
                   "instead of the segmented object on points"),
     "make_goal_after": (
@@ -86,12 +90,26 @@ class SimCellNode(Node):
         self.cell = self.scenario.make_cell()
         self.goal = None
         self.truth = None
+        self.arms = list(self.params["manipulators"])
+        count = len(self.cell.grippers)
+        if self.arms == [""]:
+            self.driven = [int(self.params["gripper"])]  # the gripper each arm drives
+        elif len(self.arms) <= count and all(self.arms):
+            self.driven = list(range(len(self.arms)))
+        else:
+            raise ValueError(f"parameter 'manipulators' must name at most the scenario's {count} "
+                             f"gripper(s), or be ['']; got {self.arms}")
         twist_type = TwistStamped if self.params["twist_stamped"] else Twist
         # commands never queue up: only the newest counts
-        self.create_subscription(twist_type, "twist_cmd", self._on_twist, 1)
+        for arm, name in enumerate(self.arms):
+            self.create_subscription(twist_type, arm_topic(name, "twist_cmd"),
+                                     lambda m, arm=arm: self._on_twist(m, arm), 1)
         self.points_pub = self.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
         self.raw_pub = self.create_publisher(PointCloud2, "raw_points", qos_profile_sensor_data)
-        self.pose_pub = self.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
+        self.pose_pubs = [
+            self.create_publisher(PoseStamped, arm_topic(name, "ee_pose"), qos_profile_sensor_data)
+            for name in self.arms
+        ]
         self.goal_pub = self.create_publisher(PointCloud2, "goal_points", LATCHED)
         self.metrics_pub = self.create_publisher(String, "~/metrics", 10)
         self.dt = 1.0 / self.params["camera_rate_hz"]
@@ -111,8 +129,8 @@ class SimCellNode(Node):
         self.cell_lock = threading.Lock()
         self.answered = threading.Event()  # lockstep: the awaited frame has its answer
         self.awaited = None  # lockstep: (stamp ns, servo tick count) of the frame awaiting it
-        self.answer = np.zeros(6)  # lockstep: the command that answered it
-        self.latest_twist = np.zeros(6)  # the newest twist_cmd
+        self.answer = np.zeros((len(self.arms), 6))  # lockstep: the commands that answered it
+        self.latest_twist = np.zeros((len(self.arms), 6))  # the newest twist_cmd of each arm
         self.servo_tick = 0  # lockstep: the newest servo status's tick count
         if self.params["lockstep"]:
             self.create_subscription(String, self.params["servo_status"], self._on_servo_status,
@@ -138,8 +156,8 @@ class SimCellNode(Node):
         self.sim_thread.join(timeout=5.0)
         return super().destroy_node()
 
-    def _on_twist(self, msg):
-        self.latest_twist = twist_vector(msg)
+    def _on_twist(self, msg, arm: int = 0):
+        self.latest_twist[arm] = twist_vector(msg)
 
     def _on_servo_status(self, msg: String):
         """
@@ -154,7 +172,9 @@ class SimCellNode(Node):
         if awaited is not None and tick > awaited[1] and not self.answered.is_set():
             inputs = status.get("inputs")
             if not inputs or inputs[0] == awaited[0]:
-                self.answer = np.asarray(status.get("twist", np.zeros(6)), float)
+                twist = np.asarray(status.get("twist", []), float)
+                self.answer = (twist.reshape(-1, 6) if twist.size == self.answer.size
+                               else np.zeros_like(self.answer))
                 self.answered.set()
 
     def _make_goal(self) -> str:
@@ -240,10 +260,10 @@ class SimCellNode(Node):
             if lockstep and self.answered.wait(self.params["lockstep_timeout"]):
                 twist = self.answer
             else:
-                twist = self.latest_twist
+                twist = self.latest_twist.copy()
             with self.cell_lock:
                 twists = np.zeros((len(self.cell.grippers), 6))
-                twists[self.params["gripper"]] = twist
+                twists[self.driven] = twist
                 self.cell.command(twists)
                 self.cell.step(self.dt)
                 self.sim_ns += round(self.dt * 1e9)
@@ -267,7 +287,8 @@ class SimCellNode(Node):
                 stage=self.stage,
                 points=len(pts_cam),
                 mean_cd_mm=self.truth.mean_cd_mm(),
-                speed=float(np.linalg.norm(self.cell.grippers[0].command[:3])),
+                speed=max(float(np.linalg.norm(self.cell.grippers[g].command[:3]))
+                          for g in self.driven),
                 stalls=self.cell.stalls,
             )
             self.metrics_pub.publish(String(data=json.dumps(m)))
@@ -277,7 +298,11 @@ class SimCellNode(Node):
         return Time(nanoseconds=self.sim_ns) if self.clock_pub else self.get_clock().now()
 
     def _publish_pose(self):
-        T = self.cell.gripper_pose(self.params["gripper"])
+        """Publish every arm's end-effector pose, stamped now."""
+        for pub, gripper in zip(self.pose_pubs, self.driven):
+            pub.publish(self._pose_message(self.cell.gripper_pose(gripper)))
+
+    def _pose_message(self, T: np.ndarray) -> PoseStamped:
         msg = PoseStamped()
         msg.header.stamp = self._now().to_msg()
         msg.header.frame_id = self.params["frames.base_frame"]
@@ -291,7 +316,7 @@ class SimCellNode(Node):
             msg.pose.orientation.z,
             msg.pose.orientation.w,
         ) = (float(v) for v in q)
-        self.pose_pub.publish(msg)
+        return msg
 
 
 def camera_transform(base_frame: str, camera_frame: str, camera_to_base, stamp):

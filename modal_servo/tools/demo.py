@@ -17,18 +17,30 @@ from ..ros.processes import Processes, use_localhost_dds
 
 RECORDED = [
     "points",
-    "ee_pose",
-    "twist_cmd",
     "goal_points",
     f"/{NODE_NAME}/status",
     "/sim_cell/metrics",
 ]
 
 
+def demo_arms(scenario) -> list:
+    """Return the manipulators of a scenario's cell: [''] for one gripper, else arm0, arm1..."""
+    count = len(scenario.make_cell().grippers)
+    return [""] if count == 1 else [f"arm{i}" for i in range(count)]
+
+
+def arm_topics(arms: list) -> list:
+    """Return every arm's ee_pose and twist_cmd topics."""
+    from ..msgs.messages import arm_topic
+
+    return [arm_topic(a, t) for a in arms for t in ("ee_pose", "twist_cmd")]
+
+
 def servo_params_file(scenario, overrides: dict, directory: Path) -> Path:
     """Write servo.yaml + the scenario's overrides + the simulated camera's extrinsic."""
     values = load_yaml(config_dir() / "servo.yaml")
     values.update(scenario.servo)
+    values["manipulators"] = demo_arms(scenario)
     values.update(overrides)
     T = scenario.make_cell().camera_to_base
     values["frames.camera_to_base"] = [float(v) for v in list(T[:3, 3]) + list(quaternion_xyzw(T))]
@@ -80,7 +92,9 @@ def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_
     # sim_cell's clock drives every node (use_sim_time): a step slower than real time slows the
     # loop instead of changing it
     sim_time = ["-p", "use_sim_time:=true"]
+    arms = demo_arms(scenario)
     sim = ["--ros-args", "-p", f"scenario:={scenario_arg}", "-p", "clock:=true"]
+    sim += ["-p", f"manipulators:=[{', '.join(arms)}]"] if arms != [""] else []
     sim += ["-p", "raw_scene:=true"] if raw else []
     sim += ["-p", "lockstep:=true"] if lockstep else []
     procs.start("sim_cell", "modal_servo.ros.sim_cell_node", *sim)
@@ -93,6 +107,7 @@ def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_
         *sim_time,
     )
     procs.start("bag_recorder", "modal_servo.ros.bag_recorder", "-o", str(bag), *RECORDED,
+                *arm_topics(arms),
                 "--ros-args", *sim_time)
     return procs, params
 

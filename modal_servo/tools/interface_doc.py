@@ -13,7 +13,8 @@ TOPICS = [  # (direction, name, type, QoS, what)
     ("sub", "points", "sensor_msgs/PointCloud2", "sensor data (best effort), depth 1",
      "the segmented object cloud (XYZ float32/float64, organized or not)"),
     ("sub", "ee_pose", "geometry_msgs/PoseStamped", "sensor data, depth 5",
-     "the end effector in frames.base_frame (not with frames.ee_frame set)"),
+     "the end effector in frames.base_frame (not with frames.ee_frame set); with "
+     "manipulators, <name>/ee_pose for each arm"),
     ("sub", "goal_points", "sensor_msgs/PointCloud2", "reliable, transient local and volatile",
      "a goal cloud (base frame, camera frame, or with tf any frame)"),
     ("sub", "enable", "std_msgs/Bool", "reliable, depth 10",
@@ -21,7 +22,8 @@ TOPICS = [  # (direction, name, type, QoS, what)
     ("sub", "(moveit.status_topic)", "moveit_msgs/ServoStatus", "reliable, depth 10",
      "MoveIt Servo's status: hold while it halts"),
     ("pub", "twist_cmd", "geometry_msgs/Twist or TwistStamped", "reliable, depth 10",
-     "the end effector's velocity in frames.base_frame, at controller.rate_hz"),
+     "the end effector's velocity in frames.base_frame, at controller.rate_hz; with "
+     "manipulators, <name>/twist_cmd for each arm"),
     ("pub", "~/status", "std_msgs/String", "reliable, depth 10",
      "JSON: mode, holding and its kind, the law's state (core/status.py Status.from_json)"),
     ("pub", "~/graph_points", "sensor_msgs/PointCloud2", "reliable, depth 1",

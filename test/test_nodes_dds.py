@@ -310,6 +310,8 @@ def test_two_arms_over_dds_end_where_the_core_loop_ends(tmp_path):
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     demo = json.loads(out.read_text())
     assert demo["final_true_cd_mm"] < 0.5 * demo["initial_true_cd_mm"], demo
+    print(f"liver_2point {seconds} s: DDS {demo['final_true_cd_mm']:.2f} mm, "
+          f"core {core['final_true_cd_mm']:.2f} mm")
     assert abs(demo["final_true_cd_mm"] - core["final_true_cd_mm"]) < 0.5, (demo, core)
     with Reader(bag) as reader:
         topics = {c.topic for c in reader.connections}

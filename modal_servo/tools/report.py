@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.config import ServoConfig, load_yaml
+from ..core.config import ConfigError, ServoConfig, load_yaml
 from ..core.frames import pose_from_xyzquat, transform_points
 from ..core.metrics import chamfer_distance
 from ..msgs.pointcloud import decode_xyz
@@ -52,9 +52,13 @@ def bag_history(bag) -> tuple[RunHistory, np.ndarray | None, np.ndarray | None]:
                              points=len(pts))
     except BagError as exc:
         print(f"warning: {exc}; the report shows what was readable")
-    rep = replay_bag(bag)
+    try:
+        rep = replay_bag(bag)
+    except ConfigError as exc:  # a bag the replay cannot drive: the curves without e_s
+        print(f"note: no feature-error curve ({exc})")
+        rep = None
     # feature error on the report's time axis (nearest replay tick)
-    if rep.t and h["t"]:
+    if rep is not None and rep.t and h["t"]:
         idx = np.clip(np.searchsorted(rep.t, h["t"]), 0, len(rep.t) - 1)
         h["e_s"] = [rep.e_s[i] for i in idx]
         h["z"] = [float("nan")] * len(idx)

@@ -37,7 +37,7 @@
   <!-- bag recording and replay -->
   <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- No rosdep key exists for these two (rosdistro rosdep/python.yaml); install them from
-       PyPI: pip install scikit-fem mcap (setup.sh does, README "On a ROS machine").
+       PyPI: pip install scikit-fem mcap (setup.sh does, docs/robot.md "Installing on a ROS 2 Jazzy machine").
        scikit-fem: the graph's modes in servo_node at run time, and the simulated cell's FEM;
        mcap: bag recording and replay. -->
 

@@ -1,5 +1,5 @@
 # servo_node parameters (node name modal_servo): ros2 run modal_servo servo_node --ros-args --params-file config/servo.yaml
-# Defaults of every parameter; ranges and meanings: README (Parameters) or modal_servo/core/config.py.
+# Defaults of every parameter; ranges and meanings: docs/interface.md or modal_servo/core/config.py.
 modal_servo:
   ros__parameters:
     graph:

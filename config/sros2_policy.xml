@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
-  SROS2 access control for modal_servo (README, "Who may move the arm").
+  SROS2 access control for modal_servo (docs/robot.md, "Who may move the arm").
 
   Three enclaves:
     /modal_servo/servo     servo_node: reads the cloud, the pose, the goal and the deadman,
@@ -13,7 +13,7 @@
   Nothing else on the domain may publish points, goal_points or enable, nor call the servo's
   services. A driver that publishes points or ee_pose itself (a camera without the segmenter, a
   robot state publisher) needs a profile of its own here, under its node name. Names are as the
-  nodes run without a namespace or remaps; edit them if yours differ. The README (SROS2) has the
+  nodes run without a namespace or remaps; edit them if yours differ. docs/robot.md (SROS2) has the
   commands that turn this file into keys; test/test_sros2_policy.py checks that every topic and
   service the nodes open is granted here.
 -->

@@ -5,7 +5,7 @@ A real cell: a RealSense camera, segmenter_node, servo_node and MoveIt Servo on 
         camera_link:='0.52 0.0 0.61 0.0 0.5 0.0 0.866'
 
 Wires (names checked against realsense-ros 4.56, Universal_Robots_ROS2_Driver and franka_ros2;
-README, "On a real robot"):
+docs/robot.md):
 - the camera's raw cloud, /camera/camera/depth/color/points (stamped camera_depth_optical_frame),
   -> segmenter_node -> the object's points -> servo_node;
 - servo_node -> MoveIt Servo's /servo_node/delta_twist_cmds (TwistStamped in the robot's base
@@ -14,8 +14,8 @@ README, "On a real robot"):
 - the hand-eye calibration as the static transform base -> camera_link (the camera driver
   publishes camera_link -> its optical frames itself), the camera and the end effector looked
   up in TF at each cloud's stamp (frames.source: tf).
-The robot's driver and MoveIt Servo run beside it (README); start_camera:=false leaves the camera
-driver to you.
+The robot's driver and MoveIt Servo run beside it (docs/robot.md); start_camera:=false leaves the
+camera driver to you.
 """
 
 from launch import LaunchDescription

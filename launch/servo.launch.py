@@ -10,8 +10,8 @@ camera_to_base (x y z qx qy qz qw, the hand-eye calibration: the camera frame's 
 frame) sets frames.camera_to_base and also publishes it as a static transform base -> camera, so
 that RViz and other nodes see the same camera. With frames_source:=tf the node looks the camera up
 in TF instead. For MoveIt Servo: twist_stamped:=true twist_cmd:=/servo_node/delta_twist_cmds
-(README, "MoveIt Servo"). segmenter_params:=FILE also starts segmenter_node, from raw_points to
-the servo's points (README, "From the camera's raw cloud").
+(docs/robot.md, "MoveIt Servo"). segmenter_params:=FILE also starts segmenter_node, from
+raw_points to the servo's points (docs/robot.md, "From the camera's raw cloud").
 """
 
 from launch import LaunchDescription

@@ -35,7 +35,7 @@ DURATIONS = {
     "sheet_background_leak": 12,
     **{f"sheet_card_{f}_{side}": 14 for f in (30, 50, 70) for side in ("far", "grasp")},
 }
-FIGURES = {  # mm, noise-free surface CD over the last second at DURATIONS (README's table)
+FIGURES = {  # mm, noise-free surface CD over the last second at DURATIONS (docs/results.md)
     "block_push_down_right": 0.24,
     "liver_1point": 0.07,
     "liver_2point": 0.50,
@@ -134,10 +134,10 @@ def test_every_scenario_has_a_duration():
     assert set(scenario_names()) == set(DURATIONS)
 
 
-def test_the_readme_table_gives_the_figures_asserted_here():
+def test_the_results_table_gives_the_figures_asserted_here():
     from pathlib import Path
 
-    readme = (Path(__file__).parent.parent / "README.md").read_text()
+    readme = (Path(__file__).parent.parent / "docs" / "results.md").read_text()
     table = {
         m[1]: float(m[2])
         for m in re.finditer(r"^\| `(\w+)` \| \d+ s \| [\d.]+ \| ([\d.]+) \|", readme, re.M)
@@ -165,7 +165,7 @@ DISTURBED = {"sheet_push_midrun", "sheet_occluding_card", "sheet_background_leak
 )
 def test_reachable_scenarios_converge_and_stay_bounded(name):
     """
-    The noise-free surface CD ends at the README's figure, and the run stays bounded.
+    The noise-free surface CD ends at the figure of docs/results.md, and the run stays bounded.
 
     The last second's mean within 1.5x the figure + 0.2 mm (FIGURES: what the run measured when
     the figure was set; the runs are seeded, so the margin only absorbs a platform's rounding
@@ -177,7 +177,7 @@ def test_reachable_scenarios_converge_and_stay_bounded(name):
     e = np.asarray(h["e_s"])
     final = r.summary()["final_true_cd_mm"]
     figure = FIGURES.get(name, 0.5 * cd[0])  # a known failure has no figure: half its start
-    assert final <= 1.5 * figure + 0.2, f"{name}: {final:.2f} mm, the README says {figure} mm"
+    assert final <= 1.5 * figure + 0.2, f"{name}: {final:.2f} mm, docs/results.md says {figure} mm"
     assert np.nanmean(e[-10:]) < 0.5 * e[0]
     if name != "sheet_push_midrun":  # a push really deforms the object for 3 s
         half = len(cd) // 2
@@ -267,8 +267,8 @@ def test_a_sheet_whose_vise_lets_go_ends_near_its_goal_without_running_away():
     """
     Paper 7.3.4: the clamped edge released 4 s in; the sheet hangs flat from the gripper.
 
-    The bent goal is out of reach, so the run ends at the README's figure (3.06 mm, with the
-    gripper tilted; the paper's ribbon: 7.73 mm), far below the CD just after the release, and
+    The bent goal is out of reach, so the run ends at the figure of docs/results.md (3.06 mm, with
+    the gripper tilted; the paper's ribbon: 7.73 mm), far below the CD just after the release, and
     the grasp never gets 10 mm further from its goal than it started (the sweep's runaway).
     """
     r = run("sheet_released_end")

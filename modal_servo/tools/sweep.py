@@ -85,7 +85,7 @@ def run_one(draw: dict, servo_values: dict, oracle: bool = False) -> dict:
 
 
 def score_run(result) -> dict:
-    """Per-run metrics of a RunResult (see the README's sweep section); distances in mm."""
+    """Per-run metrics of a RunResult (see docs/results.md, the sweep); distances in mm."""
     h = result.history
     t = np.asarray(h["t"])
     cd = np.asarray(h["true_cd_mm"])

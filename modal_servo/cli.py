@@ -191,7 +191,7 @@ def cmd_sweep(args) -> int:
 
     summary, records = run_sweep(
         runs, args.seed, duration, values, workers=args.workers, progress=progress,
-        oracle=args.oracle, turn_share=args.turn_share,
+        oracle=args.oracle, turn_share=args.turn_share, cells=args.cells,
     )
     bar.done()
     print(format_tables(summary, records))
@@ -342,6 +342,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--turn-share", type=float, default=None,
                     help="share of cells whose goal also turns the grippers (default 1/3; 0: "
                     "translations only, as before turns were drawn)")
+    sp.add_argument("--cells", choices=("mixed", "roll"), default="mixed",
+                    help="mixed: every object, 1-3 grasps (default); roll: sheets held across "
+                    "their free end, turned 10-30 degrees about their long axis and moved")
     sp.add_argument("--json")
     sp.add_argument("--png")
     servo_args(sp)

@@ -16,6 +16,31 @@ def test_draws_are_reproducible_and_cover_one_to_three_points():
     assert plan_draws(12, 6, 10.0) != a
 
 
+def test_roll_cells_hold_the_sheets_free_end_and_turn_it_about_its_long_axis():
+    import numpy as np
+
+    from modal_servo.sim.objects import make_object
+    from modal_servo.sim.random_cell import cell_from_draw
+
+    draws = plan_draws(8, 3, 10.0, cells="roll")
+    assert draws == plan_draws(8, 3, 10.0, cells="roll")
+    for d in draws:
+        turn = np.asarray(d["goal_turn"][0])
+        angle = np.degrees(np.linalg.norm(turn))
+        assert d["kind"] == "sheet" and d["points"] == 1 and d["goal_class"] == "roll"
+        assert 10.0 <= angle <= 30.0
+        assert abs(turn[0]) / np.linalg.norm(turn) >= np.cos(np.radians(20.0))
+        obj = cell_from_draw(d)[0].object
+        sheet = make_object(**obj)
+        held = sheet.nodes[sheet.grasp_groups[0]]
+        spacing = d["scale"] * 0.12 / 9  # the sheet mesh's 9 cells across
+        assert np.ptp(held[:, 1]) >= d["grasp_span"][0] - 2 * spacing  # across the end
+        assert np.ptp(held[:, 1]) >= 3 * spacing - 1e-9  # not a point
+        assert len(np.unique(np.round(held[:, 0], 6))) == 2  # two node rows deep: a patch
+    with pytest.raises(ValueError, match="cells"):
+        plan_draws(2, 3, 10.0, cells="rolls")
+
+
 @pytest.fixture(scope="module")
 def quick():
     # translation goals only: with turns the seed-0 cells have a turn runaway (docs/DECISIONS.md)

@@ -30,6 +30,8 @@ MULTI_GRASP = ("sheet", "liver", "block")
 TURN_SHARE = 1 / 3  # share of cells whose goal also turns the grippers
 MAX_TURN_DEG = 30.0  # such a goal turns each gripper 0-30 degrees about a random axis
 PUSH_SHARE = 1 / 3  # share of sheet cells whose goal pushes the free edge down toward the vise
+ROLL_TURN_DEG = (10.0, 30.0)  # a roll cell turns its sheet this much about its long axis
+ROLL_TILT_DEG = 20.0  # ... about an axis up to this far from the long axis
 
 
 def _grasp_region(kind: str, rng) -> np.ndarray:
@@ -82,11 +84,16 @@ def draw_push(points: int, magnitude: float, seed: int) -> list | None:
 
 
 def draw_cell(
-    rng: np.random.Generator, points: int, duration: float, turn_share: float = TURN_SHARE
+    rng: np.random.Generator,
+    points: int,
+    duration: float,
+    turn_share: float = TURN_SHARE,
+    kind: str | None = None,
 ) -> dict:
     """One random cell with `points` grasp points (1-3); turn_share: see draw_turns."""
     kinds = list(NOMINAL) if points == 1 else list(MULTI_GRASP)
-    kind = kinds[rng.integers(len(kinds))]
+    drawn = kinds[rng.integers(len(kinds))]
+    kind = kind or drawn
     scale = float(np.exp(rng.uniform(np.log(0.5), np.log(2.0))))
     stiffness = float(np.exp(rng.uniform(np.log(0.3), np.log(3.0))))
     grasps = []
@@ -141,6 +148,34 @@ def draw_cell(
     return draw
 
 
+def draw_roll_cell(rng: np.random.Generator, duration: float) -> dict:
+    """
+    One random cell whose goal rolls a sheet: the grasp spans its free end, the turn twists it.
+
+    The camera, stream, latency, robot, size, stiffness and move are drawn as in `draw_cell`; the
+    gripper holds 50-100 % of the free edge, two node rows deep, and the goal turns it 10-30
+    degrees (either way) about an axis within 20 degrees of the sheet's long axis and moves it
+    1-4 cm in a random direction (never the push toward the vise).
+    """
+    draw = draw_cell(rng, 1, duration, turn_share=0.0, kind="sheet")
+    own = np.random.default_rng([draw["seed"], 41])
+    width = draw["scale"] * NOMINAL["sheet"]["size"][1]
+    spacing = draw["scale"] * NOMINAL["sheet"]["size"][0] / 12  # the sheet mesh's 12 cells in x
+    draw["grasp_at"] = None
+    draw["grasp_span"] = [float(own.uniform(0.5, 1.0) * width), float(1.05 * spacing)]
+    tilt = np.radians(own.uniform(0.0, ROLL_TILT_DEG))
+    swing = own.uniform(0.0, 2 * np.pi)
+    axis = np.array([np.cos(tilt), np.sin(tilt) * np.cos(swing), np.sin(tilt) * np.sin(swing)])
+    angle = np.radians(own.uniform(*ROLL_TURN_DEG)) * own.choice([-1.0, 1.0])
+    draw["goal_turn"] = [(angle * axis).tolist()]
+    direction = own.normal(size=3)
+    draw["goal_translation"] = [
+        (own.uniform(0.01, 0.04) * direction / np.linalg.norm(direction)).tolist()
+    ]
+    draw["goal_class"] = "roll"
+    return draw
+
+
 def object_extent(kind: str, scale: float) -> np.ndarray:
     """(3,) bounding-box size of a scaled object at rest (m)."""
     n = NOMINAL[kind]
@@ -154,11 +189,11 @@ def object_extent(kind: str, scale: float) -> np.ndarray:
 def cell_from_draw(draw: dict) -> tuple[Scenario, CellEffects]:
     """Return the Scenario (object, camera, goal) and CellEffects of one draw."""
     kind, scale = draw["kind"], draw["scale"]
-    obj = {
-        "kind": kind,
-        "young_modulus": NOMINAL_E[kind] * draw["stiffness"],
-        "grasp_at": draw["grasp_at"],
-    }
+    obj = {"kind": kind, "young_modulus": NOMINAL_E[kind] * draw["stiffness"]}
+    if draw.get("grasp_span"):  # the sheet's own grasp on its free edge, this wide and deep
+        obj["grasp_width"], obj["grasp_depth"] = draw["grasp_span"]
+    else:
+        obj["grasp_at"] = draw["grasp_at"]
     for name, value in NOMINAL[kind].items():
         obj[name] = [scale * v for v in value] if isinstance(value, tuple) else scale * value
     cam = draw["camera"]

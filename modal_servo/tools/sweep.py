@@ -22,19 +22,27 @@ TURN_RUNAWAY_DEG = 10.0  # a gripper ever this much further from its goal's orie
 POINT_SHARES = (0.5, 0.25, 0.25)  # share of runs with 1, 2, 3 grasp points
 
 
+CELLS = ("mixed", "roll")  # the sweep's cell classes: see plan_draws
+
+
 def plan_draws(
-    runs: int, seed: int, duration: float, turn_share: float | None = None
+    runs: int, seed: int, duration: float, turn_share: float | None = None, cells: str = "mixed"
 ) -> list[dict]:
     """
     Draw `runs` cells from one seed; grasp-point counts in POINT_SHARES, interleaved.
 
     turn_share: share of cells whose goal also turns the grippers (default TURN_SHARE).
+    cells: "mixed" (every object, 1-3 grasps) or "roll" (sheets held across their free end and
+    turned about their long axis: random_cell.draw_roll_cell).
     """
-    from ..sim.random_cell import TURN_SHARE, draw_cell
+    from ..sim.random_cell import TURN_SHARE, draw_cell, draw_roll_cell
 
+    if cells not in CELLS:
+        raise ValueError(f"cells must be one of {CELLS}, got {cells!r}")
     share = TURN_SHARE if turn_share is None else turn_share
-
     rng = np.random.default_rng(seed)
+    if cells == "roll":
+        return [dict(draw_roll_cell(rng, duration), run=j) for j in range(runs)]
     counts = np.round(np.cumsum(POINT_SHARES) * runs).astype(int)
     points = [1 + int(np.searchsorted(counts, i, side="right")) for i in range(runs)]
     order = np.argsort([(i * 0.618034) % 1.0 for i in range(runs)], kind="stable")
@@ -321,13 +329,15 @@ def run_sweep(
     progress=None,
     oracle: bool = False,
     turn_share: float | None = None,
+    cells: str = "mixed",
 ) -> tuple[dict, list[dict]]:
     """
     Run `runs` randomized cells (in `workers` processes); returns (summary, records by run).
 
     oracle: also run each cell with the grasps moved straight to their goal (twice the time).
+    cells: the class of cells drawn (plan_draws).
     """
-    draws = plan_draws(runs, seed, duration, turn_share)
+    draws = plan_draws(runs, seed, duration, turn_share, cells)
     jobs = [(d, servo_values, oracle) for d in draws]
     records = []
     if workers <= 1:

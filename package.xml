@@ -27,6 +27,9 @@
   <exec_depend>ament_index_python</exec_depend>
   <!-- moveit.status_topic: MoveIt Servo's moveit_msgs/ServoStatus -->
   <exec_depend>moveit_msgs</exec_depend>
+  <!-- the typed status and ServoToShape action (this repository's second package; servo_node
+       runs without it, with the JSON status only) -->
+  <exec_depend>modal_servo_interfaces</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -34,6 +34,7 @@ ROS = (
     "rcl_interfaces",
     "tf2_ros",
     "rosidl_runtime_py",
+    "modal_servo_interfaces",
 )
 
 

@@ -27,6 +27,7 @@ KEYS = {  # top-level import -> rosdep key
     "ament_index_python": "ament_index_python",
     "tf2_msgs": "tf2_msgs",
     "moveit_msgs": "moveit_msgs",
+    "modal_servo_interfaces": "modal_servo_interfaces",
     "rosbags": "python3-rosbags-pip",
     "launch": "launch",
     "launch_ros": "launch_ros",
@@ -69,6 +70,19 @@ def test_package_xml_is_valid_and_lists_what_the_code_imports():
     requirements = (ROOT / "requirements.txt").read_text().split()
     for module, pypi in KEYLESS.items():
         assert module in used and pypi in text and pypi in requirements
+
+
+def test_the_interface_package_is_valid_and_generates_what_servo_node_uses():
+    folder = ROOT / "modal_servo_interfaces"
+    package = catkin_pkg.parse_package(folder / "package.xml")
+    package.validate()
+    assert package.name == "modal_servo_interfaces"
+    assert package.version == catkin_pkg.parse_package(ROOT / "package.xml").version
+    assert package.get_build_type() == "ament_cmake"
+    assert "rosidl_interface_packages" in {g.name for g in package.member_of_groups}
+    cmake = (folder / "CMakeLists.txt").read_text()
+    for name in ("msg/ServoStatus.msg", "action/ServoToShape.action"):
+        assert (folder / name).is_file() and f'"{name}"' in cmake
 
 
 def test_test_dependencies_are_listed():

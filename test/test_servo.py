@@ -334,3 +334,24 @@ def test_with_require_enable_nothing_starts_or_moves_unless_the_deadman_is_held(
     s.on_enable(True, stamp * 1e-9)
     stamp = feed(18)  # held, but its last message is 0.26 s old: a dead publisher
     assert not s.tick(stamp, stamp * 1e-9)[0].any() and "enable_timeout" in s.holding
+
+
+def test_a_goal_file_under_the_store_sets_the_goal_and_the_seen_error_is_its_chamfer(tmp_path):
+    from clouds import sheet
+
+    from modal_servo.core.config import ServoConfig
+    from modal_servo.core.metrics import chamfer_distance
+    from modal_servo.core.session import ServoSession
+
+    rng = np.random.default_rng(10)
+    s = ServoSession(ServoConfig.from_values({"goal.store": str(tmp_path), "graph.fit": False}))
+    goal, seen = sheet(rng, bump=0.02), sheet(rng)
+    np.save(tmp_path / "bent.npy", goal)
+    assert np.isnan(s.seen_error())  # neither a cloud nor a goal yet
+    assert s.goal_from_file("bent.npy") == ""  # relative: under goal.store
+    np.testing.assert_allclose(s.servo.goal_points, goal)
+    assert s.on_cloud(seen, "", 1, 0.0) == ""
+    assert s.seen_error() == pytest.approx(chamfer_distance(seen, goal))
+    problem = s.goal_from_file(str(tmp_path / "missing.npy"))
+    assert "missing.npy" in problem
+    np.testing.assert_allclose(s.servo.goal_points, goal)  # the goal stays

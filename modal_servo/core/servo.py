@@ -70,6 +70,7 @@ class ShapeServo:
         )
         self.turn_origin = None  # (k, 3, 3) base frame, the end effectors' rotations then
         self.turn = 0.0  # rad, the largest end-effector turn since then
+        self.travels = self.turns = np.zeros(0)  # (k,) m and rad: each point's travel and turn
         self.stride = (
             1  # index stride thinning clouds to about features.max_points, fixed at start
         )
@@ -231,6 +232,7 @@ class ShapeServo:
         self._last_v = np.zeros(plan.controller.H.shape[0])
         self.travel_origin = self.turn_origin = None
         self.turn = 0.0
+        self.travels = self.turns = np.zeros(0)
         if not np.array_equal(self.goal_points, plan.goal_points):
             self.set_goal(self.goal_points)
 
@@ -354,8 +356,9 @@ class ShapeServo:
             self.travel_origin, self.turn_origin = r.copy(), ee_poses[:, :3, :3].copy()
         lo, hi, bound = self.workspace()
         outside = bool(((r < lo) | (r > hi)).any())
-        travel = float(np.linalg.norm(r - self.travel_origin, axis=1).max())
-        self.turn = float(turn_angles(self.turn_origin, ee_poses[:, :3, :3]).max())
+        self.travels = np.linalg.norm(r - self.travel_origin, axis=1)
+        self.turns = turn_angles(self.turn_origin, ee_poses[:, :3, :3])
+        travel, self.turn = float(self.travels.max()), float(self.turns.max())
         too_far = 0 < v["safety.max_travel"] < travel
         turned_too_far = 0 < v["safety.max_turn"] < self.turn
         stop_when_done = v["controller.stop_on_convergence"]

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from concurrent.futures import Future
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -19,6 +20,7 @@ from .config import ConfigError, ServoConfig
 from .features import FeatureError
 from .frames import pose_from_xyzquat, pose_matrix, transform_points
 from .goal_store import read_goal, store_folder, write_goal
+from .metrics import chamfer_distance
 from .servo import ServoOutput, ShapeServo, cloud_tick_due
 from .status import MOVING, Hold, Holding, Mode, Status
 
@@ -267,6 +269,25 @@ class ServoSession:
         stored = f"; {self.goal_store_problem}" if self.goal_store_problem else ""
         return True, f"goal captured: {len(self.cloud.value)} points{stored}"
 
+    def goal_from_file(self, path: str) -> str:
+        """Set the goal from a file (load_goal_file; relative: under goal.store); the problem."""
+        full = Path(path).expanduser()
+        if not full.is_absolute():
+            full = store_folder(self.values["goal.store"]) / full
+        try:
+            self.servo.set_goal(load_goal_file(str(full)))
+        except (OSError, ValueError, FeatureError) as exc:
+            return f"goal file {full}: {exc}"
+        self._store_goal(0)
+        return ""
+
+    def seen_error(self) -> float:
+        """Chamfer distance (m) of the last cloud, base frame, to the goal; NaN without either."""
+        if self.cloud is None or self.cloud.problem or self.servo.goal_points is None:
+            return float("nan")
+        seen = transform_points(self.cloud.to_base, self.cloud.value)
+        return chamfer_distance(seen, self.servo.goal_points)
+
     def on_driver_status(self, halted: str):
         """
         Take the robot driver's state: '' when it moves, else why it halted.
@@ -484,6 +505,8 @@ class ServoSession:
                 "saturation": float(state.saturation), "law_phase": state.phase.value,
                 "noise_ratio": noise, "s": state.s.tolist(), "s_star": state.s_star.tolist(),
                 "v": state.v.tolist(), "turn_rad": float(self.servo.turn),
+                "travel_per_arm_m": self.servo.travels.tolist(),
+                "turn_per_arm_rad": self.servo.turns.tolist(),
                 "speed_scale": self.servo.controller.speed_scale}
             lo, hi, bound = self.servo.workspace()
             status.law.update(workspace_min=lo.tolist(), workspace_max=hi.tolist(),

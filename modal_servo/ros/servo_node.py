@@ -33,6 +33,7 @@ from ..msgs.messages import (
     twist_message,
 )
 from ..msgs.pointcloud import decode_xyz, encode_xyz
+from ..msgs.typed import TYPED, ServoStatus, servo_status_message
 from .params import declare_all, watch_parameters
 from .run import run_node, wrap_future
 from .start_worker import StartWorker
@@ -99,6 +100,12 @@ class ServoNode(Node):
         for name in ("capture_goal", "start", "stop", "reset"):
             self.create_service(Trigger, f"~/{name}", getattr(self, f"_srv_{name}"),
                                 callback_group=group)
+        self.typed_status_pub = self.action = None
+        if TYPED:  # modal_servo_interfaces is built: the typed status and ServoToShape too
+            from .servo_action import ServoToShapeServer
+
+            self.typed_status_pub = self.create_publisher(ServoStatus, "~/servo_status", 10)
+            self.action = ServoToShapeServer(self)
         self.timer = self.create_timer(1.0 / v["controller.rate_hz"], self._on_timer)
 
     def _on_moveit_status(self, msg):
@@ -180,9 +187,13 @@ class ServoNode(Node):
             self.get_logger().warning(f"start refused: {problem}")
         return response
 
-    def _srv_stop(self, request, response):
+    def stop_servo(self):
+        """Hold still: the session stops (a start in progress is dropped), a zero twist goes."""
         self.session.stop()
         self._publish_twist(self._zero())
+
+    def _srv_stop(self, request, response):
+        self.stop_servo()
         response.success, response.message = True, "stopped"
         return response
 
@@ -234,6 +245,11 @@ class ServoNode(Node):
 
     def _publish_status(self, status):
         self.status_pub.publish(String(data=status.to_json()))
+        if self.typed_status_pub is not None:
+            self.typed_status_pub.publish(servo_status_message(
+                status, self.session.arms, self.values["frames.base_frame"],
+                self.get_clock().now().to_msg()))
+            self.action.on_status(status)
         if status.tick % max(1, int(self.values["controller.rate_hz"])) == 0:
             self.diag_pub.publish(diagnostic_array(status, self.get_clock().now().to_msg()))
 

@@ -26,6 +26,9 @@ TOPICS = [  # (direction, name, type, QoS, what)
      "manipulators, <name>/twist_cmd for each arm"),
     ("pub", "~/status", "std_msgs/String", "reliable, depth 10",
      "JSON: mode, holding and its kind, the law's state (core/status.py Status.from_json)"),
+    ("pub", "~/servo_status", "modal_servo_interfaces/ServoStatus", "reliable, depth 10",
+     "the status, typed: mode, phase, hold and why, error, noise ratio, each arm's command, "
+     "travel and turn (with modal_servo_interfaces built)"),
     ("pub", "~/graph_points", "sensor_msgs/PointCloud2", "reliable, depth 1",
      "the modal graph's surface as the features see it, 2 Hz"),
     ("pub", "/diagnostics", "diagnostic_msgs/DiagnosticArray", "reliable, depth 10",
@@ -36,6 +39,13 @@ SERVICES = [  # (name, what)
     ("~/start", "fit and build the graph at the current shape, then servo"),
     ("~/stop", "hold still; a start in progress is dropped"),
     ("~/reset", "re-initialise the graph at the current shape (servoing again if it was)"),
+]
+
+ACTIONS = [  # (name, type, what)
+    ("~/servo_to_shape", "modal_servo_interfaces/ServoToShape",
+     "one run to a goal (a cloud, a goal file or the goal set): feedback each tick; the result "
+     "converged, stalled, aborted or rejected, with the seen cloud's final CD (with "
+     "modal_servo_interfaces built)"),
 ]
 
 
@@ -62,6 +72,8 @@ def interface_markdown() -> str:
     lines += [f"| {d} | `{n}` | `{t}` | {q} | {w} |" for d, n, t, q, w in TOPICS]
     lines += ["", "## Services (`std_srvs/Trigger`)", "", "| name | what |", "| --- | --- |"]
     lines += [f"| `{n}` | {w} |" for n, w in SERVICES]
+    lines += ["", "## Actions", "", "| name | type | what |", "| --- | --- | --- |"]
+    lines += [f"| `{n}` | `{t}` | {w} |" for n, t, w in ACTIONS]
     lines += [
         "",
         "## Parameters",

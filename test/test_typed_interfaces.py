@@ -1,0 +1,165 @@
+"""
+modal_servo_interfaces: the typed status and the ServoToShape action, over real DDS.
+
+setup.sh builds the interface package into .venv (modal_servo_interfaces/build.sh); these tests
+need it and fail, naming the fix, where it is missing.
+"""
+
+import time
+
+import numpy as np
+import pytest
+
+from dds import spin_until, start_node, stop
+from test_nodes_dds import RATE, sheet_points, write_params
+
+rclpy = pytest.importorskip("rclpy")
+from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
+from rclpy.action import ActionClient  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from sensor_msgs.msg import PointCloud2  # noqa: E402
+
+from modal_servo.core.config import NODE_NAME  # noqa: E402
+from modal_servo.core.metrics import chamfer_distance  # noqa: E402
+from modal_servo.msgs.pointcloud import encode_xyz  # noqa: E402
+from modal_servo.msgs.typed import TYPED, ServoStatus, ServoToShape  # noqa: E402
+
+TRAVEL = 0.004  # m, safety.max_travel of these runs
+CAMERA_TO_BASE = [0.0, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0]  # the camera 0.5 m up, looking down
+
+
+def test_the_interface_package_is_built():
+    assert TYPED, ("modal_servo_interfaces is not importable: run ./setup.sh (it builds it) or "
+                   "modal_servo_interfaces/build.sh")
+
+
+def test_servo_status_message_carries_each_arms_command_travel_and_turn():
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from modal_servo.core.status import Hold, Mode, Status
+    from modal_servo.msgs.typed import servo_status_message
+
+    status = Status(Mode.RUNNING, "travel limit: 0.101 m", Hold.TRAVEL, True, 7, 0, 66.7,
+                    twist=[0.01, 0, 0, 0, 0, 0.1, 0, -0.02, 0, 0, 0, 0],
+                    law={"e_s_norm": 0.5, "noise_ratio": 3.0, "law_phase": "paper",
+                         "travel_per_arm_m": [0.101, 0.02], "turn_per_arm_rad": [0.0, 0.3]})
+    msg = deserialize_message(serialize_message(
+        servo_status_message(status, ["left", "right"], "base_link")), ServoStatus)
+    assert (msg.mode, msg.hold, msg.phase, msg.tick) == ("running", "TRAVEL", "paper", 7)
+    assert msg.hold_detail == "travel limit: 0.101 m" and msg.has_goal
+    assert list(msg.manipulators) == ["left", "right"]
+    assert msg.command[0].linear.x == 0.01 and msg.command[0].angular.z == 0.1
+    assert msg.command[1].linear.y == -0.02
+    np.testing.assert_allclose(msg.travel, [0.101, 0.02])
+    np.testing.assert_allclose(msg.turn, [0.0, 0.3])
+    assert (msg.feature_error, msg.noise_ratio) == (0.5, 3.0)
+    idle = servo_status_message(Status(Mode.IDLE, "no goal", Hold.NO_GOAL, False, 0, 0, 0.0),
+                                [""], "base_link")
+    assert np.isnan(idle.noise_ratio) and [c.linear.x for c in idle.command] == [0.0]
+
+
+def serve(node, executor, goal, tmp_path, seconds=40.0):
+    """
+    Send one ServoToShape goal to a servo_node whose arm follows its twists, the cloud fixed.
+
+    The cloud never changes, so a run toward another shape can only end by a rule: the travel
+    limit (TRAVEL) or the request's tolerance. Returns (result, feedback list, ServoStatus list,
+    the arm's travel in m).
+    """
+    assert TYPED, "modal_servo_interfaces is not built"
+    params = write_params(tmp_path, **{"safety.max_travel": TRAVEL,
+                                       "frames.camera_to_base": CAMERA_TO_BASE})
+    proc = start_node("modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params))
+    arm = {"x": np.array([0.06, 0.0, 0.0]), "v": np.zeros(3), "t": time.monotonic()}
+
+    def on_twist(m):  # the arm integrates the commanded velocity
+        now = time.monotonic()
+        arm["x"] = arm["x"] + arm["v"] * (now - arm["t"])
+        arm["v"], arm["t"] = np.array([m.linear.x, m.linear.y, m.linear.z]), now
+
+    statuses, feedback = [], []
+    subs = [node.create_subscription(Twist, "twist_cmd", on_twist, 50),
+            node.create_subscription(ServoStatus, f"/{NODE_NAME}/servo_status",
+                                     statuses.append, 50)]
+    cloud_pub = node.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
+    pose_pub = node.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
+    client = ActionClient(node, ServoToShape, f"/{NODE_NAME}/servo_to_shape")
+    cam_pts = sheet_points() * [1, -1, -1] + [0, 0, 0.5]
+    start = arm["x"].copy()
+
+    def publish_inputs():
+        cloud_pub.publish(encode_xyz(cam_pts, "camera"))
+        pose = PoseStamped()
+        pose.header.frame_id = "base_link"
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, arm["x"])
+        pose.pose.orientation.w = 1.0
+        pose_pub.publish(pose)
+
+    try:
+        end = time.monotonic() + 30
+        while not client.server_is_ready() or len(statuses) < 3:  # node up, inputs seen
+            assert time.monotonic() < end and proc.poll() is None, "servo_node did not come up"
+            publish_inputs()
+            spin_until(executor, lambda: False, 1 / RATE)
+        sent = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(
+            f.feedback))
+        assert spin_until(executor, sent.done, 10), "the goal was not answered"
+        handle = sent.result()
+        assert handle.accepted
+        done = handle.get_result_async()
+        end = time.monotonic() + seconds
+        while not done.done():
+            assert time.monotonic() < end, "no result"
+            publish_inputs()
+            spin_until(executor, done.done, 1 / RATE)
+        for _ in range(5):  # the last statuses and twists
+            publish_inputs()
+            spin_until(executor, lambda: False, 1 / RATE)
+        return done.result().result, feedback, statuses, float(np.linalg.norm(arm["x"] - start))
+    finally:
+        stop(proc)
+        client.destroy()
+        for sub in subs:
+            node.destroy_subscription(sub)
+        node.destroy_publisher(cloud_pub)
+        node.destroy_publisher(pose_pub)
+
+
+def test_servo_to_shape_aborts_at_the_travel_limit_with_feedback_and_typed_status(ros, tmp_path):
+    node, executor = ros
+    goal = ServoToShape.Goal()
+    goal.target = encode_xyz(sheet_points(shift=0.03), "base_link")
+    seen = chamfer_distance(sheet_points(), sheet_points(shift=0.03))
+    goal.tolerance = 0.5 * seen  # never reached: the cloud does not move
+    result, feedback, statuses, travelled = serve(node, executor, goal, tmp_path)
+    assert result.outcome == "aborted" and "travel limit" in result.detail, result
+    assert result.final_error == pytest.approx(seen, rel=0.05)
+    assert TRAVEL <= travelled <= TRAVEL + 0.02 / RATE * 4, travelled
+    assert len(feedback) >= 3 and all(f.error == pytest.approx(seen, rel=0.05) for f in feedback)
+    assert {f.phase for f in feedback} == {"paper"}
+    last = statuses[-1]
+    assert last.hold == "TRAVEL" and list(last.manipulators) == [""]
+    assert last.travel[0] >= TRAVEL and len(last.command) == 1
+    assert all(c.linear.x == 0.0 for c in last.command)  # held still
+    assert any(abs(s.command[0].linear.x) > 0 for s in statuses)  # it did move before
+
+
+def test_servo_to_shape_ends_converged_within_its_tolerance(ros, tmp_path):
+    node, executor = ros
+    goal = ServoToShape.Goal()
+    goal.target = encode_xyz(sheet_points(shift=0.03), "base_link")
+    seen = chamfer_distance(sheet_points(), sheet_points(shift=0.03))
+    goal.tolerance = 1.5 * seen  # already within it
+    result, feedback, statuses, travelled = serve(node, executor, goal, tmp_path)
+    assert result.outcome == "converged" and "within" in result.detail, result
+    assert result.final_error <= goal.tolerance
+    assert statuses[-1].mode == "idle" and travelled < TRAVEL  # stopped there
+
+
+def test_servo_to_shape_rejects_a_goal_file_that_is_not_there(ros, tmp_path):
+    node, executor = ros
+    goal = ServoToShape.Goal()
+    goal.goal_file = str(tmp_path / "missing.ply")
+    result, feedback, statuses, travelled = serve(node, executor, goal, tmp_path, seconds=10)
+    assert result.outcome == "rejected" and "missing.ply" in result.detail, result
+    assert feedback == [] and travelled == 0.0

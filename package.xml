@@ -39,10 +39,10 @@
   <exec_depend>python3-open3d-pip</exec_depend>
   <!-- bag recording and replay -->
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <!-- No rosdep key exists for these two (rosdistro rosdep/python.yaml); install them from
-       PyPI: pip install scikit-fem mcap (setup.sh does, docs/robot.md "Installing on a ROS 2 Jazzy machine").
+  <!-- No rosdep key exists for these three (rosdistro rosdep/python.yaml); install them from
+       PyPI: pip install scikit-fem mcap distributed (setup.sh does, docs/robot.md "Installing on a ROS 2 Jazzy machine").
        scikit-fem: the graph's modes in servo_node at run time, and the simulated cell's FEM;
-       mcap: bag recording and replay. -->
+       mcap: bag recording and replay; distributed: modal-servo sweep cluster only. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

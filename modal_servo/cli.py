@@ -191,7 +191,7 @@ def cmd_sweep(args) -> int:
 
     summary, records = run_sweep(
         runs, args.seed, duration, values, workers=args.workers, progress=progress,
-        oracle=args.oracle, turn_share=args.turn_share, cells=args.cells,
+        oracle=args.oracle, turn_share=args.turn_share, cells=args.cells, cluster=args.cluster,
     )
     bar.done()
     print(format_tables(summary, records))
@@ -338,7 +338,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="also move each cell's grasps straight to their goal (simulation truth) and report "
         "which goals grasp positions alone can reach (twice the time)",
     )
-    sp.add_argument("--workers", type=int, default=2, help="processes running cells in parallel")
+    sp.add_argument("--workers", type=int, default=2, help="processes running cells in parallel "
+                    "(here, or in --cluster local)")
+    sp.add_argument("--cluster", default=None, metavar="ADDRESS",
+                    help="run the cells on a Dask distributed scheduler (tcp://host:8786) or "
+                    "'local' (a Dask cluster of --workers processes here); default: a process "
+                    "pool here")
     sp.add_argument("--turn-share", type=float, default=None,
                     help="share of cells whose goal also turns the grippers (default 1/3; 0: "
                     "translations only, as before turns were drawn)")

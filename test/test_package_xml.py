@@ -37,7 +37,9 @@ KEYS = {  # top-level import -> rosdep key
     "matplotlib": "python3-matplotlib",
     "open3d": "python3-open3d-pip",
 }
-KEYLESS = {"skfem": "scikit-fem", "mcap": "mcap"}  # PyPI only, documented
+KEYLESS = {  # PyPI only, documented (dask comes with distributed)
+    "skfem": "scikit-fem", "mcap": "mcap", "distributed": "distributed", "dask": "distributed"
+}
 EXECUTABLES = {"tf2_ros": "servo.launch.py starts its static_transform_publisher"}  # not imported
 
 

@@ -134,3 +134,36 @@ def test_summary_counts_reachable_goals_only_when_the_oracle_ran():
     assert s["success_rate_reachable"] == 0.5
     assert s["success_rate"] == 1 / 3
     assert s["success_rate_node_cd"] == 0.0 and s["median_tail_node_cd_mm"] == 3.0
+
+
+def test_a_sweep_on_a_local_dask_cluster_gives_the_pools_results():
+    pytest.importorskip("distributed")
+    values = shipped_values()
+    pool = run_sweep(4, 9, 3.0, values, workers=2)[1]
+    dask = run_sweep(4, 9, 3.0, values, workers=2, cluster="local")[1]
+    assert [r["draw"]["run"] for r in dask] == [0, 1, 2, 3]
+    for a, b in zip(pool, dask):
+        a, b = dict(a), dict(b)
+        a.pop("wall_seconds", None), b.pop("wall_seconds", None)
+        assert a == b
+
+
+def test_a_cell_whose_worker_dies_is_retried_once_then_reported_and_the_rest_run():
+    pytest.importorskip("distributed")
+    from modal_servo.tools.cluster import cluster_map
+
+    def run(job):  # nested, so that the workers get it by value
+        import os
+
+        if job == "dies":
+            os._exit(1)  # the worker process is gone, as on a machine that fails
+        return {"job": job}
+
+    done = []
+    results = cluster_map(run, ["a", "dies", "b"], "local", workers=2,
+                          progress=lambda fraction, r: done.append(fraction),
+                          describe=lambda job, error: {"job": job, "error": error})
+    by_job = {r["job"]: r for r in results}
+    assert by_job["a"] == {"job": "a"} and by_job["b"] == {"job": "b"}
+    assert "error" in by_job["dies"] and "KilledWorker" in by_job["dies"]["error"]
+    assert done[-1] == 1.0 and len(done) == 3

@@ -330,17 +330,24 @@ def run_sweep(
     oracle: bool = False,
     turn_share: float | None = None,
     cells: str = "mixed",
+    cluster: str | None = None,
 ) -> tuple[dict, list[dict]]:
     """
     Run `runs` randomized cells (in `workers` processes); returns (summary, records by run).
 
     oracle: also run each cell with the grasps moved straight to their goal (twice the time).
-    cells: the class of cells drawn (plan_draws).
+    cells: the class of cells drawn (plan_draws). cluster: a Dask scheduler's address, or
+    'local' (tools/cluster.py), instead of the local process pool.
     """
     draws = plan_draws(runs, seed, duration, turn_share, cells)
     jobs = [(d, servo_values, oracle) for d in draws]
     records = []
-    if workers <= 1:
+    if cluster:
+        from .cluster import cluster_map
+
+        records = cluster_map(_worker, jobs, cluster, workers, progress,
+                              describe=lambda job, error: {"draw": job[0], "error": error})
+    elif workers <= 1:
         for job in jobs:
             records.append(_worker(job))
             if progress:

@@ -11,7 +11,12 @@ frame) sets frames.camera_to_base and also publishes it as a static transform ba
 that RViz and other nodes see the same camera. With frames_source:=tf the node looks the camera up
 in TF instead. For MoveIt Servo: twist_stamped:=true twist_cmd:=/servo_node/delta_twist_cmds
 (docs/robot.md, "MoveIt Servo"). segmenter_params:=FILE also starts segmenter_node, from
-raw_points to the servo's points (docs/robot.md, "From the camera's raw cloud").
+raw_points to the servo's points (docs/robot.md, "From the camera's raw cloud"). Two arms, each
+behind its own MoveIt Servo:
+
+    ros2 launch modal_servo servo.launch.py manipulators:='left right' twist_stamped:=true \
+        ee_pose:='/left/tool_pose /right/tool_pose' \
+        twist_cmd:='/left/servo_node/delta_twist_cmds /right/servo_node/delta_twist_cmds'
 """
 
 from launch import LaunchDescription
@@ -28,8 +33,12 @@ ARGUMENTS = {  # name: (default, description); an empty default: the params file
     "namespace": ("", "namespace of the nodes"),
     "log_level": ("info", "log level of the nodes (debug, info, warn, error, fatal)"),
     "points": ("points", "the segmented object cloud (sensor_msgs/PointCloud2)"),
-    "ee_pose": ("ee_pose", "the end-effector pose in the base frame (geometry_msgs/PoseStamped)"),
-    "twist_cmd": ("twist_cmd", "where the velocity commands go"),
+    "ee_pose": ("ee_pose", "the end-effector pose in the base frame (geometry_msgs/PoseStamped); "
+                           "with manipulators, one topic per arm"),
+    "twist_cmd": ("twist_cmd", "where the velocity commands go; with manipulators, one topic per "
+                               "arm"),
+    "manipulators": ("", "'left right': the arms holding the object, one grasp each; empty: the "
+                         "params file's (one arm)"),
     "twist_stamped": ("", "true: publish TwistStamped (MoveIt Servo) instead of Twist; empty: "
                           "the params file's"),
     "base_frame": ("", "frames.base_frame; empty: the params file's"),
@@ -51,13 +60,21 @@ CHOICES = {"log_level": ["debug", "info", "warn", "error", "fatal"]}
 
 def servo_actions(context):
     """Start the servo node, and with camera_to_base the hand-eye static transform."""
-    from modal_servo.ros.launch_arguments import SEGMENTER_SHARED, base_frame, launch_overrides
+    from modal_servo.ros.launch_arguments import (
+        SEGMENTER_SHARED,
+        arm_remappings,
+        base_frame,
+        launch_overrides,
+    )
 
     def arg(name):
         return LaunchConfiguration(name).perform(context)
 
     given = {name: arg(name) for name in ARGUMENTS if name != "params_file"}
     overrides = launch_overrides(given)
+    arms, arm_topics = arm_remappings(given)
+    if arms:
+        overrides["manipulators"] = arms
     common = {"namespace": arg("namespace") or None,
               "arguments": ["--ros-args", "--log-level", arg("log_level")]}
     actions = []
@@ -88,11 +105,7 @@ def servo_actions(context):
             name="modal_servo",
             output="screen",
             parameters=[arg("params_file"), overrides],
-            remappings=[
-                ("points", arg("points")),
-                ("ee_pose", arg("ee_pose")),
-                ("twist_cmd", arg("twist_cmd")),
-            ],
+            remappings=[("points", arg("points"))] + arm_topics,
             **common,
         )
     )

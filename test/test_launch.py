@@ -142,6 +142,32 @@ def test_servo_launch_starts_the_servo_node_with_known_parameters(launch_api):
     assert ("raw_points", "/camera/points") in seg[0]["remappings"]
 
 
+def test_servo_launch_drives_two_arms_each_on_its_own_topics(launch_api):
+    nodes = run("servo.launch.py", manipulators="left right", twist_stamped="true",
+                ee_pose="/left/tool_pose /right/tool_pose",
+                twist_cmd="/left/servo_node/delta_twist_cmds /right/servo_node/delta_twist_cmds")
+    servo = nodes[-1]
+    assert parameters(servo)["manipulators"] == ["left", "right"]
+    assert set(servo["remappings"]) == {
+        ("points", "points"),
+        ("left/ee_pose", "/left/tool_pose"), ("right/ee_pose", "/right/tool_pose"),
+        ("left/twist_cmd", "/left/servo_node/delta_twist_cmds"),
+        ("right/twist_cmd", "/right/servo_node/delta_twist_cmds"),
+    }
+    # named arms on their default topics: left/ee_pose, left/twist_cmd, ...
+    servo = run("servo.launch.py", manipulators="left,right")[-1]
+    assert servo["remappings"] == [("points", "points")]
+    # one arm, as before: the two topics remapped as given
+    servo = run("servo.launch.py", ee_pose="/tool", twist_cmd="/cmd")[-1]
+    assert "manipulators" not in parameters(servo)
+    assert set(servo["remappings"]) == {("points", "points"), ("ee_pose", "/tool"),
+                                        ("twist_cmd", "/cmd")}
+    with pytest.raises(ValueError, match="ee_pose: 1 topics for the 2 manipulators"):
+        run("servo.launch.py", manipulators="left right", ee_pose="/only_one")
+    with pytest.raises(ValueError, match="manipulators"):
+        run("servo.launch.py", manipulators="left left")
+
+
 def test_sim_demo_launch_starts_what_the_demo_starts(launch_api, tmp_path):
     from modal_servo.core.config import load_yaml
 

@@ -8,6 +8,8 @@ with `frames.source: tf` or `twist_stamped: true` is obeyed. Kept out of the lau
 
 from __future__ import annotations
 
+import re
+
 # launch argument -> (servo parameter, choices or None); an empty value: not given
 OVERRIDES = {
     "base_frame": ("frames.base_frame", None),
@@ -49,6 +51,36 @@ def launch_overrides(given: dict) -> dict:
         else:
             out[parameter] = text
     return out
+
+
+def arm_remappings(given: dict) -> tuple[list | None, list]:
+    """
+    Return (manipulators or None, servo_node's remappings of ee_pose and twist_cmd).
+
+    With manipulators:='left right', ee_pose and twist_cmd may each list one topic per arm, in
+    that order ('/left/tool_pose /right/tool_pose'); a single name, or the default, keeps each
+    arm's own <name>/ee_pose and <name>/twist_cmd. Raises ValueError naming the argument.
+    """
+    names = str(given.get("manipulators", "")).replace(",", " ").split()
+    topics = {key: str(given.get(key, key)).replace(",", " ").split() or [key]
+              for key in ("ee_pose", "twist_cmd")}
+    if not names:
+        return None, [(key, value[0]) for key, value in topics.items()]
+    from ..core.config import ARM_NAME
+
+    bad = [n for n in names if not re.fullmatch(ARM_NAME, n)]
+    if bad or len(set(names)) != len(names):
+        raise ValueError(f"launch argument manipulators:={given['manipulators']!r}: distinct "
+                         f"names of letters, digits and _ expected")
+    remappings = []
+    for key, value in topics.items():
+        if value == [key]:  # the default: each arm's own topics
+            continue
+        if len(value) != len(names):
+            raise ValueError(f"launch argument {key}: {len(value)} topics for the "
+                             f"{len(names)} manipulators {names}")
+        remappings += [(f"{name}/{key}", topic) for name, topic in zip(names, value)]
+    return names, remappings
 
 
 def base_frame(given: dict, params_file: str) -> str:

@@ -5,13 +5,14 @@
   Three enclaves:
     /modal_servo/servo     servo_node: reads the cloud, the pose, the goal and the deadman,
                            publishes the twist, its status and diagnostics, serves its triggers
+                           and the servo_to_shape action
     /modal_servo/sensors   the camera side: segmenter_node and whatever publishes points and
                            ee_pose (a camera driver, a robot state publisher)
     /modal_servo/operator  the one process allowed to call start, stop, capture_goal and reset,
-                           and to hold the deadman (enable)
+                           to send servo_to_shape goals, and to hold the deadman (enable)
 
   Nothing else on the domain may publish points, goal_points or enable, nor call the servo's
-  services. A driver that publishes points or ee_pose itself (a camera without the segmenter, a
+  services or its action. A driver that publishes points or ee_pose itself (a camera without the segmenter, a
   robot state publisher) needs a profile of its own here, under its node name. Names are as the
   nodes run without a namespace or remaps; edit them if yours differ. docs/robot.md (SROS2) has the
   commands that turn this file into keys; test/test_sros2_policy.py checks that every topic and
@@ -36,11 +37,15 @@
             <topic>twist_cmd</topic>
             <topic>servo_node/delta_twist_cmds</topic>
             <topic>~/status</topic>
+            <topic>~/servo_status</topic>
             <topic>~/graph_points</topic>
             <topic>diagnostics</topic>
             <topic>rosout</topic>
             <topic>parameter_events</topic>
           </topics>
+          <actions execute="ALLOW">
+            <action>~/servo_to_shape</action>
+          </actions>
           <services reply="ALLOW">
             <service>~/capture_goal</service>
             <service>~/start</service>
@@ -87,6 +92,7 @@
         <profile ns="/" node="modal_servo_operator">
           <topics subscribe="ALLOW">
             <topic>modal_servo/status</topic>
+            <topic>modal_servo/servo_status</topic>
             <topic>diagnostics</topic>
           </topics>
           <topics publish="ALLOW">
@@ -100,6 +106,9 @@
             <service>modal_servo/stop</service>
             <service>modal_servo/reset</service>
           </services>
+          <actions call="ALLOW">
+            <action>modal_servo/servo_to_shape</action>
+          </actions>
         </profile>
       </profiles>
     </enclave>

@@ -50,7 +50,7 @@ FIGURES = {  # mm, noise-free surface CD over the last second at DURATIONS (docs
     "sheet_occluding_card": 0.34,
     "sheet_pull_right": 0.29,
     "sheet_push_midrun": 0.59,
-    "sheet_released_end": 3.06,
+    "sheet_released_end": 3.11,
     "sheet_roll": 0.29,
     "sheet_translate_rotate": 0.25,
     "sheet_two_stage": 0.20,
@@ -267,7 +267,7 @@ def test_a_sheet_whose_vise_lets_go_ends_near_its_goal_without_running_away():
     """
     Paper 7.3.4: the clamped edge released 4 s in; the sheet hangs flat from the gripper.
 
-    The bent goal is out of reach, so the run ends at the figure of docs/results.md (3.06 mm, with
+    The bent goal is out of reach, so the run ends at the figure of docs/results.md (3.11 mm, with
     the gripper tilted; the paper's ribbon: 7.73 mm), far below the CD just after the release, and
     the grasp never gets 10 mm further from its goal than it started (the sweep's runaway).
     """

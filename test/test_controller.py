@@ -393,17 +393,18 @@ def test_a_turn_that_changes_nothing_seen_is_not_pushed_on():
     assert np.degrees(turned.magnitude()) < 15.0
     assert ctl.turn_gains[0, 0, 0] < 0.2  # learnt: turning about x changes nothing seen
     gain = ctl.turn_gains[0]
-    np.testing.assert_allclose(gain, gain.T, atol=1e-12)
-    assert (np.linalg.eigvalsh(gain) > -1e-12).all()
+    assert (np.linalg.eigvalsh(gain + gain.T) > -1e-12).all()  # never along the error
+    assert np.linalg.norm(gain, 2) <= 1.0 + 1e-12  # and never amplified
 
 
 def test_the_gripper_never_turns_along_its_turn_error():
     """
     A surface turn that falls as the gripper turns with it (a drift, not the grasp) is not chased.
 
-    The material at a grasp turns with the gripper, never against it: the learnt gain stays
-    symmetric with eigenvalues in [0, 1], so each command turns against the error or not at all.
-    A gain free to turn negative learnt -0.92 here and turned 3 degrees along the error.
+    The material at a grasp turns with the gripper, never against it: the learnt gain's
+    symmetric part keeps its eigenvalues in [0, 1], so each command turns against the error, across
+    it or not at all. A gain free to turn negative learnt -0.92 here and turned 3 degrees along
+    the error.
     """
     from scipy.spatial.transform import Rotation
 

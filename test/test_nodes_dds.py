@@ -430,6 +430,48 @@ def test_gate_holds_the_arm_still_under_a_card_over_dds(tmp_path):
     assert inside and max(np.linalg.norm(x - inside[0]) for x in inside) <= 0.003
 
 
+class FollowingArm:
+    """
+    An arm that moves with the last twist it was sent, and a cloud that never changes.
+
+    publish() sends servo_node its inputs: the fixed sheet cloud seen from 0.5 m above and the
+    arm's pose, integrated on wall time from the twists received.
+    """
+
+    def __init__(self, node, start=(0.06, 0.0, 0.0)):
+        from modal_servo.msgs.pointcloud import encode_xyz
+
+        self.node, self.x, self.v, self.t = node, np.array(start, float), np.zeros(3), None
+        self.start = self.x.copy()
+        self.cloud = encode_xyz(sheet_points() * [1, -1, -1] + [0, 0, 0.5], "camera")
+        self.sub = node.create_subscription(Twist, "twist_cmd", self._on_twist, 50)
+        self.cloud_pub = node.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
+        self.pose_pub = node.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
+
+    def _on_twist(self, m):  # the arm integrates the commanded velocity
+        now = time.monotonic()
+        if self.t is not None:
+            self.x = self.x + self.v * (now - self.t)
+        self.v, self.t = np.array([m.linear.x, m.linear.y, m.linear.z]), now
+
+    def publish(self):
+        self.cloud_pub.publish(self.cloud)
+        pose = PoseStamped()
+        pose.header.frame_id = "base_link"
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, self.x)
+        pose.pose.orientation.w = 1.0
+        self.pose_pub.publish(pose)
+
+    def travelled(self) -> float:
+        """Return how far (m) the arm is from where it started."""
+        return float(np.linalg.norm(self.x - self.start))
+
+    def destroy(self):
+        self.node.destroy_subscription(self.sub)
+        self.node.destroy_publisher(self.cloud_pub)
+        self.node.destroy_publisher(self.pose_pub)
+
+
 def test_travel_limit_holds_the_arm_still_and_says_why_over_dds(ros, tmp_path):
     """
     Stop an arm that follows the twists towards a goal the cloud never reaches.
@@ -440,8 +482,6 @@ def test_travel_limit_holds_the_arm_still_and_says_why_over_dds(ros, tmp_path):
     import json
 
     from std_msgs.msg import String
-
-    from modal_servo.msgs.pointcloud import encode_xyz
 
     node, executor = ros
     goal = tmp_path / "goal.npy"
@@ -456,49 +496,28 @@ def test_travel_limit_holds_the_arm_still_and_says_why_over_dds(ros, tmp_path):
         },
     )
     proc = start_node("modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params))
-    arm = {"x": np.array([0.06, 0.0, 0.0]), "v": np.zeros(3), "t": time.monotonic()}
+    arm = FollowingArm(node)
     statuses = []
-
-    def on_twist(m):  # the arm integrates the commanded velocity
-        now = time.monotonic()
-        arm["x"] = arm["x"] + arm["v"] * (now - arm["t"])
-        arm["v"], arm["t"] = np.array([m.linear.x, m.linear.y, m.linear.z]), now
-
-    subs = [
-        node.create_subscription(Twist, "twist_cmd", on_twist, 50),
-        node.create_subscription(
-            String, f"/{NODE_NAME}/status", lambda m: statuses.append(json.loads(m.data)), 50
-        ),
-    ]
-    cloud_pub = node.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
-    pose_pub = node.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
-    cam_pts = sheet_points() * [1, -1, -1] + [0, 0, 0.5]
-    start = arm["x"].copy()
+    sub = node.create_subscription(
+        String, f"/{NODE_NAME}/status", lambda m: statuses.append(json.loads(m.data)), 50
+    )
     try:
         end = time.monotonic() + 40
         while time.monotonic() < end and not any(
             "travel limit" in s.get("holding", "") for s in statuses[-3:]
         ):
-            cloud_pub.publish(encode_xyz(cam_pts, "camera"))
-            pose = PoseStamped()
-            pose.header.frame_id = "base_link"
-            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, arm["x"])
-            pose.pose.orientation.w = 1.0
-            pose_pub.publish(pose)
+            arm.publish()
             spin_until(executor, lambda: False, 1 / RATE)
             assert proc.poll() is None, proc.stdout.read()
         holding = statuses[-1]["holding"] if statuses else ""
         assert "travel limit" in holding and "safety.max_travel" in holding, holding
-        travelled = np.linalg.norm(arm["x"] - start)
         # stopped within a few periods at full speed past the limit: the node sees the pose a
         # period late, ticks once more, and this test's arm moves on wall time until the zero
         # twist is taken in (on a loaded machine a period more: 8.02 mm was measured once)
-        assert 0.004 <= travelled <= 0.004 + 0.02 / RATE * 4, travelled
+        assert 0.004 <= arm.travelled() <= 0.004 + 0.02 / RATE * 4, arm.travelled()
         spin_until(executor, lambda: False, 0.5)
-        assert np.linalg.norm(arm["v"]) == 0.0  # and stays still
+        assert np.linalg.norm(arm.v) == 0.0  # and stays still
     finally:
         stop(proc)
-        for sub in subs:
-            node.destroy_subscription(sub)
-        node.destroy_publisher(cloud_pub)
-        node.destroy_publisher(pose_pub)
+        node.destroy_subscription(sub)
+        arm.destroy()

@@ -16,8 +16,22 @@ from modal_servo.core.config import NODE_NAME, config_dir  # noqa: E402
 POLICY = config_dir() / "sros2_policy.xml"
 
 
+# what an action grant stands for: (kind, verb) -> the endpoints under <action>/_action/
+ACTION_ENDPOINTS = {
+    "execute": {("services", "reply"): ("send_goal", "cancel_goal", "get_result"),
+                ("topics", "publish"): ("feedback", "status")},
+    "call": {("services", "request"): ("send_goal", "cancel_goal", "get_result"),
+             ("topics", "subscribe"): ("feedback", "status")},
+}
+
+
 def grants(enclave: str, node: str) -> dict:
-    """{(kind, verb): {absolute names}} of one profile, kind topics/services, verb publish..."""
+    """
+    {(kind, verb): {absolute names}} of one profile, kind topics/services, verb publish...
+
+    An action's grant is read as the services and topics it stands for (ACTION_ENDPOINTS), and
+    also kept as ("actions", verb).
+    """
     root = ET.parse(POLICY).getroot()
     found = root.findall(f"./enclaves/enclave[@path='{enclave}']/profiles/profile[@node='{node}']")
     assert len(found) == 1, f"{POLICY}: no single profile for node {node} in enclave {enclave}"
@@ -32,6 +46,10 @@ def grants(enclave: str, node: str) -> dict:
                 for n in group
             }
             out.setdefault((group.tag, verb), set()).update(names)
+            if group.tag == "actions":
+                for key, parts in ACTION_ENDPOINTS[verb].items():
+                    out.setdefault(key, set()).update(
+                        f"{name}/_action/{part}" for name in names for part in parts)
     return out
 
 
@@ -72,9 +90,8 @@ def test_servo_node_opens_only_what_its_enclave_grants(ros_args):
         opened = endpoints(node)
     finally:
         node.destroy_node()
-    assert {f"/{NODE_NAME}/start", "/points", "/enable", "/twist_cmd"} <= set().union(
-        *opened.values()
-    )
+    assert {f"/{NODE_NAME}/start", "/points", "/enable", "/twist_cmd",
+            f"/{NODE_NAME}/servo_to_shape/_action/send_goal"} <= set().union(*opened.values())
     assert_granted(opened, grants("/modal_servo/servo", NODE_NAME))
 
 
@@ -91,9 +108,10 @@ def test_segmenter_node_opens_only_what_its_enclave_grants(ros_args):
 
 
 def test_only_the_operator_may_call_the_servo_or_hold_the_deadman():
-    from modal_servo.tools.interface_doc import SERVICES
+    from modal_servo.tools.interface_doc import ACTIONS, SERVICES
 
     triggers = {f"/{NODE_NAME}/{name[2:]}" for name, _ in SERVICES}
+    triggers |= {f"/{NODE_NAME}/{name[2:]}/_action/send_goal" for name, _, _ in ACTIONS}
     operator = grants("/modal_servo/operator", "modal_servo_operator")
     assert triggers <= operator[("services", "request")]
     assert "/enable" in operator[("topics", "publish")]

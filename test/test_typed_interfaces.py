@@ -11,13 +11,10 @@ import numpy as np
 import pytest
 
 from dds import spin_until, start_node, stop
-from test_nodes_dds import RATE, sheet_points, write_params
+from test_nodes_dds import RATE, FollowingArm, sheet_points, write_params
 
 rclpy = pytest.importorskip("rclpy")
-from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
-from rclpy.qos import qos_profile_sensor_data  # noqa: E402
-from sensor_msgs.msg import PointCloud2  # noqa: E402
 
 from modal_servo.core.config import NODE_NAME  # noqa: E402
 from modal_servo.core.metrics import chamfer_distance  # noqa: E402
@@ -70,36 +67,16 @@ def serve(node, executor, goal, tmp_path, seconds=40.0):
     params = write_params(tmp_path, **{"safety.max_travel": TRAVEL,
                                        "frames.camera_to_base": CAMERA_TO_BASE})
     proc = start_node("modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params))
-    arm = {"x": np.array([0.06, 0.0, 0.0]), "v": np.zeros(3), "t": time.monotonic()}
-
-    def on_twist(m):  # the arm integrates the commanded velocity
-        now = time.monotonic()
-        arm["x"] = arm["x"] + arm["v"] * (now - arm["t"])
-        arm["v"], arm["t"] = np.array([m.linear.x, m.linear.y, m.linear.z]), now
-
+    arm = FollowingArm(node)
     statuses, feedback = [], []
-    subs = [node.create_subscription(Twist, "twist_cmd", on_twist, 50),
-            node.create_subscription(ServoStatus, f"/{NODE_NAME}/servo_status",
-                                     statuses.append, 50)]
-    cloud_pub = node.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
-    pose_pub = node.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
+    sub = node.create_subscription(ServoStatus, f"/{NODE_NAME}/servo_status", statuses.append,
+                                   50)
     client = ActionClient(node, ServoToShape, f"/{NODE_NAME}/servo_to_shape")
-    cam_pts = sheet_points() * [1, -1, -1] + [0, 0, 0.5]
-    start = arm["x"].copy()
-
-    def publish_inputs():
-        cloud_pub.publish(encode_xyz(cam_pts, "camera"))
-        pose = PoseStamped()
-        pose.header.frame_id = "base_link"
-        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, arm["x"])
-        pose.pose.orientation.w = 1.0
-        pose_pub.publish(pose)
-
     try:
         end = time.monotonic() + 30
         while not client.server_is_ready() or len(statuses) < 3:  # node up, inputs seen
             assert time.monotonic() < end and proc.poll() is None, "servo_node did not come up"
-            publish_inputs()
+            arm.publish()
             spin_until(executor, lambda: False, 1 / RATE)
         sent = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(
             f.feedback))
@@ -110,19 +87,17 @@ def serve(node, executor, goal, tmp_path, seconds=40.0):
         end = time.monotonic() + seconds
         while not done.done():
             assert time.monotonic() < end, "no result"
-            publish_inputs()
+            arm.publish()
             spin_until(executor, done.done, 1 / RATE)
         for _ in range(5):  # the last statuses and twists
-            publish_inputs()
+            arm.publish()
             spin_until(executor, lambda: False, 1 / RATE)
-        return done.result().result, feedback, statuses, float(np.linalg.norm(arm["x"] - start))
+        return done.result().result, feedback, statuses, arm.travelled()
     finally:
         stop(proc)
         client.destroy()
-        for sub in subs:
-            node.destroy_subscription(sub)
-        node.destroy_publisher(cloud_pub)
-        node.destroy_publisher(pose_pub)
+        node.destroy_subscription(sub)
+        arm.destroy()
 
 
 def test_servo_to_shape_aborts_at_the_travel_limit_with_feedback_and_typed_status(ros, tmp_path):

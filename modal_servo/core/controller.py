@@ -577,7 +577,7 @@ class AdaptiveRobustController:
         Starts at I (the surface near a grasp turns with it) and learns by Broyden steps, each
         over TURN_STEP of the end effector's own turn (orientations (k, 3, 3), graph frame; turn
         (k, 3) the error now): G += TURN_LEARNING ((d turn - G d angle) d angle^T) / |d angle|^2,
-        then G is made symmetric with its eigenvalues kept in [0, 1]. The command is then G^T x
+        then G's symmetric part has its eigenvalues kept in [0, 1]. The command is then G^T x
         the error: a turn that moves nothing the camera sees is no longer pushed (a small grasp
         on a soft block turned 25 degrees that way, chasing the tilt that its own translation
         made), and no turn is ever pushed along the error.
@@ -604,13 +604,16 @@ class AdaptiveRobustController:
             gain = self.turn_gains[moved] + TURN_LEARNING * np.einsum(
                 "ki,kj->kij", miss, a / (size[moved, None] ** 2)
             )
-            # kept symmetric, eigenvalues in [0, 1]: the gripper turns against its turn error
-            # or not at all, never along it (a gain that also rotates can feed the turn back)
+            # the symmetric part's eigenvalues kept in [0, 1]: e . G^T e = e . sym e >= 0, so
+            # the gripper turns against its turn error or across it, never along it; the skew
+            # part (a turn error that swings as the gripper turns) is kept, scaled down where G
+            # would otherwise amplify (largest singular value over 1)
             sym = 0.5 * (gain + np.swapaxes(gain, 1, 2))
+            skew = 0.5 * (gain - np.swapaxes(gain, 1, 2))
             values, vectors = np.linalg.eigh(sym)
-            self.turn_gains[moved] = np.einsum(
-                "kij,kj,klj->kil", vectors, np.clip(values, 0.0, 1.0), vectors
-            )
+            sym = np.einsum("kij,kj,klj->kil", vectors, np.clip(values, 0.0, 1.0), vectors)
+            amplify = np.maximum(np.linalg.norm(sym + skew, ord=2, axis=(1, 2)), 1.0)
+            self.turn_gains[moved] = sym + skew / amplify[:, None, None]
             marked = np.where(moved[:, None, None], orientations, marked)
             marked_turn = np.where(moved[:, None], turn, marked_turn)
             self._turn_mark = (marked, marked_turn)

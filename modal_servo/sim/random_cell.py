@@ -92,7 +92,7 @@ def draw_cell(
 ) -> dict:
     """One random cell with `points` grasp points (1-3); turn_share: see draw_turns."""
     kinds = list(NOMINAL) if points == 1 else list(MULTI_GRASP)
-    drawn = kinds[rng.integers(len(kinds))]
+    drawn = kinds[rng.integers(len(kinds))]  # drawn even when given: the same stream after it
     kind = kind or drawn
     scale = float(np.exp(rng.uniform(np.log(0.5), np.log(2.0))))
     stiffness = float(np.exp(rng.uniform(np.log(0.3), np.log(3.0))))
@@ -155,7 +155,7 @@ def draw_roll_cell(rng: np.random.Generator, duration: float) -> dict:
     The camera, stream, latency, robot, size, stiffness and move are drawn as in `draw_cell`; the
     gripper holds 50-100 % of the free edge, two node rows deep, and the goal turns it 10-30
     degrees (either way) about an axis within 20 degrees of the sheet's long axis and moves it
-    1-4 cm in a random direction (never the push toward the vise).
+    1-4 cm in a random direction (not draw_push's; a move toward the vise can still come up).
     """
     draw = draw_cell(rng, 1, duration, turn_share=0.0, kind="sheet")
     own = np.random.default_rng([draw["seed"], 41])

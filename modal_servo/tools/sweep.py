@@ -20,8 +20,6 @@ TAIL_S = 5.0  # s, the tail over which a run is judged
 RUNAWAY_MM = 10.0  # a manipulation point ever this much further from its goal than at the start
 TURN_RUNAWAY_DEG = 10.0  # a gripper ever this much further from its goal's orientation
 POINT_SHARES = (0.5, 0.25, 0.25)  # share of runs with 1, 2, 3 grasp points
-
-
 CELLS = ("mixed", "roll")  # the sweep's cell classes: see plan_draws
 
 

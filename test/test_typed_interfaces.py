@@ -55,16 +55,17 @@ def test_servo_status_message_carries_each_arms_command_travel_and_turn():
     assert np.isnan(idle.noise_ratio) and [c.linear.x for c in idle.command] == [0.0]
 
 
-def serve(node, executor, goal, tmp_path, seconds=40.0):
+def serve(node, executor, goal, tmp_path, seconds=40.0, travel=TRAVEL, cancel_after=0):
     """
     Send one ServoToShape goal to a servo_node whose arm follows its twists, the cloud fixed.
 
     The cloud never changes, so a run toward another shape can only end by a rule: the travel
-    limit (TRAVEL) or the request's tolerance. Returns (result, feedback list, ServoStatus list,
-    the arm's travel in m).
+    limit (safety.max_travel = travel) or the request's tolerance, or by a cancel after
+    `cancel_after` feedback messages. Returns (result, feedback list, ServoStatus list, the arm's
+    travel in m, the goal's final status code).
     """
     assert TYPED, "modal_servo_interfaces is not built"
-    params = write_params(tmp_path, **{"safety.max_travel": TRAVEL,
+    params = write_params(tmp_path, **{"safety.max_travel": travel,
                                        "frames.camera_to_base": CAMERA_TO_BASE})
     proc = start_node("modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params))
     arm = FollowingArm(node)
@@ -85,14 +86,18 @@ def serve(node, executor, goal, tmp_path, seconds=40.0):
         assert handle.accepted
         done = handle.get_result_async()
         end = time.monotonic() + seconds
+        canceled = False
         while not done.done():
             assert time.monotonic() < end, "no result"
             arm.publish()
             spin_until(executor, done.done, 1 / RATE)
+            if cancel_after and len(feedback) >= cancel_after and not canceled:
+                handle.cancel_goal_async()
+                canceled = True
         for _ in range(5):  # the last statuses and twists
             arm.publish()
             spin_until(executor, lambda: False, 1 / RATE)
-        return done.result().result, feedback, statuses, arm.travelled()
+        return done.result().result, feedback, statuses, arm.travelled(), done.result().status
     finally:
         stop(proc)
         client.destroy()
@@ -106,7 +111,7 @@ def test_servo_to_shape_aborts_at_the_travel_limit_with_feedback_and_typed_statu
     goal.target = encode_xyz(sheet_points(shift=0.03), "base_link")
     seen = chamfer_distance(sheet_points(), sheet_points(shift=0.03))
     goal.tolerance = 0.5 * seen  # never reached: the cloud does not move
-    result, feedback, statuses, travelled = serve(node, executor, goal, tmp_path)
+    result, feedback, statuses, travelled, _ = serve(node, executor, goal, tmp_path)
     assert result.outcome == "aborted" and "travel limit" in result.detail, result
     assert result.final_error == pytest.approx(seen, rel=0.05)
     assert TRAVEL <= travelled <= TRAVEL + 0.02 / RATE * 4, travelled
@@ -125,7 +130,7 @@ def test_servo_to_shape_ends_converged_within_its_tolerance(ros, tmp_path):
     goal.target = encode_xyz(sheet_points(shift=0.03), "base_link")
     seen = chamfer_distance(sheet_points(), sheet_points(shift=0.03))
     goal.tolerance = 1.5 * seen  # already within it
-    result, feedback, statuses, travelled = serve(node, executor, goal, tmp_path)
+    result, feedback, statuses, travelled, _ = serve(node, executor, goal, tmp_path)
     assert result.outcome == "converged" and "within" in result.detail, result
     assert result.final_error <= goal.tolerance
     assert statuses[-1].mode == "idle" and travelled < TRAVEL  # stopped there
@@ -135,6 +140,21 @@ def test_servo_to_shape_rejects_a_goal_file_that_is_not_there(ros, tmp_path):
     node, executor = ros
     goal = ServoToShape.Goal()
     goal.goal_file = str(tmp_path / "missing.ply")
-    result, feedback, statuses, travelled = serve(node, executor, goal, tmp_path, seconds=10)
+    result, feedback, statuses, travelled, _ = serve(node, executor, goal, tmp_path, seconds=10)
     assert result.outcome == "rejected" and "missing.ply" in result.detail, result
     assert feedback == [] and travelled == 0.0
+
+
+def test_a_canceled_servo_to_shape_holds_the_arm_still(ros, tmp_path):
+    from action_msgs.msg import GoalStatus
+
+    node, executor = ros
+    goal = ServoToShape.Goal()
+    goal.target = encode_xyz(sheet_points(shift=0.03), "base_link")
+    result, feedback, statuses, travelled, code = serve(node, executor, goal, tmp_path,
+                                                        travel=0.05, cancel_after=3)
+    assert code == GoalStatus.STATUS_CANCELED
+    assert result.outcome == "aborted" and result.detail == "canceled", result
+    assert 0 < travelled < 0.05  # it moved, and stopped before any limit
+    last = statuses[-1]
+    assert last.mode == "idle" and all(c.linear.x == 0.0 for c in last.command)

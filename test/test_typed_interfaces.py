@@ -158,3 +158,14 @@ def test_a_canceled_servo_to_shape_holds_the_arm_still(ros, tmp_path):
     assert 0 < travelled < 0.05  # it moved, and stopped before any limit
     last = statuses[-1]
     assert last.mode == "idle" and all(c.linear.x == 0.0 for c in last.command)
+
+
+def test_a_servo_to_shape_past_its_timeout_aborts_and_holds_the_arm_still(ros, tmp_path):
+    node, executor = ros
+    goal = ServoToShape.Goal()
+    goal.target = encode_xyz(sheet_points(shift=0.03), "base_link")
+    goal.timeout = 0.5  # s; the travel limit, 5 cm, is further than the arm gets by then
+    result, feedback, statuses, travelled, _ = serve(node, executor, goal, tmp_path, travel=0.05)
+    assert result.outcome == "aborted" and result.detail.startswith("timeout"), result
+    assert 0.5 <= result.elapsed < 15.0 and 0 < travelled < 0.05
+    assert statuses[-1].mode == "idle" and all(c.linear.x == 0.0 for c in statuses[-1].command)

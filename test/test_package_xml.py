@@ -97,6 +97,7 @@ def test_test_dependencies_are_listed():
         "catkin_pkg": "python3-catkin-pkg-modules",
         "ament_flake8": "ament_flake8",
         "ament_pep257": "ament_pep257",
+        "action_msgs": "action_msgs",
     }
     local = {p.stem for p in (ROOT / "test").glob("*.py")}  # the tests' own helper modules
     assert used - local <= set(test_keys), used - local - set(test_keys)

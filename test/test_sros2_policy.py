@@ -5,6 +5,7 @@ The nodes run in-process; their endpoints are read from the ROS graph, so a topi
 added to a node without its grant fails here (under SROS2's Enforce it would be refused).
 """
 
+import time
 import xml.etree.ElementTree as ET
 
 import pytest
@@ -86,12 +87,17 @@ def test_servo_node_opens_only_what_its_enclave_grants(ros_args):
 
     ros_args("-p", "safety.require_enable:=true", "-p", "twist_stamped:=true")
     node = ServoNode()
+    expected = {f"/{NODE_NAME}/start", "/points", "/enable", "/twist_cmd",
+                f"/{NODE_NAME}/servo_to_shape/_action/send_goal"}
     try:
-        opened = endpoints(node)
+        end = time.monotonic() + 10.0  # the graph shows a node's endpoints a moment after
+        while not expected <= set().union(*(opened := endpoints(node)).values()):
+            if time.monotonic() > end:
+                break
+            time.sleep(0.1)
     finally:
         node.destroy_node()
-    assert {f"/{NODE_NAME}/start", "/points", "/enable", "/twist_cmd",
-            f"/{NODE_NAME}/servo_to_shape/_action/send_goal"} <= set().union(*opened.values())
+    assert expected <= set().union(*opened.values())
     assert_granted(opened, grants("/modal_servo/servo", NODE_NAME))
 
 

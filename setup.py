@@ -16,6 +16,7 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
         (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
+        (f"share/{PACKAGE}/config/tasks", glob("config/tasks/*.yaml")),
         (f"share/{PACKAGE}/bags", glob("bags/*.md")),
     ]
     + [
@@ -37,6 +38,7 @@ setup(
             f"bag_recorder = {PACKAGE}.ros.bag_recorder:main",
             f"bag_player = {PACKAGE}.ros.bag_player:main",
             f"segmenter_node = {PACKAGE}.ros.segmenter_node:main",
+            f"task_runner = {PACKAGE}.ros.task_runner:main",
             f"modal-servo = {PACKAGE}.cli:main",
         ],
     },

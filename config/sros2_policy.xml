@@ -8,8 +8,10 @@
                            and the servo_to_shape action
     /modal_servo/sensors   the camera side: segmenter_node and whatever publishes points and
                            ee_pose (a camera driver, a robot state publisher)
-    /modal_servo/operator  the one process allowed to call start, stop, capture_goal and reset,
-                           to send servo_to_shape goals, and to hold the deadman (enable)
+    /modal_servo/operator  the processes allowed to call start, stop, capture_goal and reset,
+                           to send servo_to_shape goals, and to hold the deadman (enable): the
+                           operator's, and task_runner (staged tasks: stop, capture_goal,
+                           parameters, servo_to_shape; it serves run_task and regrasped)
 
   Nothing else on the domain may publish points, goal_points or enable, nor call the servo's
   services or its action. A driver that publishes points or ee_pose itself (a camera without the segmenter, a
@@ -108,6 +110,40 @@
           </services>
           <actions call="ALLOW">
             <action>modal_servo/servo_to_shape</action>
+          </actions>
+        </profile>
+        <profile ns="/" node="task_runner">
+          <topics subscribe="ALLOW">
+            <topic>goal_points</topic>
+            <topic>parameter_events</topic>
+          </topics>
+          <topics publish="ALLOW">
+            <topic>rosout</topic>
+            <topic>parameter_events</topic>
+          </topics>
+          <services request="ALLOW">
+            <service>modal_servo/stop</service>
+            <service>modal_servo/capture_goal</service>
+            <service>modal_servo/set_parameters_atomically</service>
+            <!-- the simulated cell's regrasp and goal; a real cell's Trigger services go here -->
+            <service>sim_cell/make_goal</service>
+            <service>sim_cell/next_stage</service>
+          </services>
+          <services reply="ALLOW">
+            <service>~/regrasped</service>
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+          </services>
+          <actions call="ALLOW">
+            <action>modal_servo/servo_to_shape</action>
+          </actions>
+          <actions execute="ALLOW">
+            <action>~/run_task</action>
           </actions>
         </profile>
       </profiles>

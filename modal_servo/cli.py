@@ -209,7 +209,7 @@ def cmd_demo(args) -> int:
     return run_demo(scenario_name=args.scenario, duration=args.duration, bag=args.bag,
                     raw=args.raw, lockstep=args.lockstep,
                     json_path=args.json, png_path=args.png, full_duration=args.full_duration,
-                    timeout=args.timeout, domain_id=args.domain_id,
+                    timeout=args.timeout, domain_id=args.domain_id, task=args.task,
                     overrides=_servo_overrides(args))
 
 
@@ -280,6 +280,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument(
         "--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random 100-199)"
     )
+    sp.add_argument("--task", default=None,
+                    help="a staged scenario's task file, run by task_runner's RunTask action "
+                         "(default: config/tasks/<scenario>.yaml where it exists and "
+                         "modal_servo_interfaces is built; 'none': the demo's own sequencing)")
     servo_args(sp)
     sp.set_defaults(func=cmd_demo)
 

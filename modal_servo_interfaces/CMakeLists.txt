@@ -10,6 +10,7 @@ find_package(sensor_msgs REQUIRED)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ServoStatus.msg"
   "action/ServoToShape.action"
+  "action/RunTask.action"
   DEPENDENCIES std_msgs geometry_msgs sensor_msgs
 )
 

@@ -3,7 +3,7 @@
 <package format="3">
   <name>modal_servo_interfaces</name>
   <version>0.2.0</version>
-  <description>Typed interfaces of modal_servo: the ServoStatus message and the ServoToShape action.</description>
+  <description>Typed interfaces of modal_servo: the ServoStatus message and the ServoToShape and RunTask actions.</description>
   <maintainer email="modal-servo@example.com">modal_servo developers</maintainer>
   <license>Apache-2.0</license>
 

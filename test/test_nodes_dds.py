@@ -254,10 +254,12 @@ def test_demo_over_dds_matches_the_core_loop(tmp_path, raw):
 
 def test_a_two_stage_task_runs_over_dds_stage_by_stage(tmp_path):
     """
-    sheet_two_stage over DDS: the demo stops the servo, sim_cell changes the hold.
+    sheet_two_stage over DDS, run by task_runner (config/tasks/sheet_two_stage.yaml, RunTask).
 
-    sim_cell then makes the second goal and servo_node starts again. Each stage ends within
-    1 mm of its own goal (the core loop: 0.29 and 0.20 mm; measured here 0.37 and 0.28 mm).
+    Between the stages the runner stops the servo, sim_cell changes the hold and makes the second
+    goal (~/next_stage), and ServoToShape starts the servo again: a new graph and new grasps.
+    Each stage ends within 1 mm of its own goal (the core loop: 0.29 and 0.20 mm; measured here
+    0.37 and 0.28 mm).
     """
     import json
     import subprocess
@@ -272,8 +274,9 @@ def test_a_two_stage_task_runs_over_dds_stage_by_stage(tmp_path):
         env=dds_env(), capture_output=True, text=True, timeout=600,
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    assert "stage 2 of 2" in proc.stdout
+    assert "task_runner: stage 2 of 2 (arch): servo" in proc.stdout, proc.stdout[-3000:]
     demo = json.loads(out.read_text())
+    assert demo["stopped_by"] == "task succeeded: 2 stages converged", demo
     starts, finals = demo["stage_initial_true_cd_mm"], demo["stage_final_true_cd_mm"]
     assert len(finals) == 2 and starts[1] > 5.0, demo
     assert max(finals) < 1.0, demo

@@ -68,6 +68,20 @@ def endpoints(node) -> dict:
     }
 
 
+def endpoints_shown(node, expected: set) -> dict:
+    """Return endpoints(node) once the graph shows every name of `expected`; destroy the node."""
+    try:
+        end = time.monotonic() + 10.0  # the graph shows a node's endpoints a moment after
+        while not expected <= set().union(*(opened := endpoints(node)).values()):
+            if time.monotonic() > end:
+                break
+            time.sleep(0.1)
+    finally:
+        node.destroy_node()
+    assert expected <= set().union(*opened.values()), "the graph never showed them all"
+    return opened
+
+
 def assert_granted(opened: dict, granted: dict):
     """Fail naming every endpoint opened that the profile does not grant."""
     for key, names in opened.items():
@@ -89,15 +103,7 @@ def test_servo_node_opens_only_what_its_enclave_grants(ros_args):
     node = ServoNode()
     expected = {f"/{NODE_NAME}/start", "/points", "/enable", "/twist_cmd",
                 f"/{NODE_NAME}/servo_to_shape/_action/send_goal"}
-    try:
-        end = time.monotonic() + 10.0  # the graph shows a node's endpoints a moment after
-        while not expected <= set().union(*(opened := endpoints(node)).values()):
-            if time.monotonic() > end:
-                break
-            time.sleep(0.1)
-    finally:
-        node.destroy_node()
-    assert expected <= set().union(*opened.values())
+    opened = endpoints_shown(node, expected)
     assert_granted(opened, grants("/modal_servo/servo", NODE_NAME))
 
 
@@ -111,6 +117,18 @@ def test_segmenter_node_opens_only_what_its_enclave_grants(ros_args):
     finally:
         node.destroy_node()
     assert_granted(opened, grants("/modal_servo/sensors", "segmenter"))
+
+
+def test_task_runner_opens_only_what_its_profile_grants(ros_args):
+    from modal_servo.ros.task_runner import TaskRunner
+
+    ros_args()
+    node = TaskRunner()
+    expected = {"/task_runner/regrasped", "/goal_points",
+                "/task_runner/run_task/_action/send_goal",
+                f"/{NODE_NAME}/servo_to_shape/_action/feedback"}
+    opened = endpoints_shown(node, expected)
+    assert_granted(opened, grants("/modal_servo/operator", "task_runner"))
 
 
 def test_only_the_operator_may_call_the_servo_or_hold_the_deadman():

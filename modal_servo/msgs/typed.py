@@ -2,8 +2,9 @@
 The typed interfaces of modal_servo_interfaces, where that package is built.
 
 It is optional (`modal_servo_interfaces/build.sh` into a venv, or colcon on a ROS install):
-without it servo_node keeps the JSON `~/status` and the Trigger services only. `TYPED` says
-which; `ServoStatus` and `ServoToShape` are None without it.
+without it servo_node keeps the JSON `~/status` and the Trigger services only, and task_runner
+does not start. `TYPED` says which; `ServoStatus`, `ServoToShape` and `RunTask` are None without
+it.
 """
 
 from __future__ import annotations
@@ -16,10 +17,10 @@ from ..core.status import Status
 from .messages import twist_message
 
 try:
-    from modal_servo_interfaces.action import ServoToShape
+    from modal_servo_interfaces.action import RunTask, ServoToShape
     from modal_servo_interfaces.msg import ServoStatus
 except ImportError:  # not built: the String status and Trigger services only
-    ServoStatus = ServoToShape = None
+    ServoStatus = ServoToShape = RunTask = None
 TYPED = ServoStatus is not None
 
 

@@ -32,14 +32,16 @@ def call_trigger(node, name: str, procs, ready_timeout: float = 60.0):
     return future.result()
 
 
-def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool = True):
+def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool = True,
+          task: str | None = None):
     """
     Drive the demo from its own node.
 
     Make the goal, start the servo, watch status and metrics until the stage's duration has
     passed (or 1 s after convergence when stop_when_converged). A staged scenario then stops the
     servo, has sim_cell change the hold and make the next goal (~/next_stage), and starts the
-    servo again, which re-initialises its graph and grasps, for every later stage.
+    servo again, which re-initialises its graph and grasps, for every later stage. task: a task
+    file sent to task_runner's ~/run_task instead, which sequences the stages (run_task).
     """
     import rclpy
     from sensor_msgs.msg import PointCloud2
@@ -82,35 +84,40 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
 
     stopped = "wall-clock limit (--timeout)"
     try:
-        for index, (stage, _) in enumerate(plan):
-            res = call("/sim_cell/make_goal" if index == 0 else "/sim_cell/next_stage")
-            print(f"  sim_cell: {res.message}")
-            if not res.success:
-                raise RuntimeError(f"sim_cell: {res.message}")
-            spin_until(lambda: len(goals) > index and newest[0].goal, 30.0,
-                       "servo_node did not receive the goal within 30 s")
-            t_end = time.monotonic() + 30.0
-            while True:
-                res = call(f"/{NODE_NAME}/start")
-                if res.success:
+        if task is not None:
+            stopped = run_task(node, procs, task, metrics, stage_metrics, deadline, Progress)
+        else:
+            for index, (stage, _) in enumerate(plan):
+                res = call("/sim_cell/make_goal" if index == 0 else "/sim_cell/next_stage")
+                print(f"  sim_cell: {res.message}")
+                if not res.success:
+                    raise RuntimeError(f"sim_cell: {res.message}")
+                spin_until(lambda: len(goals) > index and newest[0].goal, 30.0,
+                           "servo_node did not receive the goal within 30 s")
+                t_end = time.monotonic() + 30.0
+                while True:
+                    res = call(f"/{NODE_NAME}/start")
+                    if res.success:
+                        break
+                    if time.monotonic() > t_end:
+                        raise RuntimeError(f"servo_node refused to start: {res.message}")
+                    time.sleep(0.2)
+                print("  servo_node: servoing" + (f" (stage {index + 1} of {len(plan)})"
+                                                  if len(plan) > 1 else ""))
+                metrics.clear()
+                stopped = watch(node, procs, stage, metrics, newest, deadline, Progress,
+                                stop_when_converged)
+                call(f"/{NODE_NAME}/stop")
+                if not metrics:
+                    raise RuntimeError("no metrics received from sim_cell")
+                stage_metrics.append(list(metrics))
+                if stopped.startswith("wall-clock"):
                     break
-                if time.monotonic() > t_end:
-                    raise RuntimeError(f"servo_node refused to start: {res.message}")
-                time.sleep(0.2)
-            print("  servo_node: servoing" + (f" (stage {index + 1} of {len(plan)})"
-                                              if len(plan) > 1 else ""))
-            metrics.clear()
-            stopped = watch(node, procs, stage, metrics, newest, deadline, Progress,
-                            stop_when_converged)
-            call(f"/{NODE_NAME}/stop")
-            if not metrics:
-                raise RuntimeError("no metrics received from sim_cell")
-            stage_metrics.append(list(metrics))
-            if stopped.startswith("wall-clock"):
-                break
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+    if not stage_metrics or not stage_metrics[0]:
+        raise RuntimeError("no metrics received from sim_cell")
     first, last = stage_metrics[0], stage_metrics[-1]
     tail = [x["cd_mm"] for x in last[-15:]]
     result = {  # the noise-free surface Chamfer distance first: the shape error that counts
@@ -131,6 +138,70 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
         "stopped_by": stopped,
     }
     return result, stage_history(stage_metrics)
+
+
+def run_task(node, procs, task: str, metrics: list, stage_metrics: list, deadline: float,
+             Progress) -> str:
+    """
+    Send `task` to task_runner's ~/run_task and follow it; return how it ended.
+
+    sim_cell's metrics of each stage's servoing (feedback step `servo`) go to stage_metrics, a
+    list a stage.
+    """
+    import rclpy
+    from rclpy.action import ActionClient
+
+    from ..msgs.typed import RunTask
+
+    client = ActionClient(node, RunTask, "/task_runner/run_task")
+    t_end = time.monotonic() + 60.0
+    while not client.server_is_ready():
+        rclpy.spin_once(node, timeout_sec=0.1)
+        procs.check()
+        if time.monotonic() > t_end:
+            raise RuntimeError("task_runner's ~/run_task did not appear within 60 s")
+    bar, at = [None], [(0, "")]  # the progress bar of the stage servoing; (stage, step) now
+    spans = []  # [first, end) of each stage's servoing in metrics
+
+    def on_feedback(message):
+        f = message.feedback
+        if (f.stage, f.step) != at[0]:
+            if at[0][1] == "servo":
+                spans[-1][1] = len(metrics)
+                bar[0].done()
+            at[0] = (f.stage, f.step)
+            print(f"  task_runner: stage {f.stage} of {f.stages} ({f.stage_name}): {f.step}"
+                  + (f" - {f.detail}" if f.step != "servo" else ""))
+            if f.step == "servo":
+                spans.append([len(metrics), None])
+                bar[0] = Progress("  servo", 30)
+        if f.step == "servo" and len(metrics) > spans[-1][0] and np.isfinite(f.error):
+            m = metrics[spans[-1][0]:]
+            bar[0](min(1.0, len(m) / 300), f"t={m[-1]['t'] - m[0]['t']:5.1f}s "
+                   f"seen CD={1e3 * f.error:5.2f}mm true CD={m[-1]['true_cd_mm']:5.2f}mm")
+
+    sent = client.send_goal_async(RunTask.Goal(task=task), feedback_callback=on_feedback)
+    while not sent.done():
+        rclpy.spin_once(node, timeout_sec=0.1)
+        procs.check()
+    if not sent.result().accepted:
+        raise RuntimeError("task_runner refused the task (a task is running)")
+    done = sent.result().get_result_async()
+    while not done.done():
+        rclpy.spin_once(node, timeout_sec=0.05)
+        procs.check()
+        if time.monotonic() > deadline:
+            sent.result().cancel_goal_async()
+            return "wall-clock limit (--timeout)"
+    if at[0][1] == "servo":
+        spans[-1][1] = len(metrics)
+        bar[0].done()
+    result = done.result().result
+    for name, outcome, error in zip(result.stage_names, result.stage_outcomes,
+                                    result.stage_errors):
+        print(f"  task_runner: {name}: {outcome}, seen CD {1e3 * error:.2f} mm")
+    stage_metrics[:] = [metrics[a:b] for a, b in spans if b > a]
+    return f"task {result.outcome}: {result.detail}"
 
 
 def stage_history(stage_metrics: list) -> RunHistory:

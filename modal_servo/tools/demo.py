@@ -73,14 +73,37 @@ def segmenter_params_file(scenario, directory: Path) -> Path:
     return path
 
 
+def demo_task(scenario, task: str | None) -> str | None:
+    """
+    Return the task file task_runner runs for a staged scenario, or None (the demo sequences).
+
+    task: given (--task), 'none', or None: config/tasks/<scenario>.yaml where the scenario is
+    staged, that file exists and modal_servo_interfaces is built.
+    """
+    from ..core.task import load_task, task_dir
+    from ..msgs.typed import TYPED
+
+    if task == "none":
+        return None
+    if task is None:
+        path = task_dir() / f"{scenario.name}.yaml"
+        if not (scenario.stages and TYPED and path.is_file()):
+            return None
+        task = str(path)
+    if not TYPED:
+        raise ValueError("--task needs modal_servo_interfaces (RunTask): build it with "
+                         "modal_servo_interfaces/build.sh, or give --task none")
+    return load_task(task).path  # a bad task file fails here, naming the stage and field
+
+
 def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_id=None,
-                raw: bool = False, lockstep: bool = False):
+                raw: bool = False, lockstep: bool = False, task: bool = False):
     """
     Start sim_cell, servo_node and bag_recorder (with raw: and the segmenter) on localhost DDS.
 
     lockstep: the simulation steps once the servo has answered each frame, and the servo ticks on
     each cloud (controller.tick_on_cloud), so that CPU load slows the run down instead of changing
-    it. Returns (Processes, the servo's params file).
+    it. task: task_runner too. Returns (Processes, the servo's params file).
     """
     work = Path(tempfile.mkdtemp(prefix="modal_servo_demo_"))
     env = use_localhost_dds(domain_id)
@@ -106,6 +129,8 @@ def start_stack(scenario, scenario_arg: str, overrides: dict, bag: Path, domain_
         "servo_node", "modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params),
         *sim_time,
     )
+    if task:
+        procs.start("task_runner", "modal_servo.ros.task_runner")
     procs.start("bag_recorder", "modal_servo.ros.bag_recorder", "-o", str(bag), *RECORDED,
                 *arm_topics(arms),
                 "--ros-args", *sim_time)
@@ -116,12 +141,14 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
              raw: bool = False, lockstep: bool = False,
              json_path: str | None = None, png_path: str | None = None,
              full_duration: bool = False, timeout: float | None = None,
-             domain_id: int | None = None, overrides: dict | None = None) -> int:
+             domain_id: int | None = None, task: str | None = None,
+             overrides: dict | None = None) -> int:
     """Run the closed-loop demo (sim_cell, servo_node, bag_recorder over localhost DDS)."""
     from .console import Progress, write_json as _write_json
     from ..sim.scenario import load_scenario
 
     scenario = load_scenario(scenario_name)
+    task = demo_task(scenario, task)
     if duration:
         scenario.duration = duration
     bag = Path(bag or f"demo_{scenario.name}_bag").resolve()
@@ -130,8 +157,10 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
 
         shutil.rmtree(bag)
     print(f"demo: {scenario.name} - {scenario.description}{' (lockstep)' if lockstep else ''}")
+    if task:
+        print(f"  task: {task}, run by task_runner (RunTask)")
     procs, params = start_stack(scenario, scenario_name, overrides or {}, bag, domain_id, raw,
-                                lockstep)
+                                lockstep, task=bool(task))
     try:
         from ..ros.demo_driver import drive
 
@@ -142,6 +171,7 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
             timeout or 8.0 * sum(stage.duration for stage, _ in scenario.stage_plan()) + 60.0,
             Progress,
             stop_when_converged=not full_duration,
+            task=task,
         )
     finally:
         procs.stop()

@@ -38,6 +38,21 @@ def test_replay_reproduces_servo_node_twists_on_sample_bags(bag):
     assert diff < 1e-9, diff
 
 
+def test_the_two_arm_sample_bag_replays_each_arm_on_its_own_pose():
+    """bags/liver_2point: arm0 and arm1 each read their ee_pose; a tick's twists are both."""
+    bag = SAMPLES / "liver_2point"
+    rep = replay_bag(bag)
+    assert rep.twists[0].shape == (12,) and all(len(i) == 3 for i in rep.inputs)
+    recorded = np.array([r for r in rep.recorded if r is not None]).reshape(-1, 2, 6)
+    assert (np.linalg.norm(recorded[:, :, :3], axis=2) > 1e-3).sum(axis=0).min() >= 10
+    # without servo_node's statuses: one tick per cloud on each arm's newest pose, the
+    # recorded twists paired per arm by time
+    by_cloud = replay_bag(bag, mode="cloud")
+    assert by_cloud.mode == "cloud" and len(by_cloud.t) >= 100
+    paired = [r for r in by_cloud.recorded if r is not None]
+    assert len(paired) >= 0.8 * len(by_cloud.t) and paired[0].shape == (12,)
+
+
 def _ros2_qos_yaml(durability: str, reliability: str) -> str:
     never = "\n    sec: 9223372036\n    nsec: 854775807"
     return (
@@ -109,7 +124,7 @@ def write_ros2_bag_record_style(source: Path, target: Path, topics=INPUT_TOPICS)
 
 
 def test_bag_written_like_ros2_bag_record_is_read_and_replayed(tmp_path):
-    source = SAMPLE_BAGS[0]
+    source = SAMPLES / "sheet_pull_right"
     bag = tmp_path / "rosbag2_2026_12_13-10_00_00"
     count = write_ros2_bag_record_style(source, bag)
     assert (
@@ -141,7 +156,7 @@ def _cli(*args):
 def test_replay_cli_on_a_corrupt_bag_names_the_file_without_traceback(tmp_path):
     bag = tmp_path / "broken"
     bag.mkdir()
-    source = next(SAMPLE_BAGS[0].glob("*.mcap"))
+    source = next((SAMPLES / "sheet_pull_right").glob("*.mcap"))
     data = bytearray(source.read_bytes())
     third = len(data) // 3
     data[third:] = b"\x00" * (len(data) - third)  # zeroed from a third on

@@ -6,11 +6,13 @@ goal placement, freshness and starts are decided as servo_node decides them. Two
 - the bag has servo_node's `~/status` with `inputs` (our nodes record it): one tick per status, on
   exactly the cloud and pose (by header stamp) servo_node stepped on, from the inputs it started
   from, so the computed twists reproduce servo_node's run;
-- otherwise (any other bag): one tick per cloud, at most controller.rate_hz, on the latest pose;
+- otherwise (any other bag): one tick per cloud, at most controller.rate_hz, on the latest poses;
   the first such cloud once goal and pose are there starts the servo and the next one steps it
   (servo_node's tick_on_cloud + autostart, when the graph is in the cache: a start that has to
   build the graph makes servo_node hold still for the clouds that arrive meanwhile).
 Each tick is paired with the recorded twist_cmd nearest in time (within half a period), if any.
+With `manipulators` (the bag's servo_params.yaml) every arm's `<name>/ee_pose` is read, and a
+tick's twists are all arms' in order, (6 k,).
 """
 
 from __future__ import annotations
@@ -22,10 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.config import LEGACY_NODE_NAME, NODE_NAME, ConfigError, ServoConfig, load_yaml
+from ..core.config import LEGACY_NODE_NAME, NODE_NAME, ServoConfig, load_yaml
 from ..core.servo import cloud_tick_due
 from ..core.session import ServoSession
-from ..msgs.messages import stamp_ns, twist_vector
+from ..msgs.messages import arm_topic, stamp_ns, twist_vector
 from ..msgs.pointcloud import decode_xyz
 from .io import TYPESTORE, BagError, read_messages
 
@@ -40,16 +42,14 @@ KEEP = 64  # recent clouds and poses kept for status-driven ticks
 @dataclass
 class Replay:
     t: list = field(default_factory=list)  # s since the first message
-    inputs: list = field(default_factory=list)  # [cloud, pose] header stamps (ns) stepped on
+    inputs: list = field(default_factory=list)  # [cloud, pose per arm] header stamps (ns)
     features: list = field(default_factory=list)  # (m,) per tick
     e_s: list = field(default_factory=list)
-    twists: list = field(default_factory=list)  # (6,) computed
-    recorded: list = field(default_factory=list)  # (6,) recorded twist at the same tick, or None
+    twists: list = field(default_factory=list)  # (6 k,) computed, every arm's in order
+    recorded: list = field(default_factory=list)  # (6 k,) recorded at the same tick, or None
     holding: list = field(default_factory=list)
     clouds: int = 0
-    start_inputs: list | None = (
-        None  # [cloud, pose] header stamps (ns) the servo (last) started from
-    )
+    start_inputs: list | None = None  # [cloud, pose per arm] stamps (ns) it (last) started from
     mode: str = ""  # 'status' or 'cloud'
     problem: str = ""  # damage found in the bag (what was read before it is still replayed)
 
@@ -90,11 +90,6 @@ def replay_bag(
     if values is None:
         values = load_yaml(bag / PARAMS_FILE) if (bag / PARAMS_FILE).exists() else {}
     config = ServoConfig.from_values(values)
-    if len(config.values["manipulators"]) > 1:
-        raise ConfigError(
-            f"replay drives one arm; this bag's servo had manipulators "
-            f"{config.values['manipulators']}"
-        )
     period_ns = 1e9 / config.rate_hz
     session = ServoSession(config)  # the node's decisions, starts inline
     out = Replay()
@@ -112,14 +107,15 @@ def replay_bag(
             else "cloud"
         )
     out.mode = mode
-    twists = [
-        (stamp, raw, msgtype)
-        for stamp, topic, msgtype, raw in messages
-        if topic.endswith("twist_cmd")
+    arms = session.arms
+    twists = [  # per arm: (stamp, raw, msgtype) of its twist_cmd
+        [(stamp, raw, msgtype) for stamp, topic, msgtype, raw in messages
+         if arm_of(topic, "twist_cmd", arms) == arm]
+        for arm in range(len(arms))
     ]
-    twist_times = np.array([t[0] for t in twists], dtype=np.int64)
     t0 = messages[0][0]
-    clouds, poses = _Recent(), _Recent()  # the session's Stamped inputs by header stamp
+    clouds = _Recent()  # the session's Stamped inputs by header stamp
+    poses = [_Recent() for _ in arms]
     started_from = None
     pending = deque()  # (stamp, status) not yet ticked
     outside = {}  # cloud stamp -> the given statuses that ticked on it
@@ -128,27 +124,29 @@ def replay_bag(
             outside.setdefault(status["inputs"][0], []).append(status)
     last_tick = None  # header stamp (ns) of the last cloud that ticked
 
-    def use(cloud_stamp, pose_stamp):
-        session.cloud, session.pose = clouds[cloud_stamp], poses[pose_stamp]
+    def use(inputs):
+        session.cloud = clouds[inputs[0]]
+        session.poses[:] = [recent[stamp] for recent, stamp in zip(poses, inputs[1:])]
 
-    def tick(stamp, cloud_stamp, pose_stamp, clock=None, sent=None):
-        """
-        Step on these inputs at `clock` (ns; default: when the newest of them was taken).
+    def have(inputs) -> bool:
+        return inputs[0] in clouds and all(s in r for r, s in zip(poses, inputs[1:]))
 
-        sent: the twist servo_node published on that tick (its status says), else the bag's
-        twist_cmd nearest in time.
+    def tick(stamp, inputs, clock=None, sent=None):
         """
-        use(cloud_stamp, pose_stamp)
-        clock = max(cloud_stamp, pose_stamp) if clock is None else clock
+        Step on these inputs ([cloud, pose per arm] stamps) at `clock` (ns).
+
+        clock: default, when the newest of them was taken. sent: the twists servo_node
+        published on that tick (its status says), else each arm's twist_cmd nearest in time.
+        """
+        use(inputs)
+        clock = max(inputs) if clock is None else clock
         twist, res, _ = session.tick(clock, clock * 1e-9)
-        twist = twist[0]  # one arm: replay reads the bag's ee_pose and twist_cmd
         out.t.append((stamp - t0) * 1e-9)
-        out.inputs.append([cloud_stamp, pose_stamp])
-        out.twists.append(twist)
+        out.inputs.append(list(inputs))
+        out.twists.append(np.ravel(twist))
         out.recorded.append(
-            np.asarray(sent, float)
-            if sent is not None
-            else _nearest_twist(twists, twist_times, stamp, period_ns / 2)
+            np.asarray(sent, float) if sent is not None
+            else _nearest_twists(twists, stamp, period_ns / 2)
         )
         out.holding.append(session.holding)
         st = res.state if res is not None else None
@@ -156,13 +154,13 @@ def replay_bag(
         out.features.append(st.s if st is not None else np.full(m, np.nan))
         out.e_s.append(float(np.linalg.norm(st.e_s)) if st is not None else float("nan"))
 
-    def start(cloud_stamp, pose_stamp) -> bool:
+    def start(inputs) -> bool:
         """Start as the node did, when the start's cloud came (inline, so it is done at once)."""
-        use(cloud_stamp, pose_stamp)
-        clock = max(cloud_stamp, pose_stamp)
+        use(inputs)
+        clock = max(inputs)
         if session.launch_start(clock, clock * 1e-9) or session.settle_start() != "":
             return False
-        out.start_inputs = [cloud_stamp, pose_stamp]
+        out.start_inputs = list(inputs)
         return True
 
     def tick_pending(stamp, started_from):
@@ -177,12 +175,12 @@ def replay_bag(
             needed = [status["inputs"]] + (
                 [status["start_inputs"]] if status["start_inputs"] != started_from else []
             )
-            if not all(c in clouds and p in poses for c, p in needed):
+            if not all(have(inputs) for inputs in needed):
                 if stamp - when < 1e9:
                     break  # wait for the inputs
-            elif status["start_inputs"] == started_from or start(*status["start_inputs"]):
+            elif status["start_inputs"] == started_from or start(status["start_inputs"]):
                 started_from = status["start_inputs"]  # servo_node (re)started from these inputs
-                tick(when, *status["inputs"], clock=status.get("clock_ns"),
+                tick(when, status["inputs"], clock=status.get("clock_ns"),
                      sent=status.get("twist"))
             pending.popleft()
         return started_from
@@ -208,21 +206,23 @@ def replay_bag(
             pending.extend((stamp, status) for status in outside.pop(key, []))
             if (
                 out.mode == "cloud"
-                and poses
+                and all(poses)
                 and session.servo.goal_points is not None
                 and cloud_tick_due(key, last_tick, config.rate_hz)
             ):
-                pose_key = next(reversed(poses))
+                inputs = [key] + [next(reversed(recent)) for recent in poses]  # the newest
                 if session.servo.started:
-                    tick(stamp, key, pose_key, clock=stamp)  # as tick_on_cloud, on arrival
+                    tick(stamp, inputs, clock=stamp)  # as tick_on_cloud, on arrival
                     last_tick = key
-                elif start(key, pose_key):
+                elif start(inputs):
                     last_tick = key
         elif topic.endswith("ee_pose"):
+            arm = arm_of(topic, "ee_pose", arms)
             p, q = msg.pose.position, msg.pose.orientation
-            if not session.on_pose([p.x, p.y, p.z], [q.x, q.y, q.z, q.w], msg.header.frame_id,
-                                   stamp_ns(msg.header), stamp * 1e-9):
-                poses.put(stamp_ns(msg.header), session.pose)
+            if arm is not None and not session.on_pose(
+                    [p.x, p.y, p.z], [q.x, q.y, q.z, q.w], msg.header.frame_id,
+                    stamp_ns(msg.header), stamp * 1e-9, arm):
+                poses[arm].put(stamp_ns(msg.header), session.poses[arm])
         elif out.mode == "status" and statuses is None:
             status = json.loads(msg.data)
             if "inputs" in status:
@@ -233,8 +233,28 @@ def replay_bag(
     return out
 
 
-def _nearest_twist(twists, times, stamp, window_ns):
-    """Return the recorded twist_cmd nearest to stamp (ns) within window_ns, or None."""
+def arm_of(topic: str, name: str, arms: list) -> int | None:
+    """
+    Return which arm a bag topic (`/left/ee_pose`, `/ee_pose`) is, None if no arm's.
+
+    name: ee_pose or twist_cmd. One unnamed arm takes any `.../name`.
+    """
+    if arms == [""]:
+        return 0 if topic.endswith(name) else None
+    wanted = "/" + topic.strip("/")
+    return next((i for i, a in enumerate(arms) if wanted.endswith("/" + arm_topic(a, name))),
+                None)
+
+
+def _nearest_twists(twists: list, stamp, window_ns):
+    """Return every arm's recorded twist_cmd nearest to stamp (ns), (6 k,), or None."""
+    found = [_nearest_twist(arm, stamp, window_ns) for arm in twists]
+    return None if any(t is None for t in found) else np.concatenate(found)
+
+
+def _nearest_twist(twists, stamp, window_ns):
+    """Return one arm's recorded twist_cmd nearest to stamp (ns) within window_ns, or None."""
+    times = np.array([t[0] for t in twists], dtype=np.int64)
     i = int(np.searchsorted(times, stamp))
     near = [n for n in (i - 1, i) if 0 <= n < len(times)]
     if not near:

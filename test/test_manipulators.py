@@ -64,3 +64,22 @@ def test_min_separation_takes_out_only_what_brings_two_points_closer():
     np.testing.assert_allclose(keep_apart(points, -towards, 0.03), -towards)  # separating
     np.testing.assert_allclose(keep_apart(points, towards, 0.01), towards)  # beyond the bound
     np.testing.assert_allclose(keep_apart(points, towards, 0.0), towards)  # off
+
+
+def test_each_arm_may_have_its_own_grasp_offset():
+    from modal_servo.core.servo import ShapeServo
+
+    turned = np.eye(4)[None].repeat(2, axis=0)
+    turned[1, :3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]  # the right flange turned 90 deg
+    turned[:, :3, 3] = [[0.0, 0.1, 0.0], [0.0, -0.1, 0.0]]
+    config = ServoConfig.from_values({"manipulators": ["left", "right"], "graph.fit": False,
+                                      "frames.grasp_offset": [0.0, 0.0, 0.1, 0.05, 0.0, 0.0]})
+    points = ShapeServo(config).manipulation_points(turned)
+    np.testing.assert_allclose(points, [[0.0, 0.1, 0.1], [0.0, -0.05, 0.0]], atol=1e-12)
+    shared = ServoConfig.from_values({"manipulators": ["left", "right"], "graph.fit": False,
+                                      "frames.grasp_offset": [0.0, 0.0, 0.1]})
+    np.testing.assert_allclose(ShapeServo(shared).manipulation_points(turned)[:, 2], 0.1)
+    for wrong in ([0.0, 0.1], [0.0] * 9):
+        with pytest.raises(ConfigError, match="frames.grasp_offset"):
+            ServoConfig.from_values({"manipulators": ["left", "right"],
+                                     "frames.grasp_offset": wrong})

@@ -234,7 +234,8 @@ PARAMETERS = [
     Param("frames.tf_timeout", 0.05, "frames.source = tf: seconds a lookup at a cloud's stamp "
           "waits for its transform (a tick retries before holding)", 0.0, 1.0, runtime=False),
     Param("frames.grasp_offset", [0.0, 0.0, 0.0], "manipulation point in the end-effector frame "
-          "(m)", -10.0, 10.0, runtime=False),
+          "(m): x, y, z for every arm, or one x, y, z per arm in manipulators order", -10.0, 10.0,
+          runtime=False),
     # safety
     Param("safety.max_travel", 0.10, "hold still once a manipulation point is this far (m) from "
           "where the servo started; 0: no limit", 0.0, 100.0),
@@ -303,7 +304,11 @@ def _check(p: Param, value):
     if isinstance(d, list):
         if not isinstance(value, (list, tuple)) or any(isinstance(v, bool) for v in value):
             raise ConfigError(f"parameter '{p.name}' must be a list of numbers, got {value!r}")
-        if p.name not in ("graph.mode_indices",) and len(value) != len(d):
+        if p.name == "frames.grasp_offset":  # a triple per arm (checked against them below)
+            if not value or len(value) % 3:
+                raise ConfigError(f"parameter '{p.name}' must have 3 values (or 3 per arm), got "
+                                  f"{len(value)}")
+        elif p.name not in ("graph.mode_indices",) and len(value) != len(d):
             raise ConfigError(f"parameter '{p.name}' must have {len(d)} values, got {len(value)}")
         out = []
         for v in value:
@@ -364,6 +369,12 @@ def validate(values: dict) -> dict:
         raise ConfigError(
             f"parameter 'manipulators' must be distinct names of letters, digits and _ (not "
             f"starting with a digit), or [''] for one unnamed arm; got {arms}"
+        )
+    offsets = len(merged["frames.grasp_offset"]) // 3
+    if offsets not in (1, len(arms)):
+        raise ConfigError(
+            f"parameter 'frames.grasp_offset' must have 3 values, or 3 per arm of manipulators "
+            f"({len(arms)} arms: {3 * len(arms)}); got {3 * offsets}"
         )
     if merged["controller.theta_min"] > 1.0 or merged["controller.theta_max"] < 1.0:
         raise ConfigError(

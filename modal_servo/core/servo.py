@@ -101,9 +101,10 @@ class ShapeServo:
             self.converged = self.stalled = False
 
     def manipulation_points(self, ee_poses: np.ndarray) -> np.ndarray:
-        """(k, 3) base frame: each end-effector pose applied to its grasp offset."""
-        offset = np.asarray(self.config.values["frames.grasp_offset"], float)
-        return np.einsum("kij,j->ki", ee_poses[:, :3, :3], offset) + ee_poses[:, :3, 3]
+        """(k, 3) base frame: each end-effector pose (k, 4, 4) applied to its grasp offset."""
+        offsets = np.asarray(self.config.values["frames.grasp_offset"], float).reshape(-1, 3)
+        offsets = np.broadcast_to(offsets, (len(ee_poses), 3))  # one for all, or one per arm
+        return np.einsum("kij,kj->ki", ee_poses[:, :3, :3], offsets) + ee_poses[:, :3, 3]
 
     def start(
         self,

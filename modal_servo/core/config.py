@@ -130,6 +130,9 @@ PARAMETERS = [
           "(the seen surface's offset from the goal's along the goal's normals, near the point; "
           "surface_residuals.py), the rest from the region means; 0: region means only",
           0.0, 1.0, runtime=False),
+    Param("controller.position_points", 1000, "calibrated law with controller.regions: the "
+          "region means and surface residuals read at most this many of a cloud's points (and "
+          "of the goal's), taken by a fixed index stride", 50, 1000000, runtime=False),
     Param("controller.residual_guard", True, "calibrated law with residuals: the region "
           "means may slow a manipulation point's surface-residual pull but not reverse it (the "
           "part of the region term against it is cut); false: the two terms simply add",

@@ -9,6 +9,10 @@ how AdaptiveRobustController turns the position errors into each manipulation po
 residual), so that every row still sums to 1 and the loop's gain along a surface's normal, which
 both kinds see whole, stays that of the region means alone. Each point turns against its own
 surface turn (controller.turn_share).
+
+All of them are means, so they read a cloud (and the goal) thinned to at most `budget` points by
+an index stride (controller.position_points): their cost stops growing with the cloud while
+their noise grows only as 1 / sqrt(budget).
 """
 
 from __future__ import annotations
@@ -29,7 +33,10 @@ class PositionFeatures:
         regions: int,
         share: float,
         turns: bool = False,
+        budget: int = 1000,
     ):
+        self.budget = int(budget)  # points read of a cloud or the goal, at most
+        goal_points = thinned(np.asarray(goal_points, float), self.budget)
         grasp = np.asarray(grasp_points, float).reshape(-1, 3)
         self.grasp = grasp  # (k, 3) the centres of the surface turns
         self.regions = RegionMeans(goal_points, regions)
@@ -51,6 +58,7 @@ class PositionFeatures:
 
     def values(self, points: np.ndarray) -> np.ndarray:
         """(3 (K + k + k'),) region means, residuals, then turns of a finite cloud (l, 3)."""
+        points = thinned(points, self.budget)
         parts = [self.regions.means(points).ravel()]
         if self.residuals is None:
             return parts[0]
@@ -60,3 +68,8 @@ class PositionFeatures:
         if self.turn_points:
             parts.append(self.residuals.turns(points, self.grasp, pairs).ravel())
         return np.concatenate(parts)
+
+
+def thinned(points: np.ndarray, budget: int) -> np.ndarray:
+    """(<= budget, 3): every n-th point of a cloud (l, 3), n the smallest stride that fits."""
+    return points if len(points) <= budget else points[:: -(-len(points) // budget)]

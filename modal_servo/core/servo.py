@@ -260,6 +260,7 @@ class ShapeServo:
             v["controller.regions"],
             v["controller.residual_share"],
             turns=v["controller.rotation"] and v["controller.turn_share"] > 0,
+            budget=v["controller.position_points"],
         )
 
     def features(self, points_base: np.ndarray) -> np.ndarray:

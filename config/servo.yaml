@@ -41,6 +41,7 @@ modal_servo:
       converge_noise: 1.5
       regions: 8
       residual_share: 0.5
+      residual_length: 1.0
       position_points: 1000
       residual_guard: true
       region_time_constant: 0.15

@@ -130,6 +130,10 @@ PARAMETERS = [
           "(the seen surface's offset from the goal's along the goal's normals, near the point; "
           "surface_residuals.py), the rest from the region means; 0: region means only",
           0.0, 1.0, runtime=False),
+    Param("controller.residual_length", 1.0, "calibrated law with residuals: each manipulation "
+          "point's surface residual weighs the goal's surface by exp(-distance / (this x the "
+          "goal's RMS radius)); smaller: the surface nearer the point", 0.05, 10.0,
+          runtime=False),
     Param("controller.position_points", 1000, "calibrated law with controller.regions: the "
           "region means and surface residuals read at most this many of a cloud's points (and "
           "of the goal's), taken by a fixed index stride", 50, 1000000, runtime=False),

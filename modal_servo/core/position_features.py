@@ -34,13 +34,15 @@ class PositionFeatures:
         share: float,
         turns: bool = False,
         budget: int = 1000,
+        residual_length: float = 1.0,
     ):
         self.budget = int(budget)  # points read of a cloud or the goal, at most
         goal_points = thinned(np.asarray(goal_points, float), self.budget)
         grasp = np.asarray(grasp_points, float).reshape(-1, 3)
         self.grasp = grasp  # (k, 3) the centres of the surface turns
         self.regions = RegionMeans(goal_points, regions)
-        self.residuals = SurfaceResiduals(goal_points, grasp) if share > 0 or turns else None
+        self.residuals = (SurfaceResiduals(goal_points, grasp, residual_length)
+                          if share > 0 or turns else None)
         self.share = share
         self.turn_points = len(grasp) if turns else 0  # how many surface turns follow
         region_weights = self.regions.weights(grasp)

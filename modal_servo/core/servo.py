@@ -261,6 +261,7 @@ class ShapeServo:
             v["controller.residual_share"],
             turns=v["controller.rotation"] and v["controller.turn_share"] > 0,
             budget=v["controller.position_points"],
+            residual_length=v["controller.residual_length"],
         )
 
     def features(self, points_base: np.ndarray) -> np.ndarray:

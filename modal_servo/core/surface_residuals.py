@@ -13,7 +13,8 @@ These features measure that offset near each manipulation point, with no corresp
 - the residual of a pair is its offset along g's normal, ((p - g) . n_g) n_g, so a slide along
   the surface counts for nothing, as it does in the surface Chamfer distance;
 - manipulation point i's feature is the mean residual of both pairings, weighted by
-  exp(-|g - grasp_i| / RMS radius) (nearest goal point 1).
+  exp(-|g - grasp_i| / (length x RMS radius)) (nearest goal point 1; length is
+  controller.residual_length).
 
 At the goal every feature is zero; where the surface near a manipulation point has moved along
 its normal, that point's feature is the motion (test_surface_residuals.py).
@@ -34,7 +35,8 @@ TURN_OBSERVABLE = 0.02  # point-to-plane directions under this share of the larg
 class SurfaceResiduals:
     """k manipulation points' residuals of a cloud (l, 3) -> (k, 3), graph frame, m."""
 
-    def __init__(self, goal_points: np.ndarray, grasp_points: np.ndarray):
+    def __init__(self, goal_points: np.ndarray, grasp_points: np.ndarray, length: float = 1.0):
+        """length: share of the goal's RMS radius over which the residuals' weights fall off."""
         self.goal = np.asarray(goal_points, float)
         self.tree = cKDTree(self.goal)
         grasp = np.asarray(grasp_points, float).reshape(-1, 3)
@@ -47,7 +49,7 @@ class SurfaceResiduals:
         self.normals = axes[:, :, 0]  # (G, 3) the smallest principal axis, sign arbitrary
         d = np.linalg.norm(self.goal[:, None, :] - grasp[None], axis=2)
         near = d - d.min(axis=0)
-        self.weights = np.exp(-near / max(self.length, 1e-9))  # (G, k)
+        self.weights = np.exp(-near / max(length * self.length, 1e-9))  # (G, k)
         # the turns weigh the surface closer to the grasp: what turns with the gripper
         self.turn_weights = np.exp(-near / max(TURN_LENGTH * self.length, 1e-9))  # (G, k)
 

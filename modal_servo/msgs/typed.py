@@ -24,6 +24,11 @@ except ImportError:  # not built: the String status and Trigger services only
 TYPED = ServoStatus is not None
 
 
+def float_or_nan(value) -> float:
+    """Return a message's float64 of an optional number: NaN for None (not known yet)."""
+    return math.nan if value is None else float(value)
+
+
 def servo_status_message(status: Status, arms: list, frame_id: str, stamp=None):
     """Return the ServoStatus of one tick's Status; arms: the manipulators' names, in order."""
     law = status.law
@@ -36,8 +41,7 @@ def servo_status_message(status: Status, arms: list, frame_id: str, stamp=None):
     msg.hold, msg.hold_detail = status.hold.name, status.holding
     msg.has_goal, msg.tick = bool(status.goal), int(status.tick)
     msg.feature_error = float(law.get("e_s_norm", math.nan))
-    noise = law.get("noise_ratio")
-    msg.noise_ratio = math.nan if noise is None else float(noise)
+    msg.noise_ratio = float_or_nan(law.get("noise_ratio"))
     msg.manipulators = [str(a) for a in arms]
     twists = np.reshape(status.twist if status.twist else np.zeros(6 * len(arms)), (-1, 6))
     msg.command = [twist_message(v) for v in twists]

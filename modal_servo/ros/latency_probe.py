@@ -3,7 +3,10 @@ End-to-end latency over DDS for `modal-servo bench --dds`: cloud published -> tw
 
 servo_node runs as its own process with controller.tick_on_cloud (so a cloud is answered at once,
 not at the next timer tick); this probe publishes poses at 100 Hz and clouds at 15 Hz and times,
-on one monotonic clock, each cloud's publish to the first twist_cmd received after it. Both
+on one monotonic clock, each cloud's publish to the first twist_cmd received after it. With
+`raw`, the clouds are a depth camera's: raw 640x480 scenes (table, clutter, the sheet) at 30 Hz
+on `raw_points`, through segmenter_node (its own process) to servo_node at 30 Hz; the
+segmenter's own time per frame comes from its `~/status`. Both
 sides publish synchronously (RMW_FASTRTPS_PUBLICATION_MODE, as servo_node sets it by default) so
 that Fast DDS's writer thread is not part of what is timed, unless the caller chose a mode.
 """
@@ -20,30 +23,49 @@ from pathlib import Path
 
 import numpy as np
 
-from ..sim.synthetic import CAMERA_TO_BASE, latency_stats, synthetic_sheet
+from ..sim.synthetic import CAMERA_TO_BASE, latency_stats, raw_scene, synthetic_sheet
 from ..core.config import dump_yaml
+from ..core.segment import SegmentParams, segment
 from ..core.frames import pose_from_xyzquat, transform_points
 from ..msgs.pointcloud import encode_xyz
 from .probe_process import run_probe
 
+# the segmenter of the raw runs: as `modal-servo bench` times it (bench_segmenter)
+RAW_SEGMENT = SegmentParams(crop_min=(-0.35, -0.35, -0.1), crop_max=(0.35, 0.35, 0.3),
+                            voxel_size=0.005, cluster_tolerance=0.012)
 
-def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 15.0) -> dict:
-    """
-    -> {'p50', 'p99', 'max'} ms, 'samples', 'unanswered'.
 
-    Starts a fresh servo_node; DDS stays on this host (the caller's ROS_DOMAIN_ID, else a random
-    one).
+def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 15.0,
+                    raw: bool = False) -> dict:
     """
+    -> {'p50', 'p99', 'max'} ms, 'samples', 'unanswered' (clouds no twist answered).
+
+    Starts a fresh servo_node (with raw, and segmenter_node; 640x480 at 30 Hz, points and rate_hz
+    are then those); DDS stays on this host (the caller's ROS_DOMAIN_ID, else a random one).
+    """
+    if raw:
+        points, rate_hz = 307200, 30.0
     os.environ.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")  # read at rclpy.init
     import rclpy
     from geometry_msgs.msg import PoseStamped, Twist
     from rclpy.qos import qos_profile_sensor_data
+    from std_msgs.msg import String
 
     from .processes import Processes, use_localhost_dds
 
     rng = np.random.default_rng(1)
     work = Path(tempfile.mkdtemp(prefix="modal_servo_latency_"))
-    np.save(work / "goal.npy", synthetic_sheet(points, rng, deform=0.01))
+    base_to_camera = np.linalg.inv(pose_from_xyzquat(CAMERA_TO_BASE))
+    if raw:  # the sheet the segmenter finds, lifted 1 cm, is the goal
+        scenes = [raw_scene(points, rng) for _ in range(4)]
+        goal = scenes[0][segment(scenes[0], RAW_SEGMENT).indices] + [0.0, 0.0, 0.01]
+        clouds = [organized(encode_xyz(transform_points(base_to_camera, p), "camera"), 480, 640)
+                  for p in scenes]
+    else:
+        goal = synthetic_sheet(points, rng, deform=0.01)
+        clouds = [encode_xyz(transform_points(base_to_camera, synthetic_sheet(points, rng)),
+                             "camera") for _ in range(8)]
+    np.save(work / "goal.npy", goal)
     params = work / "servo.yaml"
     params.write_text(
         dump_yaml(
@@ -62,13 +84,22 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
     procs.start(
         "servo_node", "modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params)
     )
+    segmenter_ms = []
+    if raw:
+        seg_params = work / "segmenter.yaml"
+        seg_params.write_text(dump_yaml({
+            "frames.camera_to_base": CAMERA_TO_BASE, "crop.min": list(RAW_SEGMENT.crop_min),
+            "crop.max": list(RAW_SEGMENT.crop_max), "voxel.size": RAW_SEGMENT.voxel_size,
+            "cluster.tolerance": RAW_SEGMENT.cluster_tolerance}, node_name="segmenter"))
+        procs.start("segmenter", "modal_servo.ros.segmenter_node", "--ros-args",
+                    "--params-file", str(seg_params))
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("modal_servo_latency_probe", context=context)
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
     cloud_pub = node.create_publisher(
-        type(encode_xyz(np.zeros((1, 3)))), "points", qos_profile_sensor_data
+        type(clouds[0]), "raw_points" if raw else "points", qos_profile_sensor_data
     )
     pose_pub = node.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
     sent, latencies = [], []  # publish times (monotonic s); latencies (s)
@@ -81,17 +112,16 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
             latencies.append(now - sent[-1])
 
     node.create_subscription(Twist, "twist_cmd", on_twist, 10)
-    base_to_camera = np.linalg.inv(pose_from_xyzquat(CAMERA_TO_BASE))
-    clouds = [
-        encode_xyz(transform_points(base_to_camera, synthetic_sheet(points, rng)), "camera")
-        for _ in range(8)
-    ]
+    if raw:
+        node.create_subscription(String, "/segmenter/status", lambda m: segmenter_ms.append(
+            json.loads(m.data)["ms"]), 50)
     pose = PoseStamped()
     pose.header.frame_id = "base_link"
     pose.pose.position.x, pose.pose.orientation.w = 0.06, 1.0
     try:
         deadline = time.monotonic() + 60
-        while cloud_pub.get_subscription_count() == 0 or node.count_subscribers("ee_pose") == 0:
+        while cloud_pub.get_subscription_count() == 0 or node.count_subscribers("ee_pose") == 0 \
+                or (raw and node.count_publishers("points") == 0):
             executor.spin_once(timeout_sec=0.1)
             procs.check()
             if time.monotonic() > deadline:
@@ -130,15 +160,25 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
         if latencies
         else {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}
     )
-    result.update(samples=len(latencies), unanswered=timed - len(latencies), points=points)
+    result.update(samples=len(latencies), unanswered=timed - len(latencies), points=points,
+                  rate_hz=rate_hz, raw=raw)
+    if raw:  # the frames after the warm-up (~3 s of the rate)
+        result["segmenter"] = latency_stats(np.array(segmenter_ms[int(3 * rate_hz):]) * 1e-3)
     return result
 
 
-def measure_in_subprocess(points: int, seconds: float, fastdds_profile: str | None = None) -> dict:
+def organized(msg, height: int, width: int):
+    """Give an xyz PointCloud2 of height * width points a depth image's layout (rows)."""
+    msg.height, msg.width, msg.row_step = height, width, width * msg.point_step
+    return msg
+
+
+def measure_in_subprocess(points: int, seconds: float, fastdds_profile: str | None = None,
+                          raw: bool = False) -> dict:
     """Run measure_latency in a fresh process, with an optional Fast DDS profile."""
     return run_probe(
         "modal_servo.ros.latency_probe",
-        ["--points", points, "--seconds", seconds],
+        ["--points", points, "--seconds", seconds] + (["--raw"] if raw else []),
         fastdds_profile,
     )
 
@@ -147,8 +187,10 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="latency_probe", description=__doc__.split("\n")[0])
     parser.add_argument("--points", type=int, default=300)
     parser.add_argument("--seconds", type=float, default=30.0)
+    parser.add_argument("--raw", action="store_true",
+                        help="640x480 raw scenes at 30 Hz through segmenter_node")
     opts = parser.parse_args(argv)
-    print(json.dumps(measure_latency(opts.points, opts.seconds)))
+    print(json.dumps(measure_latency(opts.points, opts.seconds, raw=opts.raw)))
     return 0
 
 

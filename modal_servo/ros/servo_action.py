@@ -10,16 +10,12 @@ be used). One run at a time; `~/start` and `~/stop` still work beside it.
 
 from __future__ import annotations
 
-import math
-
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.task import Future
 
 from ..core.status import Hold, Mode
-from ..msgs.pointcloud import decode_xyz
-from ..msgs.messages import stamp_ns
-from ..msgs.typed import ServoToShape
+from ..msgs.typed import ServoToShape, float_or_nan
 
 # holds that end a run: the servo will not move again by itself
 ABORTING = {Hold.TRAVEL, Hold.TURN, Hold.WORKSPACE, Hold.FAULT, Hold.DRIVER}
@@ -54,9 +50,7 @@ class ServoToShapeServer:
         session = self.node.session
         cloud = request.target
         if cloud.width * cloud.height > 0:
-            points, problem = decode_xyz(cloud)
-            return problem or session.on_goal(points, cloud.header.frame_id,
-                                              stamp_ns(cloud.header))
+            return self.node.set_goal(cloud)
         if request.goal_file:
             return session.goal_from_file(request.goal_file)
         if session.servo.goal_points is None:
@@ -79,8 +73,9 @@ class ServoToShapeServer:
         def end(outcome: str, detail: str, succeeded: bool = False):
             result.outcome, result.detail = outcome, detail
             result.final_error = session.seen_error()
-            result.final_noise_ratio = math.nan if session.servo.controller is None else float(
-                session.servo.controller.noise_ratio)
+            controller = session.servo.controller
+            result.final_noise_ratio = float_or_nan(
+                None if controller is None else controller.noise_ratio)
             result.elapsed = node._clock_s() - t0
             if succeeded:
                 handle.succeed()
@@ -103,8 +98,7 @@ class ServoToShapeServer:
             error = session.seen_error()
             feedback = ServoToShape.Feedback()
             feedback.error = error
-            noise = status.law.get("noise_ratio")
-            feedback.noise_ratio = math.nan if noise is None else float(noise)
+            feedback.noise_ratio = float_or_nan(status.law.get("noise_ratio"))
             feedback.phase, feedback.hold = status.law.get("law_phase", ""), status.hold.name
             handle.publish_feedback(feedback)
             if handle.is_cancel_requested:

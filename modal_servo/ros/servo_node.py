@@ -151,11 +151,15 @@ class ServoNode(Node):
         if key == self._last_goal:  # the same goal through the other subscription
             return
         self._last_goal = key
-        points, problem = decode_xyz(msg)
-        problem = problem or self.session.on_goal(points, msg.header.frame_id, stamp)
+        problem = self.set_goal(msg)
         if problem:
             return self.get_logger().error(f"goal rejected: {problem}")
-        self.get_logger().info(f"goal received: {len(points)} points")
+        self.get_logger().info(f"goal received: {msg.width * msg.height} points")
+
+    def set_goal(self, msg: PointCloud2) -> str:
+        """Make a goal cloud (its own frame) the goal; return why it cannot be ('' if it can)."""
+        points, problem = decode_xyz(msg)
+        return problem or self.session.on_goal(points, msg.header.frame_id, stamp_ns(msg.header))
 
     def _srv_capture_goal(self, request, response):
         response.success, response.message = self.session.capture_goal(*self._times())

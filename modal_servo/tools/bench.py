@@ -4,7 +4,8 @@
 Per-stage latency of servo_node's step (p50 / p99 / max, ms) by cloud size and graph size (decode,
 thin by the stride, transform camera -> graph, parametric coordinates and supports, features,
 controller, Twist), with the dense Kronecker-product reference, the Cartesian baseline and a plain
-memory copy side by side; `--dds` adds end-to-end latency over DDS and `--record` bag_recorder's
+memory copy side by side; `--dds` adds end-to-end latency over DDS (also 640x480 raw scenes at
+30 Hz through segmenter_node) and `--record` bag_recorder's
 drop counts. Speed lives here, never in tests.
 """
 
@@ -240,7 +241,7 @@ def run_bench(*, quick: bool = False, json_path: str | None = None, dds: bool = 
             measure_in_subprocess(n, seconds, profile)
             for n in (300, 3000)
             for profile in (None, large)
-        ]
+        ] + [measure_in_subprocess(307200, seconds, profile, raw=True) for profile in (None, large)]
     results["rss_mb_end"] = rss_kb() / 1e3
     print_table(results)
     _write_json(json_path, results)
@@ -295,11 +296,15 @@ def print_table(results: dict):
             f"{entry['cached_load_ms']:.1f} ms"
         )
     for d in results.get("dds", []):
+        what = (f"640x480 raw at {d['rate_hz']:.0f} Hz through segmenter_node" if d.get("raw")
+                else f"{d['points']} points")
         print(
-            f"DDS cloud -> twist, {d['points']} points: p50 {d['p50']:.2f} ms, p99 {d['p99']:.2f} "
+            f"DDS cloud -> twist, {what}: p50 {d['p50']:.2f} ms, p99 {d['p99']:.2f} "
             f"ms, max {d['max']:.2f} ms "
             f"({d['samples']} clouds, {d['unanswered']} unanswered; "
             f"{Path(d['fastdds_profile']).name})"
+            + (f"; segmenter p50 {d['segmenter']['p50']:.2f} ms, p99 {d['segmenter']['p99']:.2f} "
+               "ms" if d.get("raw") else "")
         )
     for r in results.get("record", []):
         print(

@@ -134,9 +134,10 @@ PARAMETERS = [
           "point's surface residual weighs the goal's surface by exp(-distance / (this x the "
           "goal's RMS radius)); smaller: the surface nearer the point", 0.05, 10.0,
           runtime=False),
-    Param("controller.position_points", 1000, "calibrated law with controller.regions: the "
+    Param("controller.position_points", 0, "calibrated law with controller.regions: the "
           "region means and surface residuals read at most this many of a cloud's points (and "
-          "of the goal's), taken by a fixed index stride", 50, 1000000, runtime=False),
+          "of the goal's), taken by a fixed index stride; 0: every point (faster when set, "
+          "but the loop stops a little short on dense clouds)", 0, 1000000, runtime=False),
     Param("controller.residual_guard", True, "calibrated law with residuals: the region "
           "means may slow a manipulation point's surface-residual pull but not reverse it (the "
           "part of the region term against it is cut); false: the two terms simply add",

@@ -10,9 +10,9 @@ residual), so that every row still sums to 1 and the loop's gain along a surface
 both kinds see whole, stays that of the region means alone. Each point turns against its own
 surface turn (controller.turn_share).
 
-All of them are means, so they read a cloud (and the goal) thinned to at most `budget` points by
-an index stride (controller.position_points): their cost stops growing with the cloud while
-their noise grows only as 1 / sqrt(budget).
+All of them are means, so with a `budget` (controller.position_points > 0) they read a cloud
+(and the goal) thinned to at most that many points by an index stride: their cost stops growing
+with the cloud, and their noise grows as 1 / sqrt(budget).
 """
 
 from __future__ import annotations
@@ -33,10 +33,10 @@ class PositionFeatures:
         regions: int,
         share: float,
         turns: bool = False,
-        budget: int = 1000,
+        budget: int = 0,
         residual_length: float = 1.0,
     ):
-        self.budget = int(budget)  # points read of a cloud or the goal, at most
+        self.budget = int(budget)  # points read of a cloud or the goal, at most (0: all)
         goal_points = thinned(np.asarray(goal_points, float), self.budget)
         grasp = np.asarray(grasp_points, float).reshape(-1, 3)
         self.grasp = grasp  # (k, 3) the centres of the surface turns
@@ -74,4 +74,6 @@ class PositionFeatures:
 
 def thinned(points: np.ndarray, budget: int) -> np.ndarray:
     """(<= budget, 3): every n-th point of a cloud (l, 3), n the smallest stride that fits."""
-    return points if len(points) <= budget else points[:: -(-len(points) // budget)]
+    if budget <= 0 or len(points) <= budget:
+        return points
+    return points[:: -(-len(points) // budget)]

@@ -241,7 +241,7 @@ def run_bench(*, quick: bool = False, json_path: str | None = None, dds: bool = 
             measure_in_subprocess(n, seconds, profile)
             for n in (300, 3000)
             for profile in (None, large)
-        ] + [measure_in_subprocess(307200, seconds, profile, raw=True) for profile in (None, large)]
+        ] + [measure_in_subprocess(307200, seconds, p, raw=True) for p in (None, large)]
     results["rss_mb_end"] = rss_kb() / 1e3
     print_table(results)
     _write_json(json_path, results)

@@ -24,9 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from ..sim.synthetic import CAMERA_TO_BASE, latency_stats, raw_scene, synthetic_sheet
-from ..core.config import dump_yaml
+from ..core.config import NODE_NAME, dump_yaml
 from ..core.segment import SegmentParams, segment
 from ..core.frames import pose_from_xyzquat, transform_points
+from ..msgs.messages import stamp_ns
 from ..msgs.pointcloud import encode_xyz
 from .probe_process import run_probe
 
@@ -35,16 +36,18 @@ RAW_SEGMENT = SegmentParams(crop_min=(-0.35, -0.35, -0.1), crop_max=(0.35, 0.35,
                             voxel_size=0.005, cluster_tolerance=0.012)
 
 
-def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 15.0,
+def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float | None = None,
                     raw: bool = False) -> dict:
     """
     -> {'p50', 'p99', 'max'} ms, 'samples', 'unanswered' (clouds no twist answered).
 
-    Starts a fresh servo_node (with raw, and segmenter_node; 640x480 at 30 Hz, points and rate_hz
-    are then those); DDS stays on this host (the caller's ROS_DOMAIN_ID, else a random one).
+    Starts a fresh servo_node (with raw, and segmenter_node, on 640x480 scenes); rate_hz: the
+    clouds' and the servo's (default 15 Hz, with raw 30 Hz). DDS stays on this host (the caller's
+    ROS_DOMAIN_ID, else a random one).
     """
+    rate_hz = rate_hz or (30.0 if raw else 15.0)
     if raw:
-        points, rate_hz = 307200, 30.0
+        points = 307200
     os.environ.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")  # read at rclpy.init
     import rclpy
     from geometry_msgs.msg import PoseStamped, Twist
@@ -105,16 +108,25 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
     sent, latencies = [], []  # publish times (monotonic s); latencies (s)
     answered = set()
 
+    published = {}  # raw: header stamp (ns) of each timed cloud -> its publish time (monotonic s)
+
     def on_twist(_msg):
         now = time.monotonic()
         if sent and len(sent) - 1 not in answered:
             answered.add(len(sent) - 1)
             latencies.append(now - sent[-1])
 
-    node.create_subscription(Twist, "twist_cmd", on_twist, 10)
-    if raw:
+    def on_status(msg):  # raw: the tick that stepped on a cloud names its stamp in its inputs
+        inputs = json.loads(msg.data).get("inputs")
+        if inputs and inputs[0] in published:
+            latencies.append(time.monotonic() - published.pop(inputs[0]))
+
+    if raw:  # the servo's timer also sends (zero) twists: match the clouds by their stamps
+        node.create_subscription(String, f"/{NODE_NAME}/status", on_status, 50)
         node.create_subscription(String, "/segmenter/status", lambda m: segmenter_ms.append(
             json.loads(m.data)["ms"]), 50)
+    else:
+        node.create_subscription(Twist, "twist_cmd", on_twist, 10)
     pose = PoseStamped()
     pose.header.frame_id = "base_link"
     pose.pose.position.x, pose.pose.orientation.w = 0.06, 1.0
@@ -143,6 +155,8 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float = 1
                     answered.add(len(sent) - 1)
                 else:
                     sent.append(time.monotonic())
+                    if raw:
+                        published[stamp_ns(msg.header)] = sent[-1]
                 cloud_pub.publish(msg)
                 t_next_cloud += 1.0 / rate_hz
             executor.spin_once(
@@ -174,11 +188,12 @@ def organized(msg, height: int, width: int):
 
 
 def measure_in_subprocess(points: int, seconds: float, fastdds_profile: str | None = None,
-                          raw: bool = False) -> dict:
+                          raw: bool = False, rate_hz: float | None = None) -> dict:
     """Run measure_latency in a fresh process, with an optional Fast DDS profile."""
     return run_probe(
         "modal_servo.ros.latency_probe",
-        ["--points", points, "--seconds", seconds] + (["--raw"] if raw else []),
+        ["--points", points, "--seconds", seconds] + (["--raw"] if raw else [])
+        + (["--rate", rate_hz] if rate_hz else []),
         fastdds_profile,
     )
 
@@ -188,9 +203,10 @@ def main(argv=None) -> int:
     parser.add_argument("--points", type=int, default=300)
     parser.add_argument("--seconds", type=float, default=30.0)
     parser.add_argument("--raw", action="store_true",
-                        help="640x480 raw scenes at 30 Hz through segmenter_node")
+                        help="640x480 raw scenes through segmenter_node (at 30 Hz by default)")
+    parser.add_argument("--rate", type=float, default=None, help="Hz (default 15; --raw: 30)")
     opts = parser.parse_args(argv)
-    print(json.dumps(measure_latency(opts.points, opts.seconds, raw=opts.raw)))
+    print(json.dumps(measure_latency(opts.points, opts.seconds, opts.rate, raw=opts.raw)))
     return 0
 
 

@@ -5,7 +5,7 @@ Per-stage latency of servo_node's step (p50 / p99 / max, ms) by cloud size and g
 thin by the stride, transform camera -> graph, parametric coordinates and supports, features,
 controller, Twist), with the dense Kronecker-product reference, the Cartesian baseline and a plain
 memory copy side by side; `--dds` adds end-to-end latency over DDS (also 640x480 raw scenes at
-30 Hz through segmenter_node) and `--record` bag_recorder's
+30 and 15 Hz through segmenter_node) and `--record` bag_recorder's
 drop counts. Speed lives here, never in tests.
 """
 
@@ -241,7 +241,8 @@ def run_bench(*, quick: bool = False, json_path: str | None = None, dds: bool = 
             measure_in_subprocess(n, seconds, profile)
             for n in (300, 3000)
             for profile in (None, large)
-        ] + [measure_in_subprocess(307200, seconds, p, raw=True) for p in (None, large)]
+        ] + [measure_in_subprocess(307200, seconds, large, raw=True, rate_hz=hz)
+             for hz in (30, 15)]  # 640x480 raw through segmenter_node
     results["rss_mb_end"] = rss_kb() / 1e3
     print_table(results)
     _write_json(json_path, results)

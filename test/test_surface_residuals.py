@@ -107,3 +107,28 @@ def test_the_surface_turns_follow_the_region_means_and_residuals_with_rotation(g
     values = features.values(tilted(goal, [0.05, 0.0, 0.0], GRASPS[0]))
     assert values.shape == (3 * (8 + 2 + 2),)
     assert 0.7 * 0.05 < values[-6] < 1.05 * 0.05  # grasp 0's turn about x, rad
+
+
+def test_a_shorter_residual_length_follows_the_surface_nearer_the_grasp(goal):
+    """The strip by the first grasp moved down, the rest of the sheet up: near it, down wins."""
+    other = sheet(np.random.default_rng(2), n=2000)
+    near = np.linalg.norm(other[:, :2] - GRASPS[0, :2], axis=1) < 0.02
+    other[:, 2] += np.where(near, -0.004, 0.002)
+    wide = SurfaceResiduals(goal, GRASPS).residuals(other)[0, 2]
+    narrow = SurfaceResiduals(goal, GRASPS, length=0.1).residuals(other)[0, 2]
+    assert narrow < 0 < wide, (narrow, wide)
+
+
+def test_a_point_budget_reads_a_thinned_cloud_and_keeps_the_features(goal):
+    """controller.position_points: the errors from every n-th point's means, within noise."""
+    from modal_servo.core.position_features import thinned
+
+    other = sheet(np.random.default_rng(2), n=2000) + [0.0, 0.0, 0.003]
+    every = PositionFeatures(goal, GRASPS, regions=8, share=0.5)
+    budget = PositionFeatures(goal, GRASPS, regions=8, share=0.5, budget=400)
+    assert len(thinned(other, 400)) <= 400 and len(thinned(other, 0)) == len(other)
+    assert len(budget.residuals.goal) <= 400 < len(every.residuals.goal)
+    errors = [(f.values(other) - f.values(goal)).reshape(-1, 3) for f in (budget, every)]
+    for e in errors:  # the lift in every region's and every residual's z
+        assert np.abs(e[:, 2] - 0.003).max() < 1e-3, e
+    np.testing.assert_allclose(errors[0][-2:], errors[1][-2:], atol=5e-4)  # the residuals

@@ -261,7 +261,9 @@ class ShapeServo:
             v["controller.residual_share"],
             turns=v["controller.rotation"] and v["controller.turn_share"] > 0,
             budget=v["controller.position_points"],
-            residual_length=v["controller.residual_length"],
+            residual_length=v["controller.single_residual_length"
+                              if len(np.reshape(grasp, (-1, 3))) == 1
+                              else "controller.residual_length"],
         )
 
     def features(self, points_base: np.ndarray) -> np.ndarray:

@@ -42,7 +42,7 @@ modal_servo:
       regions: 8
       residual_share: 0.5
       residual_length: 1.0
-      single_residual_length: 1.0
+      single_residual_length: 0.3
       position_points: 0
       residual_guard: true
       region_time_constant: 0.15

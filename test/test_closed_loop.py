@@ -36,31 +36,29 @@ DURATIONS = {
     **{f"sheet_card_{f}_{side}": 14 for f in (30, 50, 70) for side in ("far", "grasp")},
 }
 FIGURES = {  # mm, noise-free surface CD over the last second at DURATIONS (docs/results.md)
-    "block_push_down_right": 0.24,
-    "liver_1point": 0.07,
+    "block_push_down_right": 0.28,
+    "liver_1point": 0.08,
     "liver_2point": 0.50,
     "liver_3point": 0.74,
-    "sheet_background_leak": 0.37,
-    "sheet_card_30_far": 0.41,
-    "sheet_card_30_grasp": 0.28,
-    "sheet_card_50_far": 0.42,
-    "sheet_card_50_grasp": 0.31,
-    "sheet_card_70_far": 0.44,
-    "sheet_card_70_grasp": 0.38,
-    "sheet_occluding_card": 0.34,
+    "sheet_background_leak": 0.38,
+    "sheet_card_30_far": 0.39,
+    "sheet_card_30_grasp": 0.37,
+    "sheet_card_50_far": 0.40,
+    "sheet_card_50_grasp": 0.39,
+    "sheet_card_70_far": 0.36,
+    "sheet_card_70_grasp": 0.35,
+    "sheet_occluding_card": 0.38,
     "sheet_pull_right": 0.29,
-    "sheet_push_midrun": 0.59,
-    "sheet_released_end": 3.11,
-    "sheet_roll": 0.29,
-    "sheet_translate_rotate": 0.25,
-    "sheet_two_stage": 0.20,
+    "sheet_push_midrun": 0.29,
+    "sheet_push_to_clamp": 0.41,
+    "sheet_released_end": 3.21,
+    "sheet_roll": 0.28,
+    "sheet_translate_rotate": 0.21,
+    "sheet_two_stage": 0.05,
     "tube_push_left": 0.04,
-    "wire_lift_forward": 0.65,
+    "wire_lift_forward": 0.64,
 }
-KNOWN_FAILING = {  # scenario -> why it is expected to fail (strict xfail)
-    "sheet_push_to_clamp": "the compressed sheet buckles up and every law raises the grasp "
-    "(docs/DECISIONS.md, known limits)",
-}
+KNOWN_FAILING = {}  # scenario -> why it is expected to fail (strict xfail)
 # the paper's exact law on sharper features: the graph's propagation c and mode count m are the
 # paper's own parameters (6.3); at c = 2, m = 20 its turn stops 13 degrees short on sheet_roll's
 # seed 0 (it reaches 0.8-2.1 degrees on seeds 1-4)
@@ -267,7 +265,7 @@ def test_a_sheet_whose_vise_lets_go_ends_near_its_goal_without_running_away():
     """
     Paper 7.3.4: the clamped edge released 4 s in; the sheet hangs flat from the gripper.
 
-    The bent goal is out of reach, so the run ends at the figure of docs/results.md (3.11 mm, with
+    The bent goal is out of reach, so the run ends at the figure of docs/results.md (3.21 mm, with
     the gripper tilted; the paper's ribbon: 7.73 mm), far below the CD just after the release, and
     the grasp never gets 10 mm further from its goal than it started (the sweep's runaway).
     """

@@ -258,8 +258,8 @@ def test_a_two_stage_task_runs_over_dds_stage_by_stage(tmp_path):
 
     Between the stages the runner stops the servo, sim_cell changes the hold and makes the second
     goal (~/next_stage), and ServoToShape starts the servo again: a new graph and new grasps.
-    Each stage ends within 1 mm of its own goal (the core loop: 0.29 and 0.20 mm; measured here
-    0.37 and 0.28 mm).
+    Each stage ends within 1 mm of its own goal (the core loop: 0.29 and 0.05 mm; measured here
+    0.29 and 0.37 mm).
     """
     import json
     import subprocess

@@ -39,6 +39,7 @@ modal_servo:
       converge_noise: 1.5
       regions: 8
       residual_share: 0.5
+      single_residual_length: 1.0
       residual_guard: true
       region_time_constant: 0.15
       rotation_time_constant: 0.5

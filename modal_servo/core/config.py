@@ -134,9 +134,9 @@ PARAMETERS = [
           "point's surface residual weighs the goal's surface by exp(-distance / (this x the "
           "goal's RMS radius)); smaller: the surface nearer the point", 0.05, 10.0,
           runtime=False),
-    Param("controller.single_residual_length", 1.0, "calibrated law with residuals and one "
-          "manipulation point: controller.residual_length for that point", 0.05, 10.0,
-          runtime=False),
+    Param("controller.single_residual_length", 0.3, "calibrated law with residuals and one "
+          "manipulation point: controller.residual_length for that point (nearer: a push toward "
+          "a vise bows the far surface the other way)", 0.05, 10.0, runtime=False),
     Param("controller.position_points", 0, "calibrated law with controller.regions: the "
           "region means and surface residuals read at most this many of a cloud's points (and "
           "of the goal's), taken by a fixed index stride; 0: every point (faster when set, "

@@ -7,7 +7,7 @@ ServoToShape run per stage; task_runner sequences them). A stage is:
 
     - name: arch                       # default "stage N"
       description: the pulled edge fixed where it is; the gripper on the middle of the sheet
-      goal: {topic: true}              # the next goal on servo_node's goal_points ...
+      goal: {topic: true}              # the newest goal on goal_points no earlier stage used
       # goal: {topic: true, request: /sim_cell/make_goal}   ... after calling a Trigger for it
       # goal: {file: arch.ply}         # a goal file (PLY, PCD, .npy; relative: goal.store)
       # goal: {capture: true}          # the shape shown now (servo_node ~/capture_goal),

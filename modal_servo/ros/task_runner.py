@@ -202,8 +202,9 @@ class TaskRunner(Node):
             await self._set_parameters(stage.parameters, handle)
         goal = ServoToShape.Goal(tolerance=stage.tolerance, timeout=stage.timeout)
         if stage.goal == "topic":
-            if stage.goal_request:
+            if stage.goal_request:  # the goal it makes, not one that came before
                 feedback("goal", f"calling {stage.goal_request}")
+                self.used = len(self.goals)
                 await self._call(stage.goal_request, handle)
             feedback("goal", "waiting for a goal cloud on goal_points")
             await self._until(lambda: len(self.goals) > self.used, handle, self.goal_wait_s,

@@ -82,10 +82,11 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
             if time.monotonic() > t_end:
                 raise RuntimeError(what)
 
-    stopped = "wall-clock limit (--timeout)"
+    stopped, converged = "wall-clock limit (--timeout)", False
     try:
         if task is not None:
             stopped = run_task(node, procs, task, metrics, stage_metrics, deadline, Progress)
+            converged = stopped.startswith("task succeeded")
         else:
             for index, (stage, _) in enumerate(plan):
                 res = call("/sim_cell/make_goal" if index == 0 else "/sim_cell/next_stage")
@@ -107,6 +108,7 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
                 metrics.clear()
                 stopped = watch(node, procs, stage, metrics, newest, deadline, Progress,
                                 stop_when_converged)
+                converged = newest[0].converged  # before ~/stop makes the servo idle
                 call(f"/{NODE_NAME}/stop")
                 if not metrics:
                     raise RuntimeError("no metrics received from sim_cell")
@@ -127,7 +129,7 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
         "stage_initial_true_cd_mm": [float(m[0]["true_cd_mm"]) for m in stage_metrics],
         "final_node_cd_mm": float(last[-1].get("node_cd_mm", float("nan"))),
         "scenario": scenario.name,
-        "converged": newest[0].converged,
+        "converged": converged,
         "final_cd_mm": float(last[-1]["mean_cd_mm"]),
         "final_frame_cd_mm": float(np.mean(tail)),
         "initial_cd_mm": float(first[0]["cd_mm"]),

@@ -16,7 +16,7 @@ from test_nodes_dds import RATE, FollowingArm, sheet_points, write_params
 from modal_servo.core.config import ConfigError
 from modal_servo.core.task import load_task, task_from_dict, task_names
 
-TRAVEL = 0.004  # m, safety.max_travel of the DDS run
+TRAVEL = 0.004  # m, the DDS run's first stage sets this safety.max_travel
 
 
 def test_the_shipped_tasks_load():
@@ -62,9 +62,10 @@ def test_task_runner_waits_for_the_operator_and_ends_the_task_at_a_failed_stage(
     """
     A two-stage task whose first stage cannot converge: the cloud never moves.
 
-    The runner waits for ~/regrasped (refused while nothing waits), then servo_node runs toward
-    the goal file until its travel limit aborts the stage: the task ends there, aborted, the
-    second stage never begun, the arm no further than the limit.
+    The runner waits for ~/regrasped (refused while nothing waits), sets the stage's travel
+    limit on servo_node (started with a limit ten times longer), then servo_node runs toward the
+    goal file until that limit aborts the stage: the task ends there, aborted, the second stage
+    never begun, the arm no further than the stage's limit.
     """
     pytest.importorskip("rclpy")
     from rclpy.action import ActionClient
@@ -82,10 +83,11 @@ def test_task_runner_waits_for_the_operator_and_ends_the_task_at_a_failed_stage(
     task = tmp_path / "task.yaml"
     task.write_text(
         "stages:\n"
-        f"  - {{name: first, regrasp: operator, goal: {{file: {goal}}}, timeout: 60}}\n"
+        f"  - {{name: first, regrasp: operator, goal: {{file: {goal}}}, timeout: 60,\n"
+        f"     parameters: {{safety.max_travel: {TRAVEL}}}}}\n"
         "  - {name: second, goal: {topic: true}}\n")
     camera = [0.0, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0]  # 0.5 m up, looking down
-    params = write_params(tmp_path, **{"safety.max_travel": TRAVEL,
+    params = write_params(tmp_path, **{"safety.max_travel": 10 * TRAVEL,
                                        "frames.camera_to_base": camera})
     servo = start_node("modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params))
     runner = start_node("modal_servo.ros.task_runner")

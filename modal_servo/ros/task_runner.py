@@ -50,9 +50,10 @@ class TaskRunner(Node):
                 raise ConfigError(f"parameter '{name}' must be > 0 (s), got {seconds}")
         self.wait_s, self.goal_wait_s = waits["service_timeout"], waits["goal_timeout"]
         self.group = ReentrantCallbackGroup()
-        self.goals: list[PointCloud2] = []  # every goal cloud seen on goal_points, in order
-        self.used = 0  # goals[:used] belong to earlier stages
-        self._goal_keys = set()
+        self.newest_goal: PointCloud2 | None = None  # the last goal cloud seen on goal_points
+        self.goal_count = 0  # goal clouds seen so far
+        self.used = 0  # goal_count when a stage last took a goal (earlier ones are its)
+        self._last_goal_key = None
         for qos in (LATCHED, GOAL_VOLATILE):  # as servo_node: latched and plain publishers
             self.create_subscription(PointCloud2, "goal_points", self._on_goal, qos,
                                      callback_group=self.group)
@@ -72,9 +73,9 @@ class TaskRunner(Node):
     def _on_goal(self, msg: PointCloud2):
         key = (stamp_ns(msg.header), msg.header.frame_id, msg.width * msg.height,
                bytes(msg.data[:64]))
-        if key not in self._goal_keys:  # the same goal through the other subscription
-            self._goal_keys.add(key)
-            self.goals.append(msg)
+        if key != self._last_goal_key:  # not the same goal through the other subscription
+            self._last_goal_key, self.newest_goal = key, msg
+            self.goal_count += 1
 
     def _srv_regrasped(self, request, response):
         response.success = bool(self.regrasp_waiting)
@@ -204,12 +205,12 @@ class TaskRunner(Node):
         if stage.goal == "topic":
             if stage.goal_request:  # the goal it makes, not one that came before
                 feedback("goal", f"calling {stage.goal_request}")
-                self.used = len(self.goals)
+                self.used = self.goal_count
                 await self._call(stage.goal_request, handle)
             feedback("goal", "waiting for a goal cloud on goal_points")
-            await self._until(lambda: len(self.goals) > self.used, handle, self.goal_wait_s,
+            await self._until(lambda: self.goal_count > self.used, handle, self.goal_wait_s,
                               "goal_points")
-            goal.target, self.used = self.goals[-1], len(self.goals)
+            goal.target, self.used = self.newest_goal, self.goal_count
         elif stage.goal == "file":
             goal.goal_file = stage.goal_file
         return await self._servo(goal, handle, feedback)

@@ -124,12 +124,12 @@ def decode_xyz(msg, organized: bool = False):
     return pts, ""
 
 
-def encode_xyz(points, frame_id: str = "", stamp=None, msg_type=None):
+def encode_xyz(points, frame_id: str = "", stamp=None, msg_type=None, shape=None):
     """
-    (l, 3) -> PointCloud2 with x, y, z FLOAT32 fields, height 1.
+    (l, 3) -> PointCloud2 with x, y, z FLOAT32 fields, height 1 (or shape: (height, width)).
 
     msg_type: the message class (sensor_msgs.msg.PointCloud2); imported lazily so the core stays
-    ROS-free.
+    ROS-free. shape: a depth image's layout, height rows of width points (height x width = l).
     """
     if msg_type is None:
         from sensor_msgs.msg import PointCloud2 as msg_type  # noqa: N813
@@ -140,12 +140,14 @@ def encode_xyz(points, frame_id: str = "", stamp=None, msg_type=None):
     msg.header.frame_id = frame_id
     if stamp is not None:
         msg.header.stamp = stamp
-    msg.height, msg.width = 1, len(pts)
+    msg.height, msg.width = shape or (1, len(pts))
+    if msg.height * msg.width != len(pts):
+        raise ValueError(f"shape {shape} does not hold {len(pts)} points")
     msg.fields = [
         PointField(name=a, offset=4 * i, datatype=FLOAT32, count=1) for i, a in enumerate("xyz")
     ]
     msg.is_bigendian = False
-    msg.point_step, msg.row_step = 12, 12 * len(pts)
+    msg.point_step, msg.row_step = 12, 12 * msg.width
     msg.is_dense = bool(np.isfinite(pts).all())
     msg.data = pts.tobytes()
     return msg

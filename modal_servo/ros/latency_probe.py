@@ -62,7 +62,7 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float | N
     if raw:  # the sheet the segmenter finds, lifted 1 cm, is the goal
         scenes = [raw_scene(points, rng) for _ in range(4)]
         goal = scenes[0][segment(scenes[0], RAW_SEGMENT).indices] + [0.0, 0.0, 0.01]
-        clouds = [organized(encode_xyz(transform_points(base_to_camera, p), "camera"), 480, 640)
+        clouds = [encode_xyz(transform_points(base_to_camera, p), "camera", shape=(480, 640))
                   for p in scenes]
     else:
         goal = synthetic_sheet(points, rng, deform=0.01)
@@ -179,12 +179,6 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float | N
     if raw:  # the frames after the warm-up (~3 s of the rate)
         result["segmenter"] = latency_stats(np.array(segmenter_ms[int(3 * rate_hz):]) * 1e-3)
     return result
-
-
-def organized(msg, height: int, width: int):
-    """Give an xyz PointCloud2 of height * width points a depth image's layout (rows)."""
-    msg.height, msg.width, msg.row_step = height, width, width * msg.point_step
-    return msg
 
 
 def measure_in_subprocess(points: int, seconds: float, fastdds_profile: str | None = None,

@@ -47,10 +47,7 @@ def measure_recording(
         pts = rng.uniform(-0.1, 0.1, (points, 3)) + [0, 0, 0.4]
         if organized:
             pts[rng.random(points) < 0.2] = np.nan
-        msg = encode_xyz(pts, "camera")
-        if organized:
-            msg.height, msg.width, msg.row_step = 480, 640, 640 * msg.point_step
-        clouds.append(msg)
+        clouds.append(encode_xyz(pts, "camera", shape=(480, 640) if organized else None))
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("modal_servo_record_probe", context=context)

@@ -23,17 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..sim.synthetic import CAMERA_TO_BASE, latency_stats, raw_scene, synthetic_sheet
+from ..sim.synthetic import (CAMERA_TO_BASE, RAW_SEGMENT, latency_stats, raw_scene,
+                             synthetic_sheet)
 from ..core.config import NODE_NAME, dump_yaml
-from ..core.segment import SegmentParams, segment
+from ..core.segment import segment
 from ..core.frames import pose_from_xyzquat, transform_points
 from ..msgs.messages import stamp_ns
 from ..msgs.pointcloud import encode_xyz
 from .probe_process import run_probe
-
-# the segmenter of the raw runs: as `modal-servo bench` times it (bench_segmenter)
-RAW_SEGMENT = SegmentParams(crop_min=(-0.35, -0.35, -0.1), crop_max=(0.35, 0.35, 0.3),
-                            voxel_size=0.005, cluster_tolerance=0.012)
 
 
 def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float | None = None,

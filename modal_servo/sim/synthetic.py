@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.segment import SegmentParams
+
 CAMERA_TO_BASE = [0.0, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0]  # looking down at the object, 0.3 m above
+# the segmenter that finds raw_scene's sheet: the box around the table, 5 mm voxels
+RAW_SEGMENT = SegmentParams(crop_min=(-0.35, -0.35, -0.1), crop_max=(0.35, 0.35, 0.3),
+                            voxel_size=0.005, cluster_tolerance=0.012)
 
 
 def latency_stats(samples_s) -> dict:

@@ -26,7 +26,8 @@ from ..core.segment import SegmentParams, segment
 from ..core.servo import ShapeServo, servoed
 from ..msgs.messages import twist_message
 from ..ros.processes import rss_kb
-from ..sim.synthetic import CAMERA_TO_BASE, latency_stats, raw_scene, synthetic_sheet
+from ..sim.synthetic import (CAMERA_TO_BASE, RAW_SEGMENT, latency_stats, raw_scene,
+                             synthetic_sheet)
 
 SIZES = (100, 300, 3000, 307200)  # 307200 = 640 x 480 organized, with NaN holes
 VARIANTS = 4  # noisy clouds cycled through, so that no stage sees the same input twice in a row
@@ -251,8 +252,7 @@ def run_bench(*, quick: bool = False, json_path: str | None = None, dds: bool = 
 
 def bench_segmenter(repeats: int, rng) -> dict:
     """Time the segmenter (crop, 5 mm voxels, plane, clustering) on raw scenes by size."""
-    params = SegmentParams(crop_min=(-0.35, -0.35, -0.1), crop_max=(0.35, 0.35, 0.3),
-                           voxel_size=0.005, cluster_tolerance=0.012)
+    params = RAW_SEGMENT
     out = {}
     for count in (300, 30_000, 307_200):
         scenes = [raw_scene(count, rng) for _ in range(3)]

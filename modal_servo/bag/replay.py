@@ -108,11 +108,11 @@ def replay_bag(
         )
     out.mode = mode
     arms = session.arms
-    twists = [  # per arm: (stamp, raw, msgtype) of its twist_cmd
-        [(stamp, raw, msgtype) for stamp, topic, msgtype, raw in messages
-         if arm_of(topic, "twist_cmd", arms) == arm]
-        for arm in range(len(arms))
-    ]
+    twists = []  # per arm: (stamps (n,) ns, [(raw, msgtype)]) of its twist_cmd
+    for arm in range(len(arms)):
+        mine = [(stamp, raw, msgtype) for stamp, topic, msgtype, raw in messages
+                if arm_of(topic, "twist_cmd", arms) == arm]
+        twists.append((np.array([m[0] for m in mine], dtype=np.int64), [m[1:] for m in mine]))
     t0 = messages[0][0]
     clouds = _Recent()  # the session's Stamped inputs by header stamp
     poses = [_Recent() for _ in arms]
@@ -253,8 +253,12 @@ def _nearest_twists(twists: list, stamp, window_ns):
 
 
 def _nearest_twist(twists, stamp, window_ns):
-    """Return one arm's recorded twist_cmd nearest to stamp (ns) within window_ns, or None."""
-    times = np.array([t[0] for t in twists], dtype=np.int64)
+    """
+    Return one arm's recorded twist_cmd nearest to stamp (ns) within window_ns, or None.
+
+    twists: (stamps (n,) ns, [(raw, msgtype)]) of its twist_cmd messages, in time order.
+    """
+    times, messages = twists
     i = int(np.searchsorted(times, stamp))
     near = [n for n in (i - 1, i) if 0 <= n < len(times)]
     if not near:
@@ -262,5 +266,5 @@ def _nearest_twist(twists, stamp, window_ns):
     j = min(near, key=lambda n: abs(times[n] - stamp))
     if abs(times[j] - stamp) > window_ns:
         return None
-    _, raw, msgtype = twists[j]
+    raw, msgtype = messages[j]
     return twist_vector(TYPESTORE.deserialize_cdr(raw, msgtype))

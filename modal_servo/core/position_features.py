@@ -72,8 +72,11 @@ class PositionFeatures:
         return np.concatenate(parts)
 
 
+def index_stride(count: int, budget: int) -> int:
+    """Return the smallest index stride leaving at most `budget` of `count` points (0: all)."""
+    return max(1, -(-count // budget)) if budget > 0 else 1
+
+
 def thinned(points: np.ndarray, budget: int) -> np.ndarray:
     """(<= budget, 3): every n-th point of a cloud (l, 3), n the smallest stride that fits."""
-    if budget <= 0 or len(points) <= budget:
-        return points
-    return points[:: -(-len(points) // budget)]
+    return points[:: index_stride(len(points), budget)]

@@ -26,7 +26,7 @@ from .frames import (
 from .gate import MeasurementGate
 from .graph import ModalGraph, build_graph
 from .local_jacobian import LocalJacobianController
-from .position_features import PositionFeatures
+from .position_features import PositionFeatures, index_stride
 from .status import MOVING, Hold, Holding
 
 
@@ -78,7 +78,7 @@ class ShapeServo:
         self.grasp0 = None  # (k, 3) graph frame, the manipulation points at start
 
     def _stride_for(self, count: int) -> int:
-        return max(1, -(-count // self.config.values["features.max_points"]))
+        return index_stride(count, self.config.values["features.max_points"])
 
     @property
     def started(self) -> bool:

@@ -35,7 +35,7 @@ ARGUMENTS = {  # name: (default, description)
 def demo_actions(context):
     """sim_cell, servo_node (autostart) and, with bag, bag_recorder."""
     from modal_servo.tools.demo import RECORDED, arm_topics, demo_arms, servo_params_file
-    from modal_servo.sim.scenario import load_scenario
+    from modal_servo.sim.cells.scenario import load_scenario
 
     def arg(name):
         return LaunchConfiguration(name).perform(context)

@@ -15,7 +15,7 @@ def _servo_overrides(args) -> dict:
     """Return flat servo values from args.params (YAML) then args.set (NAME=VALUE), if given."""
     values = {}
     if getattr(args, "params", None):
-        from .core.config import load_yaml
+        from .core.params import load_yaml
 
         values.update(load_yaml(args.params))
     for item in getattr(args, "set", None) or []:
@@ -35,8 +35,9 @@ def cmd_interface(args) -> int:
 
 
 def cmd_graph(args) -> int:
-    from .core.config import ServoConfig, load_yaml
-    from .core.graph import build_graph
+    from .core.runtime.config import ServoConfig
+    from .core.params import load_yaml
+    from .core.model.graph import build_graph
 
     values = load_yaml(args.params) if args.params else {}
     config = ServoConfig.from_values(values)
@@ -72,8 +73,8 @@ def cmd_graph(args) -> int:
 
 # ---- run (core loop, no DDS) -------------------------------------------------------------------
 def cmd_run(args) -> int:
-    from .sim.loop import run_scenario
-    from .sim.scenario import load_scenario
+    from .sim.cells.loop import run_scenario
+    from .sim.cells.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     if args.duration:
@@ -140,8 +141,8 @@ def cmd_study(args) -> int:
 def cmd_conditioning(args) -> int:
     import numpy as np
 
-    from .sim.jacobian import measure_conditioning
-    from .sim.scenario import load_scenario
+    from .sim.cells.jacobian import measure_conditioning
+    from .sim.cells.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     bar = Progress(f"{scenario.name} conditioning")

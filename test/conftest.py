@@ -45,7 +45,7 @@ def pytest_unconfigure(config):
     """
     if not _exit_status:
         return
-    from modal_servo.ros.processes import child_processes
+    from modal_servo.ros.harness.processes import child_processes
 
     for pid, command in child_processes(os.getpid()):
         if "resource_tracker" not in command:  # multiprocessing's own, there after any pool
@@ -62,14 +62,14 @@ def pytest_unconfigure(config):
 
 @pytest.fixture(scope="session")
 def paper_graph():
-    from modal_servo.core.graph import GraphSpec, build_graph
+    from modal_servo.core.model.graph import GraphSpec, build_graph
 
     return build_graph(GraphSpec())
 
 
 @pytest.fixture(scope="session")
 def small_graph():
-    from modal_servo.core.graph import GraphSpec, build_graph
+    from modal_servo.core.model.graph import GraphSpec, build_graph
 
     return build_graph(GraphSpec(node_count=210, size=(0.04, 0.05, 0.02), num_modes=12))
 

@@ -12,7 +12,7 @@ from geometry_msgs.msg import PoseStamped  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 
-from modal_servo.core.config import NODE_NAME  # noqa: E402
+from modal_servo.core.params import NODE_NAME  # noqa: E402
 from modal_servo.msgs.pointcloud import encode_xyz  # noqa: E402
 
 LATCHED = QoSProfile(
@@ -240,7 +240,7 @@ def test_bag_played_into_servo_node_gives_the_twists_of_offline_replay(ros, tmp_
     from std_msgs.msg import String
 
     from modal_servo.bag.replay import PARAMS_FILE, replay_bag
-    from modal_servo.core.config import dump_yaml, load_yaml
+    from modal_servo.core.params import dump_yaml, load_yaml
 
     node, executor = ros
     bag = Path(__file__).resolve().parents[1] / "bags" / "sheet_pull_right"

@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from modal_servo.core.config import ServoConfig
-from modal_servo.core.graph import GraphSpec, build_graph
+from modal_servo.core.runtime.config import ServoConfig
+from modal_servo.core.model.graph import GraphSpec, build_graph
 from modal_servo.tools.bench import bench_size
 
 

@@ -12,8 +12,8 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pytest
 
-from modal_servo.sim.loop import run_scenario
-from modal_servo.sim.scenario import load_scenario, scenario_names
+from modal_servo.sim.cells.loop import run_scenario
+from modal_servo.sim.cells.scenario import load_scenario, scenario_names
 
 # simulated seconds per scenario: long enough to converge, short enough for CI
 DURATIONS = {

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from modal_servo.sim.jacobian import measure_conditioning
-from modal_servo.sim.scenario import load_scenario
+from modal_servo.sim.cells.jacobian import measure_conditioning
+from modal_servo.sim.cells.scenario import load_scenario
 
 
 def test_one_point_sheet_goal_is_seen_and_every_loop_rate_is_positive():

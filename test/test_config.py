@@ -1,13 +1,13 @@
 import pytest
 
-from modal_servo.core.config import (
+from modal_servo.core.params import (
     PARAMETERS,
     ConfigError,
-    ServoConfig,
     config_dir,
     load_yaml,
     validate,
 )
+from modal_servo.core.runtime.config import ServoConfig
 
 
 def test_shipped_servo_yaml_lists_every_parameter_with_its_default():

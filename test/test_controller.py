@@ -7,7 +7,11 @@ The paper's law and controller.law = calibrated.
 import numpy as np
 import pytest
 
-from modal_servo.core.controller import AdaptiveRobustController, ControllerGains, LoopCalibration
+from modal_servo.core.control.controller import (
+    AdaptiveRobustController,
+    ControllerGains,
+    LoopCalibration,
+)
 
 M, K = 9, 1  # features, grasp points
 

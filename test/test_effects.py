@@ -7,8 +7,8 @@ Point streams, cloud latency, robot lag and gain, grasps anywhere.
 import numpy as np
 import pytest
 
-from modal_servo.sim.effects import CellEffects, EffectsRuntime
-from modal_servo.sim.objects import make_object
+from modal_servo.sim.physics.effects import CellEffects, EffectsRuntime
+from modal_servo.sim.physics.objects import make_object
 
 
 def cloud(rng, n=2000):

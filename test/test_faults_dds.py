@@ -26,7 +26,7 @@ from sensor_msgs.msg import PointCloud2  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from modal_servo.core.config import NODE_NAME, dump_yaml  # noqa: E402
+from modal_servo.core.params import NODE_NAME, dump_yaml  # noqa: E402
 from modal_servo.msgs.pointcloud import encode_xyz  # noqa: E402
 from clouds import sheet  # noqa: E402
 
@@ -132,7 +132,7 @@ def test_faults_stop_the_arm_and_it_recovers(ros, tmp_path):
 
     from scipy.spatial import cKDTree
 
-    from modal_servo.core.goal_store import read_goal
+    from modal_servo.core.runtime.goal_store import read_goal
 
     node, executor = ros
     goal = sheet(np.random.default_rng(1), bump=0.01)

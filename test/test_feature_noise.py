@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from modal_servo.core.feature_noise import FeatureNoise
+from modal_servo.core.control.feature_noise import FeatureNoise
 
 
 def test_noise_is_estimated_through_steady_motion():

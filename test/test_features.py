@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from conftest import top_surface_cloud
-from modal_servo.core.features import (
+from modal_servo.core.model.features import (
     FeatureError,
     FeatureExtractor,
     PropagationParams,
@@ -161,7 +161,7 @@ def test_features_equal_the_dense_kronecker_reference(paper_graph, rng, r_s_runn
     "spec, c", [({}, 2.0), ({}, 0.05), ({"squareness": (0.5, 0.8), "node_count": 210}, 2.0)]
 )
 def test_factored_weights_give_the_features_of_the_weight_matrix(rng, spec, c):
-    from modal_servo.core.graph import GraphSpec, build_graph
+    from modal_servo.core.model.graph import GraphSpec, build_graph
 
     graph = build_graph(GraphSpec(**spec))
     cloud = top_surface_cloud(graph, 300, rng, bump=0.002)
@@ -179,7 +179,7 @@ def test_factored_weights_give_the_features_of_the_weight_matrix(rng, spec, c):
 
 
 def test_an_irregular_support_set_uses_the_weight_matrix(rng):
-    from modal_servo.core.features import SupportLattice
+    from modal_servo.core.model.features import SupportLattice
 
     assert SupportLattice.of(rng.uniform(-1, 1, (100, 2)), 2.0) is None
 

@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from modal_servo.core.fit import fit_superquadric, graph_spec_from_cloud
-from modal_servo.core.graph import build_graph
-from modal_servo.core.superquadric import Superquadric
+from modal_servo.core.model.fit import fit_superquadric, graph_spec_from_cloud
+from modal_servo.core.model.graph import build_graph
+from modal_servo.core.model.superquadric import Superquadric
 
 
 def sample(shape, n, rng, noise):

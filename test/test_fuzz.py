@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 
-from modal_servo.core.status import Hold  # noqa: E402
+from modal_servo.core.runtime.status import Hold  # noqa: E402
 from modal_servo.msgs.pointcloud import decode_xyz, encode_xyz  # noqa: E402
 from clouds import sheet  # noqa: E402
 

@@ -14,8 +14,8 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from modal_servo.core.config import ServoConfig  # noqa: E402
-from modal_servo.core.servo import ShapeServo  # noqa: E402
+from modal_servo.core.runtime.config import ServoConfig  # noqa: E402
+from modal_servo.core.runtime.servo import ShapeServo  # noqa: E402
 from clouds import sheet  # noqa: E402
 
 # examples: CI's budget; MODAL_SERVO_FUZZ_EXAMPLES=10000 for a deep run (about 0.2 s an example
@@ -44,7 +44,7 @@ def servo_states(draw):
 
 @pytest.fixture(scope="module")
 def graph():
-    from modal_servo.core.graph import build_graph
+    from modal_servo.core.model.graph import build_graph
 
     return build_graph(ServoConfig().graph)
 

@@ -1,6 +1,6 @@
 import numpy as np
 
-from modal_servo.core.gate import GateParams, MeasurementGate
+from modal_servo.core.control.gate import GateParams, MeasurementGate
 
 
 def clouds(rng, n=150):

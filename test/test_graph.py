@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy.sparse.linalg import eigsh
 
-from modal_servo.core.graph import GraphSpec, assemble_stiffness_mass, build_graph
+from modal_servo.core.model.graph import GraphSpec, assemble_stiffness_mass, build_graph
 
 
 def test_modes_are_m_orthonormal(paper_graph):
@@ -74,8 +74,8 @@ def test_any_superquadric_builds(squareness, tmp_path):
 
 
 def test_node_count_is_exact():
-    from modal_servo.core.superquadric import Superquadric
-    from modal_servo.core.tetmesh import superquadric_tetmesh, tet_volumes
+    from modal_servo.core.model.superquadric import Superquadric
+    from modal_servo.core.model.tetmesh import superquadric_tetmesh, tet_volumes
 
     for n in (210, 418, 2000):
         mesh = superquadric_tetmesh(Superquadric((0.03, 0.045, 0.0025)), n)

@@ -59,7 +59,7 @@ def installed(install: Path, script: str, *args: str) -> list:
 def test_the_installed_package_finds_its_config_from_anywhere(install, tmp_path):
     env = dict(dds_env(), AMENT_PREFIX_PATH=str(install))
     probe = (
-        "from modal_servo.core.config import config_dir\n"
+        "from modal_servo.core.params import config_dir\n"
         "import modal_servo, sys\n"
         "print(modal_servo.__file__)\n"
         "print(config_dir())\n"

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from modal_servo.core.config import NODE_NAME, PARAMETER_TABLE
+from modal_servo.core.params import NODE_NAME, PARAMETER_TABLE
 from modal_servo.ros.sim_cell_node import SIM_PARAMETERS
 
 LAUNCH = Path(__file__).resolve().parents[1] / "launch"
@@ -169,7 +169,7 @@ def test_servo_launch_drives_two_arms_each_on_its_own_topics(launch_api):
 
 
 def test_sim_demo_launch_starts_what_the_demo_starts(launch_api, tmp_path):
-    from modal_servo.core.config import load_yaml
+    from modal_servo.core.params import load_yaml
 
     executables = {
         e.name
@@ -228,7 +228,7 @@ def test_launch_overrides_take_only_what_was_given_and_name_a_bad_value():
 def test_sim_cells_camera_transform_is_its_camera_pose():
     from scipy.spatial.transform import Rotation
 
-    from modal_servo.core.frames import transform_points
+    from modal_servo.core.model.frames import transform_points
     from modal_servo.msgs.messages import transform_matrix
     from modal_servo.ros.sim_cell_node import camera_transform
 

@@ -1,10 +1,13 @@
 """
 Import direction: the layers of modal_servo and what each may use.
 
-core (numpy/scipy: graph, features, control laws, ShapeServo) <- msgs (message <-> numpy) and sim
-(the simulated cell) <- bag (rosbag2 files, offline replay) <- ros (rclpy nodes) <- tools (demo,
-bench, study, soak, sweep, probes) <- cli (argparse). Nothing imports the command line, and the
-core imports no ROS module.
+core (numpy/scipy) <- msgs (message <-> numpy) and sim (the simulated cell) <- bag (rosbag2
+files, offline replay) <- ros (rclpy nodes) <- tools (demo, bench, study, soak, sweep) <- cli
+(argparse). Inside core: runtime (ShapeServo, session, status) -> control (the laws, noise, gate)
+-> model (graph, features, frames) -> params (the parameter table); perception (the segmenter)
+stands alone. Inside sim: cells (scenarios, the loop) -> physics (FEM, objects, camera). Inside
+ros: harness (probes, the demo driver, process helpers) -> the nodes. Nothing imports the command
+line, and the core imports no ROS module.
 """
 
 import ast
@@ -13,16 +16,28 @@ import sys
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "modal_servo"
+CORE = {"core.params", "core.model", "core.control", "core.runtime", "core.perception"}
+SIM = {"sim.physics", "sim.cells"}
+ROS_ROOMS = {"ros", "ros.harness"}
 MAY_USE = {  # layer -> the package's layers its modules may import
-    "core": {"core"},
-    "msgs": {"core", "msgs"},
-    "sim": {"core", "sim"},
-    "bag": {"core", "msgs", "bag"},
-    "ros": {"core", "msgs", "sim", "bag", "ros"},
-    "tools": {"core", "msgs", "sim", "bag", "ros", "tools"},
-    "cli": {"core", "msgs", "sim", "bag", "ros", "tools"},
+    "core.params": {"core.params"},
+    "core.model": {"core.model", "core.params"},
+    "core.control": {"core.control", "core.model", "core.params"},
+    "core.runtime": {"core.runtime", "core.control", "core.model", "core.params"},
+    "core.perception": {"core.perception"},
+    "core": CORE,  # core/__init__.py: what the rooms hold
+    "msgs": CORE | {"msgs"},
+    "sim": CORE | SIM,
+    "sim.physics": CORE | {"sim.physics"},
+    "sim.cells": CORE | SIM,
+    "bag": CORE | {"msgs", "bag"},
+    "ros": CORE | SIM | {"msgs", "bag", "ros"},
+    "ros.harness": CORE | SIM | ROS_ROOMS | {"msgs", "bag"},
+    "tools": CORE | SIM | ROS_ROOMS | {"msgs", "bag", "tools"},
+    "cli": CORE | SIM | ROS_ROOMS | {"msgs", "bag", "tools"},
     "__main__": {"cli"},
 }
+ROOMED = ("core", "sim", "ros")  # layers split into rooms (subpackages)
 ROS = (
     "rclpy",
     "sensor_msgs",
@@ -38,9 +53,15 @@ ROS = (
 )
 
 
+def room(parts) -> str:
+    """The layer of a module's dotted parts under modal_servo ('core.model', 'tools', ...)."""
+    if parts[0] in ROOMED and len(parts) > 1 and f"{parts[0]}.{parts[1]}" in MAY_USE:
+        return f"{parts[0]}.{parts[1]}"
+    return parts[0]
+
+
 def layer(path: Path) -> str:
-    rel = path.relative_to(PACKAGE)
-    return rel.parts[0] if len(rel.parts) > 1 else rel.stem
+    return room(path.relative_to(PACKAGE).with_suffix("").parts)
 
 
 def imported_layers(path: Path):
@@ -51,24 +72,21 @@ def imported_layers(path: Path):
         if isinstance(node, ast.ImportFrom) and node.level:
             base = here[: len(here) - (node.level - 1)]
             target = list(base) + (node.module.split(".") if node.module else [])
-            names = [target + [a.name] for a in node.names] if len(target) == 1 else [target]
-            mine |= {t[1] for t in names if len(t) > 1}
+            mine |= {room(t[1:]) for t in [target + [a.name] for a in node.names] if len(t) > 1}
         elif isinstance(node, ast.ImportFrom) and node.module:
             parts = node.module.split(".")
-            (
-                mine.add(parts[1])
-                if parts[0] == "modal_servo" and len(parts) > 1
-                else others.add(parts[0])
-            )
+            if parts[0] == "modal_servo" and len(parts) > 1:
+                mine |= {room(parts[1:] + [a.name]) for a in node.names}
+            else:
+                others.add(parts[0])
         elif isinstance(node, ast.Import):
             for a in node.names:
                 parts = a.name.split(".")
-                (
-                    mine.add(parts[1])
-                    if parts[0] == "modal_servo" and len(parts) > 1
-                    else others.add(parts[0])
-                )
-    return {m.removesuffix(".py") for m in mine}, others
+                if parts[0] == "modal_servo" and len(parts) > 1:
+                    mine.add(room(parts[1:]))
+                else:
+                    others.add(parts[0])
+    return mine, others
 
 
 def test_every_module_imports_only_the_layers_below_it():

@@ -8,8 +8,12 @@ design, the Jacobian fit and the safety fall-back.
 import numpy as np
 import pytest
 
-from modal_servo.core.controller import AdaptiveRobustController, ControllerGains, ConvergenceRule
-from modal_servo.core.local_jacobian import (
+from modal_servo.core.control.controller import (
+    AdaptiveRobustController,
+    ControllerGains,
+    ConvergenceRule,
+)
+from modal_servo.core.control.local_jacobian import (
     LocalJacobianController,
     LocalJacobianParams,
     probe_design,

@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
-from modal_servo.core.config import ConfigError, ServoConfig
-from modal_servo.core.servo import keep_apart
-from modal_servo.core.session import ServoSession
-from modal_servo.core.status import Hold
+from modal_servo.core.params import ConfigError
+from modal_servo.core.runtime.config import ServoConfig
+from modal_servo.core.runtime.servo import keep_apart
+from modal_servo.core.runtime.session import ServoSession
+from modal_servo.core.runtime.status import Hold
 
 PERIOD, T0 = 66_000_000, 10**12
 GRASPS = {"left": [0.025, -0.03, 0.0025], "right": [0.025, 0.03, 0.0025]}
@@ -67,7 +68,7 @@ def test_min_separation_takes_out_only_what_brings_two_points_closer():
 
 
 def test_each_arm_may_have_its_own_grasp_offset():
-    from modal_servo.core.servo import ShapeServo
+    from modal_servo.core.runtime.servo import ShapeServo
 
     turned = np.eye(4)[None].repeat(2, axis=0)
     turned[1, :3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]  # the right flange turned 90 deg

@@ -23,7 +23,7 @@ from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from modal_servo.core.config import NODE_NAME  # noqa: E402
+from modal_servo.core.params import NODE_NAME  # noqa: E402
 from modal_servo.msgs.pointcloud import encode_xyz  # noqa: E402
 from clouds import sheet  # noqa: E402
 

@@ -14,7 +14,7 @@ from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 
-from modal_servo.core.config import NODE_NAME, PARAMETERS, dump_yaml  # noqa: E402
+from modal_servo.core.params import NODE_NAME, PARAMETERS, dump_yaml  # noqa: E402
 from modal_servo.msgs.pointcloud import decode_xyz  # noqa: E402
 
 RATE = 15.0
@@ -164,8 +164,8 @@ DEMO_S = 20  # s of wall-clock budget; both runs stop 1 s after they converge (a
 @functools.cache
 def core_demo_run():
     """Return the core loop's run of the demo's scenario (made once for both demos)."""
-    from modal_servo.sim.loop import run_scenario
-    from modal_servo.sim.scenario import load_scenario
+    from modal_servo.sim.cells.loop import run_scenario
+    from modal_servo.sim.cells.scenario import load_scenario
 
     sc = load_scenario("sheet_pull_right")
     sc.duration = DEMO_S
@@ -296,8 +296,8 @@ def test_two_arms_over_dds_end_where_the_core_loop_ends(tmp_path):
     from dds import dds_env
     from rosbags.rosbag2 import Reader
 
-    from modal_servo.sim.loop import run_scenario
-    from modal_servo.sim.scenario import load_scenario
+    from modal_servo.sim.cells.loop import run_scenario
+    from modal_servo.sim.cells.scenario import load_scenario
 
     seconds = 16.0
     scenario = load_scenario("liver_2point")

@@ -126,7 +126,7 @@ MOVEIT_SERVO_JAZZY = {
 def test_the_moveit_servo_example_holds_only_what_jazzys_moveit_servo_declares():
     import yaml
 
-    from modal_servo.core.config import config_dir, flatten
+    from modal_servo.core.params import config_dir, flatten
 
     doc = yaml.safe_load((config_dir() / "moveit_servo_ur.yaml").read_text())
     keys = flatten(doc["servo_node"]["ros__parameters"]["moveit_servo"])

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from clouds import sheet
-from modal_servo.core.regions import RegionMeans
+from modal_servo.core.control.regions import RegionMeans
 
 
 @pytest.fixture
@@ -72,8 +72,8 @@ def translated_object_loop(values, ticks=300):
     Servoed from 1.4 cm off its goal by ShapeServo with `values`; returns |grasp - goal grasp| (m)
     per tick.
     """
-    from modal_servo.core.config import ServoConfig
-    from modal_servo.core.servo import ShapeServo
+    from modal_servo.core.runtime.config import ServoConfig
+    from modal_servo.core.runtime.servo import ShapeServo
 
     rng = np.random.default_rng(3)
     goal_grasp = np.array([0.03, 0.0, 0.0025])

@@ -8,7 +8,7 @@ and colour: precision and recall of the object's points >= 0.95.
 import numpy as np
 import pytest
 
-from modal_servo.core.segment import SegmentParams, rgb_to_hsv, segment
+from modal_servo.core.perception.segment import SegmentParams, rgb_to_hsv, segment
 
 OBJECT, TABLE, CLUTTER, GRIPPER = range(4)
 COLOURS = {OBJECT: (0.95, 0.55, 0.1), TABLE: (0.6, 0.6, 0.6), CLUTTER: (0.2, 0.4, 0.9),
@@ -97,7 +97,7 @@ def test_voxel_grid_and_nearest_cluster():
 
 
 def test_voxel_grid_keeps_one_point_per_occupied_voxel(monkeypatch):
-    from modal_servo.core import segment as seg
+    from modal_servo.core.perception import segment as seg
 
     rng = np.random.default_rng(3)
     points = rng.uniform(-0.1, 0.1, (5000, 3))

@@ -17,7 +17,7 @@ from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
 from dds import spin_until, start_node, stop  # noqa: E402
-from modal_servo.core.config import dump_yaml  # noqa: E402
+from modal_servo.core.params import dump_yaml  # noqa: E402
 from modal_servo.msgs.pointcloud import decode_xyz, encode_xyz, encode_xyzrgb  # noqa: E402
 from test_segment import OBJECT, scene  # noqa: E402
 
@@ -112,7 +112,7 @@ def test_segmenter_over_dds(ros, tmp_path):
 
 
 def test_the_shipped_segmenter_yaml_holds_every_parameter_and_only_those():
-    from modal_servo.core.config import config_dir, load_yaml
+    from modal_servo.core.params import config_dir, load_yaml
     from modal_servo.ros.segmenter_node import SEGMENTER_PARAMETERS
 
     values = load_yaml(config_dir() / "segmenter.yaml", node_name="segmenter")

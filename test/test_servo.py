@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from modal_servo.core.config import ServoConfig
-from modal_servo.core.frames import transform_points
-from modal_servo.core.servo import ShapeServo
+from modal_servo.core.runtime.config import ServoConfig
+from modal_servo.core.model.frames import transform_points
+from modal_servo.core.runtime.servo import ShapeServo
 
 
 def organized_sheet(rng, bump=0.0, holes=0.2, rows=480, cols=640):
@@ -132,7 +132,7 @@ def test_moving_without_progress_stalls_and_a_push_servos_again(stall_travel):
 def test_an_end_effector_turned_past_max_turn_holds_still():
     from scipy.spatial.transform import Rotation
 
-    from modal_servo.core.status import Hold
+    from modal_servo.core.runtime.status import Hold
 
     rng = np.random.default_rng(6)
     rest = organized_sheet(rng, rows=40, cols=60)
@@ -153,7 +153,7 @@ def test_an_end_effector_turned_past_max_turn_holds_still():
 
 
 def test_the_workspace_box_is_cut_to_the_start_plus_max_travel():
-    from modal_servo.core.status import Hold
+    from modal_servo.core.runtime.status import Hold
 
     rng = np.random.default_rng(6)
     rest = organized_sheet(rng, rows=40, cols=60)
@@ -178,7 +178,7 @@ def test_the_workspace_box_is_cut_to_the_start_plus_max_travel():
 def test_ticks_on_a_reused_cloud_are_counted_and_slowed_with_its_age():
     from clouds import sheet
 
-    from modal_servo.core.session import ServoSession
+    from modal_servo.core.runtime.session import ServoSession
 
     rng = np.random.default_rng(7)
     s = ServoSession(ServoConfig.from_values({"gate.enabled": False, "graph.fit": False}))
@@ -217,8 +217,8 @@ def test_ticks_on_a_reused_cloud_are_counted_and_slowed_with_its_age():
 def test_a_halted_robot_driver_holds_the_servo_until_it_moves_again():
     from clouds import sheet
 
-    from modal_servo.core.session import ServoSession
-    from modal_servo.core.status import Hold
+    from modal_servo.core.runtime.session import ServoSession
+    from modal_servo.core.runtime.status import Hold
 
     rng = np.random.default_rng(8)
     s = ServoSession(ServoConfig.from_values({"gate.enabled": False, "graph.fit": False}))
@@ -249,8 +249,8 @@ def test_a_clock_that_jumps_back_holds_for_one_cloud_then_servoes_on_the_new_sta
     """A bag looping with --clock: the old cloud is ahead of the new clock, never commanded on."""
     from clouds import sheet
 
-    from modal_servo.core.session import ServoSession
-    from modal_servo.core.status import Hold
+    from modal_servo.core.runtime.session import ServoSession
+    from modal_servo.core.runtime.status import Hold
 
     rng = np.random.default_rng(9)
     s = ServoSession(ServoConfig.from_values({"gate.enabled": False, "graph.fit": False}))
@@ -279,8 +279,8 @@ def test_a_clock_that_jumps_back_holds_for_one_cloud_then_servoes_on_the_new_sta
 def test_a_goal_is_stored_at_once_and_a_restart_resumes_it(tmp_path):
     from clouds import sheet
 
-    from modal_servo.core.goal_store import read_goal, write_goal
-    from modal_servo.core.session import ServoSession
+    from modal_servo.core.runtime.goal_store import read_goal, write_goal
+    from modal_servo.core.runtime.session import ServoSession
 
     rng = np.random.default_rng(10)
     values = {"gate.enabled": False, "graph.fit": False, "goal.store": str(tmp_path)}
@@ -302,8 +302,8 @@ def test_a_goal_is_stored_at_once_and_a_restart_resumes_it(tmp_path):
 def test_with_require_enable_nothing_starts_or_moves_unless_the_deadman_is_held():
     from clouds import sheet
 
-    from modal_servo.core.session import ServoSession
-    from modal_servo.core.status import Hold
+    from modal_servo.core.runtime.session import ServoSession
+    from modal_servo.core.runtime.status import Hold
 
     rng = np.random.default_rng(11)
     s = ServoSession(ServoConfig.from_values(
@@ -339,9 +339,9 @@ def test_with_require_enable_nothing_starts_or_moves_unless_the_deadman_is_held(
 def test_a_goal_file_under_the_store_sets_the_goal_and_the_seen_error_is_its_chamfer(tmp_path):
     from clouds import sheet
 
-    from modal_servo.core.config import ServoConfig
-    from modal_servo.core.metrics import chamfer_distance
-    from modal_servo.core.session import ServoSession
+    from modal_servo.core.runtime.config import ServoConfig
+    from modal_servo.core.model.metrics import chamfer_distance
+    from modal_servo.core.runtime.session import ServoSession
 
     rng = np.random.default_rng(10)
     s = ServoSession(ServoConfig.from_values({"goal.store": str(tmp_path), "graph.fit": False}))

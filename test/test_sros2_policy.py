@@ -12,7 +12,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from modal_servo.core.config import NODE_NAME, config_dir  # noqa: E402
+from modal_servo.core.params import NODE_NAME, config_dir  # noqa: E402
 
 POLICY = config_dir() / "sros2_policy.xml"
 

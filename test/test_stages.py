@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from modal_servo.sim.cell import Event, SimulatedCell
-from modal_servo.sim.objects import make_object
-from modal_servo.sim.scenario import Scenario, load_scenario
+from modal_servo.sim.physics.cell import Event, SimulatedCell
+from modal_servo.sim.physics.objects import make_object
+from modal_servo.sim.cells.scenario import Scenario, load_scenario
 
 
 def lifted_sheet() -> SimulatedCell:

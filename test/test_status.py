@@ -2,7 +2,7 @@
 
 import pickle
 
-from modal_servo.core.status import MOVING, Hold, Holding, Mode, Status
+from modal_servo.core.runtime.status import MOVING, Hold, Holding, Mode, Status
 
 
 def test_a_hold_is_its_text_and_knows_its_kind():

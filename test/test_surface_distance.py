@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from modal_servo.core.metrics import chamfer_distance
-from modal_servo.sim.surface_distance import SurfaceDistance
+from modal_servo.core.model.metrics import chamfer_distance
+from modal_servo.sim.cells.surface_distance import SurfaceDistance
 
 
 def sheet(nx=11, ny=7, spacing=0.01):

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from clouds import sheet
-from modal_servo.core.position_features import PositionFeatures
-from modal_servo.core.surface_residuals import SurfaceResiduals
+from modal_servo.core.control.position_features import PositionFeatures
+from modal_servo.core.control.surface_residuals import SurfaceResiduals
 
 GRASPS = np.array([[0.03, 0.0, 0.0025], [-0.03, 0.04, 0.0025]])
 
@@ -121,7 +121,7 @@ def test_a_shorter_residual_length_follows_the_surface_nearer_the_grasp(goal):
 
 def test_a_point_budget_reads_a_thinned_cloud_and_keeps_the_features(goal):
     """controller.position_points: the errors from every n-th point's means, within noise."""
-    from modal_servo.core.position_features import thinned
+    from modal_servo.core.control.position_features import thinned
 
     other = sheet(np.random.default_rng(2), n=2000) + [0.0, 0.0, 0.003]
     every = PositionFeatures(goal, GRASPS, regions=8, share=0.5)

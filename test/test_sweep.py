@@ -19,8 +19,8 @@ def test_draws_are_reproducible_and_cover_one_to_three_points():
 def test_roll_cells_hold_the_sheets_free_end_and_turn_it_about_its_long_axis():
     import numpy as np
 
-    from modal_servo.sim.objects import make_object
-    from modal_servo.sim.random_cell import cell_from_draw
+    from modal_servo.sim.physics.objects import make_object
+    from modal_servo.sim.cells.random_cell import cell_from_draw
 
     draws = plan_draws(8, 3, 10.0, cells="roll")
     assert draws == plan_draws(8, 3, 10.0, cells="roll")
@@ -101,8 +101,8 @@ def test_oracle_moves_the_grasps_to_their_goal_and_reaches_a_reachable_goal():
     """sheet_pull_right: the oracle ends on the goal grasp and the goal's surface (simulation)."""
     from dataclasses import replace
 
-    from modal_servo.sim.loop import run_scenario
-    from modal_servo.sim.scenario import load_scenario
+    from modal_servo.sim.cells.loop import run_scenario
+    from modal_servo.sim.cells.scenario import load_scenario
 
     scenario = replace(load_scenario("sheet_pull_right"), duration=4.0)
     result = run_scenario(scenario, {"safety.max_linear_speed": 0.03}, controller="oracle")

@@ -13,8 +13,8 @@ import pytest
 from dds import spin_until, start_node, stop
 from test_nodes_dds import RATE, FollowingArm, sheet_points, write_params
 
-from modal_servo.core.config import ConfigError
-from modal_servo.core.task import load_task, task_from_dict, task_names
+from modal_servo.core.params import ConfigError
+from modal_servo.core.runtime.task import load_task, task_from_dict, task_names
 
 TRAVEL = 0.004  # m, the DDS run's first stage sets this safety.max_travel
 
@@ -72,7 +72,7 @@ def test_task_runner_waits_for_the_operator_and_ends_the_task_at_a_failed_stage(
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
-    from modal_servo.core.config import NODE_NAME
+    from modal_servo.core.params import NODE_NAME
 
     from modal_servo.msgs.typed import TYPED, RunTask
 

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from clouds import sheet
-from modal_servo.core.config import ServoConfig
-from modal_servo.core.frames import pose_from_xyzquat, transform_points
-from modal_servo.core.session import ServoSession
-from modal_servo.core.status import Hold
+from modal_servo.core.runtime.config import ServoConfig
+from modal_servo.core.model.frames import pose_from_xyzquat, transform_points
+from modal_servo.core.runtime.session import ServoSession
+from modal_servo.core.runtime.status import Hold
 
 CAMERA = [0.4, -0.1, 0.6, 0.924, -0.383, 0.0, 0.0]  # camera pose in the base frame
 EE = [0.03, 0.01, 0.0, 0.0, 0.0, 0.0, 1.0]  # end-effector pose in the base frame
@@ -116,7 +116,7 @@ def test_goal_in_an_unknown_frame_is_refused():
 
 
 def test_tf_source_without_tf2_is_refused_by_name():
-    from modal_servo.core.config import ConfigError
+    from modal_servo.core.params import ConfigError
     from modal_servo.ros.tf_lookup import tf_lookup
 
     try:

@@ -16,8 +16,8 @@ from test_nodes_dds import RATE, FollowingArm, sheet_points, write_params
 rclpy = pytest.importorskip("rclpy")
 from rclpy.action import ActionClient  # noqa: E402
 
-from modal_servo.core.config import NODE_NAME  # noqa: E402
-from modal_servo.core.metrics import chamfer_distance  # noqa: E402
+from modal_servo.core.params import NODE_NAME  # noqa: E402
+from modal_servo.core.model.metrics import chamfer_distance  # noqa: E402
 from modal_servo.msgs.pointcloud import encode_xyz  # noqa: E402
 from modal_servo.msgs.typed import TYPED, ServoStatus, ServoToShape  # noqa: E402
 
@@ -33,7 +33,7 @@ def test_the_interface_package_is_built():
 def test_servo_status_message_carries_each_arms_command_travel_and_turn():
     from rclpy.serialization import deserialize_message, serialize_message
 
-    from modal_servo.core.status import Hold, Mode, Status
+    from modal_servo.core.runtime.status import Hold, Mode, Status
     from modal_servo.msgs.typed import servo_status_message
 
     status = Status(Mode.RUNNING, "travel limit: 0.101 m", Hold.TRAVEL, True, 7, 0, 66.7,

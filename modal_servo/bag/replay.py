@@ -24,9 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.config import LEGACY_NODE_NAME, NODE_NAME, ServoConfig, load_yaml
-from ..core.servo import cloud_tick_due
-from ..core.session import ServoSession
+from ..core.params import LEGACY_NODE_NAME, NODE_NAME, load_yaml
+from ..core.runtime.config import ServoConfig
+from ..core.runtime.servo import cloud_tick_due
+from ..core.runtime.session import ServoSession
 from ..msgs.messages import arm_topic, stamp_ns, twist_vector
 from ..msgs.pointcloud import decode_xyz
 from .io import TYPESTORE, BagError, read_messages

@@ -45,14 +45,14 @@ def stamp_ns(header) -> int:
 
 def transform_matrix(transform) -> np.ndarray:
     """geometry_msgs/Transform (of a TransformStamped) -> (4, 4) homogeneous matrix."""
-    from ..core.frames import pose_matrix
+    from ..core.model.frames import pose_matrix
 
     t, q = transform.translation, transform.rotation
     return pose_matrix([t.x, t.y, t.z], [q.x, q.y, q.z, q.w])
 
 
 def diagnostic_array(status, stamp):
-    """Make a diagnostic_msgs/DiagnosticArray of one servo Status (core/status.py)."""
+    """Make a diagnostic_msgs/DiagnosticArray of one servo Status (core/runtime/status.py)."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
     ok, message, values = status.diagnostics()

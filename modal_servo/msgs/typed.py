@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from ..core.status import Status
+from ..core.runtime.status import Status
 from .messages import twist_message
 
 try:

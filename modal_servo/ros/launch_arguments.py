@@ -66,7 +66,7 @@ def arm_remappings(given: dict) -> tuple[list | None, list]:
               for key in ("ee_pose", "twist_cmd")}
     if not names:
         return None, [(key, value[0]) for key, value in topics.items()]
-    from ..core.config import ARM_NAME
+    from ..core.params import ARM_NAME
 
     bad = [n for n in names if not re.fullmatch(ARM_NAME, n)]
     if bad or len(set(names)) != len(names):
@@ -87,7 +87,7 @@ def base_frame(given: dict, params_file: str) -> str:
     """Return the base frame the servo will use: the launch argument, else the params file's."""
     from pathlib import Path
 
-    from ..core.config import PARAMETER_TABLE, load_yaml
+    from ..core.params import PARAMETER_TABLE, load_yaml
 
     if str(given.get("base_frame", "")).strip():
         return str(given["base_frame"]).strip()

@@ -11,7 +11,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 
-from ..core.config import PARAMETERS, PARAMETER_TABLE, ConfigError, validate
+from ..core.params import PARAMETERS, PARAMETER_TABLE, ConfigError, validate
 
 
 def _descriptor(p) -> ParameterDescriptor:

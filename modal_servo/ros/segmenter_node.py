@@ -1,5 +1,7 @@
 """
-segmenter_node: the camera's raw PointCloud2 in, the object's points out (core/segment.py).
+segmenter_node: the camera's raw PointCloud2 in, the object's points out.
+
+The segmentation is core/perception/segment.py.
 
 Subscribes `raw_points` (organized or not, XYZ with optional packed rgb/rgba) and publishes the
 object's points on `points`, in the input's frame with the input's stamp, for servo_node. An empty
@@ -19,8 +21,8 @@ from rclpy.qos import qos_profile_sensor_data as SENSOR
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
-from ..core.frames import pose_from_xyzquat, transform_points
-from ..core.segment import SegmentParams, segment
+from ..core.model.frames import pose_from_xyzquat, transform_points
+from ..core.perception.segment import SegmentParams, segment
 from ..msgs.messages import stamp_ns
 from ..msgs.pointcloud import decode_rgb, decode_xyz, encode_xyz
 from .run import run_node

@@ -14,7 +14,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.task import Future
 
-from ..core.status import Hold, Mode
+from ..core.runtime.status import Hold, Mode
 from ..msgs.typed import ServoToShape, float_or_nan
 
 # holds that end a run: the servo will not move again by itself

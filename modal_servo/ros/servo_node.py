@@ -1,8 +1,9 @@
 """
 servo_node: PointCloud2 + PoseStamped in, Twist / TwistStamped out at controller.rate_hz.
 
-Message plumbing: `ServoSession` (core/session.py) takes every decision; this node converts the
-messages, runs the starts in a worker process, and publishes twist, status, diagnostics and graph.
+Message plumbing: `ServoSession` (core/runtime/session.py) takes every decision; this node
+converts the messages, runs the starts in a worker process, and publishes twist, status,
+diagnostics and graph.
 """
 
 from __future__ import annotations
@@ -22,9 +23,10 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
-from ..core.config import NODE_NAME, ServoConfig
-from ..core.session import ServoSession
-from ..core.status import Hold
+from ..core.params import NODE_NAME
+from ..core.runtime.config import ServoConfig
+from ..core.runtime.session import ServoSession
+from ..core.runtime.status import Hold
 from ..msgs.messages import (
     arm_topic,
     diagnostic_array,
@@ -264,7 +266,7 @@ class ServoNode(Node):
 
 def moveit_status_type():
     """moveit_msgs/msg/ServoStatus, or a ConfigError naming moveit.status_topic without it."""
-    from ..core.config import ConfigError
+    from ..core.params import ConfigError
 
     try:
         from moveit_msgs.msg import ServoStatus

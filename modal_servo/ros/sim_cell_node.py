@@ -26,11 +26,11 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from ..core.frames import quaternion_xyzw
+from ..core.model.frames import quaternion_xyzw
 from ..msgs.messages import arm_topic, twist_vector
 from ..msgs.pointcloud import encode_xyz, encode_xyzrgb
-from ..sim.loop import GroundTruth, make_goal
-from ..sim.scenario import load_scenario
+from ..sim.cells.loop import GroundTruth, make_goal
+from ..sim.cells.scenario import load_scenario
 from .run import run_node
 
 LATCHED = QoSProfile(

@@ -19,8 +19,8 @@ import time
 from concurrent.futures import Future
 from concurrent.futures.process import BrokenProcessPool, ProcessPoolExecutor
 
-from ..core.graph import preload_solver
-from ..core.servo import ShapeServo, StartPlan
+from ..core.model.graph import preload_solver
+from ..core.runtime.servo import ShapeServo, StartPlan
 
 
 def prepare_start(servo: ShapeServo, *args) -> StartPlan:

@@ -1,5 +1,7 @@
 """
-task_runner: staged tasks (core/task.py) as the RunTask action, one ServoToShape run a stage.
+task_runner: staged tasks as the RunTask action, one ServoToShape run a stage.
+
+The task files are read by core/runtime/task.py.
 
 `~/run_task` (modal_servo_interfaces/RunTask) takes a task file. For every stage it stops the
 servo, captures the goal if the stage shows it, has the stage regrasped (calls the cell's Trigger,
@@ -24,8 +26,8 @@ from rclpy.task import Future
 from sensor_msgs.msg import PointCloud2
 from std_srvs.srv import Trigger
 
-from ..core.config import NODE_NAME, ConfigError
-from ..core.task import Task, load_task
+from ..core.params import NODE_NAME, ConfigError
+from ..core.runtime.task import Task, load_task
 from ..msgs.messages import stamp_ns
 from ..msgs.typed import TYPED, RunTask, ServoToShape
 from .run import run_node

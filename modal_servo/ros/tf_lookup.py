@@ -47,7 +47,7 @@ class TfLookup:
 
 def tf_lookup(node, timeout: float = 0.0) -> TfLookup:
     """Make a TfLookup on `node`; a ConfigError naming frames.source if tf2_ros is missing."""
-    from ..core.config import ConfigError
+    from ..core.params import ConfigError
 
     try:
         return TfLookup(node, timeout)

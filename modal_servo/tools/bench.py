@@ -16,18 +16,23 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.baselines.cartesian import CartesianDiminishingRigidity
-from ..core.config import ServoConfig
-from ..core.features import FeatureExtractor
-from ..core.frames import pose_from_xyzquat, transform_points
-from ..core.graph import GraphSpec, build_graph
+from ..core.runtime.baselines.cartesian import CartesianDiminishingRigidity
+from ..core.runtime.config import ServoConfig
+from ..core.model.features import FeatureExtractor
+from ..core.model.frames import pose_from_xyzquat, transform_points
+from ..core.model.graph import GraphSpec, build_graph
 from ..msgs.pointcloud import decode_xyz
-from ..core.segment import SegmentParams, segment
-from ..core.servo import ShapeServo, servoed
+from ..core.perception.segment import SegmentParams, segment
+from ..core.runtime.servo import ShapeServo, servoed
 from ..msgs.messages import twist_message
-from ..ros.processes import rss_kb
-from ..sim.synthetic import (CAMERA_TO_BASE, RAW_SEGMENT, latency_stats, raw_scene,
-                             synthetic_sheet)
+from ..ros.harness.processes import rss_kb
+from ..sim.physics.synthetic import (
+    CAMERA_TO_BASE,
+    RAW_SEGMENT,
+    latency_stats,
+    raw_scene,
+    synthetic_sheet,
+)
 
 SIZES = (100, 300, 3000, 307200)  # 307200 = 640 x 480 organized, with NaN holes
 VARIANTS = 4  # noisy clouds cycled through, so that no stage sees the same input twice in a row
@@ -224,8 +229,8 @@ def run_bench(*, quick: bool = False, json_path: str | None = None, dds: bool = 
     bar.done()
     results["segmenter"] = bench_segmenter(max(5, repeats // 10), rng)
     if record:
-        from ..core.config import config_dir
-        from ..ros.record_probe import measure_in_subprocess
+        from ..core.params import config_dir
+        from ..ros.harness.record_probe import measure_in_subprocess
 
         large = str(config_dir() / "fastdds_large_clouds.xml")
         results["record"] = [
@@ -234,8 +239,8 @@ def run_bench(*, quick: bool = False, json_path: str | None = None, dds: bool = 
             measure_in_subprocess(307200, 30.0, fastdds_profile=large),
         ]
     if dds:
-        from ..core.config import config_dir
-        from ..ros.latency_probe import measure_in_subprocess
+        from ..core.params import config_dir
+        from ..ros.harness.latency_probe import measure_in_subprocess
 
         seconds, large = (10 if quick else 30), str(config_dir() / "fastdds_large_clouds.xml")
         results["dds"] = [

@@ -11,9 +11,9 @@ import tempfile
 from pathlib import Path
 
 
-from ..core.config import NODE_NAME, config_dir, dump_yaml, load_yaml, validate
-from ..core.frames import quaternion_xyzw
-from ..ros.processes import Processes, use_localhost_dds
+from ..core.params import NODE_NAME, config_dir, dump_yaml, load_yaml, validate
+from ..core.model.frames import quaternion_xyzw
+from ..ros.harness.processes import Processes, use_localhost_dds
 
 RECORDED = [
     "points",
@@ -80,7 +80,7 @@ def demo_task(scenario, task: str | None) -> str | None:
     task: given (--task), 'none', or None: config/tasks/<scenario>.yaml where the scenario is
     staged, that file exists and modal_servo_interfaces is built.
     """
-    from ..core.task import load_task, task_dir
+    from ..core.runtime.task import load_task, task_dir
     from ..msgs.typed import TYPED
 
     if task == "none":
@@ -145,7 +145,7 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
              overrides: dict | None = None) -> int:
     """Run the closed-loop demo (sim_cell, servo_node, bag_recorder over localhost DDS)."""
     from .console import Progress, write_json as _write_json
-    from ..sim.scenario import load_scenario
+    from ..sim.cells.scenario import load_scenario
 
     scenario = load_scenario(scenario_name)
     task = demo_task(scenario, task)
@@ -162,7 +162,7 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
     procs, params = start_stack(scenario, scenario_name, overrides or {}, bag, domain_id, raw,
                                 lockstep, task=bool(task))
     try:
-        from ..ros.demo_driver import drive
+        from ..ros.harness.demo_driver import drive
 
         result, history = drive(
             scenario,

@@ -1,13 +1,14 @@
 """
 `modal-servo interface`: servo_node's topics, services and parameters as a Markdown reference.
 
-Generated from the parameter table (core/config.py) and the node's interface below, so that the
-reference (docs/interface.md, kept equal to this output by a test) cannot drift from the code.
+Generated from the parameter table (core/params/schema.py) and the node's interface below, so
+that the reference (docs/interface.md, kept equal to this output by a test) cannot drift from the
+code.
 """
 
 from __future__ import annotations
 
-from ..core.config import PARAMETERS
+from ..core.params import PARAMETERS
 
 TOPICS = [  # (direction, name, type, QoS, what)
     ("sub", "points", "sensor_msgs/PointCloud2", "sensor data (best effort), depth 1",
@@ -25,7 +26,8 @@ TOPICS = [  # (direction, name, type, QoS, what)
      "the end effector's velocity in frames.base_frame, at controller.rate_hz; with "
      "manipulators, <name>/twist_cmd for each arm"),
     ("pub", "~/status", "std_msgs/String", "reliable, depth 10",
-     "JSON: mode, holding and its kind, the law's state (core/status.py Status.from_json)"),
+     "JSON: mode, holding and its kind, the law's state (Status.from_json in "
+     "core/runtime/status.py)"),
     ("pub", "~/servo_status", "modal_servo_interfaces/ServoStatus", "reliable, depth 10",
      "the status, typed: mode, phase, hold and why, error, noise ratio, each arm's command, "
      "travel and turn (with modal_servo_interfaces built)"),

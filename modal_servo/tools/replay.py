@@ -8,7 +8,7 @@ import numpy as np
 
 from ..bag.io import BagError
 from ..bag.replay import PARAMS_FILE, replay_bag
-from ..core.config import load_yaml
+from ..core.params import load_yaml
 from .console import write_json as _write_json
 
 

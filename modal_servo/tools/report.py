@@ -12,13 +12,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.config import ConfigError, ServoConfig, load_yaml
-from ..core.frames import pose_from_xyzquat, transform_points
-from ..core.metrics import chamfer_distance
+from ..core.params import ConfigError, load_yaml
+from ..core.runtime.config import ServoConfig
+from ..core.model.frames import pose_from_xyzquat, transform_points
+from ..core.model.metrics import chamfer_distance
 from ..msgs.pointcloud import decode_xyz
 from ..bag.io import TYPESTORE, BagError, read_messages
 from ..bag.replay import PARAMS_FILE, replay_bag
-from ..sim.history import RunHistory
+from ..sim.cells.history import RunHistory
 
 
 def bag_history(bag) -> tuple[RunHistory, np.ndarray | None, np.ndarray | None]:

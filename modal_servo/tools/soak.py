@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from ..bag.io import BagError, TYPESTORE, read_messages
-from ..core.config import NODE_NAME
-from ..core.status import Status
+from ..core.params import NODE_NAME
+from ..core.runtime.status import Status
 
 
 def recorded_ticks(bag: Path) -> tuple[list, str]:
@@ -52,8 +52,8 @@ def run_soak(*, scenario_name: str, minutes: float, bag: str | None = None,
     """Loop the demo stack for `minutes`: missed ticks, RSS growth, recorder drops."""
     from .console import Progress, write_json as _write_json
     from .demo import start_stack
-    from ..ros.demo_driver import soak
-    from ..sim.scenario import load_scenario
+    from ..ros.harness.demo_driver import soak
+    from ..sim.cells.scenario import load_scenario
 
     scenario = load_scenario(scenario_name)
     bag = Path(bag or f"soak_{scenario.name}_bag").resolve()

@@ -13,9 +13,9 @@ from copy import deepcopy
 
 import numpy as np
 
-from ..core.metrics import oscillation_amplitude
-from ..sim.loop import run_scenario
-from ..sim.scenario import load_scenario
+from ..core.model.metrics import oscillation_amplitude
+from ..sim.cells.loop import run_scenario
+from ..sim.cells.scenario import load_scenario
 
 # the paper's simulation graph: 210 nodes, E = 50, nu = 0.45, M = 1, moment-based pose
 SIM_GRAPH = {

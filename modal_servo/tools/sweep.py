@@ -1,7 +1,7 @@
 """
 `modal-servo sweep`: the shipped servo defaults on randomized simulated cells.
 
-Each run draws a cell (modal_servo.sim.random_cell), makes a reachable goal the paper's way, and
+Each run draws a cell (sim/cells/random_cell.py), makes a reachable goal the paper's way, and
 runs the core loop with config/servo.yaml as shipped, changing only what a user sets for a cell:
 the frames (here the camera pose, known exactly), the rate and the speed cap. The score of a run
 is the noise-free surface Chamfer distance (simulation truth), never the noisy cloud's.
@@ -33,7 +33,7 @@ def plan_draws(
     cells: "mixed" (every object, 1-3 grasps) or "roll" (sheets held across their free end and
     turned about their long axis: random_cell.draw_roll_cell).
     """
-    from ..sim.random_cell import TURN_SHARE, draw_cell, draw_roll_cell
+    from ..sim.cells.random_cell import TURN_SHARE, draw_cell, draw_roll_cell
 
     if cells not in CELLS:
         raise ValueError(f"cells must be one of {CELLS}, got {cells!r}")
@@ -54,12 +54,13 @@ def run_one(draw: dict, servo_values: dict, oracle: bool = False) -> dict:
     One sweep run: the draw's cell with `servo_values`.
 
     Returns the run's record (JSON-ready). oracle: also run the cell with the grasps moved straight
-    to their goal positions (sim/oracle.py) and record its tail CD: is the goal reachable at all?
+    to their goal positions (sim/cells/oracle.py) and record its tail CD: is the goal reachable
+    at all?
     """
-    from ..core.features import FeatureError
-    from ..sim.fem import InversionError
-    from ..sim.loop import run_scenario
-    from ..sim.random_cell import cell_from_draw
+    from ..core.model.features import FeatureError
+    from ..sim.physics.fem import InversionError
+    from ..sim.cells.loop import run_scenario
+    from ..sim.cells.random_cell import cell_from_draw
 
     draw = dict(draw)
     values = dict(servo_values)
@@ -364,7 +365,7 @@ def run_sweep(
 
 def shipped_values() -> dict:
     """config/servo.yaml as shipped (flat dotted names)."""
-    from ..core.config import config_dir, load_yaml
+    from ..core.params import config_dir, load_yaml
 
     return load_yaml(config_dir() / "servo.yaml")
 

@@ -1,0 +1,35 @@
+"""
+The parameters, at the bottom of the package: their table, and the files that hold them.
+
+schema: every parameter's name, default, range and description (PARAMETERS, DEFAULTS), and
+validate(), which checks a set of values against them. files: config_dir(), load_yaml() and
+dump_yaml() for ROS params files.
+"""
+
+from .files import LEGACY_NODE_NAME, NODE_NAME, config_dir, dump_yaml, load_yaml
+from .schema import (
+    ARM_NAME,
+    DEFAULTS,
+    PARAMETER_TABLE,
+    PARAMETERS,
+    ConfigError,
+    Param,
+    flatten,
+    validate,
+)
+
+__all__ = [
+    "ARM_NAME",
+    "DEFAULTS",
+    "LEGACY_NODE_NAME",
+    "NODE_NAME",
+    "PARAMETERS",
+    "PARAMETER_TABLE",
+    "ConfigError",
+    "Param",
+    "config_dir",
+    "dump_yaml",
+    "flatten",
+    "load_yaml",
+    "validate",
+]

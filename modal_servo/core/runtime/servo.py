@@ -1,0 +1,492 @@
+"""
+ShapeServo: the whole servo computation (Algorithm 1) on numpy data, no ROS.
+
+Inputs per tick: the segmented cloud (l, 3) and the k end-effector poses (4x4), both in the base
+frame. Output: k end-effector twists [v, w] in the base frame, or zeros with the reason for
+holding.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import ServoConfig
+from ..control.controller import AdaptiveRobustController, ControllerState, ConvergenceRule
+from ..model.features import FeatureError, FeatureExtractor
+from ..model.fit import fitted_graph_spec
+from ..model.frames import (
+    graph_pose_end_effector,
+    graph_pose_moments,
+    invert,
+    transform_points,
+    turn_angles,
+)
+from ..control.gate import MeasurementGate
+from ..model.graph import ModalGraph, build_graph
+from ..control.local_jacobian import LocalJacobianController
+from ..control.position_features import PositionFeatures, index_stride
+from .status import MOVING, Hold, Holding
+
+
+@dataclass
+class ServoOutput:
+    twists: np.ndarray  # (k, 6) base frame [vx vy vz wx wy wz]
+    holding: Holding  # MOVING ('') when moving, else why the command is zero
+    state: ControllerState | None = None
+    points_used: int = 0
+
+
+@dataclass
+class StartPlan:
+    """Everything `ShapeServo.start` computes, made current by `commit_start`."""
+
+    graph: ModalGraph
+    stride: int
+    graph_to_base: np.ndarray  # (4, 4)
+    base_to_graph: np.ndarray  # (4, 4)
+    extractor: FeatureExtractor
+    controller: AdaptiveRobustController
+    goal_points: np.ndarray  # (l*, 3) the goal s* was computed from, base frame
+    positions: PositionFeatures | None  # graph frame, when controller.regions > 0
+    grasp0: np.ndarray  # (k, 3) graph frame, the manipulation points at start
+
+
+class ShapeServo:
+    def __init__(self, config: ServoConfig, graph: ModalGraph | None = None):
+        self.config = config
+        self.graph = graph or build_graph(config.graph)
+        self.extractor: FeatureExtractor | None = None
+        self.controller: AdaptiveRobustController | None = None
+        self.goal_points: np.ndarray | None = None  # (l*, 3) base frame
+        self.base_to_graph: np.ndarray | None = None
+        self.graph_to_base: np.ndarray | None = None
+        self.converged = self.stalled = False  # holding as converged, or as stalled
+        self.gate = MeasurementGate(config.gate, config.rate_hz)
+        self._last_v = None  # (3k,) or (6k,) graph-frame command actually sent last tick
+        self.travel_origin = (
+            None  # (k, 3) base frame, where the manipulation points were at the first tick
+        )
+        self.turn_origin = None  # (k, 3, 3) base frame, the end effectors' rotations then
+        self.turn = 0.0  # rad, the largest end-effector turn since then
+        self.travels = self.turns = np.zeros(0)  # (k,) m and rad: each point's travel and turn
+        self.stride = (
+            1  # index stride thinning clouds to about features.max_points, fixed at start
+        )
+        self.positions: PositionFeatures | None = None  # graph frame (controller.regions > 0)
+        self.grasp0 = None  # (k, 3) graph frame, the manipulation points at start
+
+    def _stride_for(self, count: int) -> int:
+        return index_stride(count, self.config.values["features.max_points"])
+
+    @property
+    def started(self) -> bool:
+        return self.controller is not None
+
+    def set_goal(self, goal_points_base: np.ndarray):
+        pts = np.asarray(goal_points_base, dtype=float)
+        pts = pts[np.isfinite(pts).all(axis=1)] if pts.ndim == 2 and pts.shape[1] == 3 else None
+        if pts is None or len(pts) == 0:
+            raise FeatureError("goal cloud is empty or has no finite (l, 3) points")
+        self.goal_points = pts[:: self._stride_for(len(pts))]
+        if self.started:  # new goal while running: re-target without re-initialising the graph
+            goal_g = transform_points(self.base_to_graph, self.goal_points)
+            if self.positions is not None:
+                self.positions = self.make_positions(goal_g, self.grasp0)
+                self.controller.region_weights = self.positions.weights
+            self.controller.set_goal(
+                servoed(self.extractor.features(goal_g), goal_g, self.positions)
+            )
+            self.converged = self.stalled = False
+
+    def manipulation_points(self, ee_poses: np.ndarray) -> np.ndarray:
+        """(k, 3) base frame: each end-effector pose (k, 4, 4) applied to its grasp offset."""
+        offsets = np.asarray(self.config.values["frames.grasp_offset"], float).reshape(-1, 3)
+        offsets = np.broadcast_to(offsets, (len(ee_poses), 3))  # one for all, or one per arm
+        return np.einsum("kij,kj->ki", ee_poses[:, :3, :3], offsets) + ee_poses[:, :3, 3]
+
+    def start(
+        self,
+        points: np.ndarray,
+        ee_poses: np.ndarray,
+        camera_position_base: np.ndarray,
+        points_to_base: np.ndarray | None = None,
+    ):
+        """
+        t0 of Algorithm 1: graph pose, support set N0, H, s*; raises FeatureError when impossible.
+
+        points: (l, 3) in the base frame, or in the frame that the 4x4 points_to_base maps to it.
+        """
+        self.commit_start(
+            self.prepare_start(points, ee_poses, camera_position_base, points_to_base)
+        )
+
+    def prepare_start(
+        self,
+        points: np.ndarray,
+        ee_poses: np.ndarray,
+        camera_position_base: np.ndarray,
+        points_to_base: np.ndarray | None = None,
+    ) -> StartPlan:
+        """
+        Do the work of `start` (graph fit and build, support set, H) without changing this servo.
+
+        So that it can run elsewhere (servo_node: a worker process on a pickled copy) while ticks
+        go on; `commit_start` makes it current.
+        """
+        goal = self.goal_points
+        if goal is None:
+            raise FeatureError("no goal: capture or load a goal cloud before starting")
+        config = self.config
+        v = config.values
+        ee_poses = np.asarray(ee_poses, float).reshape(-1, 4, 4)
+        pts = np.asarray(points, float)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        if len(pts) < v["features.min_points"]:
+            raise FeatureError(
+                f"only {len(pts)} valid points at start (features.min_points = "
+                f"{v['features.min_points']})"
+            )
+        stride = self._stride_for(len(pts))
+        pts = (
+            pts[::stride]
+            if points_to_base is None
+            else transform_points(points_to_base, pts[::stride])
+        )
+        graph = self.graph
+        if v["graph.fit"]:
+            try:
+                graph = build_graph(fitted_graph_spec(pts, config.graph))
+            except ValueError as exc:
+                raise FeatureError(
+                    f"graph.fit: the start cloud could not be fitted ({exc})"
+                ) from exc
+        size = graph.shape.size
+        if config.pose_mode == "end_effector":
+            T = graph_pose_end_effector(ee_poses[0, :3, :3], pts, size[2], camera_position_base)
+        else:
+            T = graph_pose_moments(pts, size, camera_position_base)
+        base_to_graph = invert(T)
+        ex = FeatureExtractor(graph, config.propagation, config.stiffness_scale)
+        pts_g = transform_points(base_to_graph, pts)
+        ex.initialize(pts_g)
+        goal_g = transform_points(base_to_graph, goal)
+        grasp_g = transform_points(base_to_graph, self.manipulation_points(ee_poses))
+        # position features need the calibrated law (config.calibration is set for it alone)
+        positions = (
+            self.make_positions(goal_g, grasp_g)
+            if v["controller.regions"] and config.calibration is not None
+            else None
+        )
+        s_star = servoed(ex.features(goal_g), goal_g, positions)
+        rotation = bool(v["controller.rotation"])
+        H = ex.inversion(grasp_g, pts_g, rotation=rotation)
+        rule = ConvergenceRule(
+            rel_tol=v["controller.converge_rel_tol"],
+            speed_tol=v["controller.converge_speed"],
+            hold_ticks=v["controller.converge_ticks"],
+        )
+        law = (
+            LocalJacobianController
+            if v["controller.law"] == "local_jacobian"
+            else AdaptiveRobustController
+        )
+        extra = (
+            {"params": config.local_jacobian}
+            if law is LocalJacobianController
+            else {
+                "calibration": config.calibration,
+                "region_weights": None if positions is None else positions.weights,
+                "residual_points": 0 if positions is None else positions.residual_points,
+                "grasp_offsets": ex.grasp_offsets(grasp_g, pts_g) if rotation else None,
+                "turn_points": 0 if positions is None else positions.turn_points,
+            }
+        )
+        try:
+            controller = law(
+                H,
+                ex.A,
+                s_star,
+                config.gains,
+                v["controller.rate_hz"],
+                v["safety.max_linear_speed"],
+                v["safety.max_angular_speed"],
+                rule,
+                rotation=rotation,
+                **extra,
+            )
+        except ValueError as exc:
+            raise FeatureError(str(exc)) from exc
+        return StartPlan(
+            graph, stride, T, base_to_graph, ex, controller, goal, positions, grasp_g
+        )
+
+    def commit_start(self, plan: StartPlan):
+        """Make a prepared start current (re-targeted if the goal changed meanwhile)."""
+        self.graph, self.stride = plan.graph, plan.stride
+        self.graph_to_base, self.base_to_graph = plan.graph_to_base, plan.base_to_graph
+        self.extractor, self.controller = plan.extractor, plan.controller
+        self.positions, self.grasp0 = plan.positions, plan.grasp0
+        self.converged = self.stalled = False
+        self.gate.reset()
+        self._last_v = np.zeros(plan.controller.H.shape[0])
+        self.travel_origin = self.turn_origin = None
+        self.turn = 0.0
+        self.travels = self.turns = np.zeros(0)
+        if not np.array_equal(self.goal_points, plan.goal_points):
+            self.set_goal(self.goal_points)
+
+    def apply_runtime_config(self, config: ServoConfig):
+        """Apply new gains, limits and gate settings while running (graph and features stay)."""
+        self.config = config
+        self.gate.p = config.gate
+        if self.controller is not None:
+            self.controller.gains = config.gains
+            self.controller.max_linear_speed = config.values["safety.max_linear_speed"]
+            self.controller.max_angular_speed = config.values["safety.max_angular_speed"]
+
+    def stop(self):
+        self.controller = None
+        self.extractor = None
+        self.converged = self.stalled = False
+
+    def make_positions(self, goal_graph_frame: np.ndarray, grasp: np.ndarray) -> PositionFeatures:
+        """Position features of a goal cloud (l, 3) and the grasps (k, 3), graph frame."""
+        v = self.config.values
+        return PositionFeatures(
+            goal_graph_frame,
+            grasp,
+            v["controller.regions"],
+            v["controller.residual_share"],
+            turns=v["controller.rotation"] and v["controller.turn_share"] > 0,
+            budget=v["controller.position_points"],
+            residual_length=v["controller.single_residual_length"
+                              if len(np.reshape(grasp, (-1, 3))) == 1
+                              else "controller.residual_length"],
+        )
+
+    def features(self, points_base: np.ndarray) -> np.ndarray:
+        """(m,) features of a base-frame cloud, thinned by the stride fixed at start."""
+        return self.extractor.features(
+            transform_points(self.base_to_graph, points_base[:: self.stride])
+        ).s
+
+    def workspace(self) -> tuple[np.ndarray, np.ndarray, str]:
+        """
+        Return the manipulation points' box (lo (3,), hi (3,), base frame, m) and what sets it.
+
+        safety.workspace_min/max, cut to where the servo started +- safety.max_travel on every
+        axis (once started, with max_travel > 0): the tighter bound on each side holds.
+        """
+        v = self.config.values
+        lo = np.asarray(v["safety.workspace_min"], float)
+        hi = np.asarray(v["safety.workspace_max"], float)
+        reach = v["safety.max_travel"]
+        if self.travel_origin is None or reach <= 0:
+            return lo, hi, "safety.workspace_min/max"
+        start_lo = self.travel_origin.min(axis=0) - reach
+        start_hi = self.travel_origin.max(axis=0) + reach
+        tighter = (start_lo > lo).any() or (start_hi < hi).any()
+        looser = (start_lo < lo).any() or (start_hi > hi).any()
+        source = (
+            "start +- safety.max_travel and safety.workspace_min/max" if tighter and looser
+            else "start +- safety.max_travel" if tighter else "safety.workspace_min/max"
+        )
+        return np.maximum(lo, start_lo), np.minimum(hi, start_hi), source
+
+    def hold_still(self, k: int, why: Holding, state=None, points_used: int = 0) -> ServoOutput:
+        """Zero twist for k end effectors, with the reason."""
+        if self._last_v is not None:
+            self._last_v = np.zeros_like(self._last_v)
+        return ServoOutput(np.zeros((k, 6)), why, state, points_used)
+
+    def step(
+        self,
+        points: np.ndarray,
+        ee_poses: np.ndarray,
+        adapt: bool = True,
+        points_to_base: np.ndarray | None = None,
+        speed_scale: float = 1.0,
+        cloud_gap: float | None = None,
+    ) -> ServoOutput:
+        """
+        One control tick. Never raises on bad data: holds still and says why.
+
+        points: (l, 3) in the base frame, or in the frame points_to_base maps to it (transformed
+        after thinning). speed_scale in [0, 1] multiplies both speed caps for this tick.
+        cloud_gap: s between this cloud's stamp and the previous new cloud's, over which the gate
+        predicts the features' change (None: one control period, a new cloud every tick).
+        """
+        ee_poses = np.asarray(ee_poses, float).reshape(-1, 4, 4)
+        k = len(ee_poses)
+        if not self.started:
+            return self.hold_still(k, Holding(Hold.NOT_STARTED))
+        v = self.config.values
+        rows = 6 if v["controller.rotation"] else 3
+        if k * rows != self.controller.H.shape[0]:
+            n = self.controller.H.shape[0] // rows
+            return self.hold_still(k, Holding(Hold.POSE_COUNT, f"got {k} for {n}"))
+        try:
+            to_graph = (
+                self.base_to_graph
+                if points_to_base is None
+                else self.base_to_graph @ points_to_base
+            )
+            pts_g = transform_points(to_graph, np.asarray(points, float)[:: self.stride])
+            finite = pts_g[np.isfinite(pts_g).all(axis=1)]
+            if len(finite) < v["features.min_points"]:
+                raise FeatureError(
+                    f"fewer than features.min_points = {v['features.min_points']} valid points"
+                )
+            reach = v["features.outlier_radius"] * max(self.graph.shape.size)
+            offset = float(np.linalg.norm(finite.mean(axis=0)))
+            if not offset <= reach:  # also catches inf from absurd coordinates
+                raise FeatureError(
+                    f"cloud centroid is {offset:.3g} m from the graph, beyond "
+                    "features.outlier_radius "
+                    f"({reach:.3f} m)"
+                )
+            result = self.extractor.features(pts_g)
+        except FeatureError as exc:
+            return self.hold_still(k, Holding(Hold.CLOUD_REJECTED, str(exc)))
+        ctl = self.controller
+        gap = ctl.dt if cloud_gap is None or not np.isfinite(cloud_gap) else max(cloud_gap, 0.0)
+        predicted = ctl.predicted_rate(self._last_v) * gap
+        artifact = self.gate.check(finite, result.s, predicted)
+        if artifact:
+            return self.hold_still(k, Holding(Hold.GATED, artifact), ctl.state)
+        r = self.manipulation_points(ee_poses)
+        if self.travel_origin is None:
+            self.travel_origin, self.turn_origin = r.copy(), ee_poses[:, :3, :3].copy()
+        lo, hi, bound = self.workspace()
+        outside = bool(((r < lo) | (r > hi)).any())
+        self.travels = np.linalg.norm(r - self.travel_origin, axis=1)
+        self.turns = turn_angles(self.turn_origin, ee_poses[:, :3, :3])
+        travel, self.turn = float(self.travels.max()), float(self.turns.max())
+        too_far = 0 < v["safety.max_travel"] < travel
+        turned_too_far = 0 < v["safety.max_turn"] < self.turn
+        stop_when_done = v["controller.stop_on_convergence"]
+        # theta adapts only from motion that is really applied
+        grasp_g = transform_points(self.base_to_graph, r).ravel()
+        turn_g = np.einsum("ij,kjl->kil", self.base_to_graph[:3, :3], ee_poses[:, :3, :3])
+        scale = float(speed_scale)
+        self.controller.speed_scale = min(max(scale, 0.0), 1.0) if np.isfinite(scale) else 0.0
+        state = self.controller.step(
+            servoed(result, finite, self.positions),
+            adapt=adapt
+            and not (outside or too_far or turned_too_far)
+            and not ((self.converged or self.stalled) and stop_when_done),
+            grasp=grasp_g,
+            orientations=turn_g,
+        )
+        if state.fault:
+            return self.hold_still(k, Holding(Hold.FAULT, state.fault), state)
+        if too_far:
+            limit = v["safety.max_travel"]
+            why = Holding(Hold.TRAVEL, f"a manipulation point is {travel:.3f} m from where the "
+                          f"servo started (safety.max_travel = {limit} m)")
+            return self.hold_still(k, why, state)
+        if outside:
+            return self.hold_still(k, Holding(Hold.WORKSPACE, f"the box of {bound}"), state)
+        if turned_too_far:
+            limit = v["safety.max_turn"]
+            why = Holding(Hold.TURN, f"an end effector has turned {self.turn:.3f} rad from where "
+                          f"the servo started (safety.max_turn = {limit} rad)")
+            return self.hold_still(k, why, state)
+        if stop_when_done:
+            if state.converged:
+                self.converged = True
+            elif state.stalled and not self.converged:
+                self.stalled = True
+            if (self.converged or self.stalled) and ctl.disturbed(
+                v["controller.resume_factor"], stalled=not self.converged
+            ):
+                self.converged = self.stalled = False  # disturbed: servo again
+                ctl.resume()
+            if self.converged:
+                return self.hold_still(k, Holding(Hold.CONVERGED), state, result.points_used)
+            if self.stalled:
+                why = Holding(Hold.STALLED, "moved controller.stall_travel = "
+                              f"{v['controller.stall_travel']} m and the error did not fall 10 %")
+                return self.hold_still(k, why, state, result.points_used)
+        per_point = state.v.reshape(k, rows)
+        R = self.graph_to_base[:3, :3]
+        lin = per_point[:, :3] @ R.T
+        ang = per_point[:, 3:] @ R.T if rows == 6 else np.zeros((k, 3))
+        lin = keep_apart(r, lin, v["safety.min_separation"])
+        # the command is the velocity of the manipulation point: move it to the end-effector origin
+        lever = r - ee_poses[:, :3, 3]
+        twists = np.concatenate([lin - np.cross(ang, lever), ang], axis=1)
+        if not np.isfinite(twists).all():
+            return self.hold_still(k, Holding(Hold.NON_FINITE), state)
+        self._last_v = state.v.copy()
+        return ServoOutput(
+            clamp_twists(twists, v["safety.max_linear_speed"] * self.controller.speed_scale,
+                         v["safety.max_angular_speed"] * self.controller.speed_scale),
+            MOVING,
+            state,
+            result.points_used,
+        )
+
+
+def servoed(result, points_graph: np.ndarray, positions: PositionFeatures | None) -> np.ndarray:
+    """
+    Return the vector the law servos.
+
+    The m modal features of `result`, then, with position features, the region means and surface
+    residuals of the same cloud (l, 3, graph frame) flattened; s* is this of the goal cloud.
+    """
+    return (
+        result.s
+        if positions is None
+        else np.concatenate([result.s, positions.values(points_graph)])
+    )
+
+
+def keep_apart(points: np.ndarray, velocities: np.ndarray, distance: float) -> np.ndarray:
+    """
+    Velocities (k, 3) with no part that brings two points (k, 3) within `distance` closer.
+
+    For every pair nearer than `distance` (m) that approaches, half of the approach speed along
+    the line between them is taken from each; pairs apart, or separating, are left as they are.
+    """
+    k = len(points)
+    if k < 2 or distance <= 0:
+        return velocities
+    i, j = np.triu_indices(k, 1)
+    gap = points[i] - points[j]  # (P, 3)
+    size = np.linalg.norm(gap, axis=1)
+    u = gap / np.maximum(size, 1e-12)[:, None]
+    closing = np.minimum(np.einsum("pd,pd->p", velocities[i] - velocities[j], u), 0.0)
+    closing = np.where(size < distance, closing, 0.0)  # m/s, <= 0 where they approach
+    out = velocities.copy()
+    np.add.at(out, i, -0.5 * closing[:, None] * u)
+    np.add.at(out, j, 0.5 * closing[:, None] * u)
+    return out
+
+
+def clamp_twists(twists: np.ndarray, max_linear: float, max_angular: float) -> np.ndarray:
+    """
+    Scale each (6,) twist so that |v| <= max_linear and |w| <= max_angular, direction kept.
+
+    Norms by hypot: no underflow or overflow of the squares with absurd limits or commands.
+    """
+    lin = np.hypot.reduce(twists[:, :3], axis=1)
+    ang = np.hypot.reduce(twists[:, 3:], axis=1)
+    factor = np.minimum(
+        1.0,
+        np.minimum(max_linear / np.maximum(lin, 1e-300), max_angular / np.maximum(ang, 1e-300)),
+    )
+    return twists * factor[:, None]
+
+
+def cloud_tick_due(stamp: int, last: int | None, rate_hz: float) -> bool:
+    """
+    controller.tick_on_cloud.
+
+    Does a cloud stamped `stamp` (ns) tick, after one that ticked at `last`? At most rate_hz by the
+    camera's own stamps, so a burst after a delay ticks as it would have on time (and `modal-servo
+    replay` decides the same).
+    """
+    return last is None or stamp - last >= 0.75e9 / rate_hz

@@ -23,15 +23,27 @@ def test_every_command_prints_its_help(command):
     assert out.getvalue().startswith(f"usage: modal-servo {command}")
 
 
-@pytest.mark.parametrize("command", ["run", "study", "sweep", "demo"])
+SERVO_COMMANDS = [  # every command that runs a servo: it takes --params and --set
+    ["run"], ["study"], ["sweep"], ["demo"], ["conditioning"], ["graph"], ["bench"], ["soak"],
+    ["replay", "some_bag"],
+]
+
+
+def test_every_command_but_the_reference_and_the_figures_takes_servo_parameters():
+    assert sorted(c[0] for c in SERVO_COMMANDS) == sorted(
+        set(commands()) - {"interface", "report"}
+    )
+
+
+@pytest.mark.parametrize("command", SERVO_COMMANDS, ids=lambda c: c[0])
 def test_servo_commands_read_a_params_file_then_set(command, tmp_path):
-    from modal_servo.cli import _servo_overrides
+    from modal_servo.tools.support.console import servo_overrides
 
     params = tmp_path / "servo.yaml"
     params.write_text(
         "modal_servo:\n  ros__parameters:\n    controller: {k_s: 0.7, rotation: true}\n"
     )
     args = build_parser().parse_args(
-        [command, "--params", str(params), "--set", "controller.k_s=0.2"]
+        [*command, "--params", str(params), "--set", "controller.k_s=0.2"]
     )
-    assert _servo_overrides(args) == {"controller.k_s": 0.2, "controller.rotation": True}
+    assert servo_overrides(args) == {"controller.k_s": 0.2, "controller.rotation": True}

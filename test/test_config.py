@@ -5,6 +5,7 @@ from modal_servo.core.params import (
     ConfigError,
     config_dir,
     load_yaml,
+    servo_yaml,
     validate,
 )
 from modal_servo.core.runtime.config import ServoConfig
@@ -15,6 +16,11 @@ def test_shipped_servo_yaml_lists_every_parameter_with_its_default():
     assert set(values) == {p.name for p in PARAMETERS}
     for p in PARAMETERS:
         assert values[p.name] == p.default, p.name
+
+
+def test_shipped_servo_yaml_is_the_one_generated_from_the_table():
+    """config/servo.yaml is `modal-servo interface --servo-yaml`: regenerate it after a change."""
+    assert (config_dir() / "servo.yaml").read_text() == servo_yaml()
 
 
 @pytest.mark.parametrize(

@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 
-from modal_servo.core.runtime.status import Hold  # noqa: E402
+from modal_servo.core.runtime.status import HoldReason  # noqa: E402
 from modal_servo.msgs.pointcloud import decode_xyz, encode_xyz  # noqa: E402
 from clouds import sheet  # noqa: E402
 
@@ -167,4 +167,4 @@ def test_absurd_coordinates_give_a_zero_twist_and_say_why(node, scale, n, seed, 
     node._control()
     (v,) = node.published
     assert not v.any()
-    assert node.session.holding.reason is Hold.CLOUD_REJECTED
+    assert node.session.holding.reason is HoldReason.CLOUD_REJECTED

@@ -54,7 +54,7 @@ ROS = (
 
 
 def room(parts) -> str:
-    """The layer of a module's dotted parts under modal_servo ('core.model', 'tools', ...)."""
+    """Return the layer of a module's dotted parts under modal_servo ('core.model', 'tools')."""
     if parts[0] in ROOMED and len(parts) > 1 and f"{parts[0]}.{parts[1]}" in MAY_USE:
         return f"{parts[0]}.{parts[1]}"
     return parts[0]

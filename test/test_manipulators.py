@@ -5,9 +5,9 @@ import pytest
 
 from modal_servo.core.params import ConfigError
 from modal_servo.core.runtime.config import ServoConfig
-from modal_servo.core.runtime.servo import keep_apart
+from modal_servo.core.runtime.safety import keep_apart
 from modal_servo.core.runtime.session import ServoSession
-from modal_servo.core.runtime.status import Hold
+from modal_servo.core.runtime.status import HoldReason
 
 PERIOD, T0 = 66_000_000, 10**12
 GRASPS = {"left": [0.025, -0.03, 0.0025], "right": [0.025, 0.03, 0.0025]}
@@ -36,7 +36,7 @@ def test_two_arms_each_get_their_twist_and_a_stale_arm_holds_both():
 
     assert s.on_goal(goal, "", T0) == ""
     feed(T0, arms=["left"])
-    assert s.launch_start(T0, T0 * 1e-9).reason is Hold.NO_POSE  # the right arm is missing
+    assert s.launch_start(T0, T0 * 1e-9).reason is HoldReason.NO_POSE  # the right arm is missing
     assert "'right'" in s.fresh(T0, T0 * 1e-9)
     feed(T0)
     assert s.launch_start(T0, T0 * 1e-9) == "" and s.settle_start() == ""
@@ -51,7 +51,7 @@ def test_two_arms_each_get_their_twist_and_a_stale_arm_holds_both():
         stamp = T0 + k * PERIOD
         feed(stamp, arms=["left"])
         twists, _, _ = s.tick(stamp, stamp * 1e-9)
-    assert s.holding.reason is Hold.STALE_POSE and "'right'" in s.holding
+    assert s.holding.reason is HoldReason.STALE_POSE and "'right'" in s.holding
     assert not twists.any()
 
 

@@ -132,7 +132,7 @@ def test_moving_without_progress_stalls_and_a_push_servos_again(stall_travel):
 def test_an_end_effector_turned_past_max_turn_holds_still():
     from scipy.spatial.transform import Rotation
 
-    from modal_servo.core.runtime.status import Hold
+    from modal_servo.core.runtime.status import HoldReason
 
     rng = np.random.default_rng(6)
     rest = organized_sheet(rng, rows=40, cols=60)
@@ -143,17 +143,17 @@ def test_an_end_effector_turned_past_max_turn_holds_still():
     servo.set_goal(goal)
     servo.start(rest, np.eye(4)[None], np.array([0.0, 0.0, 0.3]))
     pose = np.eye(4)
-    assert servo.step(rest, pose[None]).holding.reason is not Hold.TURN
+    assert servo.step(rest, pose[None]).holding.reason is not HoldReason.TURN
     for angle, held in ((0.25, False), (0.35, True)):
         pose[:3, :3] = Rotation.from_rotvec([angle, 0.0, 0.0]).as_matrix()
         out = servo.step(rest, pose[None])
-        assert (out.holding.reason is Hold.TURN) is held, out.holding
-        assert servo.turn == pytest.approx(angle)
+        assert (out.holding.reason is HoldReason.TURN) is held, out.holding
+        assert servo.limits.turn == pytest.approx(angle)
     assert not out.twists.any()
 
 
 def test_the_workspace_box_is_cut_to_the_start_plus_max_travel():
-    from modal_servo.core.runtime.status import Hold
+    from modal_servo.core.runtime.status import HoldReason
 
     rng = np.random.default_rng(6)
     rest = organized_sheet(rng, rows=40, cols=60)
@@ -162,16 +162,16 @@ def test_the_workspace_box_is_cut_to_the_start_plus_max_travel():
         "frames.camera_to_base": [0, 0, 0.3, 1, 0, 0, 0], "safety.workspace_max": [0.05, 10, 10]}))
     servo.set_goal(organized_sheet(rng, 0.01, rows=40, cols=60))
     servo.start(rest, np.eye(4)[None], np.array([0.0, 0.0, 0.3]))
-    assert servo.workspace()[2] == "safety.workspace_min/max"  # before the first tick
+    assert servo.limits.workspace()[2] == "safety.workspace_min/max"  # before the first tick
     pose = np.eye(4)
     servo.step(rest, pose[None])
-    lo, hi, bound = servo.workspace()
+    lo, hi, bound = servo.limits.workspace()
     np.testing.assert_allclose(lo, [-0.1, -0.1, -0.1])  # start (the origin) -+ max_travel
     np.testing.assert_allclose(hi, [0.05, 0.1, 0.1])  # the user's x bound is tighter
     assert bound == "start +- safety.max_travel and safety.workspace_min/max"
     pose[:3, 3] = [0.06, 0.0, 0.0]  # inside max_travel, outside the user's box
     out = servo.step(rest, pose[None])
-    assert out.holding.reason is Hold.WORKSPACE and bound in out.holding
+    assert out.holding.reason is HoldReason.WORKSPACE and bound in out.holding
     assert not out.twists.any()
 
 
@@ -218,7 +218,7 @@ def test_a_halted_robot_driver_holds_the_servo_until_it_moves_again():
     from clouds import sheet
 
     from modal_servo.core.runtime.session import ServoSession
-    from modal_servo.core.runtime.status import Hold
+    from modal_servo.core.runtime.status import HoldReason
 
     rng = np.random.default_rng(8)
     s = ServoSession(ServoConfig.from_values({"gate.enabled": False, "graph.fit": False}))
@@ -240,7 +240,7 @@ def test_a_halted_robot_driver_holds_the_servo_until_it_moves_again():
     assert np.abs(twist).max() > 0
     s.on_driver_status("HALT_FOR_COLLISION: Collision detected, emergency stop")
     twist = tick(14)
-    assert not twist.any() and s.holding.reason is Hold.DRIVER and "COLLISION" in s.holding
+    assert not twist.any() and s.holding.reason is HoldReason.DRIVER and "COLLISION" in s.holding
     s.on_driver_status("")
     assert np.abs(tick(15)).max() > 0
 
@@ -250,7 +250,7 @@ def test_a_clock_that_jumps_back_holds_for_one_cloud_then_servoes_on_the_new_sta
     from clouds import sheet
 
     from modal_servo.core.runtime.session import ServoSession
-    from modal_servo.core.runtime.status import Hold
+    from modal_servo.core.runtime.status import HoldReason
 
     rng = np.random.default_rng(9)
     s = ServoSession(ServoConfig.from_values({"gate.enabled": False, "graph.fit": False}))
@@ -272,7 +272,7 @@ def test_a_clock_that_jumps_back_holds_for_one_cloud_then_servoes_on_the_new_sta
     assert np.abs(twist).max() > 0
     back = t0 - 10**10  # the clock jumps 10 s back; the last cloud is now 10 s ahead of it
     assert s.on_pose([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0], "base_link", back, 0.0) == ""
-    assert not s.tick(back, 0.0)[0].any() and s.holding.reason is Hold.CLOCK
+    assert not s.tick(back, 0.0)[0].any() and s.holding.reason is HoldReason.CLOCK
     assert np.abs(tick(back + period)).max() > 0  # the next cloud, on the new stamps: moves
 
 
@@ -303,7 +303,7 @@ def test_with_require_enable_nothing_starts_or_moves_unless_the_deadman_is_held(
     from clouds import sheet
 
     from modal_servo.core.runtime.session import ServoSession
-    from modal_servo.core.runtime.status import Hold
+    from modal_servo.core.runtime.status import HoldReason
 
     rng = np.random.default_rng(11)
     s = ServoSession(ServoConfig.from_values(
@@ -320,7 +320,7 @@ def test_with_require_enable_nothing_starts_or_moves_unless_the_deadman_is_held(
 
     assert s.on_goal(sheet(rng), "", t0) == ""
     stamp = feed(0)
-    assert s.launch_start(stamp, stamp * 1e-9).reason is Hold.DISABLED  # refused: not held
+    assert s.launch_start(stamp, stamp * 1e-9).reason is HoldReason.DISABLED  # refused: not held
     s.on_enable(True, stamp * 1e-9)
     assert s.launch_start(stamp, stamp * 1e-9) == "" and s.settle_start() == ""
     for k in range(1, 14):
@@ -330,7 +330,7 @@ def test_with_require_enable_nothing_starts_or_moves_unless_the_deadman_is_held(
     assert np.abs(twist).max() > 0
     s.on_enable(False, stamp * 1e-9)  # released: the very next tick is still
     stamp = feed(14)
-    assert not s.tick(stamp, stamp * 1e-9)[0].any() and s.holding.reason is Hold.DISABLED
+    assert not s.tick(stamp, stamp * 1e-9)[0].any() and s.holding.reason is HoldReason.DISABLED
     s.on_enable(True, stamp * 1e-9)
     stamp = feed(18)  # held, but its last message is 0.26 s old: a dead publisher
     assert not s.tick(stamp, stamp * 1e-9)[0].any() and "enable_timeout" in s.holding

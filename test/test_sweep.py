@@ -150,7 +150,7 @@ def test_a_sweep_on_a_local_dask_cluster_gives_the_pools_results():
 
 def test_a_cell_whose_worker_dies_is_retried_once_then_reported_and_the_rest_run():
     pytest.importorskip("distributed")
-    from modal_servo.tools.cluster import cluster_map
+    from modal_servo.tools.support.cluster import cluster_map
 
     def run(job):  # nested, so that the workers get it by value
         import os

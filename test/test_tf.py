@@ -12,7 +12,7 @@ from clouds import sheet
 from modal_servo.core.runtime.config import ServoConfig
 from modal_servo.core.model.frames import pose_from_xyzquat, transform_points
 from modal_servo.core.runtime.session import ServoSession
-from modal_servo.core.runtime.status import Hold
+from modal_servo.core.runtime.status import HoldReason
 
 CAMERA = [0.4, -0.1, 0.6, 0.924, -0.383, 0.0, 0.0]  # camera pose in the base frame
 EE = [0.03, 0.01, 0.0, 0.0, 0.0, 0.0, 1.0]  # end-effector pose in the base frame
@@ -97,11 +97,11 @@ def test_failed_lookup_holds_still_and_says_why():
     assert "extrapolation" in problem  # the node logs it; the cloud is kept, with its problem
     twist, out, _ = s.tick(T0 + PERIOD, (T0 + PERIOD) * 1e-9)
     assert out is None and not twist.any()
-    assert s.holding.reason is Hold.TRANSFORM and "extrapolation" in s.holding, s.holding
-    assert s.status().hold is Hold.TRANSFORM
+    assert s.holding.reason is HoldReason.TRANSFORM and "extrapolation" in s.holding, s.holding
+    assert s.status().hold is HoldReason.TRANSFORM
     feed(s, sheet(rng), T0 + 2 * PERIOD)  # the transform is back
     s.tick(T0 + 2 * PERIOD, (T0 + 2 * PERIOD) * 1e-9)
-    assert s.holding.reason in (Hold.NONE, Hold.CONVERGED), s.holding
+    assert s.holding.reason in (HoldReason.NONE, HoldReason.CONVERGED), s.holding
 
 
 def test_goal_in_an_unknown_frame_is_refused():
@@ -141,6 +141,6 @@ def test_a_transform_that_comes_after_its_cloud_is_looked_up_again_before_holdin
     assert "extrapolation" in s.on_cloud(camera_points(sheet(rng)), "cam", late, late * 1e-9)
     tf.missing.discard(late)  # the transform arrives before the tick
     s.tick(late + 10_000_000, (late + 10_000_000) * 1e-9)
-    assert s.holding.reason is not Hold.TRANSFORM, s.holding
+    assert s.holding.reason is not HoldReason.TRANSFORM, s.holding
     assert s.cloud.to_base is not None and not s.cloud.problem
     assert ("base_link", "cam", late) in tf.calls[-3:]

@@ -33,10 +33,10 @@ def test_the_interface_package_is_built():
 def test_servo_status_message_carries_each_arms_command_travel_and_turn():
     from rclpy.serialization import deserialize_message, serialize_message
 
-    from modal_servo.core.runtime.status import Hold, Mode, Status
+    from modal_servo.core.runtime.status import HoldReason, Mode, Status
     from modal_servo.msgs.typed import servo_status_message
 
-    status = Status(Mode.RUNNING, "travel limit: 0.101 m", Hold.TRAVEL, True, 7, 0, 66.7,
+    status = Status(Mode.RUNNING, "travel limit: 0.101 m", HoldReason.TRAVEL, True, 7, 0, 66.7,
                     twist=[0.01, 0, 0, 0, 0, 0.1, 0, -0.02, 0, 0, 0, 0],
                     law={"e_s_norm": 0.5, "noise_ratio": 3.0, "law_phase": "paper",
                          "travel_per_arm_m": [0.101, 0.02], "turn_per_arm_rad": [0.0, 0.3]})
@@ -50,7 +50,7 @@ def test_servo_status_message_carries_each_arms_command_travel_and_turn():
     np.testing.assert_allclose(msg.travel, [0.101, 0.02])
     np.testing.assert_allclose(msg.turn, [0.0, 0.3])
     assert (msg.feature_error, msg.noise_ratio) == (0.5, 3.0)
-    idle = servo_status_message(Status(Mode.IDLE, "no goal", Hold.NO_GOAL, False, 0, 0, 0.0),
+    idle = servo_status_message(Status(Mode.IDLE, "no goal", HoldReason.NO_GOAL, False, 0, 0, 0.0),
                                 [""], "base_link")
     assert np.isnan(idle.noise_ratio) and [c.linear.x for c in idle.command] == [0.0]
 

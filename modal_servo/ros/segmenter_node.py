@@ -22,39 +22,49 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
 from ..core.model.frames import pose_from_xyzquat, transform_points
+from ..core.params import DEFAULTS
 from ..core.perception.segment import SegmentParams, segment
 from ..msgs.messages import stamp_ns
 from ..msgs.pointcloud import decode_rgb, decode_xyz, encode_xyz
 from .run import run_node
 from .tf_lookup import tf_lookup
 
-D = SegmentParams()
-SEGMENTER_PARAMETERS = {  # ROS name: (SegmentParams field or None, default, description)
-    "frames.base_frame": (None, "base_link", "frame of the crop box and the plane test"),
-    "frames.camera_frame": (None, "", "expected frame_id of raw_points; empty accepts any"),
-    "frames.camera_to_base": (None, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
-                              "camera pose in the base frame [x, y, z, qx, qy, qz, qw]"),
-    "frames.source": (None, "parameter", "'parameter' (frames.camera_to_base) or 'tf'"),
-    "frames.tf_timeout": (None, 0.05, "frames.source = tf: seconds a lookup waits for the "
-                                      "raw cloud's transform"),
-    "crop.min": ("crop_min", list(D.crop_min), "crop box corner, base frame (m)"),
-    "crop.max": ("crop_max", list(D.crop_max), "crop box corner, base frame (m)"),
-    "voxel.size": ("voxel_size", D.voxel_size, "voxel grid size (m); 0: none"),
-    "plane.enabled": ("plane_enabled", D.plane_enabled, "remove the dominant level plane (table)"),
-    "plane.threshold": ("plane_threshold", D.plane_threshold, "distance to the plane (m)"),
-    "plane.max_tilt": ("plane_max_tilt", D.plane_max_tilt, "deg from level for the table"),
-    "plane.min_fraction": ("plane_min_fraction", D.plane_min_fraction,
+SEGMENTER_FIELDS = {  # ROS name: (SegmentParams field, description); frames.*: servo_node's
+    "frames.base_frame": (None, "frame of the crop box and the plane test"),
+    "frames.camera_frame": (None, "expected frame_id of raw_points; empty accepts any"),
+    "frames.camera_to_base": (None, "camera pose in the base frame [x, y, z, qx, qy, qz, qw]"),
+    "frames.source": (None, "'parameter' (frames.camera_to_base) or 'tf'"),
+    "frames.tf_timeout": (None, "frames.source = tf: seconds a lookup waits for the raw cloud's "
+                                "transform"),
+    "crop.min": ("crop_min", "crop box corner, base frame (m)"),
+    "crop.max": ("crop_max", "crop box corner, base frame (m)"),
+    "voxel.size": ("voxel_size", "voxel grid size (m); 0: none"),
+    "plane.enabled": ("plane_enabled", "remove the dominant level plane (table)"),
+    "plane.threshold": ("plane_threshold", "distance to the plane (m)"),
+    "plane.max_tilt": ("plane_max_tilt", "deg from level for the table"),
+    "plane.min_fraction": ("plane_min_fraction",
                            "smallest share of the points a plane must hold to be removed"),
-    "plane.iterations": ("plane_iterations", D.plane_iterations, "RANSAC hypotheses"),
-    "colour.enabled": ("colour_enabled", D.colour_enabled, "HSV window, when rgb is present"),
-    "colour.hue_min": ("hue_min", D.hue_min, "0-1; above hue_max: the window wraps through red"),
-    "colour.hue_max": ("hue_max", D.hue_max, "0-1"),
-    "colour.saturation_min": ("saturation_min", D.saturation_min, "0-1"),
-    "colour.value_min": ("value_min", D.value_min, "0-1"),
-    "cluster.tolerance": ("cluster_tolerance", D.cluster_tolerance, "neighbour distance (m)"),
-    "cluster.min_points": ("cluster_min_points", D.cluster_min_points, "smallest cluster kept"),
-    "cluster.select": ("cluster_select", D.cluster_select, "'largest' or 'nearest'"),
-    "cluster.near_point": ("near_point", list(D.near_point), "base frame (m), for 'nearest'"),
+    "plane.iterations": ("plane_iterations", "RANSAC hypotheses"),
+    "colour.enabled": ("colour_enabled", "HSV window, when rgb is present"),
+    "colour.hue_min": ("hue_min", "0-1; above hue_max: the window wraps through red"),
+    "colour.hue_max": ("hue_max", "0-1"),
+    "colour.saturation_min": ("saturation_min", "0-1"),
+    "colour.value_min": ("value_min", "0-1"),
+    "cluster.tolerance": ("cluster_tolerance", "neighbour distance (m)"),
+    "cluster.min_points": ("cluster_min_points", "smallest cluster kept"),
+    "cluster.select": ("cluster_select", "'largest' or 'nearest'"),
+    "cluster.near_point": ("near_point", "base frame (m), for 'nearest'"),
+}
+
+
+def _default(name: str, field):
+    """Return a segmenter parameter's default: servo_node's for frames.*, else SegmentParams'."""
+    value = DEFAULTS[name] if field is None else getattr(SegmentParams(), field)
+    return list(value) if isinstance(value, tuple) else value
+
+
+SEGMENTER_PARAMETERS = {  # ROS name: (SegmentParams field or None, default, description)
+    name: (field, _default(name, field), text) for name, (field, text) in SEGMENTER_FIELDS.items()
 }
 
 

@@ -14,11 +14,13 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.task import Future
 
-from ..core.runtime.status import Hold, Mode
+from ..core.runtime.status import HoldReason, Mode
 from ..msgs.typed import ServoToShape, float_or_nan
 
 # holds that end a run: the servo will not move again by itself
-ABORTING = {Hold.TRAVEL, Hold.TURN, Hold.WORKSPACE, Hold.FAULT, Hold.DRIVER}
+ABORTING = {
+    HoldReason.TRAVEL, HoldReason.TURN, HoldReason.WORKSPACE, HoldReason.FAULT, HoldReason.DRIVER
+}
 
 
 class ServoToShapeServer:
@@ -110,7 +112,7 @@ class ServoToShapeServer:
                 node.stop_servo()
                 return end("converged", f"the seen cloud is within {request.tolerance} m of "
                            "the goal", succeeded=True)
-            if status.hold is Hold.STALLED:
+            if status.hold is HoldReason.STALLED:
                 return end("stalled", status.holding)
             if status.hold in ABORTING:
                 return end("aborted", status.holding)

@@ -26,7 +26,7 @@ from std_srvs.srv import Trigger
 from ..core.params import NODE_NAME
 from ..core.runtime.config import ServoConfig
 from ..core.runtime.session import ServoSession
-from ..core.runtime.status import Hold
+from ..core.runtime.status import HoldReason
 from ..msgs.messages import (
     arm_topic,
     diagnostic_array,
@@ -226,7 +226,7 @@ class ServoNode(Node):
         self._settle()
         twist, out, inputs = self.session.tick(*self._times(), autostart=self.values["autostart"])
         holding = self.session.holding
-        if holding and holding.reason is not Hold.CONVERGED:
+        if holding and holding.reason is not HoldReason.CONVERGED:
             self._warn_throttled(f"hold:{holding.reason.name}", f"holding still: {holding}")
         self._publish_twist(twist)
         self._publish_status(self.session.status(out, inputs, twist))

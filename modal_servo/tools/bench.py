@@ -23,13 +23,13 @@ from ..core.model.frames import pose_from_xyzquat, transform_points
 from ..core.model.graph import GraphSpec, build_graph
 from ..msgs.pointcloud import decode_xyz
 from ..core.perception.segment import SegmentParams, segment
-from ..core.runtime.servo import ShapeServo, servoed
+from ..core.runtime.servo import ShapeServo, feature_vector
 from ..msgs.messages import twist_message
+from ..ros.harness.probe_process import latency_stats
 from ..ros.harness.processes import rss_kb
 from ..sim.physics.synthetic import (
     CAMERA_TO_BASE,
     RAW_SEGMENT,
-    latency_stats,
     raw_scene,
     synthetic_sheet,
 )
@@ -127,7 +127,8 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
     strided = [np.ascontiguousarray(p[:: servo.stride]) for p in decoded]
     thinned = [transform_points(camera_to_graph, p) for p in strided]  # graph frame
     ex, ctl = servo.extractor, servo.controller
-    s_values = [servoed(ex.features(p), p, servo.positions) for p in thinned]  # modal + positions
+    # modal + position features
+    s_values = [feature_vector(ex.features(p), p, servo.positions) for p in thinned]
     raw = bytes(msgs[0].data)
 
     def coords_and_supports(
@@ -191,9 +192,15 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
 
 
 def run_bench(*, quick: bool = False, json_path: str | None = None, dds: bool = False,
-              record: bool = False, record_minutes: float = 1.0) -> int:
-    """Time every stage of the servo step (and, with dds/record, DDS latency and recording)."""
-    from .console import Progress, write_json as _write_json
+              record: bool = False, record_minutes: float = 1.0,
+              overrides: dict | None = None) -> int:
+    """
+    Time every stage of the servo step (and, with dds/record, DDS latency and recording).
+
+    overrides: servo parameters over the benchmark's (graph size, fixed graph, known camera, no
+    gate), e.g. controller.position_points.
+    """
+    from .support.console import Progress, write_json as _write_json
 
     repeats = 30 if quick else 300
     graphs = (210, 418) if quick else (210, 418, 2000)
@@ -216,6 +223,7 @@ def run_bench(*, quick: bool = False, json_path: str | None = None, dds: bool = 
                 "graph.fit": False,
                 "frames.camera_to_base": CAMERA_TO_BASE,
                 "gate.enabled": False,
+                **(overrides or {}),
             }
         )
         for count in SIZES:
@@ -327,3 +335,27 @@ def print_table(results: dict):
         "(dense x: shipped features vs the dense Kronecker reference; cart x: whole step / "
         "Cartesian baseline step)"
     )
+
+
+HELP = "per-stage latency benchmark"
+
+
+def add_arguments(parser):
+    parser.add_argument("--json")
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument(
+        "--dds", action="store_true", help="also measure end-to-end latency over DDS"
+    )
+    parser.add_argument(
+        "--record", action="store_true",
+        help="also count bag_recorder's drops: 300-point clouds for --record-minutes, 640x480 "
+             "for 30 s",
+    )
+    parser.add_argument("--record-minutes", type=float, default=10.0)
+
+
+def run(args) -> int:
+    from .support.console import servo_overrides
+
+    return run_bench(quick=args.quick, json_path=args.json, dds=args.dds, record=args.record,
+                     record_minutes=args.record_minutes, overrides=servo_overrides(args))

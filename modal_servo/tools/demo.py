@@ -144,7 +144,7 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
              domain_id: int | None = None, task: str | None = None,
              overrides: dict | None = None) -> int:
     """Run the closed-loop demo (sim_cell, servo_node, bag_recorder over localhost DDS)."""
-    from .console import Progress, write_json as _write_json
+    from .support.console import Progress, write_json as _write_json
     from ..sim.cells.scenario import load_scenario
 
     scenario = load_scenario(scenario_name)
@@ -205,10 +205,56 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
     png = png_path or str(bag) + "_report.png"
     if history["t"]:
         from .report import bag_history
-        from .plots import plot_run
+        from .support.plots import plot_run
 
         _, goal, last = bag_history(bag) if bag.is_dir() else (None, None, None)
         plot_run(history, png, f"{scenario.name} over DDS", goal, last)
         print(f"  report: {png}")
     _write_json(json_path, result)
     return 0
+
+
+HELP = "closed-loop demo over DDS: sim_cell + servo_node + bag_recorder"
+
+
+def add_arguments(parser):
+    from .run import DEFAULT_SCENARIO
+
+    parser.add_argument("--scenario", default=DEFAULT_SCENARIO)
+    parser.add_argument("--json", help="write the result JSON here")
+    parser.add_argument("--png", default=None, help="report figure (default: next to the bag)")
+    parser.add_argument(
+        "--bag", default=None, help="bag folder to record (default: ./demo_<scenario>_bag)"
+    )
+    parser.add_argument(
+        "--duration", type=float, default=None, help="simulated seconds (default: scenario's)"
+    )
+    parser.add_argument("--timeout", type=float, default=None,
+                        help="wall-clock limit in seconds (default: 8 x the scenario's duration "
+                             "+ 60)")
+    parser.add_argument("--raw", action="store_true",
+                        help="the raw scene (table, clutter, grippers) through segmenter_node")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="step the simulation once the servo has answered each frame (the "
+                             "servo ticks on each cloud): CPU load slows the run instead of "
+                             "changing it")
+    parser.add_argument("--full-duration", action="store_true",
+                        help="run the whole scenario (default: end 1 s after convergence)")
+    parser.add_argument(
+        "--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random 100-199)"
+    )
+    parser.add_argument("--task", default=None,
+                        help="a staged scenario's task file, run by task_runner's RunTask action "
+                             "(default: config/tasks/<scenario>.yaml where it exists and "
+                             "modal_servo_interfaces is built; 'none': the demo's own "
+                             "sequencing)")
+
+
+def run(args) -> int:
+    from .support.console import servo_overrides
+
+    return run_demo(scenario_name=args.scenario, duration=args.duration, bag=args.bag,
+                    raw=args.raw, lockstep=args.lockstep,
+                    json_path=args.json, png_path=args.png, full_duration=args.full_duration,
+                    timeout=args.timeout, domain_id=args.domain_id, task=args.task,
+                    overrides=servo_overrides(args))

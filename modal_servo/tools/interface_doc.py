@@ -103,3 +103,19 @@ def interface_markdown() -> str:
         row = [f"`{p.name}`", kind, _value(p.default), allowed, when, what]
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
+
+
+HELP = "servo_node's topics, services and parameters as Markdown (docs/interface.md)"
+SERVO_PARAMETERS = False  # the reference of the shipped defaults
+
+
+def add_arguments(parser):
+    parser.add_argument("--servo-yaml", action="store_true",
+                        help="print config/servo.yaml (every parameter at its default) instead")
+
+
+def run(args) -> int:
+    from ..core.params import servo_yaml
+
+    print(servo_yaml() if args.servo_yaml else interface_markdown(), end="")
+    return 0

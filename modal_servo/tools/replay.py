@@ -9,7 +9,7 @@ import numpy as np
 from ..bag.io import BagError
 from ..bag.replay import PARAMS_FILE, replay_bag
 from ..core.params import load_yaml
-from .console import write_json as _write_json
+from .support.console import write_json as _write_json
 
 
 def run_replay(*, bag: str, tick: str = "auto", compare: bool = False,
@@ -62,3 +62,26 @@ def run_replay(*, bag: str, tick: str = "auto", compare: bool = False,
             }
     _write_json(json_path, result)
     return 0
+
+
+HELP = "run the servo core offline over a bag"
+
+
+def add_arguments(parser):
+    parser.add_argument("bag")
+    parser.add_argument("--json")
+    parser.add_argument(
+        "--compare", action="store_true", help="compare with the twists recorded in the bag"
+    )
+    parser.add_argument(
+        "--tick", choices=("auto", "status", "cloud"), default="auto",
+        help="tick on servo_node's recorded inputs (status), once per cloud (cloud), or status "
+        "when the bag has them (auto)",
+    )
+
+
+def run(args) -> int:
+    from .support.console import servo_overrides
+
+    return run_replay(bag=args.bag, tick=args.tick, compare=args.compare, json_path=args.json,
+                      overrides=servo_overrides(args))

@@ -73,7 +73,7 @@ def bag_history(bag) -> tuple[RunHistory, np.ndarray | None, np.ndarray | None]:
 
 def run_report(*, bag: str, png_path: str) -> int:
     """Plot the paper's figures for a bag."""
-    from .plots import plot_run
+    from .support.plots import plot_run
 
     bag = Path(bag)
     try:
@@ -87,3 +87,16 @@ def run_report(*, bag: str, png_path: str) -> int:
     plot_run(history, png_path, f"{bag.name}", goal, last)
     print(f"report: {png_path} ({len(history['t'])} samples)")
     return 0
+
+
+HELP = "the paper's figures for a recorded run"
+SERVO_PARAMETERS = False  # reads a bag's messages; no servo runs
+
+
+def add_arguments(parser):
+    parser.add_argument("bag")
+    parser.add_argument("--png", required=True)
+
+
+def run(args) -> int:
+    return run_report(bag=args.bag, png_path=args.png)

@@ -48,9 +48,10 @@ def rss_trend(series: dict, warmup_s: float) -> dict:
 
 
 def run_soak(*, scenario_name: str, minutes: float, bag: str | None = None,
-             json_path: str | None = None, domain_id: int | None = None) -> int:
+             json_path: str | None = None, domain_id: int | None = None,
+             overrides: dict | None = None) -> int:
     """Loop the demo stack for `minutes`: missed ticks, RSS growth, recorder drops."""
-    from .console import Progress, write_json as _write_json
+    from .support.console import Progress, write_json as _write_json
     from .demo import start_stack
     from ..ros.harness.demo_driver import soak
     from ..sim.cells.scenario import load_scenario
@@ -61,7 +62,7 @@ def run_soak(*, scenario_name: str, minutes: float, bag: str | None = None,
         shutil.rmtree(bag)
     print(f"soak: {scenario.name} looping for {minutes:g} min")
     warmup_s = min(60.0, 12.0 * minutes)  # RSS is compared from then on
-    procs, _ = start_stack(scenario, scenario_name, {}, bag, domain_id)
+    procs, _ = start_stack(scenario, scenario_name, overrides or {}, bag, domain_id)
     try:
         result = soak(scenario, procs, minutes, Progress, warmup_s=warmup_s)
     finally:
@@ -114,3 +115,24 @@ def run_soak(*, scenario_name: str, minutes: float, bag: str | None = None,
     )
     _write_json(json_path, result)
     return 0
+
+
+HELP = "the demo stack for many minutes, the scenario looping (benchmark)"
+
+
+def add_arguments(parser):
+    from .run import DEFAULT_SCENARIO
+
+    parser.add_argument("--scenario", default=DEFAULT_SCENARIO)
+    parser.add_argument("--minutes", type=float, default=20.0)
+    parser.add_argument("--bag", default=None, help="bag folder (default: ./soak_<scenario>_bag)")
+    parser.add_argument("--json")
+    parser.add_argument("--domain-id", type=int, default=None)
+
+
+def run(args) -> int:
+    from .support.console import servo_overrides
+
+    return run_soak(scenario_name=args.scenario, minutes=args.minutes, bag=args.bag,
+                    json_path=args.json, domain_id=args.domain_id,
+                    overrides=servo_overrides(args))

@@ -196,8 +196,8 @@ def over_seeds(runs: list) -> dict:
 def run_studies(*, only=None, quick: bool = False, seeds: int = 1, json_path: str | None = None,
                 png_path: str | None = None, overrides: dict | None = None) -> int:
     """Run the studies; overrides: servo parameters on top of every case's (`--set`)."""
-    from .console import Progress, write_json as _write_json
-    from .plots import plot_study
+    from .support.console import Progress, write_json as _write_json
+    from .support.plots import plot_study
 
     studies = study_cases()
     ids = only or list(studies)
@@ -283,3 +283,25 @@ def run_studies(*, only=None, quick: bool = False, seeds: int = 1, json_path: st
         plot_study(figure, png_path)
         print(f"\nfigure: {png_path}")
     return 0
+
+
+HELP = "the paper's simulation studies (Section 6) as a table"
+
+
+def add_arguments(parser):
+    parser.add_argument("--json")
+    parser.add_argument("--png", default="study.png")
+    parser.add_argument("--quick", action="store_true", help="shorter runs (CI)")
+    parser.add_argument("--only", nargs="*", help="study ids to run (1-6)")
+    parser.add_argument(
+        "--seeds", type=int, default=1,
+        help="run every case with this many noise and sampling seeds; the table gives the "
+        "mean and its 95 %% interval (Student t; the JSON also has the range; default 1: seed 0)",
+    )
+
+
+def run(args) -> int:
+    from .support.console import servo_overrides
+
+    return run_studies(only=args.only, quick=args.quick, seeds=args.seeds, json_path=args.json,
+                       png_path=args.png, overrides=servo_overrides(args))

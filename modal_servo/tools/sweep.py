@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from .plots import pyplot
+from .support.plots import pyplot
 
 SUCCESS_CD_MM = 2.0  # success: median noise-free surface CD over the tail <= this
 TAIL_S = 5.0  # s, the tail over which a run is judged
@@ -336,13 +336,13 @@ def run_sweep(
 
     oracle: also run each cell with the grasps moved straight to their goal (twice the time).
     cells: the class of cells drawn (plan_draws). cluster: a Dask scheduler's address, or
-    'local' (tools/cluster.py), instead of the local process pool.
+    'local' (tools/support/cluster.py), instead of the local process pool.
     """
     draws = plan_draws(runs, seed, duration, turn_share, cells)
     jobs = [(d, servo_values, oracle) for d in draws]
     records = []
     if cluster:
-        from .cluster import cluster_map
+        from .support.cluster import cluster_map
 
         records = cluster_map(_worker, jobs, cluster, workers, progress,
                               describe=lambda job, error: {"draw": job[0], "error": error})
@@ -371,7 +371,7 @@ def shipped_values() -> dict:
 
 
 def write_outputs(summary: dict, records: list[dict], json_path=None, png_path=None):
-    from .console import write_json
+    from .support.console import write_json
 
     write_json(json_path, {"summary": summary, "runs": records})
     if png_path:
@@ -415,3 +415,74 @@ def plot_sweep(records: list, summary: dict, path):
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+HELP = (
+    "the shipped defaults on randomized simulated cells (object, camera, point stream, latency, "
+    "robot lag): success rate, runaways, tail CD"
+)
+
+
+def add_arguments(parser):
+    parser.add_argument(
+        "--runs", type=int, default=None, help="number of cells (default 60; --quick: 6)"
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of the draws (same seed, same cells)"
+    )
+    parser.add_argument(
+        "--duration", type=float, default=None,
+        help="simulated seconds per run (default 20; --quick: 12)",
+    )
+    parser.add_argument("--quick", action="store_true", help="6 short runs (a few minutes)")
+    parser.add_argument(
+        "--oracle", action="store_true",
+        help="also move each cell's grasps straight to their goal (simulation truth) and report "
+        "which goals grasp positions alone can reach (twice the time)",
+    )
+    parser.add_argument("--workers", type=int, default=2, help="processes running cells in "
+                        "parallel (here, or in --cluster local)")
+    parser.add_argument("--cluster", default=None, metavar="ADDRESS",
+                        help="run the cells on a Dask distributed scheduler (tcp://host:8786) or "
+                        "'local' (a Dask cluster of --workers processes here); default: a "
+                        "process pool here")
+    parser.add_argument("--turn-share", type=float, default=None,
+                        help="share of cells whose goal also turns the grippers (default 1/3; 0: "
+                        "translations only, as before turns were drawn)")
+    parser.add_argument("--cells", choices=CELLS, default="mixed",
+                        help="mixed: every object, 1-3 grasps (default); roll: sheets held "
+                        "across their free end, turned 10-30 degrees about their long axis and "
+                        "moved")
+    parser.add_argument("--json")
+    parser.add_argument("--png")
+
+
+def run(args) -> int:
+    from .support.console import Progress, servo_overrides
+
+    if args.runs is not None and args.runs < 1:
+        raise ValueError("--runs must be at least 1")
+    runs = args.runs or (6 if args.quick else 60)
+    duration = args.duration or (12.0 if args.quick else 20.0)
+    values = shipped_values()
+    values.update(servo_overrides(args))
+    bar = Progress(f"sweep ({runs} cells, {duration:.0f} s each)")
+
+    def progress(fraction, record):
+        d = record["draw"]
+        text = f"last: run {d['run']} {d['kind']}{d['points']} " + (
+            "error" if "error" in record else f"tail CD {record['tail_cd_mm']:.2f} mm"
+        )
+        bar(fraction, text)
+
+    summary, records = run_sweep(
+        runs, args.seed, duration, values, workers=args.workers, progress=progress,
+        oracle=args.oracle, turn_share=args.turn_share, cells=args.cells, cluster=args.cluster,
+    )
+    bar.done()
+    print(format_tables(summary, records))
+    write_outputs(summary, records, args.json, args.png)
+    for path in (args.json, args.png):
+        if path:
+            print(f"wrote {path}")
+    return 0

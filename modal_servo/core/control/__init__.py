@@ -1,8 +1,10 @@
 """
-The control laws and what they read: the paper's adaptive robust law and the calibrated law
-(controller, adaptation), the local-Jacobian refinement (local_jacobian), the feature-noise
-estimate (feature_noise), the measurement gate (gate), and the position features that drive the
-calibrated law's grasps (position_features: regions, surface_residuals).
+The control laws and what they read.
+
+The paper's adaptive robust law and the calibrated law (controller, adaptation), the
+local-Jacobian refinement (local_jacobian), the feature-noise estimate (feature_noise), the
+measurement gate (gate), and the position features that drive the calibrated law's grasps
+(position_features: regions, surface_residuals).
 """
 
 from .controller import AdaptiveRobustController, ControllerGains, LoopCalibration, Phase

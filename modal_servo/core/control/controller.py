@@ -163,10 +163,10 @@ class ConvergenceRule:
     command speed is below speed_tol, for `hold_ticks` consecutive ticks.
     """
 
-    rel_tol: float = 0.1
+    rel_tol: float = DEFAULTS["controller.converge_rel_tol"]
     abs_tol: float = 0.0
-    speed_tol: float = 0.05  # m/s
-    hold_ticks: int = 15
+    speed_tol: float = DEFAULTS["controller.converge_speed"]  # m/s
+    hold_ticks: int = DEFAULTS["controller.converge_ticks"]
     _count: int = field(default=0, repr=False)
 
     def update(self, e_norm: float, e0_norm: float, speed: float) -> bool:
@@ -202,10 +202,10 @@ class AdaptiveRobustController:
         s_star: np.ndarray,
         gains: ControllerGains,
         rate_hz: float,
-        max_linear_speed: float = 0.02,
-        max_angular_speed: float = 0.2,
+        max_linear_speed: float = DEFAULTS["safety.max_linear_speed"],
+        max_angular_speed: float = DEFAULTS["safety.max_angular_speed"],
         convergence: ConvergenceRule | None = None,
-        rotation: bool = False,
+        rotation: bool = DEFAULTS["controller.rotation"],
         calibration: LoopCalibration | None = None,
         region_weights: np.ndarray | None = None,
         residual_points: int = 0,

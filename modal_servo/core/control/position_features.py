@@ -21,6 +21,7 @@ import numpy as np
 
 from .regions import RegionMeans
 from .surface_residuals import SurfaceResiduals
+from ..params import DEFAULTS
 
 
 class PositionFeatures:
@@ -33,8 +34,8 @@ class PositionFeatures:
         regions: int,
         share: float,
         turns: bool = False,
-        budget: int = 0,
-        residual_length: float = 1.0,
+        budget: int = DEFAULTS["controller.position_points"],
+        residual_length: float = DEFAULTS["controller.residual_length"],
     ):
         self.budget = int(budget)  # points read of a cloud or the goal, at most (0: all)
         goal_points = thinned(np.asarray(goal_points, float), self.budget)

@@ -1,6 +1,8 @@
 """
-The model: the modal graph of a superquadric (graph, tetmesh, superquadric, fit), its features of
-a point cloud (features), rigid frames (frames) and shape metrics (metrics).
+The model: the modal graph, its features of a cloud, frames and shape metrics.
+
+graph, tetmesh, superquadric and fit build the graph of a superquadric; features computes the
+modal features of a point cloud; frames holds rigid frames; metrics the shape errors.
 """
 
 from .features import FeatureError, FeatureExtractor, FeatureResult, PropagationParams

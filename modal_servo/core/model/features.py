@@ -181,7 +181,7 @@ class FeatureExtractor:
         self,
         graph: ModalGraph,
         params: PropagationParams = PropagationParams(),
-        stiffness_scale: str = "normalized",
+        stiffness_scale: str = DEFAULTS["graph.stiffness_scale"],
     ):
         self.graph = graph
         self.params = params
@@ -314,7 +314,9 @@ class FeatureExtractor:
         )
 
     # ---- inversion -----------------------------------------------------------------------
-    def inversion(self, grasp_points0, points0, rotation: bool = False) -> np.ndarray:
+    def inversion(
+        self, grasp_points0, points0, rotation: bool = DEFAULTS["controller.rotation"]
+    ) -> np.ndarray:
         """
         H = Psi(r, n_r) Phi(n_r): (3k, m), or Hbar = [Psi Phi; Psi Phi_w] (6k, m) with rotation.
 

@@ -110,7 +110,9 @@ class ModalGraph:
     def num_modes(self) -> int:
         return self.modes.shape[2]
 
-    def modal_stiffness_plus_rigid(self, stiffness_scale: str = "normalized") -> np.ndarray:
+    def modal_stiffness_plus_rigid(
+        self, stiffness_scale: str = DEFAULTS["graph.stiffness_scale"]
+    ) -> np.ndarray:
         """Diagonal of A = K~ + I6, (m,). 'paper': raw K~; 'normalized': K~ / lambda_7."""
         if stiffness_scale not in STIFFNESS_SCALES:
             raise ValueError(

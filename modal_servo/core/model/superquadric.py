@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..params import DEFAULTS
+
 
 def spow(x, p):
     """Signed power sign(x) |x|^p, elementwise."""
@@ -25,7 +27,7 @@ class Superquadric:
     """Size (m) and squareness of a superquadric centred at its own origin."""
 
     size: tuple  # (a_x, a_y, a_z), metres
-    squareness: tuple = (1.0, 1.0)  # (a1 latitude, a2 longitude)
+    squareness: tuple = tuple(DEFAULTS["graph.squareness"])  # (a1 latitude, a2 longitude)
 
     def __post_init__(self):
         size = tuple(float(v) for v in self.size)

@@ -6,7 +6,7 @@ validate(), which checks a set of values against them. files: config_dir(), load
 dump_yaml() for ROS params files.
 """
 
-from .files import LEGACY_NODE_NAME, NODE_NAME, config_dir, dump_yaml, load_yaml
+from .files import LEGACY_NODE_NAME, NODE_NAME, config_dir, dump_yaml, load_yaml, servo_yaml
 from .schema import (
     ARM_NAME,
     DEFAULTS,
@@ -31,5 +31,6 @@ __all__ = [
     "dump_yaml",
     "flatten",
     "load_yaml",
+    "servo_yaml",
     "validate",
 ]

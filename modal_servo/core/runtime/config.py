@@ -9,14 +9,14 @@ from ..control.gate import GateParams
 from ..control.local_jacobian import LocalJacobianParams
 from ..model.features import PropagationParams
 from ..model.graph import GraphSpec
-from ..params import ConfigError, flatten, validate
+from ..params import DEFAULTS, ConfigError, flatten, validate
 
 
 @dataclass
 class ServoConfig:
     graph: GraphSpec = field(default_factory=GraphSpec)
-    stiffness_scale: str = "normalized"
-    pose_mode: str = "moments"
+    stiffness_scale: str = DEFAULTS["graph.stiffness_scale"]
+    pose_mode: str = DEFAULTS["graph.pose_mode"]
     propagation: PropagationParams = field(default_factory=PropagationParams)
     gains: ControllerGains = field(default_factory=ControllerGains)
     values: dict = field(default_factory=lambda: validate({}))

@@ -16,18 +16,14 @@ from .config import ServoConfig
 from ..control.controller import AdaptiveRobustController, ControllerState, ConvergenceRule
 from ..model.features import FeatureError, FeatureExtractor
 from ..model.fit import fitted_graph_spec
-from ..model.frames import (
-    graph_pose_end_effector,
-    graph_pose_moments,
-    invert,
-    transform_points,
-    turn_angles,
-)
+from ..model.frames import graph_pose_end_effector, graph_pose_moments, invert, transform_points
 from ..control.gate import MeasurementGate
 from ..model.graph import ModalGraph, build_graph
 from ..control.local_jacobian import LocalJacobianController
 from ..control.position_features import PositionFeatures, index_stride
-from .status import MOVING, Hold, Holding
+from .convergence import ConvergenceLatch
+from .safety import SafetyLimits, clamp_twists, keep_apart
+from .status import MOVING, HoldReason, Holding, Mode
 
 
 @dataclass
@@ -62,15 +58,10 @@ class ShapeServo:
         self.goal_points: np.ndarray | None = None  # (l*, 3) base frame
         self.base_to_graph: np.ndarray | None = None
         self.graph_to_base: np.ndarray | None = None
-        self.converged = self.stalled = False  # holding as converged, or as stalled
+        self.latch = ConvergenceLatch()  # holding as converged, or as stalled
+        self.limits = SafetyLimits(config.values)
         self.gate = MeasurementGate(config.gate, config.rate_hz)
         self._last_v = None  # (3k,) or (6k,) graph-frame command actually sent last tick
-        self.travel_origin = (
-            None  # (k, 3) base frame, where the manipulation points were at the first tick
-        )
-        self.turn_origin = None  # (k, 3, 3) base frame, the end effectors' rotations then
-        self.turn = 0.0  # rad, the largest end-effector turn since then
-        self.travels = self.turns = np.zeros(0)  # (k,) m and rad: each point's travel and turn
         self.stride = (
             1  # index stride thinning clouds to about features.max_points, fixed at start
         )
@@ -84,6 +75,10 @@ class ShapeServo:
     def started(self) -> bool:
         return self.controller is not None
 
+    @property
+    def mode(self) -> Mode:
+        return self.latch.mode(self.started)
+
     def set_goal(self, goal_points_base: np.ndarray):
         pts = np.asarray(goal_points_base, dtype=float)
         pts = pts[np.isfinite(pts).all(axis=1)] if pts.ndim == 2 and pts.shape[1] == 3 else None
@@ -96,9 +91,9 @@ class ShapeServo:
                 self.positions = self.make_positions(goal_g, self.grasp0)
                 self.controller.region_weights = self.positions.weights
             self.controller.set_goal(
-                servoed(self.extractor.features(goal_g), goal_g, self.positions)
+                feature_vector(self.extractor.features(goal_g), goal_g, self.positions)
             )
-            self.converged = self.stalled = False
+            self.latch.reset()
 
     def manipulation_points(self, ee_poses: np.ndarray) -> np.ndarray:
         """(k, 3) base frame: each end-effector pose (k, 4, 4) applied to its grasp offset."""
@@ -179,7 +174,7 @@ class ShapeServo:
             if v["controller.regions"] and config.calibration is not None
             else None
         )
-        s_star = servoed(ex.features(goal_g), goal_g, positions)
+        s_star = feature_vector(ex.features(goal_g), goal_g, positions)
         rotation = bool(v["controller.rotation"])
         H = ex.inversion(grasp_g, pts_g, rotation=rotation)
         rule = ConvergenceRule(
@@ -228,18 +223,17 @@ class ShapeServo:
         self.graph_to_base, self.base_to_graph = plan.graph_to_base, plan.base_to_graph
         self.extractor, self.controller = plan.extractor, plan.controller
         self.positions, self.grasp0 = plan.positions, plan.grasp0
-        self.converged = self.stalled = False
+        self.latch.reset()
         self.gate.reset()
         self._last_v = np.zeros(plan.controller.H.shape[0])
-        self.travel_origin = self.turn_origin = None
-        self.turn = 0.0
-        self.travels = self.turns = np.zeros(0)
+        self.limits.reset()
         if not np.array_equal(self.goal_points, plan.goal_points):
             self.set_goal(self.goal_points)
 
     def apply_runtime_config(self, config: ServoConfig):
         """Apply new gains, limits and gate settings while running (graph and features stay)."""
         self.config = config
+        self.limits.values = config.values
         self.gate.p = config.gate
         if self.controller is not None:
             self.controller.gains = config.gains
@@ -249,7 +243,7 @@ class ShapeServo:
     def stop(self):
         self.controller = None
         self.extractor = None
-        self.converged = self.stalled = False
+        self.latch.reset()
 
     def make_positions(self, goal_graph_frame: np.ndarray, grasp: np.ndarray) -> PositionFeatures:
         """Position features of a goal cloud (l, 3) and the grasps (k, 3), graph frame."""
@@ -271,29 +265,6 @@ class ShapeServo:
         return self.extractor.features(
             transform_points(self.base_to_graph, points_base[:: self.stride])
         ).s
-
-    def workspace(self) -> tuple[np.ndarray, np.ndarray, str]:
-        """
-        Return the manipulation points' box (lo (3,), hi (3,), base frame, m) and what sets it.
-
-        safety.workspace_min/max, cut to where the servo started +- safety.max_travel on every
-        axis (once started, with max_travel > 0): the tighter bound on each side holds.
-        """
-        v = self.config.values
-        lo = np.asarray(v["safety.workspace_min"], float)
-        hi = np.asarray(v["safety.workspace_max"], float)
-        reach = v["safety.max_travel"]
-        if self.travel_origin is None or reach <= 0:
-            return lo, hi, "safety.workspace_min/max"
-        start_lo = self.travel_origin.min(axis=0) - reach
-        start_hi = self.travel_origin.max(axis=0) + reach
-        tighter = (start_lo > lo).any() or (start_hi < hi).any()
-        looser = (start_lo < lo).any() or (start_hi > hi).any()
-        source = (
-            "start +- safety.max_travel and safety.workspace_min/max" if tighter and looser
-            else "start +- safety.max_travel" if tighter else "safety.workspace_min/max"
-        )
-        return np.maximum(lo, start_lo), np.minimum(hi, start_hi), source
 
     def hold_still(self, k: int, why: Holding, state=None, points_used: int = 0) -> ServoOutput:
         """Zero twist for k end effectors, with the reason."""
@@ -321,12 +292,12 @@ class ShapeServo:
         ee_poses = np.asarray(ee_poses, float).reshape(-1, 4, 4)
         k = len(ee_poses)
         if not self.started:
-            return self.hold_still(k, Holding(Hold.NOT_STARTED))
+            return self.hold_still(k, Holding(HoldReason.NOT_STARTED))
         v = self.config.values
         rows = 6 if v["controller.rotation"] else 3
         if k * rows != self.controller.H.shape[0]:
             n = self.controller.H.shape[0] // rows
-            return self.hold_still(k, Holding(Hold.POSE_COUNT, f"got {k} for {n}"))
+            return self.hold_still(k, Holding(HoldReason.POSE_COUNT, f"got {k} for {n}"))
         try:
             to_graph = (
                 self.base_to_graph
@@ -349,67 +320,34 @@ class ShapeServo:
                 )
             result = self.extractor.features(pts_g)
         except FeatureError as exc:
-            return self.hold_still(k, Holding(Hold.CLOUD_REJECTED, str(exc)))
+            return self.hold_still(k, Holding(HoldReason.CLOUD_REJECTED, str(exc)))
         ctl = self.controller
         gap = ctl.dt if cloud_gap is None or not np.isfinite(cloud_gap) else max(cloud_gap, 0.0)
         predicted = ctl.predicted_rate(self._last_v) * gap
         artifact = self.gate.check(finite, result.s, predicted)
         if artifact:
-            return self.hold_still(k, Holding(Hold.GATED, artifact), ctl.state)
+            return self.hold_still(k, Holding(HoldReason.GATED, artifact), ctl.state)
         r = self.manipulation_points(ee_poses)
-        if self.travel_origin is None:
-            self.travel_origin, self.turn_origin = r.copy(), ee_poses[:, :3, :3].copy()
-        lo, hi, bound = self.workspace()
-        outside = bool(((r < lo) | (r > hi)).any())
-        self.travels = np.linalg.norm(r - self.travel_origin, axis=1)
-        self.turns = turn_angles(self.turn_origin, ee_poses[:, :3, :3])
-        travel, self.turn = float(self.travels.max()), float(self.turns.max())
-        too_far = 0 < v["safety.max_travel"] < travel
-        turned_too_far = 0 < v["safety.max_turn"] < self.turn
+        limit = self.limits.check(r, ee_poses[:, :3, :3])
         stop_when_done = v["controller.stop_on_convergence"]
         # theta adapts only from motion that is really applied
         grasp_g = transform_points(self.base_to_graph, r).ravel()
         turn_g = np.einsum("ij,kjl->kil", self.base_to_graph[:3, :3], ee_poses[:, :3, :3])
         scale = float(speed_scale)
-        self.controller.speed_scale = min(max(scale, 0.0), 1.0) if np.isfinite(scale) else 0.0
-        state = self.controller.step(
-            servoed(result, finite, self.positions),
-            adapt=adapt
-            and not (outside or too_far or turned_too_far)
-            and not ((self.converged or self.stalled) and stop_when_done),
+        ctl.speed_scale = min(max(scale, 0.0), 1.0) if np.isfinite(scale) else 0.0
+        state = ctl.step(
+            feature_vector(result, finite, self.positions),
+            adapt=adapt and limit is None and not (self.latch.latched and stop_when_done),
             grasp=grasp_g,
             orientations=turn_g,
         )
         if state.fault:
-            return self.hold_still(k, Holding(Hold.FAULT, state.fault), state)
-        if too_far:
-            limit = v["safety.max_travel"]
-            why = Holding(Hold.TRAVEL, f"a manipulation point is {travel:.3f} m from where the "
-                          f"servo started (safety.max_travel = {limit} m)")
-            return self.hold_still(k, why, state)
-        if outside:
-            return self.hold_still(k, Holding(Hold.WORKSPACE, f"the box of {bound}"), state)
-        if turned_too_far:
-            limit = v["safety.max_turn"]
-            why = Holding(Hold.TURN, f"an end effector has turned {self.turn:.3f} rad from where "
-                          f"the servo started (safety.max_turn = {limit} rad)")
-            return self.hold_still(k, why, state)
-        if stop_when_done:
-            if state.converged:
-                self.converged = True
-            elif state.stalled and not self.converged:
-                self.stalled = True
-            if (self.converged or self.stalled) and ctl.disturbed(
-                v["controller.resume_factor"], stalled=not self.converged
-            ):
-                self.converged = self.stalled = False  # disturbed: servo again
-                ctl.resume()
-            if self.converged:
-                return self.hold_still(k, Holding(Hold.CONVERGED), state, result.points_used)
-            if self.stalled:
-                why = Holding(Hold.STALLED, "moved controller.stall_travel = "
-                              f"{v['controller.stall_travel']} m and the error did not fall 10 %")
-                return self.hold_still(k, why, state, result.points_used)
+            return self.hold_still(k, Holding(HoldReason.FAULT, state.fault), state)
+        if limit is not None:
+            return self.hold_still(k, limit, state)
+        done = self.latch.update(state, ctl, v) if stop_when_done else None
+        if done is not None:
+            return self.hold_still(k, done, state, result.points_used)
         per_point = state.v.reshape(k, rows)
         R = self.graph_to_base[:3, :3]
         lin = per_point[:, :3] @ R.T
@@ -419,18 +357,20 @@ class ShapeServo:
         lever = r - ee_poses[:, :3, 3]
         twists = np.concatenate([lin - np.cross(ang, lever), ang], axis=1)
         if not np.isfinite(twists).all():
-            return self.hold_still(k, Holding(Hold.NON_FINITE), state)
+            return self.hold_still(k, Holding(HoldReason.NON_FINITE), state)
         self._last_v = state.v.copy()
         return ServoOutput(
-            clamp_twists(twists, v["safety.max_linear_speed"] * self.controller.speed_scale,
-                         v["safety.max_angular_speed"] * self.controller.speed_scale),
+            clamp_twists(twists, v["safety.max_linear_speed"] * ctl.speed_scale,
+                         v["safety.max_angular_speed"] * ctl.speed_scale),
             MOVING,
             state,
             result.points_used,
         )
 
 
-def servoed(result, points_graph: np.ndarray, positions: PositionFeatures | None) -> np.ndarray:
+def feature_vector(
+    result, points_graph: np.ndarray, positions: PositionFeatures | None
+) -> np.ndarray:
     """
     Return the vector the law servos.
 
@@ -442,43 +382,6 @@ def servoed(result, points_graph: np.ndarray, positions: PositionFeatures | None
         if positions is None
         else np.concatenate([result.s, positions.values(points_graph)])
     )
-
-
-def keep_apart(points: np.ndarray, velocities: np.ndarray, distance: float) -> np.ndarray:
-    """
-    Velocities (k, 3) with no part that brings two points (k, 3) within `distance` closer.
-
-    For every pair nearer than `distance` (m) that approaches, half of the approach speed along
-    the line between them is taken from each; pairs apart, or separating, are left as they are.
-    """
-    k = len(points)
-    if k < 2 or distance <= 0:
-        return velocities
-    i, j = np.triu_indices(k, 1)
-    gap = points[i] - points[j]  # (P, 3)
-    size = np.linalg.norm(gap, axis=1)
-    u = gap / np.maximum(size, 1e-12)[:, None]
-    closing = np.minimum(np.einsum("pd,pd->p", velocities[i] - velocities[j], u), 0.0)
-    closing = np.where(size < distance, closing, 0.0)  # m/s, <= 0 where they approach
-    out = velocities.copy()
-    np.add.at(out, i, -0.5 * closing[:, None] * u)
-    np.add.at(out, j, 0.5 * closing[:, None] * u)
-    return out
-
-
-def clamp_twists(twists: np.ndarray, max_linear: float, max_angular: float) -> np.ndarray:
-    """
-    Scale each (6,) twist so that |v| <= max_linear and |w| <= max_angular, direction kept.
-
-    Norms by hypot: no underflow or overflow of the squares with absurd limits or commands.
-    """
-    lin = np.hypot.reduce(twists[:, :3], axis=1)
-    ang = np.hypot.reduce(twists[:, 3:], axis=1)
-    factor = np.minimum(
-        1.0,
-        np.minimum(max_linear / np.maximum(lin, 1e-300), max_angular / np.maximum(ang, 1e-300)),
-    )
-    return twists * factor[:, None]
 
 
 def cloud_tick_due(stamp: int, last: int | None, rate_hz: float) -> bool:

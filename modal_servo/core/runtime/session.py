@@ -23,9 +23,11 @@ from ..model.frames import pose_from_xyzquat, pose_matrix, transform_points
 from .goal_store import read_goal, store_folder, write_goal
 from ..model.metrics import chamfer_distance
 from .servo import ServoOutput, ShapeServo, cloud_tick_due
-from .status import MOVING, Hold, Holding, Mode, Status
+from .status import MOVING, HoldReason, Holding, Status
 
-NO_GOAL = Holding(Hold.NO_GOAL, "call ~/capture_goal, publish goal_points or set goal_cloud_path")
+NO_GOAL = Holding(
+    HoldReason.NO_GOAL, "call ~/capture_goal, publish goal_points or set goal_cloud_path"
+)
 
 
 @dataclass
@@ -110,7 +112,7 @@ class ServoSession:
         self.start_inputs = None  # (cloud, pose) header stamps the servo started from
         self.start_job: StartJob | None = None
         self.generation = 0
-        self.holding = Holding(Hold.WAITING)
+        self.holding = Holding(HoldReason.WAITING)
         self.tick_count = 0
         self.late_twists, self.max_twist_gap, self._last_twist = 0, 0.0, None
         self._last_cloud_tick = None  # header stamp (ns) of the last cloud that ticked
@@ -184,7 +186,7 @@ class ServoSession:
                 pose = self.lookup(base, ee, cloud.stamp_ns)[None]
                 self.pose = Stamped(pose, cloud.received, cloud.stamp_ns)
             except LookupError as exc:
-                why = Holding(Hold.TRANSFORM, f"end-effector pose: {exc}")
+                why = Holding(HoldReason.TRANSFORM, f"end-effector pose: {exc}")
                 self.pose = Stamped(np.eye(4)[None], cloud.received, cloud.stamp_ns, problem=why)
 
     def cloud_tick_due(self, now_ns: int) -> bool:
@@ -202,7 +204,7 @@ class ServoSession:
         try:
             return self.lookup(self.values["frames.base_frame"], frame_id, stamp_ns), MOVING
         except LookupError as exc:
-            return None, Holding(Hold.TRANSFORM, f"camera -> base: {exc}")
+            return None, Holding(HoldReason.TRANSFORM, f"camera -> base: {exc}")
 
     def on_pose(
         self, position, quaternion, frame_id: str, stamp_ns: int, now: float, arm: int = 0
@@ -296,7 +298,7 @@ class ServoSession:
         MoveIt Servo halts for a singularity, a collision or a joint bound (moveit.status_topic):
         the servo holds meanwhile instead of commanding a robot that does not move.
         """
-        self.driver_halt = Holding(Hold.DRIVER, halted) if halted else MOVING
+        self.driver_halt = Holding(HoldReason.DRIVER, halted) if halted else MOVING
 
     def on_enable(self, held: bool, now: float):
         """safety.require_enable: the enable input (a deadman) is `held`, received at `now` (s)."""
@@ -308,9 +310,11 @@ class ServoSession:
             return MOVING
         held, at = self.enable
         if not held:
-            return Holding(Hold.DISABLED, "the enable input is released (safety.require_enable)")
+            return Holding(
+                HoldReason.DISABLED, "the enable input is released (safety.require_enable)"
+            )
         if now - at > self.values["safety.enable_timeout"]:
-            return Holding(Hold.DISABLED, f"no enable message for {now - at:.2f} s > "
+            return Holding(HoldReason.DISABLED, f"no enable message for {now - at:.2f} s > "
                            "safety.enable_timeout")
         return MOVING
 
@@ -322,10 +326,10 @@ class ServoSession:
         if disabled:
             return disabled
         if self.cloud is None:
-            return Holding(Hold.NO_CLOUD)
+            return Holding(HoldReason.NO_CLOUD)
         for name, pose in zip(self.arms, self.poses):
             if pose is None:
-                return Holding(Hold.NO_POSE, f"'{name}'") if name else Holding(Hold.NO_POSE)
+                return Holding(HoldReason.NO_POSE, f"'{name}'" if name else "")
         if self.cloud.problem:
             return self.cloud.problem
         for pose in self.poses:
@@ -344,11 +348,11 @@ class ServoSession:
         age, limit = item.age(clock_ns, now), self.values[timeout]
         whose = f"'{arm}': " if arm else ""
         if age > limit:
-            kind = Hold.STALE_CLOUD if name == "cloud" else Hold.STALE_POSE
+            kind = HoldReason.STALE_CLOUD if name == "cloud" else HoldReason.STALE_POSE
             return Holding(kind, f"{whose}{age:.2f} s > {timeout}")
         if age < -limit:
             return Holding(
-                Hold.CLOCK,
+                HoldReason.CLOCK,
                 f"the {name}{' of ' + repr(arm) if arm else ''}, by {-age:.2f} s (clocks not "
                 "synchronised, or use_sim_time without /clock)",
             )
@@ -428,10 +432,10 @@ class ServoSession:
                 )  # unless inputs or goal are missing
             if not self.servo.started:
                 if self.start_job is not None:
-                    problem = Holding(Hold.STARTING, "graph fit and build")
+                    problem = Holding(HoldReason.STARTING, "graph fit and build")
                 elif self.servo.goal_points is None:
                     problem = NO_GOAL
-                self.holding = problem or Holding(Hold.NOT_STARTED, "call ~/start")
+                self.holding = problem or Holding(HoldReason.NOT_STARTED, "call ~/start")
                 return hold, None, None
         if problem:
             self.holding = problem
@@ -465,7 +469,7 @@ class ServoSession:
         """controller.tick_on_cloud with no cloud for 1.5 periods: hold still -> Status."""
         late = 1.5 / self.rate_hz
         self.holding = self.fresh(clock_ns, now) or Holding(
-            Hold.NO_CLOUD_TICK, f"{late:.2f} s (controller.tick_on_cloud)"
+            HoldReason.NO_CLOUD_TICK, f"{late:.2f} s (controller.tick_on_cloud)"
         )
         return self.status()
 
@@ -486,10 +490,7 @@ class ServoSession:
 
     def status(self, out: ServoOutput | None = None, inputs=None, twist=None) -> Status:
         """Return the status after a tick, with inputs and command when it stepped the servo."""
-        mode = Mode.RUNNING if self.servo.started else Mode.IDLE
-        if self.servo.converged:
-            mode = Mode.CONVERGED
-        status = Status(mode, str(self.holding), self.holding.reason,
+        status = Status(self.servo.mode, str(self.holding), self.holding.reason,
                         self.servo.goal_points is not None, self.tick_count, self.late_twists,
                         round(1e3 * self.max_twist_gap, 1))
         if inputs is not None:
@@ -505,11 +506,11 @@ class ServoSession:
                 "theta_min": float(state.theta.min()), "theta_max": float(state.theta.max()),
                 "saturation": float(state.saturation), "law_phase": state.phase.value,
                 "noise_ratio": noise, "s": state.s.tolist(), "s_star": state.s_star.tolist(),
-                "v": state.v.tolist(), "turn_rad": float(self.servo.turn),
-                "travel_per_arm_m": self.servo.travels.tolist(),
-                "turn_per_arm_rad": self.servo.turns.tolist(),
+                "v": state.v.tolist(), "turn_rad": float(self.servo.limits.turn),
+                "travel_per_arm_m": self.servo.limits.travels.tolist(),
+                "turn_per_arm_rad": self.servo.limits.turns.tolist(),
                 "speed_scale": self.servo.controller.speed_scale}
-            lo, hi, bound = self.servo.workspace()
+            lo, hi, bound = self.servo.limits.workspace()
             status.law.update(workspace_min=lo.tolist(), workspace_max=hi.tolist(),
                               workspace_bound=bound, open_loop_ticks=self.open_loop_ticks)
         return status

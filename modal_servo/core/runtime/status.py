@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, field
 from enum import Enum
 
 
-class Hold(str, Enum):
+class HoldReason(str, Enum):
     """Why a tick's command is zero; each value is the start of the message shown."""
 
     NONE = ""  # moving
@@ -46,14 +46,15 @@ class Holding(str):
     """
     The text of a hold (a str, as it is shown and stored) that also knows its kind.
 
-    Holding(Hold.GATED, "point count jumped ...") reads "gated: point count jumped ..."; `reason`
-    is Hold.GATED and `detail` the rest. Holding.parse gives the kind back from the text.
+    Holding(HoldReason.GATED, "point count jumped ...") reads "gated: point count jumped ...";
+    `reason` is HoldReason.GATED and `detail` the rest. Holding.parse gives the kind back from the
+    text.
     """
 
-    reason: Hold
+    reason: HoldReason
     detail: str
 
-    def __new__(cls, reason: Hold, detail: str = ""):
+    def __new__(cls, reason: HoldReason, detail: str = ""):
         obj = super().__new__(cls, f"{reason.value}: {detail}" if detail else reason.value)
         obj.reason, obj.detail = reason, detail
         return obj
@@ -66,17 +67,17 @@ class Holding(str):
         """Read a hold back from its text (a status from a bag); OTHER for a text of no kind."""
         if isinstance(text, Holding):
             return text
-        for reason in sorted(Hold, key=lambda h: -len(h.value)):
+        for reason in sorted(HoldReason, key=lambda h: -len(h.value)):
             if text == reason.value:
                 return cls(reason)
             if reason.value and text.startswith(reason.value + ": "):
                 return cls(reason, text.removeprefix(reason.value + ": "))
         held = str.__new__(cls, text)
-        held.reason, held.detail = Hold.OTHER, text
+        held.reason, held.detail = HoldReason.OTHER, text
         return held
 
 
-MOVING = Holding(Hold.NONE)
+MOVING = Holding(HoldReason.NONE)
 
 
 class Mode(str, Enum):
@@ -92,7 +93,7 @@ class Status:
 
     mode: Mode
     holding: str  # '' when moving, else why the twist is zero
-    hold: Hold
+    hold: HoldReason
     goal: bool
     tick: int
     late_twists: int  # twists published more than two periods after the previous one
@@ -127,7 +128,9 @@ class Status:
         }
         holding = d.get("holding", "")
         hold = (
-            Hold[d["hold"]] if d.get("hold") in Hold.__members__ else Holding.parse(holding).reason
+            HoldReason[d["hold"]]
+            if d.get("hold") in HoldReason.__members__
+            else Holding.parse(holding).reason
         )
         return cls(
             Mode(d.get("mode", "idle")),

@@ -1,4 +1,6 @@
 """
-What drives the nodes from outside: the demo driver, the latency and recording probes, and the
-helpers that start DDS processes on this host.
+What drives the nodes from outside.
+
+The demo driver, the latency and recording probes, and the helpers that start DDS processes on
+this host.
 """

@@ -26,7 +26,6 @@ import numpy as np
 from ...sim.physics.synthetic import (
     CAMERA_TO_BASE,
     RAW_SEGMENT,
-    latency_stats,
     raw_scene,
     synthetic_sheet,
 )
@@ -35,7 +34,7 @@ from ...core.perception.segment import segment
 from ...core.model.frames import pose_from_xyzquat, transform_points
 from ...msgs.messages import stamp_ns
 from ...msgs.pointcloud import encode_xyz
-from .probe_process import run_probe
+from .probe_process import latency_stats, run_probe
 
 
 def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float | None = None,

@@ -1,7 +1,8 @@
 """
 Run a benchmark probe (`python -m <module> ...`, printing one JSON line) in a fresh process.
 
-Fast DDS reads its XML profile once per process, so each transport setting needs its own.
+Fast DDS reads its XML profile once per process, so each transport setting needs its own. Also the
+one summary every probe and the benchmark give of a latency: latency_stats.
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ import json
 import os
 import subprocess
 import sys
+
+import numpy as np
 
 
 def run_probe(module: str, argv: list, fastdds_profile: str | None = None) -> dict:
@@ -32,3 +35,13 @@ def run_probe(module: str, argv: list, fastdds_profile: str | None = None) -> di
     result = json.loads(out.stdout.strip().splitlines()[-1])
     result["fastdds_profile"] = fastdds_profile or "default transports"
     return result
+
+
+def latency_stats(samples_s) -> dict:
+    """Return p50, p99 and max (ms) of durations in seconds."""
+    a = 1e3 * np.asarray(samples_s)
+    return {
+        "p50": float(np.percentile(a, 50)),
+        "p99": float(np.percentile(a, 99)),
+        "max": float(a.max()),
+    }

@@ -1,5 +1,7 @@
 """
-Cells to servo on: the shipped scenarios (scenario), randomized cells (random_cell), the closed
-loop and its history (loop, history), the grasp oracle (oracle), conditioning (jacobian) and the
-noise-free surface Chamfer distance (surface_distance).
+Cells to servo on.
+
+The shipped scenarios (scenario), randomized cells (random_cell), the closed loop and its
+history (loop, history), the grasp oracle (oracle), conditioning (jacobian) and the noise-free
+surface Chamfer distance (surface_distance).
 """

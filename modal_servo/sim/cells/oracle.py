@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...core.runtime.servo import clamp_twists
+from ...core.runtime.safety import clamp_twists
 
 
 class GraspOracle:

@@ -1,5 +1,7 @@
 """
-The simulated cell's physics: the FEM of the object (fem), the objects (objects), the depth
-camera (camera), the cell that moves grasps and renders clouds (cell), what a real cell adds
-(effects) and synthetic raw scenes for the segmenter (synthetic).
+The simulated cell's physics.
+
+The FEM of the object (fem), the objects (objects), the depth camera (camera), the cell that
+moves grasps and renders clouds (cell), what a real cell adds (effects) and synthetic raw scenes
+for the segmenter (synthetic).
 """

@@ -12,16 +12,6 @@ RAW_SEGMENT = SegmentParams(crop_min=(-0.35, -0.35, -0.1), crop_max=(0.35, 0.35,
                             voxel_size=0.005, cluster_tolerance=0.012)
 
 
-def latency_stats(samples_s) -> dict:
-    """Return p50, p99 and max (ms) of durations in seconds."""
-    a = 1e3 * np.asarray(samples_s)
-    return {
-        "p50": float(np.percentile(a, 50)),
-        "p99": float(np.percentile(a, 99)),
-        "max": float(a.max()),
-    }
-
-
 def synthetic_sheet(count: int, rng, noise: float = 0.001, deform: float = 0.0) -> np.ndarray:
     """(count, 3) points in the base frame on a 0.12 x 0.09 m gently curved sheet at z = 0."""
     xy = rng.uniform([-0.06, -0.045], [0.06, 0.045], (count, 2))

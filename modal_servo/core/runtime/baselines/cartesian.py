@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..servo import clamp_twists
+from ..safety import clamp_twists
 
 
 class CartesianDiminishingRigidity:

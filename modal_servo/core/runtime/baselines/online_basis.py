@@ -16,11 +16,14 @@ import numpy as np
 
 from ...control.controller import AdaptiveRobustController, ControllerGains
 from ...model.graph import assemble_stiffness_mass, solve_modes
-from ..servo import clamp_twists
+from ...params import DEFAULTS
+from ..safety import clamp_twists
 
 
 class OnlineBasisModal:
-    def __init__(self, obj, faces, goal_points, values: dict, num_modes: int = 20):
+    def __init__(
+        self, obj, faces, goal_points, values: dict, num_modes: int = DEFAULTS["graph.num_modes"]
+    ):
         import open3d as o3d
 
         K, M = assemble_stiffness_mass(

@@ -1,8 +1,7 @@
 """
-Console helpers shared by the command line and the tools it runs.
+Console helpers shared by the commands.
 
-A progress bar and JSON output (the command line parses --params / --set itself, so the tools
-take plain values and never import it).
+A progress bar, JSON output, and the servo parameters every command takes (--params, --set).
 """
 
 from __future__ import annotations
@@ -42,3 +41,27 @@ def write_json(path, data):
     if path:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         Path(path).write_text(json.dumps(data, indent=2, default=float) + "\n")
+
+
+def add_servo_arguments(parser):
+    """--params and --set: servo parameters a command applies over its own defaults."""
+    parser.add_argument(
+        "--params",
+        help="servo parameters YAML (modal_servo: ros__parameters: ..., as config/servo.yaml)",
+    )
+    parser.add_argument(
+        "--set", action="append", metavar="NAME=VALUE", help="override one servo parameter"
+    )
+
+
+def servo_overrides(args) -> dict:
+    """Return flat servo values from args.params (YAML) then args.set (NAME=VALUE), if given."""
+    import yaml
+
+    from ...core.params import load_yaml
+
+    values = load_yaml(args.params) if getattr(args, "params", None) else {}
+    for item in getattr(args, "set", None) or []:
+        name, _, text = item.partition("=")
+        values[name.strip()] = yaml.safe_load(text)
+    return values

@@ -290,35 +290,15 @@ class ShapeServo:
         predicts the features' change (None: one control period, a new cloud every tick).
         """
         ee_poses = np.asarray(ee_poses, float).reshape(-1, 4, 4)
-        k = len(ee_poses)
+        k, v = len(ee_poses), self.config.values
         if not self.started:
             return self.hold_still(k, Holding(HoldReason.NOT_STARTED))
-        v = self.config.values
         rows = 6 if v["controller.rotation"] else 3
         if k * rows != self.controller.H.shape[0]:
             n = self.controller.H.shape[0] // rows
             return self.hold_still(k, Holding(HoldReason.POSE_COUNT, f"got {k} for {n}"))
         try:
-            to_graph = (
-                self.base_to_graph
-                if points_to_base is None
-                else self.base_to_graph @ points_to_base
-            )
-            pts_g = transform_points(to_graph, np.asarray(points, float)[:: self.stride])
-            finite = pts_g[np.isfinite(pts_g).all(axis=1)]
-            if len(finite) < v["features.min_points"]:
-                raise FeatureError(
-                    f"fewer than features.min_points = {v['features.min_points']} valid points"
-                )
-            reach = v["features.outlier_radius"] * max(self.graph.shape.size)
-            offset = float(np.linalg.norm(finite.mean(axis=0)))
-            if not offset <= reach:  # also catches inf from absurd coordinates
-                raise FeatureError(
-                    f"cloud centroid is {offset:.3g} m from the graph, beyond "
-                    "features.outlier_radius "
-                    f"({reach:.3f} m)"
-                )
-            result = self.extractor.features(pts_g)
+            finite, result = self._cloud_features(points, points_to_base)
         except FeatureError as exc:
             return self.hold_still(k, Holding(HoldReason.CLOUD_REJECTED, str(exc)))
         ctl = self.controller
@@ -330,13 +310,12 @@ class ShapeServo:
         r = self.manipulation_points(ee_poses)
         limit = self.limits.check(r, ee_poses[:, :3, :3])
         stop_when_done = v["controller.stop_on_convergence"]
-        # theta adapts only from motion that is really applied
         grasp_g = transform_points(self.base_to_graph, r).ravel()
         turn_g = np.einsum("ij,kjl->kil", self.base_to_graph[:3, :3], ee_poses[:, :3, :3])
         scale = float(speed_scale)
         ctl.speed_scale = min(max(scale, 0.0), 1.0) if np.isfinite(scale) else 0.0
         state = ctl.step(
-            feature_vector(result, finite, self.positions),
+            feature_vector(result, finite, self.positions),  # theta learns from applied motion
             adapt=adapt and limit is None and not (self.latch.latched and stop_when_done),
             grasp=grasp_g,
             orientations=turn_g,
@@ -348,24 +327,58 @@ class ShapeServo:
         done = self.latch.update(state, ctl, v) if stop_when_done else None
         if done is not None:
             return self.hold_still(k, done, state, result.points_used)
-        per_point = state.v.reshape(k, rows)
+        twists = self._twists(state.v.reshape(k, rows), r, ee_poses)
+        if not np.isfinite(twists).all():
+            return self.hold_still(k, Holding(HoldReason.NON_FINITE), state)
+        self._last_v = state.v.copy()
+        return ServoOutput(twists, MOVING, state, result.points_used)
+
+    def _cloud_features(self, points, points_to_base) -> tuple:
+        """
+        Return a cloud's finite points (l, 3, graph frame) and their FeatureResult.
+
+        Raises FeatureError on a cloud the servo must not act on: too few points, or a centroid
+        beyond features.outlier_radius (also inf from absurd coordinates).
+        """
+        v = self.config.values
+        to_graph = (
+            self.base_to_graph if points_to_base is None else self.base_to_graph @ points_to_base
+        )
+        pts_g = transform_points(to_graph, np.asarray(points, float)[:: self.stride])
+        finite = pts_g[np.isfinite(pts_g).all(axis=1)]
+        if len(finite) < v["features.min_points"]:
+            raise FeatureError(
+                f"fewer than features.min_points = {v['features.min_points']} valid points"
+            )
+        reach = v["features.outlier_radius"] * max(self.graph.shape.size)
+        offset = float(np.linalg.norm(finite.mean(axis=0)))
+        if not offset <= reach:
+            raise FeatureError(
+                f"cloud centroid is {offset:.3g} m from the graph, beyond features.outlier_radius "
+                f"({reach:.3f} m)"
+            )
+        return finite, self.extractor.features(pts_g)
+
+    def _twists(self, per_point: np.ndarray, r: np.ndarray, ee_poses: np.ndarray) -> np.ndarray:
+        """
+        Return the end-effector twists (k, 6, base frame) of the law's command.
+
+        per_point: (k, 3) or (k, 6) graph-frame velocities of the manipulation points r (k, 3,
+        base frame); kept apart (safety.min_separation), moved to the end-effector origins and
+        clamped to the speed caps times this tick's speed scale.
+        """
+        v = self.config.values
+        k = len(r)
         R = self.graph_to_base[:3, :3]
         lin = per_point[:, :3] @ R.T
-        ang = per_point[:, 3:] @ R.T if rows == 6 else np.zeros((k, 3))
+        ang = per_point[:, 3:] @ R.T if per_point.shape[1] == 6 else np.zeros((k, 3))
         lin = keep_apart(r, lin, v["safety.min_separation"])
         # the command is the velocity of the manipulation point: move it to the end-effector origin
         lever = r - ee_poses[:, :3, 3]
         twists = np.concatenate([lin - np.cross(ang, lever), ang], axis=1)
-        if not np.isfinite(twists).all():
-            return self.hold_still(k, Holding(HoldReason.NON_FINITE), state)
-        self._last_v = state.v.copy()
-        return ServoOutput(
-            clamp_twists(twists, v["safety.max_linear_speed"] * ctl.speed_scale,
-                         v["safety.max_angular_speed"] * ctl.speed_scale),
-            MOVING,
-            state,
-            result.points_used,
-        )
+        scale = self.controller.speed_scale
+        return clamp_twists(twists, v["safety.max_linear_speed"] * scale,
+                            v["safety.max_angular_speed"] * scale)
 
 
 def feature_vector(

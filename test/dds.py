@@ -50,3 +50,23 @@ def spin_until(executor, predicate, timeout):
         if predicate():
             return True
     return False
+
+
+def servo_node(params: dict, **hooks_and_options):
+    """
+    Initialise rclpy with servo parameters (name: value) and build a ServoNode in this process.
+
+    The node's `published` (every command, (k, 6)) and `warnings` (every warning text, throttled
+    in the log or not) fill through its on_twist and on_warning hooks. The caller destroys the
+    node and shuts rclpy down.
+    """
+    import rclpy
+
+    from modal_servo.ros.servo_node import ServoNode
+
+    args = [a for name, value in params.items() for a in ("-p", f"{name}:={value}")]
+    rclpy.init(args=["--ros-args", *args])
+    published, warnings = [], []
+    node = ServoNode(on_twist=published.append, on_warning=warnings.append, **hooks_and_options)
+    node.published, node.warnings = published, warnings
+    return node

@@ -20,6 +20,7 @@ from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 from modal_servo.core.runtime.status import HoldReason  # noqa: E402
 from modal_servo.msgs.pointcloud import decode_xyz, encode_xyz  # noqa: E402
 from clouds import sheet  # noqa: E402
+from dds import servo_node  # noqa: E402
 
 MAX_LINEAR, MAX_ANGULAR = 0.02, 0.2
 # examples per property: CI's budget; MODAL_SERVO_FUZZ_EXAMPLES=10000 for a deep run (the
@@ -38,22 +39,8 @@ FUZZ = budget(EXAMPLES)
 @pytest.fixture(scope="module")
 def node():
     """Start a ServoNode (gate off: only decoding and the servo's own checks stand)."""
-    from modal_servo.ros.servo_node import ServoNode
-
-    rclpy.init(
-        args=[
-            "--ros-args",
-            "-p",
-            "frames.camera_frame:=camera",
-            "-p",
-            "gate.enabled:=false",
-            "-p",
-            "safety.pose_timeout:=60.0",
-            "-p",
-            "safety.cloud_timeout:=60.0",
-        ]
-    )
-    n = ServoNode()
+    n = servo_node({"frames.camera_frame": "camera", "gate.enabled": "false",
+                    "safety.pose_timeout": 60.0, "safety.cloud_timeout": 60.0})
     rng = np.random.default_rng(0)
     n.session.servo.set_goal(sheet(rng, bump=0.01))
     from geometry_msgs.msg import PoseStamped
@@ -67,13 +54,6 @@ def node():
     n.session.start_job.future.result()
     assert n.session.settle_start() == ""
     assert n.session.servo.started
-    n.published, n.warnings = [], []
-    n._publish_twist = lambda v: n.published.append(np.array(v, float))
-    warn = n._warn_throttled
-    n._warn_throttled = lambda key, text, period=2.0: (
-        n.warnings.append(text),
-        warn(key, text, period),
-    )
     yield n
     n.destroy_node()
     rclpy.try_shutdown()

@@ -26,6 +26,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 from modal_servo.core.params import NODE_NAME  # noqa: E402
 from modal_servo.msgs.pointcloud import encode_xyz  # noqa: E402
 from clouds import sheet  # noqa: E402
+from dds import servo_node  # noqa: E402
 
 RATE = 15.0
 SLOW_START_S = 1.5
@@ -40,18 +41,9 @@ def slow_prepare(servo, *args):
 @pytest.fixture
 def cell():
     """(servo node, test node, executor, twists [(t, |v|)], publish_inputs())."""
-    from modal_servo.ros.servo_node import ServoNode
-
-    rclpy.init(
-        args=[
-            "--ros-args",
-            "-p",
-            "frames.camera_frame:=camera",
-            "-p",
-            "controller.stop_on_convergence:=false",
-        ]
+    servo = servo_node(
+        {"frames.camera_frame": "camera", "controller.stop_on_convergence": "false"}
     )
-    servo = ServoNode()
     rng = np.random.default_rng(0)
     servo.session.servo.set_goal(sheet(rng, bump=0.01))
     servo._start_worker.prepare = slow_prepare
@@ -181,11 +173,8 @@ def test_a_worker_that_dies_fails_that_start_only(cell):
 def test_a_goal_from_a_volatile_or_a_latched_publisher_is_taken_once(durability):
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    from modal_servo.ros.servo_node import ServoNode
-
-    rclpy.init()
+    servo = servo_node({})
     try:
-        servo = ServoNode()
         test = rclpy.create_node("goal_test")
         executor = SingleThreadedExecutor()
         executor.add_node(servo)

@@ -51,13 +51,16 @@ NEWEST_CLOUD = QoSProfile(depth=1, reliability=SENSOR.reliability, durability=SE
 
 
 class ServoNode(Node):
-    def __init__(self, transform_lookup=None, **node_options):
+    def __init__(self, transform_lookup=None, on_twist=None, on_warning=None, **node_options):
         """
         Declare the parameters, topics and services around a ServoSession.
 
-        transform_lookup replaces tf2 for frames.source = tf (tests); node_options go to Node.
+        transform_lookup replaces tf2 for frames.source = tf; on_twist(twists (k, 6)) sees every
+        command published, on_warning(text) every warning, throttled in the log or not (tests);
+        node_options go to Node.
         """
         super().__init__(NODE_NAME, **node_options)
+        self._on_twist, self._on_warning = on_twist, on_warning
         self.values = v = declare_all(self)  # raises ConfigError naming the parameter
         lookup = None
         if v["frames.source"] == "tf":
@@ -124,6 +127,8 @@ class ServoNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _warn_throttled(self, key: str, text: str, period: float = 2.0):
+        if self._on_warning is not None:
+            self._on_warning(text)
         if time.monotonic() - self._last_log.get(key, -1e9) >= period:
             self._last_log[key] = time.monotonic()
             self.get_logger().warning(text)
@@ -248,6 +253,8 @@ class ServoNode(Node):
         stamp = self.get_clock().now().to_msg() if stamped else None
         for pub, v in zip(self.twist_pubs, np.reshape(twists, (-1, 6))):
             pub.publish(twist_message(v, stamped, frame, stamp))
+        if self._on_twist is not None:
+            self._on_twist(np.array(twists, float))
 
     def _publish_status(self, status):
         self.status_pub.publish(String(data=status.to_json()))

@@ -232,26 +232,12 @@ def by_condition(records: list[dict]) -> list[tuple[str, str, int, float, float]
 
 
 def format_tables(summary: dict, records: list[dict]) -> str:
+    """Return the sweep's tables as printed: one row a run, success by condition, the summary."""
     lines = [
         "run  object  k  stream   lat  lag_ms  scale  stiff  tail_CD_mm  2mm_at_s  gated  "
         "speed_mm_s  drift_mm  oracle_mm  turn_deg  result"
     ]
-    for r in records:
-        d = r["draw"]
-        if "error" in r:
-            lines.append(f"{d['run']:3d}  {d['kind']:6s}  {d['points']}  error: {r['error']}")
-            continue
-        t2 = f"{r['time_to_2mm_s']:.1f}" if r["time_to_2mm_s"] is not None else "-"
-        lines.append(
-            f"{d['run']:3d}  {d['kind']:6s}  {d['points']}  {d['stream']:7s}  "
-            f"{d['latency_ticks']:3d}  "
-            f"{1e3 * d['robot_lag']:6.0f}  {d['scale']:5.2f}  {d['stiffness']:5.2f}  "
-            f"{r['tail_cd_mm']:10.2f}  {t2:>8s}  {r['gated_fraction']:5.2f}  "
-            f"{r['tail_median_speed_mm_s']:10.2f}  {r['tail_grasp_drift_mm']:8.2f}  "
-            f"{_num(r.get('oracle_tail_cd_mm')):>9s}  {_turn(r):>8s}  "
-            f"{'ok' if r['success'] else 'FAIL'}{' RUNAWAY' if r['runaway'] else ''}"
-            f"{' UNREACHABLE' if r.get('reachable') is False else ''}"
-        )
+    lines += [_run_row(r) for r in records]
     lines.append("")
     lines.append("condition  value      runs  success  median_tail_CD_mm")
     for name, value, n, rate, cd in by_condition(records):
@@ -292,6 +278,24 @@ def format_tables(summary: dict, records: list[dict]) -> str:
             f"those {_pct(s['success_rate_reachable'])}"
         )
     return "\n".join(lines)
+
+
+def _run_row(r: dict) -> str:
+    """Return one run's row of the sweep's table."""
+    d = r["draw"]
+    if "error" in r:
+        return f"{d['run']:3d}  {d['kind']:6s}  {d['points']}  error: {r['error']}"
+    t2 = f"{r['time_to_2mm_s']:.1f}" if r["time_to_2mm_s"] is not None else "-"
+    return (
+        f"{d['run']:3d}  {d['kind']:6s}  {d['points']}  {d['stream']:7s}  "
+        f"{d['latency_ticks']:3d}  "
+        f"{1e3 * d['robot_lag']:6.0f}  {d['scale']:5.2f}  {d['stiffness']:5.2f}  "
+        f"{r['tail_cd_mm']:10.2f}  {t2:>8s}  {r['gated_fraction']:5.2f}  "
+        f"{r['tail_median_speed_mm_s']:10.2f}  {r['tail_grasp_drift_mm']:8.2f}  "
+        f"{_num(r.get('oracle_tail_cd_mm')):>9s}  {_turn(r):>8s}  "
+        f"{'ok' if r['success'] else 'FAIL'}{' RUNAWAY' if r['runaway'] else ''}"
+        f"{' UNREACHABLE' if r.get('reachable') is False else ''}"
+    )
 
 
 def _turn(record: dict) -> str:

@@ -463,21 +463,61 @@ class AdaptiveRobustController:
         measured = np.asarray(s, dtype=float)
         s = np.where(np.isfinite(measured), measured, self.s_star)
         e = s - self.s_star
-        g = self.gains
         self._update_z(e)
         if self.e0_norm is None:
             self.e0_norm = max(float(np.linalg.norm(e)), 1e-12)
         factor_noise = self._at_noise_floor(measured)
-        m = len(self.A)
-        if adapt and g.adaptive and self.estimate is not None:
-            sigma = None if self.noise.sigma is None else self.noise.sigma[:m]
-            theta = self.estimate.update(s[:m], sigma)
-            if theta is not None:
-                theta = np.where(np.isfinite(theta), theta, self.theta)
-                self.theta = np.clip(theta, g.theta_min, g.theta_max)
-                self.fastest_rate = self._adapted_rate()
+        if adapt and self.gains.adaptive and self.estimate is not None:
+            self._adapt_estimate(s)
+        v_raw = self._raw_command(e, factor_noise, orientations)
+        fault = None
+        if not (np.isfinite(v_raw).all() and np.isfinite(self.z).all()):
+            fault = "the law's state or command was not finite: the law was reset"
+            self.reset()
+            v_raw = np.zeros_like(v_raw)
+        v, factor = self._saturate(v_raw)
+        if self.estimate is not None:  # what the model expects of the command applied
+            self.estimate.commanded(self.dt * (self.H.T @ v) / self.A)
+        elif adapt and self.gains.adaptive:  # the paper's update
+            g, Y = self.gains, (self.H.T @ (-v)) / self.A  # diagonal of the regressor
+            self.theta = np.clip(
+                self.theta - self.dt / g.gamma * Y * e[: len(self.A)], g.theta_min, g.theta_max
+            )
+        converged, stalled = (False, False) if fault else self._done(v_raw, grasp, orientations)
+        self.state = ControllerState(
+            s,
+            self.s_star,
+            e,
+            np.zeros_like(e) if self.z is None else self.z.copy(),
+            self.theta.copy(),
+            v,
+            factor,
+            converged,
+            stalled,
+            self.noise_ratio,
+            fault=fault,
+        )
+        return self.state
+
+    def _adapt_estimate(self, s: np.ndarray):
+        """controller.adaptation = estimate: theta from how fast the modal features s[:m] moved."""
+        g, m = self.gains, len(self.A)
+        sigma = None if self.noise.sigma is None else self.noise.sigma[:m]
+        theta = self.estimate.update(s[:m], sigma)
+        if theta is not None:
+            theta = np.where(np.isfinite(theta), theta, self.theta)
+            self.theta = np.clip(theta, g.theta_min, g.theta_max)
+            self.fastest_rate = self._adapted_rate()
+
+    def _raw_command(self, e: np.ndarray, factor_noise: float, orientations) -> np.ndarray:
+        """
+        Return the command before saturation, (3k,) or (6k,) graph frame.
+
+        The modal term -H W^T (k_s z + k_d e) where it is servoed, then (position features) each
+        point's pull against the regions and residuals near it and, with rotation, its turn.
+        """
+        g, m = self.gains, len(self.A)
         wt = self.theta / self.A  # diagonal of W^T
-        z_modal, e_modal = self.z[:m], e[:m]
         modal = (
             self.region_weights is None
             or self.modal_term == "always"
@@ -488,7 +528,7 @@ class AdaptiveRobustController:
             modal
             * factor_noise
             * self.gain_scale
-            * (g.k_s * wt * z_modal + (g.k_d * wt * e_modal if g.robust else 0.0))
+            * (g.k_s * wt * self.z[:m] + (g.k_d * wt * e[:m] if g.robust else 0.0))
         )
         v_raw = -self.H @ feedback
         per = v_raw.reshape(-1, self.rows_per_point)
@@ -510,46 +550,19 @@ class AdaptiveRobustController:
                     turn = turn + share * self.z[positions:].reshape(-1, 3)
                 turn = np.einsum("kji,kj->ki", self._turn_gain(orientations, turn), turn)
                 per[:, 3:] -= factor_noise / self.calibration.rotation_time_constant * turn
-        fault = None
-        if not (np.isfinite(v_raw).all() and np.isfinite(self.z).all()):
-            fault = "the law's state or command was not finite: the law was reset"
-            self.reset()
-            v_raw = np.zeros_like(v_raw)
-        v, factor = self._saturate(v_raw)
-        if self.estimate is not None:  # what the model expects of the command applied
-            self.estimate.commanded(self.dt * (self.H.T @ v) / self.A)
-        elif adapt and g.adaptive:  # the paper's update
-            Y = (self.H.T @ (-v)) / self.A  # diagonal of the regressor
-            self.theta = np.clip(
-                self.theta - self.dt / g.gamma * Y * e_modal, g.theta_min, g.theta_max
-            )
+        return v_raw
+
+    def _done(self, v_raw: np.ndarray, grasp, orientations) -> tuple[bool, bool]:
+        """Return (converged, stalled) after this tick's command v_raw (unsaturated)."""
         speed = float(np.linalg.norm(v_raw.reshape(-1, self.rows_per_point)[:, :3], axis=1).max())
-        stalled = converged = False
-        if fault:  # the law starts over: neither converged nor stalled
-            pass
-        elif self.calibration is None:
+        if self.calibration is None:
             converged = self.convergence.update(float(np.linalg.norm(self.z)), self.e0_norm, speed)
-        else:
-            limit = self.calibration.converge_noise
-            converged = self.convergence.count(
-                self.average_ratio <= limit
-                and not (self.grasp_ratio > GRASP_CONVERGE * limit).any()
-            )
-            stalled = self._stalled(grasp, orientations)
-        self.state = ControllerState(
-            s,
-            self.s_star,
-            e,
-            np.zeros_like(e) if self.z is None else self.z.copy(),
-            self.theta.copy(),
-            v,
-            factor,
-            converged,
-            stalled,
-            self.noise_ratio,
-            fault=fault,
+            return converged, False
+        limit = self.calibration.converge_noise
+        converged = self.convergence.count(
+            self.average_ratio <= limit and not (self.grasp_ratio > GRASP_CONVERGE * limit).any()
         )
-        return self.state
+        return converged, self._stalled(grasp, orientations)
 
     def _position_pull(self, z_positions: np.ndarray) -> np.ndarray:
         """

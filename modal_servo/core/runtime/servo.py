@@ -133,30 +133,10 @@ class ShapeServo:
         goal = self.goal_points
         if goal is None:
             raise FeatureError("no goal: capture or load a goal cloud before starting")
-        config = self.config
-        v = config.values
+        config, v = self.config, self.config.values
         ee_poses = np.asarray(ee_poses, float).reshape(-1, 4, 4)
-        pts = np.asarray(points, float)
-        pts = pts[np.isfinite(pts).all(axis=1)]
-        if len(pts) < v["features.min_points"]:
-            raise FeatureError(
-                f"only {len(pts)} valid points at start (features.min_points = "
-                f"{v['features.min_points']})"
-            )
-        stride = self._stride_for(len(pts))
-        pts = (
-            pts[::stride]
-            if points_to_base is None
-            else transform_points(points_to_base, pts[::stride])
-        )
-        graph = self.graph
-        if v["graph.fit"]:
-            try:
-                graph = build_graph(fitted_graph_spec(pts, config.graph))
-            except ValueError as exc:
-                raise FeatureError(
-                    f"graph.fit: the start cloud could not be fitted ({exc})"
-                ) from exc
+        pts, stride = self._start_points(points, points_to_base)
+        graph = self._start_graph(pts)
         size = graph.shape.size
         if config.pose_mode == "end_effector":
             T = graph_pose_end_effector(ee_poses[0, :3, :3], pts, size[2], camera_position_base)
@@ -175,6 +155,37 @@ class ShapeServo:
             else None
         )
         s_star = feature_vector(ex.features(goal_g), goal_g, positions)
+        controller = self._make_law(ex, s_star, positions, grasp_g, pts_g)
+        return StartPlan(
+            graph, stride, T, base_to_graph, ex, controller, goal, positions, grasp_g
+        )
+
+    def _start_points(self, points, points_to_base) -> tuple[np.ndarray, int]:
+        """Return the start cloud's finite points (base frame), thinned, and the stride fixed."""
+        v = self.config.values
+        pts = np.asarray(points, float)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        if len(pts) < v["features.min_points"]:
+            raise FeatureError(
+                f"only {len(pts)} valid points at start (features.min_points = "
+                f"{v['features.min_points']})"
+            )
+        stride = self._stride_for(len(pts))
+        pts = pts[::stride]
+        return (pts if points_to_base is None else transform_points(points_to_base, pts)), stride
+
+    def _start_graph(self, pts: np.ndarray) -> ModalGraph:
+        """Return the graph to start on: fitted to the start cloud (graph.fit) or the fixed one."""
+        if not self.config.values["graph.fit"]:
+            return self.graph
+        try:
+            return build_graph(fitted_graph_spec(pts, self.config.graph))
+        except ValueError as exc:
+            raise FeatureError(f"graph.fit: the start cloud could not be fitted ({exc})") from exc
+
+    def _make_law(self, ex, s_star, positions, grasp_g, pts_g):
+        """Return the control law (controller.law) on the extractor's H and A, goal s_star."""
+        config, v = self.config, self.config.values
         rotation = bool(v["controller.rotation"])
         H = ex.inversion(grasp_g, pts_g, rotation=rotation)
         rule = ConvergenceRule(
@@ -182,40 +193,22 @@ class ShapeServo:
             speed_tol=v["controller.converge_speed"],
             hold_ticks=v["controller.converge_ticks"],
         )
-        law = (
-            LocalJacobianController
-            if v["controller.law"] == "local_jacobian"
-            else AdaptiveRobustController
-        )
-        extra = (
-            {"params": config.local_jacobian}
-            if law is LocalJacobianController
-            else {
+        if v["controller.law"] == "local_jacobian":
+            law, extra = LocalJacobianController, {"params": config.local_jacobian}
+        else:
+            law, extra = AdaptiveRobustController, {
                 "calibration": config.calibration,
                 "region_weights": None if positions is None else positions.weights,
                 "residual_points": 0 if positions is None else positions.residual_points,
                 "grasp_offsets": ex.grasp_offsets(grasp_g, pts_g) if rotation else None,
                 "turn_points": 0 if positions is None else positions.turn_points,
             }
-        )
         try:
-            controller = law(
-                H,
-                ex.A,
-                s_star,
-                config.gains,
-                v["controller.rate_hz"],
-                v["safety.max_linear_speed"],
-                v["safety.max_angular_speed"],
-                rule,
-                rotation=rotation,
-                **extra,
-            )
+            return law(H, ex.A, s_star, config.gains, v["controller.rate_hz"],
+                       v["safety.max_linear_speed"], v["safety.max_angular_speed"], rule,
+                       rotation=rotation, **extra)
         except ValueError as exc:
             raise FeatureError(str(exc)) from exc
-        return StartPlan(
-            graph, stride, T, base_to_graph, ex, controller, goal, positions, grasp_g
-        )
 
     def commit_start(self, plan: StartPlan):
         """Make a prepared start current (re-targeted if the goal changed meanwhile)."""

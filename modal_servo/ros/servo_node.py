@@ -56,8 +56,7 @@ class ServoNode(Node):
         Declare the parameters, topics and services around a ServoSession.
 
         transform_lookup replaces tf2 for frames.source = tf; on_twist(twists (k, 6)) sees every
-        command published, on_warning(text) every warning, throttled in the log or not (tests);
-        node_options go to Node.
+        command published, on_warning(text) every warning, logged or throttled (tests).
         """
         super().__init__(NODE_NAME, **node_options)
         self._on_twist, self._on_warning = on_twist, on_warning

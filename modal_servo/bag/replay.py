@@ -90,9 +90,6 @@ def replay_bag(
     bag = Path(bag)
     if values is None:
         values = load_yaml(bag / PARAMS_FILE) if (bag / PARAMS_FILE).exists() else {}
-    config = ServoConfig.from_values(values)
-    period_ns = 1e9 / config.rate_hz
-    session = ServoSession(config)  # the node's decisions, starts inline
     out = Replay()
     messages = _read(bag, out)
     if statuses is not None:
@@ -108,46 +105,64 @@ def replay_bag(
             else "cloud"
         )
     out.mode = mode
-    arms = session.arms
-    twists = []  # per arm: (stamps (n,) ns, [(raw, msgtype)]) of its twist_cmd
-    for arm in range(len(arms)):
-        mine = [(stamp, raw, msgtype) for stamp, topic, msgtype, raw in messages
-                if arm_of(topic, "twist_cmd", arms) == arm]
-        twists.append((np.array([m[0] for m in mine], dtype=np.int64), [m[1:] for m in mine]))
-    t0 = messages[0][0]
-    clouds = _Recent()  # the session's Stamped inputs by header stamp
-    poses = [_Recent() for _ in arms]
-    started_from = None
-    pending = deque()  # (stamp, status) not yet ticked
-    outside = {}  # cloud stamp -> the given statuses that ticked on it
-    for status in statuses or []:
-        if "inputs" in status:
-            outside.setdefault(status["inputs"][0], []).append(status)
-    last_tick = None  # header stamp (ns) of the last cloud that ticked
+    replayer = _Replayer(ServoConfig.from_values(values), messages, out, statuses)
+    for stamp, topic, msgtype, raw in messages:
+        replayer.on_message(stamp, topic, msgtype, raw)
+    if statuses is not None:  # the last ones may wait for inputs that came after their cloud
+        replayer.tick_pending(messages[-1][0] + 10**9)
+    return out
 
-    def use(inputs):
-        session.cloud = clouds[inputs[0]]
-        session.poses[:] = [recent[stamp] for recent, stamp in zip(poses, inputs[1:])]
 
-    def have(inputs) -> bool:
-        return inputs[0] in clouds and all(s in r for r, s in zip(poses, inputs[1:]))
+class _Replayer:
+    """A bag's messages through a ServoSession, ticking as servo_node did (replay_bag)."""
 
-    def tick(stamp, inputs, clock=None, sent=None):
+    def __init__(self, config: ServoConfig, messages: list, out: Replay, statuses):
+        self.config, self.out, self.statuses = config, out, statuses
+        self.period_ns = 1e9 / config.rate_hz
+        self.session = ServoSession(config)  # the node's decisions, starts inline
+        arms = self.session.arms
+        self.twists = []  # per arm: (stamps (n,) ns, [(raw, msgtype)]) of its twist_cmd
+        for arm in range(len(arms)):
+            mine = [(stamp, raw, msgtype) for stamp, topic, msgtype, raw in messages
+                    if arm_of(topic, "twist_cmd", arms) == arm]
+            self.twists.append(
+                (np.array([m[0] for m in mine], dtype=np.int64), [m[1:] for m in mine])
+            )
+        self.t0 = messages[0][0]
+        self.clouds = _Recent()  # the session's Stamped inputs by header stamp
+        self.poses = [_Recent() for _ in arms]
+        self.started_from = None
+        self.pending = deque()  # (stamp, status) not yet ticked
+        self.outside = {}  # cloud stamp -> the given statuses that ticked on it
+        for status in statuses or []:
+            if "inputs" in status:
+                self.outside.setdefault(status["inputs"][0], []).append(status)
+        self.last_tick = None  # header stamp (ns) of the last cloud that ticked
+
+    def use(self, inputs):
+        self.session.cloud = self.clouds[inputs[0]]
+        self.session.poses[:] = [recent[s] for recent, s in zip(self.poses, inputs[1:])]
+
+    def have(self, inputs) -> bool:
+        return inputs[0] in self.clouds and all(s in r for r, s in zip(self.poses, inputs[1:]))
+
+    def tick(self, stamp, inputs, clock=None, sent=None):
         """
         Step on these inputs ([cloud, pose per arm] stamps) at `clock` (ns).
 
         clock: default, when the newest of them was taken. sent: the twists servo_node
         published on that tick (its status says), else each arm's twist_cmd nearest in time.
         """
-        use(inputs)
+        out, session = self.out, self.session
+        self.use(inputs)
         clock = max(inputs) if clock is None else clock
         twist, res, _ = session.tick(clock, clock * 1e-9)
-        out.t.append((stamp - t0) * 1e-9)
+        out.t.append((stamp - self.t0) * 1e-9)
         out.inputs.append(list(inputs))
         out.twists.append(np.ravel(twist))
         out.recorded.append(
             np.asarray(sent, float) if sent is not None
-            else _nearest_twists(twists, stamp, period_ns / 2)
+            else _nearest_twists(self.twists, stamp, self.period_ns / 2)
         )
         out.holding.append(session.holding)
         st = res.state if res is not None else None
@@ -155,83 +170,89 @@ def replay_bag(
         out.features.append(st.s if st is not None else np.full(m, np.nan))
         out.e_s.append(float(np.linalg.norm(st.e_s)) if st is not None else float("nan"))
 
-    def start(inputs) -> bool:
+    def start(self, inputs) -> bool:
         """Start as the node did, when the start's cloud came (inline, so it is done at once)."""
-        use(inputs)
+        self.use(inputs)
         clock = max(inputs)
-        if session.launch_start(clock, clock * 1e-9) or session.settle_start() != "":
+        if self.session.launch_start(clock, clock * 1e-9) or self.session.settle_start() != "":
             return False
-        out.start_inputs = list(inputs)
+        self.out.start_inputs = list(inputs)
         return True
 
-    def tick_pending(stamp, started_from):
+    def tick_pending(self, stamp):
         """
         Tick the pending statuses in order.
 
         Each once its inputs have been read (topics may arrive out of order; after 1 s a status
-        whose inputs never came is dropped); returns started_from.
+        whose inputs never came is dropped).
         """
-        while pending:
-            when, status = pending[0]
+        while self.pending:
+            when, status = self.pending[0]
             needed = [status["inputs"]] + (
-                [status["start_inputs"]] if status["start_inputs"] != started_from else []
+                [status["start_inputs"]] if status["start_inputs"] != self.started_from else []
             )
-            if not all(have(inputs) for inputs in needed):
+            if not all(self.have(inputs) for inputs in needed):
                 if stamp - when < 1e9:
                     break  # wait for the inputs
-            elif status["start_inputs"] == started_from or start(status["start_inputs"]):
-                started_from = status["start_inputs"]  # servo_node (re)started from these inputs
-                tick(when, status["inputs"], clock=status.get("clock_ns"),
-                     sent=status.get("twist"))
-            pending.popleft()
-        return started_from
+            elif status["start_inputs"] == self.started_from or self.start(
+                status["start_inputs"]
+            ):
+                self.started_from = status["start_inputs"]  # servo_node (re)started from these
+                self.tick(when, status["inputs"], clock=status.get("clock_ns"),
+                          sent=status.get("twist"))
+            self.pending.popleft()
 
-    for stamp, topic, msgtype, raw in messages:
+    def on_message(self, stamp, topic, msgtype, raw):
+        """Hand one bag message to the session as servo_node would have had it, then tick."""
         if not (
             topic == "points"
             or topic.endswith(("/points", "goal_points", "ee_pose") + STATUS_TOPICS)
         ):
-            continue
+            return
         msg = TYPESTORE.deserialize_cdr(raw, msgtype)
         if topic.endswith("goal_points"):
             pts, problem = decode_xyz(msg)
             if not problem:
-                session.on_goal(pts, msg.header.frame_id, stamp_ns(msg.header))
+                self.session.on_goal(pts, msg.header.frame_id, stamp_ns(msg.header))
         elif topic.endswith("/points") or topic == "points":
-            pts, problem = decode_xyz(msg)
-            key = stamp_ns(msg.header) or stamp  # unstamped clouds: receive time
-            if problem or session.on_cloud(pts, msg.header.frame_id, key, stamp * 1e-9):
-                continue
-            out.clouds += 1
-            clouds.put(key, session.cloud)  # camera frame, as servo_node keeps them
-            pending.extend((stamp, status) for status in outside.pop(key, []))
-            if (
-                out.mode == "cloud"
-                and all(poses)
-                and session.servo.goal_points is not None
-                and cloud_tick_due(key, last_tick, config.rate_hz)
-            ):
-                inputs = [key] + [next(reversed(recent)) for recent in poses]  # the newest
-                if session.servo.started:
-                    tick(stamp, inputs, clock=stamp)  # as tick_on_cloud, on arrival
-                    last_tick = key
-                elif start(inputs):
-                    last_tick = key
+            if not self.on_cloud(stamp, msg):
+                return
         elif topic.endswith("ee_pose"):
-            arm = arm_of(topic, "ee_pose", arms)
+            arm = arm_of(topic, "ee_pose", self.session.arms)
             p, q = msg.pose.position, msg.pose.orientation
-            if arm is not None and not session.on_pose(
+            if arm is not None and not self.session.on_pose(
                     [p.x, p.y, p.z], [q.x, q.y, q.z, q.w], msg.header.frame_id,
                     stamp_ns(msg.header), stamp * 1e-9, arm):
-                poses[arm].put(stamp_ns(msg.header), session.poses[arm])
-        elif out.mode == "status" and statuses is None:
+                self.poses[arm].put(stamp_ns(msg.header), self.session.poses[arm])
+        elif self.out.mode == "status" and self.statuses is None:
             status = json.loads(msg.data)
             if "inputs" in status:
-                pending.append((stamp, status))
-        started_from = tick_pending(stamp, started_from)
-    if statuses is not None:  # the last ones may wait for inputs that came after their cloud
-        tick_pending(messages[-1][0] + 10**9, started_from)
-    return out
+                self.pending.append((stamp, status))
+        self.tick_pending(stamp)
+
+    def on_cloud(self, stamp, msg) -> bool:
+        """Take a cloud (and, ticking on clouds, tick or start on it); False if refused."""
+        session, out = self.session, self.out
+        pts, problem = decode_xyz(msg)
+        key = stamp_ns(msg.header) or stamp  # unstamped clouds: receive time
+        if problem or session.on_cloud(pts, msg.header.frame_id, key, stamp * 1e-9):
+            return False
+        out.clouds += 1
+        self.clouds.put(key, session.cloud)  # camera frame, as servo_node keeps them
+        self.pending.extend((stamp, status) for status in self.outside.pop(key, []))
+        if (
+            out.mode == "cloud"
+            and all(self.poses)
+            and session.servo.goal_points is not None
+            and cloud_tick_due(key, self.last_tick, self.config.rate_hz)
+        ):
+            inputs = [key] + [next(reversed(recent)) for recent in self.poses]  # the newest
+            if session.servo.started:
+                self.tick(stamp, inputs, clock=stamp)  # as tick_on_cloud, on arrival
+                self.last_tick = key
+            elif self.start(inputs):
+                self.last_tick = key
+        return True
 
 
 def arm_of(topic: str, name: str, arms: list) -> int | None:

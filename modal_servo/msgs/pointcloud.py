@@ -8,6 +8,8 @@ fields (packed rgb, intensity, ...). It never raises on a bad message: it return
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 # sensor_msgs/PointField datatypes
@@ -24,91 +26,128 @@ def decode_xyz(msg, organized: bool = False):
     points: (l, 3) float64 with non-finite points dropped, or (h, w, 3) with NaNs kept when
     organized=True; problem: '' or a message naming the bad field.
     """
-    empty = np.empty((0, 3))
+    layout, problem = _layout(msg)
+    if problem:
+        return np.empty((0, 3)), problem
+    if not organized and layout.plain_float32():
+        return _decode_plain(layout)
+    return _decode_general(layout, organized)
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """A PointCloud2's checked layout: sizes, the x, y, z fields and the data buffer."""
+
+    height: int
+    width: int
+    point_step: int
+    row_step: int
+    fields: dict  # name -> PointField
+    buf: object  # the data, bytes-like
+    endian: str  # '<' or '>'
+    offsets: list  # x, y, z byte offsets in a point
+    needed: int  # bytes the header says the data holds
+
+    def plain_float32(self) -> bool:
+        """Return whether x, y, z are aligned little-endian float32 with no row padding."""
+        return (
+            self.row_step == self.width * self.point_step
+            and self.point_step % 4 == 0
+            and self.endian == "<"
+            and all(
+                self.fields[a].datatype == FLOAT32 and int(self.fields[a].offset) % 4 == 0
+                for a in "xyz"
+            )
+        )
+
+
+def _layout(msg) -> tuple:
+    """Return (_Layout, '') of a PointCloud2, or (None, a problem naming the bad field)."""
     try:
         height, width = int(msg.height), int(msg.width)
         point_step, row_step = int(msg.point_step), int(msg.row_step)
         data = msg.data
         fields = {f.name: f for f in msg.fields}
     except (AttributeError, TypeError, ValueError) as exc:
-        return empty, f"not a PointCloud2: {exc}"
+        return None, f"not a PointCloud2: {exc}"
     if height < 0 or width < 0:
-        return empty, f"negative height/width ({height} x {width})"
+        return None, f"negative height/width ({height} x {width})"
     n = height * width
     if n == 0:
-        return empty, "cloud has zero points (height or width is 0)"
+        return None, "cloud has zero points (height or width is 0)"
     if n > MAX_POINTS:
-        return (
-            empty,
-            f"cloud declares {n} points (height {height} x width {width}), more than {MAX_POINTS}",
+        return None, (
+            f"cloud declares {n} points (height {height} x width {width}), more than {MAX_POINTS}"
         )
     missing = [a for a in "xyz" if a not in fields]
     if missing:
-        return empty, f"missing field(s) {', '.join(missing)} (has: {', '.join(fields) or 'none'})"
+        return None, (
+            f"missing field(s) {', '.join(missing)} (has: {', '.join(fields) or 'none'})"
+        )
     if point_step <= 0:
-        return empty, f"point_step is {point_step}"
+        return None, f"point_step is {point_step}"
     for a in "xyz":
         f = fields[a]
         if f.datatype not in _FLOATS:
-            return (
-                empty,
-                f"field '{a}' has datatype {f.datatype}, expected FLOAT32 (7) or FLOAT64 (8)",
+            return None, (
+                f"field '{a}' has datatype {f.datatype}, expected FLOAT32 (7) or FLOAT64 (8)"
             )
         if f.offset < 0 or f.offset + _SIZES[f.datatype] > point_step:
-            return (
-                empty,
-                f"field '{a}' (offset {f.offset}) does not fit in point_step {point_step}",
-            )
+            return None, f"field '{a}' (offset {f.offset}) does not fit in point_step {point_step}"
     if row_step < width * point_step:
-        return empty, f"row_step {row_step} is less than width * point_step = {width * point_step}"
+        return None, (
+            f"row_step {row_step} is less than width * point_step = {width * point_step}"
+        )
     buf = memoryview(data).cast("B") if not isinstance(data, (bytes, bytearray)) else data
     needed = (height - 1) * row_step + width * point_step
     if len(buf) < needed:
-        return (
-            empty,
+        return None, (
             f"data has {len(buf)} bytes, header needs {needed} (height {height}, row_step "
-            f"{row_step})",
+            f"{row_step})"
         )
     endian = ">" if bool(msg.is_bigendian) else "<"
     offsets = [int(fields[a].offset) for a in "xyz"]
-    if (
-        not organized
-        and row_step == width * point_step
-        and point_step % 4 == 0
-        and endian == "<"
-        and all(fields[a].datatype == FLOAT32 and int(fields[a].offset) % 4 == 0 for a in "xyz")
-    ):
-        # the common case (little-endian float32 xyz, no row padding): one strided gather of the 3
-        # columns
-        table = np.frombuffer(buf, dtype="<f4", count=n * point_step // 4).reshape(
-            n, point_step // 4
-        )
-        c = [o // 4 for o in offsets]
-        xyz = (
-            table[:, c[0]:][:, :3] if c == [c[0], c[0] + 1, c[0] + 2] else table[:, c]
-        )  # view when x, y, z adjoin
-        with np.errstate(invalid="ignore", over="ignore"):
-            total = xyz[:, 0] + xyz[:, 1]
-            total += xyz[:, 2]
-        finite = np.isfinite(total)  # NaN and inf propagate into the sum
-        if not finite.any():
-            return empty, "cloud has no finite points"
-        return np.compress(finite, xyz, axis=0).astype(np.float64), ""
+    layout = _Layout(height, width, point_step, row_step, fields, buf, endian, offsets, needed)
+    return layout, ""
+
+
+def _decode_plain(layout: _Layout):
+    """Little-endian float32 xyz, no row padding: one strided gather of the 3 columns."""
+    n, step = layout.height * layout.width, layout.point_step // 4
+    table = np.frombuffer(layout.buf, dtype="<f4", count=n * step).reshape(n, step)
+    c = [o // 4 for o in layout.offsets]
+    xyz = (
+        table[:, c[0]:][:, :3] if c == [c[0], c[0] + 1, c[0] + 2] else table[:, c]
+    )  # view when x, y, z adjoin
+    with np.errstate(invalid="ignore", over="ignore"):
+        total = xyz[:, 0] + xyz[:, 1]
+        total += xyz[:, 2]
+    finite = np.isfinite(total)  # NaN and inf propagate into the sum
+    if not finite.any():
+        return np.empty((0, 3)), "cloud has no finite points"
+    return np.compress(finite, xyz, axis=0).astype(np.float64), ""
+
+
+def _decode_general(layout: _Layout, organized: bool):
+    """Any float32/float64 layout, byte order and row padding, through a structured dtype."""
+    height, width, fields = layout.height, layout.width, layout.fields
     dtype = np.dtype(
         {
             "names": list("xyz"),
-            "formats": [endian + _FLOATS[fields[a].datatype] for a in "xyz"],
-            "offsets": offsets,
-            "itemsize": point_step,
+            "formats": [layout.endian + _FLOATS[fields[a].datatype] for a in "xyz"],
+            "offsets": layout.offsets,
+            "itemsize": layout.point_step,
         }
     )
-    raw = np.frombuffer(buf, dtype=np.uint8, count=needed)
-    if row_step == width * point_step:
+    raw = np.frombuffer(layout.buf, dtype=np.uint8, count=layout.needed)
+    row_bytes = width * layout.point_step
+    if layout.row_step == row_bytes:
         rows = raw
     else:  # drop the padding at the end of each row
-        padded = np.frombuffer(buf, dtype=np.uint8, count=min(len(buf), height * row_step))
-        padded = np.concatenate([padded, np.zeros(height * row_step - len(padded), np.uint8)])
-        rows = np.ascontiguousarray(padded.reshape(height, row_step)[:, : width * point_step])
+        size = height * layout.row_step
+        padded = np.frombuffer(layout.buf, dtype=np.uint8, count=min(len(layout.buf), size))
+        padded = np.concatenate([padded, np.zeros(size - len(padded), np.uint8)])
+        rows = np.ascontiguousarray(padded.reshape(height, layout.row_step)[:, :row_bytes])
     rec = (
         rows.view(dtype).reshape(height, width) if rows.size else np.empty((height, width), dtype)
     )
@@ -120,7 +159,7 @@ def decode_xyz(msg, organized: bool = False):
         finite = np.isfinite(pts).all(axis=1)
     pts = pts[finite]
     if len(pts) == 0:
-        return empty, "cloud has no finite points"
+        return np.empty((0, 3)), "cloud has no finite points"
     return pts, ""
 
 

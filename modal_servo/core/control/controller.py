@@ -186,6 +186,18 @@ class ConvergenceRule:
         self._count = 0
 
 
+def _checked_inversion(H, A, rate_hz: float, rows_per_point: int) -> np.ndarray:
+    """Return H (3k or 6k, m) as floats; ValueError naming what does not fit A (m,) or the rate."""
+    H = np.asarray(H, dtype=float)
+    if H.ndim != 2 or H.shape[1] != len(A) or H.shape[0] % 3:
+        raise ValueError(f"H must be (3k or 6k, m) with m = {len(A)}, got {H.shape}")
+    if not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"controller.rate_hz must be positive, got {rate_hz}")
+    if H.shape[0] % rows_per_point:
+        raise ValueError(f"H has {H.shape[0]} rows, not a multiple of {rows_per_point}")
+    return H
+
+
 class AdaptiveRobustController:
     """
     Velocity of the k manipulation points from feature errors.
@@ -212,11 +224,12 @@ class AdaptiveRobustController:
         grasp_offsets: np.ndarray | None = None,
         turn_points: int = 0,
     ):
-        H = np.asarray(H, dtype=float)
-        if H.ndim != 2 or H.shape[1] != len(A) or H.shape[0] % 3:
-            raise ValueError(f"H must be (3k or 6k, m) with m = {len(A)}, got {H.shape}")
-        if not (np.isfinite(rate_hz) and rate_hz > 0):
-            raise ValueError(f"controller.rate_hz must be positive, got {rate_hz}")
+        self.rows_per_point = 6 if rotation else 3
+        H = _checked_inversion(H, A, rate_hz, self.rows_per_point)
+        if region_weights is not None and calibration is None:
+            raise ValueError(
+                "region features need the calibrated law (controller.law = calibrated)"
+            )
         self.H = H
         self.A = np.asarray(A, dtype=float)
         self.gains = gains
@@ -225,50 +238,32 @@ class AdaptiveRobustController:
         self.max_angular_speed = float(max_angular_speed)
         self.speed_scale = 1.0  # this tick's share of both caps, in [0, 1] (the cloud's age)
         self.convergence = convergence or ConvergenceRule()
-        self.rows_per_point = 6 if rotation else 3
-        if H.shape[0] % self.rows_per_point:
-            raise ValueError(f"H has {H.shape[0]} rows, not a multiple of {self.rows_per_point}")
         self.calibration = calibration
-        if region_weights is not None and calibration is None:
-            raise ValueError(
-                "region features need the calibrated law (controller.law = calibrated)"
-            )
-        self.region_weights = (
-            None if region_weights is None else np.asarray(region_weights, float)
-        )  # (k, K)
+        # (k, K) each manipulation point's weights of the K position features
+        self.region_weights = None if region_weights is None else np.asarray(region_weights, float)
         # the last residual_points of the K position features are the points' own surface
-        # residuals (the rest region means): residual_guard tells them apart
-        self.residual_points = int(residual_points)
-        # then turn_points surface turns (rad, one per grasp) with controller.rotation
-        self.turn_points = int(turn_points)
+        # residuals (the rest region means); after the K come turn_points surface turns (rad)
+        self.residual_points, self.turn_points = int(residual_points), int(turn_points)
         self.modal_term = "always" if calibration is None else calibration.modal_term
         # u_gamma(r, t0) (k, 3), m: each manipulation point minus its projection on the graph;
         # with rotation, the graph point's velocity is converted to the manipulation point's
-        self.grasp_offsets = (
-            np.zeros((H.shape[0] // self.rows_per_point, 3))
-            if grasp_offsets is None
-            else np.asarray(grasp_offsets, float).reshape(-1, 3)
-        )
+        points = H.shape[0] // self.rows_per_point
+        self.grasp_offsets = np.zeros((points, 3)) if grasp_offsets is None else np.asarray(
+            grasp_offsets, float).reshape(-1, 3)
         self.s_star = np.asarray(s_star, dtype=float).copy()
         if len(self.s_star) != self.feature_count:
-            raise ValueError(
-                f"s_star has {len(self.s_star)} entries, expected {self.feature_count}"
-            )
+            count = self.feature_count
+            raise ValueError(f"s_star has {len(self.s_star)} entries, expected {count}")
         # H A^-1 over the translation rows: the model's fastest rate is sigma_max(H W^T)^2, 1/s
         # per unit gain (W = diag(theta) A^-1, theta adapted)
         linear = H.reshape(-1, self.rows_per_point, H.shape[1])[:, :3].reshape(-1, H.shape[1])
         self._linear = linear / self.A
         self.unadapted_rate = np.linalg.norm(self._linear, 2) ** 2
-        self.noise = (
-            FeatureNoise(calibration.noise_window, blocks=self._blocks())
-            if calibration is not None
-            else None
-        )
-        self.estimate = (
-            ThetaEstimate(len(self.A), self.dt)
-            if calibration is not None and calibration.adaptation == "estimate"
-            else None
-        )
+        self.noise = self.estimate = None  # calibrated law: the feature noise, theta's estimate
+        if calibration is not None:
+            self.noise = FeatureNoise(calibration.noise_window, blocks=self._blocks())
+            if calibration.adaptation == "estimate":
+                self.estimate = ThetaEstimate(len(self.A), self.dt)
         self.turn_radius = self._region_radius()  # m, the arc a turn sweeps for stall_travel
         self.reset()
 

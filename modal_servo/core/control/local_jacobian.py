@@ -351,36 +351,13 @@ class LocalJacobianController(AdaptiveRobustController):
             )
         grasp = np.asarray(grasp, dtype=float).ravel()
         if self.phase is Phase.PAPER:
-            state = super().step(s, adapt)
-            self._z_norms.append(float(np.linalg.norm(self.z)))
-            stalled = (
-                len(self._z_norms) == self._z_norms.maxlen
-                and self._z_norms[-1] > (1.0 - self.params.stall_fraction) * self._z_norms[0]
-            )
-            if stalled or state.converged:
-                self._start_probe(grasp)
-                state.converged = False  # the paper's law is done; this law is not
-                state.phase = self.phase
-            return state
+            return self._paper_step(s, adapt, grasp)
         s = np.asarray(s, dtype=float)
         e = s - self.s_star
         self._update_z(e)
         self._z_norms.append(float(np.linalg.norm(self.z)))
         if self.phase is Phase.POLISH:
-            self._recent_grasp.append(grasp)
-            self._polish_ticks += 1
-            if (
-                len(self._recent_grasp) == self._recent_grasp.maxlen
-                and per_point(grasp - self._recent_grasp[0]) < self.params.stall_motion
-                or self._polish_ticks * self.dt >= self.params.polish_time
-            ):
-                if (
-                    per_point(grasp - self.base) > self.params.probe_step
-                    and self.probe_rounds < self.params.max_probes
-                ):
-                    self._start_probe(grasp)  # polishing went somewhere else: measure J there
-                else:
-                    self._finish(grasp)
+            self._polish_progress(grasp)
         if self.phase is Phase.POLISH:
             v_raw, measured = self._polish_command(grasp), None
         else:
@@ -405,3 +382,34 @@ class LocalJacobianController(AdaptiveRobustController):
             phase=self.phase,
         )
         return self.state
+
+    def _paper_step(self, s, adapt: bool, grasp: np.ndarray) -> ControllerState:
+        """Step the paper's law; probe once it stalls (||z|| falls too little) or converges."""
+        state = super().step(s, adapt)
+        self._z_norms.append(float(np.linalg.norm(self.z)))
+        stalled = (
+            len(self._z_norms) == self._z_norms.maxlen
+            and self._z_norms[-1] > (1.0 - self.params.stall_fraction) * self._z_norms[0]
+        )
+        if stalled or state.converged:
+            self._start_probe(grasp)
+            state.converged = False  # the paper's law is done; this law is not
+            state.phase = self.phase
+        return state
+
+    def _polish_progress(self, grasp: np.ndarray):
+        """End polishing once the points stop moving or its time is up: probe again or finish."""
+        self._recent_grasp.append(grasp)
+        self._polish_ticks += 1
+        if (
+            len(self._recent_grasp) == self._recent_grasp.maxlen
+            and per_point(grasp - self._recent_grasp[0]) < self.params.stall_motion
+            or self._polish_ticks * self.dt >= self.params.polish_time
+        ):
+            if (
+                per_point(grasp - self.base) > self.params.probe_step
+                and self.probe_rounds < self.params.max_probes
+            ):
+                self._start_probe(grasp)  # polishing went somewhere else: measure J there
+            else:
+                self._finish(grasp)

@@ -71,34 +71,14 @@ SIM_PARAMETERS = {  # name: (default, description)
 class SimCellNode(Node):
     def __init__(self):
         super().__init__("sim_cell")
-        self.params = {
-            name: self.declare_parameter(
-                name, default, ParameterDescriptor(description=text)
-            ).value
-            for name, (default, text) in SIM_PARAMETERS.items()
-        }
-        for name in ("camera_rate_hz", "pose_rate_hz", "lockstep_timeout"):
-            if not self.params[name] > 0:
-                raise ValueError(f"parameter '{name}' must be > 0, got {self.params[name]}")
-        if not self.params["make_goal_after"] >= 0:
-            raise ValueError(
-                f"parameter 'make_goal_after' must be >= 0, got {self.params['make_goal_after']}"
-            )
+        self.params = self._declared_parameters()
         self.scenario = load_scenario(self.params["scenario"])
         self.stages = self.scenario.stage_plan()  # [(stage's scenario, hold change or None)]
         self.stage = 0  # the stage the cell is in
         self.cell = self.scenario.make_cell()
-        self.goal = None
-        self.truth = None
+        self.goal = self.truth = None
         self.arms = list(self.params["manipulators"])
-        count = len(self.cell.grippers)
-        if self.arms == [""]:
-            self.driven = [int(self.params["gripper"])]  # the gripper each arm drives
-        elif len(self.arms) <= count and all(self.arms):
-            self.driven = list(range(len(self.arms)))
-        else:
-            raise ValueError(f"parameter 'manipulators' must name at most the scenario's {count} "
-                             f"gripper(s), or be ['']; got {self.arms}")
+        self.driven = self._driven_grippers()  # the gripper each arm drives
         twist_type = TwistStamped if self.params["twist_stamped"] else Twist
         # commands never queue up: only the newest counts
         for arm, name in enumerate(self.arms):
@@ -149,6 +129,33 @@ class SimCellNode(Node):
         self.get_logger().info(f"simulating {self.scenario.name}: {self.scenario.description}"
                                f"{' (lockstep)' if self.params['lockstep'] else ''}")
         self.sim_thread.start()
+
+    def _declared_parameters(self) -> dict:
+        """Declare SIM_PARAMETERS; ValueError naming a rate or delay out of range."""
+        params = {
+            name: self.declare_parameter(
+                name, default, ParameterDescriptor(description=text)
+            ).value
+            for name, (default, text) in SIM_PARAMETERS.items()
+        }
+        for name in ("camera_rate_hz", "pose_rate_hz", "lockstep_timeout"):
+            if not params[name] > 0:
+                raise ValueError(f"parameter '{name}' must be > 0, got {params[name]}")
+        if not params["make_goal_after"] >= 0:
+            raise ValueError(
+                f"parameter 'make_goal_after' must be >= 0, got {params['make_goal_after']}"
+            )
+        return params
+
+    def _driven_grippers(self) -> list:
+        """Return the scenario gripper each arm of `manipulators` drives."""
+        count = len(self.cell.grippers)
+        if self.arms == [""]:
+            return [int(self.params["gripper"])]
+        if len(self.arms) <= count and all(self.arms):
+            return list(range(len(self.arms)))
+        raise ValueError(f"parameter 'manipulators' must name at most the scenario's {count} "
+                         f"gripper(s), or be ['']; got {self.arms}")
 
     def destroy_node(self):
         self.running = False

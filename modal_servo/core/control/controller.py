@@ -686,7 +686,7 @@ class AdaptiveRobustController:
         if self.noise is None:
             return 1.0
         sigma = self.noise.update(s)
-        if sigma is None:  # the noise is not known yet (the first 10 clouds; DECISIONS: Holds)
+        if sigma is None:  # the noise is not known yet (the first 10 clouds; DECISIONS: the holds)
             return 1.0
         q = self.gains.q if self.gains.robust else 1.0
         known = np.isfinite(s) & np.isfinite(sigma)  # fresh data of a known noise

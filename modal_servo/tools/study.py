@@ -196,11 +196,36 @@ def over_seeds(runs: list) -> dict:
 def run_studies(*, only=None, quick: bool = False, seeds: int = 1, json_path: str | None = None,
                 png_path: str | None = None, overrides: dict | None = None) -> int:
     """Run the studies; overrides: servo parameters on top of every case's (`--set`)."""
-    from .support.console import Progress, write_json as _write_json
+    from .support.console import write_json
     from .support.plots import plot_study
 
+    seeds = int(seeds)
+    if seeds < 1:
+        raise ValueError(f"--seeds must be at least 1, got {seeds}")
     studies = study_cases()
     ids = only or list(studies)
+    cases = _selected_cases(studies, ids, quick, overrides or {})
+    results = _run_cases(cases, seeds)
+    rows, figure = _print_table(studies, ids, results, seeds)
+    write_json(
+        json_path,
+        {
+            "studies": {
+                sid: {"title": studies[sid][0], "paper_finding": studies[sid][1]} for sid in ids
+            },
+            "overrides": overrides or {},
+            "seeds": seeds,
+            "rows": rows,
+        },
+    )
+    if png_path:
+        plot_study(figure, png_path)
+        print(f"\nfigure: {png_path}")
+    return 0
+
+
+def _selected_cases(studies: dict, ids: list, quick: bool, overrides: dict) -> list:
+    """Return the cases of the studies `ids`, shortened (quick) and with the overrides."""
     cases = []
     for sid in ids:
         if sid not in studies:
@@ -208,36 +233,37 @@ def run_studies(*, only=None, quick: bool = False, seeds: int = 1, json_path: st
         for case in studies[sid][2]:
             if quick:
                 case["duration"] = 12.0
-            case["servo"].update(overrides or {})
+            case["servo"].update(overrides)
             cases.append(case)
+    return cases
 
-    # studies 1-3 share their modal-graph run: simulate each distinct setting once
-    def setting(case):
-        return repr(
-            (
-                case["scenario"],
-                case["controller"],
-                case["l"],
-                sorted(case["servo"].items()),
-                case["duration"],
-            )
-        )
 
-    unique = list({setting(c): c for c in cases}.values())
-    seeds = int(seeds)
-    if seeds < 1:
-        raise ValueError(f"--seeds must be at least 1, got {seeds}")
+def _setting(case) -> str:
+    """What a case's run depends on: studies 1-3 share their modal-graph run."""
+    return repr((case["scenario"], case["controller"], case["l"], sorted(case["servo"].items()),
+                 case["duration"]))
+
+
+def _run_cases(cases: list, seeds: int) -> list:
+    """Run each distinct setting once a seed (2 processes); return one result a case."""
+    from .support.console import Progress
+
+    unique = list({_setting(c): c for c in cases}.values())
     tasks = [(case, seed) for case in unique for seed in range(seeds)]
     bar = Progress("study", 30)
     runs = {}
     with ProcessPoolExecutor(max_workers=2) as pool:
         for i, ((case, _), res) in enumerate(zip(tasks, pool.map(run_case, *zip(*tasks)))):
-            runs.setdefault(setting(case), []).append(res)
+            runs.setdefault(_setting(case), []).append(res)
             bar((i + 1) / len(tasks), f"{res['study']}: {res['label']}")
     bar.done()
-    results = [
-        {**over_seeds(runs[setting(c)]), "study": c["study"], "label": c["label"]} for c in cases
+    return [
+        {**over_seeds(runs[_setting(c)]), "study": c["study"], "label": c["label"]} for c in cases
     ]
+
+
+def _print_table(studies: dict, ids: list, results: list, seeds: int) -> tuple[list, list]:
+    """Print the findings table; return (JSON rows, the figure's panels)."""
     rows, figure = [], []
     spread = f"{'95 % CI':>12}" if seeds > 1 else ""
     print(
@@ -258,31 +284,10 @@ def run_studies(*, only=None, quick: bool = False, seeds: int = 1, json_path: st
                 f"{r['final_mesh_rms_mm']:8.2f}"
                 f"{r['oscillation_mm']:8.2f}{r['time_to_converge_s']:9.1f}"
             )
-        figure.append(
-            {
-                "title": title,
-                "cases": [
-                    {"label": r["label"], "t": r["t"], "mesh_rms_mm": r["mesh_rms_mm"]}
-                    for r in mine
-                ],
-            }
-        )
+        cases = [{"label": r["label"], "t": r["t"], "mesh_rms_mm": r["mesh_rms_mm"]} for r in mine]
+        figure.append({"title": title, "cases": cases})
         rows.extend({k: v for k, v in r.items() if k not in ("t", "mesh_rms_mm")} for r in mine)
-    _write_json(
-        json_path,
-        {
-            "studies": {
-                sid: {"title": studies[sid][0], "paper_finding": studies[sid][1]} for sid in ids
-            },
-            "overrides": overrides or {},
-            "seeds": seeds,
-            "rows": rows,
-        },
-    )
-    if png_path:
-        plot_study(figure, png_path)
-        print(f"\nfigure: {png_path}")
-    return 0
+    return rows, figure
 
 
 HELP = "the paper's simulation studies (Section 6) as a table"

@@ -199,14 +199,7 @@ def run_scenario(
     are the last stage's.
     """
     t_wall = time.perf_counter()
-    values = dict(scenario.servo)
-    values.update(servo_values or {})
-    values.setdefault("controller.stop_on_convergence", False)
-    config = ServoConfig.from_values(values)
-    if controller == "modal_plain":
-        from dataclasses import replace
-
-        config.gains = replace(config.gains, adaptive=False, robust=False)
+    config = run_config(scenario, servo_values, controller)
     if controller in ("modal", "modal_plain"):
         graph = graph or build_graph(config.graph)
     cell = scenario.make_cell()
@@ -243,6 +236,24 @@ def run_scenario(
         goal.grasp_positions,
         unturned,
     )
+
+
+def run_config(scenario: Scenario, servo_values: dict | None, controller: str) -> ServoConfig:
+    """
+    Return a run's servo configuration: the scenario's values, then `servo_values`.
+
+    controller.stop_on_convergence defaults to false here (a run lasts its duration);
+    'modal_plain' drops the adaptation and the robust term (the paper's 6.2.3).
+    """
+    from dataclasses import replace
+
+    values = dict(scenario.servo)
+    values.update(servo_values or {})
+    values.setdefault("controller.stop_on_convergence", False)
+    config = ServoConfig.from_values(values)
+    if controller == "modal_plain":
+        config.gains = replace(config.gains, adaptive=False, robust=False)
+    return config
 
 
 def make_law(controller: str, config: ServoConfig, graph, goal: Goal, cell, scenario):

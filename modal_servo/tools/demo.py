@@ -180,27 +180,7 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
 
         shutil.copy(params, bag / "servo_params.yaml")
     result["bag"] = str(bag)
-    print(
-        f"{scenario.name}: {'converged' if result['converged'] else 'not converged'} after "
-        f"{result['sim_time_s']:.1f} s simulated ({result['steps']} control steps; stopped by "
-        f"{result['stopped_by']})"
-    )
-    print(
-        f"  noise-free surface Chamfer distance {result['initial_true_cd_mm']:.2f} -> "
-        f"{result['final_true_cd_mm']:.2f} mm (mesh nodes' nearest-vertex CD "
-        f"{result['final_node_cd_mm']:.2f} mm); "
-        f"grasp error {result['final_grasp_error_mm']:.2f} mm"
-    )
-    if len(result["stage_final_true_cd_mm"]) > 1:
-        print("  stage by stage, to each stage's goal: " + ", ".join(
-            f"{a:.2f} -> {b:.2f} mm"
-            for a, b in zip(result["stage_initial_true_cd_mm"], result["stage_final_true_cd_mm"])
-        ))
-    print(
-        f"  camera cloud's Chamfer distance {result['initial_cd_mm']:.2f} -> "
-        f"{result['final_cd_mm']:.2f} mm "
-        f"(per-pixel mean of the last frames; per frame {result['final_frame_cd_mm']:.2f} mm)"
-    )
+    print(format_result(scenario.name, result))
     print(f"  bag: {bag}")
     png = png_path or str(bag) + "_report.png"
     if history["t"]:
@@ -212,6 +192,30 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
         print(f"  report: {png}")
     _write_json(json_path, result)
     return 0
+
+
+def format_result(name: str, result: dict) -> str:
+    """Return the lines the demo prints of its result (drive's JSON): the surface CD first."""
+    lines = [
+        f"{name}: {'converged' if result['converged'] else 'not converged'} after "
+        f"{result['sim_time_s']:.1f} s simulated ({result['steps']} control steps; stopped by "
+        f"{result['stopped_by']})",
+        f"  noise-free surface Chamfer distance {result['initial_true_cd_mm']:.2f} -> "
+        f"{result['final_true_cd_mm']:.2f} mm (mesh nodes' nearest-vertex CD "
+        f"{result['final_node_cd_mm']:.2f} mm); "
+        f"grasp error {result['final_grasp_error_mm']:.2f} mm",
+    ]
+    if len(result["stage_final_true_cd_mm"]) > 1:
+        lines.append("  stage by stage, to each stage's goal: " + ", ".join(
+            f"{a:.2f} -> {b:.2f} mm"
+            for a, b in zip(result["stage_initial_true_cd_mm"], result["stage_final_true_cd_mm"])
+        ))
+    lines.append(
+        f"  camera cloud's Chamfer distance {result['initial_cd_mm']:.2f} -> "
+        f"{result['final_cd_mm']:.2f} mm "
+        f"(per-pixel mean of the last frames; per frame {result['final_frame_cd_mm']:.2f} mm)"
+    )
+    return "\n".join(lines)
 
 
 HELP = "closed-loop demo over DDS: sim_cell + servo_node + bag_recorder"

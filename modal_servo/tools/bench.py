@@ -200,41 +200,13 @@ def run_bench(*, quick: bool = False, json_path: str | None = None, dds: bool = 
     overrides: servo parameters over the benchmark's (graph size, fixed graph, known camera, no
     gate), e.g. controller.position_points.
     """
-    from .support.console import Progress, write_json as _write_json
+    from .support.console import write_json
 
     repeats = 30 if quick else 300
-    graphs = (210, 418) if quick else (210, 418, 2000)
     rng = np.random.default_rng(0)
-    results = {"repeats": repeats, "rss_mb_start": rss_kb() / 1e3, "graphs": {}}
-    bar = Progress("bench", 30)
-    done, total = 0, len(graphs) * len(SIZES)
-    for n_nodes in graphs:
-        t = time.perf_counter()
-        graph = build_graph(GraphSpec(node_count=n_nodes), use_cache=False)
-        cold = time.perf_counter() - t
-        build_graph(GraphSpec(node_count=n_nodes))  # makes sure it is in the cache
-        t = time.perf_counter()
-        build_graph(GraphSpec(node_count=n_nodes))
-        cached = time.perf_counter() - t
-        entry = {"cold_build_s": cold, "cached_load_ms": 1e3 * cached, "clouds": {}}
-        config = ServoConfig.from_values(
-            {
-                "graph.node_count": n_nodes,
-                "graph.fit": False,
-                "frames.camera_to_base": CAMERA_TO_BASE,
-                "gate.enabled": False,
-                **(overrides or {}),
-            }
-        )
-        for count in SIZES:
-            bar(done / total, f"{n_nodes} nodes, {count} points")
-            entry["clouds"][str(count)] = bench_size(
-                graph, config, count, repeats if count < 307200 else max(10, repeats // 5), rng
-            )
-            done += 1
-        results["graphs"][str(n_nodes)] = entry
-    bar(1.0, "done")
-    bar.done()
+    results = {"repeats": repeats, "rss_mb_start": rss_kb() / 1e3}
+    results["graphs"] = bench_graphs((210, 418) if quick else (210, 418, 2000), repeats, rng,
+                                     overrides or {})
     results["segmenter"] = bench_segmenter(max(5, repeats // 10), rng)
     if record:
         from ..core.params import config_dir
@@ -259,8 +231,45 @@ def run_bench(*, quick: bool = False, json_path: str | None = None, dds: bool = 
              for hz in (30, 15)]  # 640x480 raw through segmenter_node
     results["rss_mb_end"] = rss_kb() / 1e3
     print_table(results)
-    _write_json(json_path, results)
+    write_json(json_path, results)
     return 0
+
+
+def bench_graphs(graphs: tuple, repeats: int, rng, overrides: dict) -> dict:
+    """Every stage at every cloud size of SIZES, on graphs of these node counts; by node count."""
+    from .support.console import Progress
+
+    out = {}
+    bar = Progress("bench", 30)
+    done, total = 0, len(graphs) * len(SIZES)
+    for n_nodes in graphs:
+        t = time.perf_counter()
+        graph = build_graph(GraphSpec(node_count=n_nodes), use_cache=False)
+        cold = time.perf_counter() - t
+        build_graph(GraphSpec(node_count=n_nodes))  # makes sure it is in the cache
+        t = time.perf_counter()
+        build_graph(GraphSpec(node_count=n_nodes))
+        cached = time.perf_counter() - t
+        entry = {"cold_build_s": cold, "cached_load_ms": 1e3 * cached, "clouds": {}}
+        config = ServoConfig.from_values(
+            {
+                "graph.node_count": n_nodes,
+                "graph.fit": False,
+                "frames.camera_to_base": CAMERA_TO_BASE,
+                "gate.enabled": False,
+                **overrides,
+            }
+        )
+        for count in SIZES:
+            bar(done / total, f"{n_nodes} nodes, {count} points")
+            entry["clouds"][str(count)] = bench_size(
+                graph, config, count, repeats if count < 307200 else max(10, repeats // 5), rng
+            )
+            done += 1
+        out[str(n_nodes)] = entry
+    bar(1.0, "done")
+    bar.done()
+    return out
 
 
 def bench_segmenter(repeats: int, rng) -> dict:

@@ -188,10 +188,8 @@ def run_scenario(
 
     controller: 'modal' | 'modal_plain' | 'cartesian' | 'online_basis' | 'oracle' (the grasps
     moved straight to their goal positions, simulation truth: is the goal reachable at all?).
-
-    progress: optional callable(fraction, history) called every tick.
-    stop_on_convergence: a stage ends when the law says it converged (the run, at the last).
-    effects: the point stream, cloud latency and robot tracking of a real cell (default: none).
+    progress: callable(fraction, history), every tick. stop_on_convergence: a stage ends when
+    the law says it converged. effects: a real cell's stream, latency and robot (default: none).
 
     A later stage changes the hold where the object is (SimulatedCell.begin_stage), makes its
     goal the paper's way from there and starts a new law on the same graph: the paper's 7.3.5.

@@ -239,7 +239,7 @@ def _selected_cases(studies: dict, ids: list, quick: bool, overrides: dict) -> l
 
 
 def _setting(case) -> str:
-    """What a case's run depends on: studies 1-3 share their modal-graph run."""
+    """Return what a case's run depends on: studies 1-3 share their modal-graph run."""
     return repr((case["scenario"], case["controller"], case["l"], sorted(case["servo"].items()),
                  case["duration"]))
 

@@ -105,13 +105,7 @@ def draw_cell(
     elevation = np.radians(rng.uniform(35.0, 90.0))
     azimuth = rng.uniform(0.0, 2 * np.pi)
     width = int(rng.choice([160, 240, 320, 480, 640]))
-    direction = rng.normal(size=3)
-    direction /= np.linalg.norm(direction)
-    magnitude = rng.uniform(0.01, 0.04)
-    moves = [
-        magnitude * direction + 0.3 * magnitude * rng.uniform(-1, 1, 3) * (points > 1)
-        for _ in range(points)
-    ]
+    magnitude, moves = _draw_moves(rng, points)
     stream = STREAMS[rng.integers(len(STREAMS))]
     draw = {
         "kind": kind,
@@ -146,6 +140,18 @@ def draw_cell(
     if push:
         draw["goal_translation"] = push
     return draw
+
+
+def _draw_moves(rng: np.random.Generator, points: int) -> tuple[float, list]:
+    """Return (magnitude m, one (3,) move a grasp): 1-4 cm one way, several grasps +-30 %."""
+    direction = rng.normal(size=3)
+    direction /= np.linalg.norm(direction)
+    magnitude = rng.uniform(0.01, 0.04)
+    moves = [
+        magnitude * direction + 0.3 * magnitude * rng.uniform(-1, 1, 3) * (points > 1)
+        for _ in range(points)
+    ]
+    return magnitude, moves
 
 
 def draw_roll_cell(rng: np.random.Generator, duration: float) -> dict:

@@ -82,21 +82,7 @@ class DepthCamera:
         """
         import open3d as o3d
 
-        scene = o3d.t.geometry.RaycastingScene()
-        object_id = scene.add_triangles(
-            o3d.core.Tensor(object_vertices.astype(np.float32)),
-            o3d.core.Tensor(object_faces.astype(np.uint32)),
-        )
-        for verts, faces in occluders:
-            scene.add_triangles(
-                o3d.core.Tensor(np.asarray(verts, np.float32)),
-                o3d.core.Tensor(np.asarray(faces, np.uint32)),
-            )
-        label_of = {object_id: 0}
-        for i, (verts, faces) in enumerate(scenery):
-            gid = scene.add_triangles(o3d.core.Tensor(np.asarray(verts, np.float32)),
-                                      o3d.core.Tensor(np.asarray(faces, np.uint32)))
-            label_of[gid] = i + 1
+        scene, label_of = _scene(object_vertices, object_faces, occluders, scenery)
         R, t = self.camera_to_base[:3, :3], self.camera_to_base[:3, 3]
         dirs = self.ray_dirs_cam if pixels is None else self.ray_dirs_cam[pixels]
         rays = np.concatenate([np.broadcast_to(t, dirs.shape), dirs @ R.T], axis=1).astype(
@@ -126,6 +112,23 @@ class DepthCamera:
                 np.zeros(0, int)
             return points_cam, index, labels
         return points_cam, index
+
+
+def _scene(object_vertices, object_faces, occluders, scenery):
+    """Return an Open3D ray-casting scene of them, and its geometry id -> label (object 0)."""
+    import open3d as o3d
+
+    def add(verts, faces):
+        return scene.add_triangles(o3d.core.Tensor(np.asarray(verts, np.float32)),
+                                   o3d.core.Tensor(np.asarray(faces, np.uint32)))
+
+    scene = o3d.t.geometry.RaycastingScene()
+    label_of = {add(object_vertices, object_faces): 0}
+    for verts, faces in occluders:
+        add(verts, faces)
+    for i, (verts, faces) in enumerate(scenery):
+        label_of[add(verts, faces)] = i + 1
+    return scene, label_of
 
 
 def card(center, normal, size=(0.1, 0.1)):

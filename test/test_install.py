@@ -77,6 +77,15 @@ def test_the_installed_package_finds_its_config_from_anywhere(install, tmp_path)
     assert Path(config) == install / "share" / "modal_servo" / "config"
 
 
+def test_the_installed_command_line_has_every_command(install, tmp_path):
+    from modal_servo.cli import COMMANDS
+
+    done = subprocess.run(installed(install, "modal-servo", "--help"), cwd=tmp_path,
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert all(command in done.stdout for command, _ in COMMANDS)
+
+
 def test_the_installed_demo_processes_run(install, tmp_path, ros):
     """The installed sim_cell publishes a cloud, servo_node its status; bag_recorder records."""
     from std_msgs.msg import String

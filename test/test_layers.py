@@ -142,3 +142,10 @@ def test_the_core_loads_without_rclpy_or_messages():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     ).stdout
     assert out.strip() == "[]"
+
+
+def test_every_folder_of_modules_is_a_package():
+    """A folder without __init__.py imports from a checkout but is left out of an install."""
+    folders = {p.parent for p in PACKAGE.rglob("*.py")}
+    assert sorted(str(f.relative_to(PACKAGE)) for f in folders
+                  if not (f / "__init__.py").exists()) == []

@@ -1,0 +1,6 @@
+"""
+What the commands share.
+
+Progress and JSON output and the servo parameters every command takes (console), figures
+(plots), and the Dask engine of `sweep --cluster` (cluster).
+"""

@@ -42,18 +42,8 @@ class Conditioning:
         }
 
 
-def measure_conditioning(
-    scenario: Scenario,
-    servo_values: dict | None = None,
-    step: float = 0.002,
-    noise_frames: int = 60,
-    progress=None,
-) -> Conditioning:
-    """
-    J at the scenario's goal grasp positions (central differences of +-step m per coordinate).
-
-    The noise covariance from noise_frames noisy clouds there (at least twice the feature count).
-    """
+def _translation_servo(scenario: Scenario, servo_values, noise_frames: int) -> ShapeServo:
+    """Return the scenario's servo (translations only), checked to have noise frames enough."""
     values = dict(scenario.servo)
     values.update(servo_values or {})
     if values.get("controller.rotation"):
@@ -67,6 +57,22 @@ def measure_conditioning(
             f"measure_conditioning: noise_frames ({noise_frames}) must be at least twice the "
             f"number of features ({m}) for a full-rank noise covariance"
         )
+    return servo
+
+
+def measure_conditioning(
+    scenario: Scenario,
+    servo_values: dict | None = None,
+    step: float = 0.002,
+    noise_frames: int = 60,
+    progress=None,
+) -> Conditioning:
+    """
+    J at the scenario's goal grasp positions (central differences of +-step m per coordinate).
+
+    The noise covariance from noise_frames noisy clouds there (at least twice the feature count).
+    """
+    servo = _translation_servo(scenario, servo_values, noise_frames)
     cell = scenario.make_cell()
     goal = make_goal(cell, scenario)
     rotations = scenario.goal_poses(cell)[1]  # None, or the goal's gripper rotations (k, 3, 3)

@@ -120,29 +120,24 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
     pose[0, :3, 3] = [0.06, 0.0, 0.0]  # grasp at the free edge
     servo = ShapeServo(config, graph)
     servo.set_goal(goal)
-    first = transform_points(camera_to_base, decode_xyz(msgs[0])[0])
-    servo.start(first, pose, camera_to_base[:3, 3])
+    servo.start(transform_points(camera_to_base, decode_xyz(msgs[0])[0]), pose,
+                camera_to_base[:3, 3])
     decoded = [decode_xyz(m)[0] for m in msgs]  # camera frame
     camera_to_graph = servo.base_to_graph @ camera_to_base
     strided = [np.ascontiguousarray(p[:: servo.stride]) for p in decoded]
     thinned = [transform_points(camera_to_graph, p) for p in strided]  # graph frame
     ex, ctl = servo.extractor, servo.controller
-    # modal + position features
-    s_values = [feature_vector(ex.features(p), p, servo.positions) for p in thinned]
+    s_values = [feature_vector(ex.features(p), p, servo.positions) for p in thinned]  # s
     raw = bytes(msgs[0].data)
 
-    def coords_and_supports(
-        p,
-    ):  # the weights as features() computes them: factored or the (l, n0) matrix
+    def coords_and_supports(p):  # the weights as features() computes them: factored or (l, n0)
         coords, _ = ex._coords_and_projection(p, ex.local_frame_origin(p))
         if ex.factored(ex.params.r_s_running):
             ex._lattice.factors(coords)
         else:
             ex._weights(coords, ex.params.r_s_running, ex.support_set)
 
-    def whole_step(
-        msg,
-    ):  # as servo_node: decode, servo step (thin, to the graph frame, ...), twist
+    def whole_step(msg):  # as servo_node: decode, servo step (thin, to graph frame...), twist
         points, _ = decode_xyz(msg)
         out = servo.step(points, pose, points_to_base=camera_to_base)
         twist_message(out.twists[0], True, "base_link")
@@ -170,25 +165,29 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
     }
     row["decode_vs_memcpy_p50"] = row["decode"]["p50"] / row["memcpy"]["p50"]
     if count <= 3000:
-        rep = max(3, repeats // 10)
-        row["dense_reference"] = latency_stats(
-            _time(lambda p: dense_reference_features(ex, p), rep, thinned)
-        )
+        row.update(_references(ex, thinned, frames, config, pose, max(3, repeats // 10)))
         row["speedup_vs_dense_p50"] = row["dense_reference"]["p50"] / row["features"]["p50"]
-        cart = CartesianDiminishingRigidity(
-            transform_points(camera_to_base, frames[0][0]), frames[0][2], config.values
-        )
-        row["cartesian_step"] = latency_stats(
-            _time(
-                lambda f: cart.step(transform_points(camera_to_base, f[0]), f[2], pose),
-                rep,
-                frames,
-            )
-        )
         row["whole_step_vs_cartesian_p50"] = (
             row["whole_step"]["p50"] / row["cartesian_step"]["p50"]
         )
     return row
+
+
+def _references(ex, thinned: list, frames: list, config, pose, repeats: int) -> dict:
+    """Time the dense Kronecker features and the Cartesian baseline's step on the same clouds."""
+    camera_to_base = pose_from_xyzquat(CAMERA_TO_BASE)
+    cart = CartesianDiminishingRigidity(
+        transform_points(camera_to_base, frames[0][0]), frames[0][2], config.values
+    )
+    return {
+        "dense_reference": latency_stats(
+            _time(lambda p: dense_reference_features(ex, p), repeats, thinned)
+        ),
+        "cartesian_step": latency_stats(_time(
+            lambda f: cart.step(transform_points(camera_to_base, f[0]), f[2], pose), repeats,
+            frames,
+        )),
+    }
 
 
 def run_bench(*, quick: bool = False, json_path: str | None = None, dds: bool = False,

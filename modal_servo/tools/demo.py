@@ -196,6 +196,8 @@ def run_demo(*, scenario_name: str, duration: float | None = None, bag: str | No
 
 def format_result(name: str, result: dict) -> str:
     """Return the lines the demo prints of its result (drive's JSON): the surface CD first."""
+    from .run import stage_lines
+
     lines = [
         f"{name}: {'converged' if result['converged'] else 'not converged'} after "
         f"{result['sim_time_s']:.1f} s simulated ({result['steps']} control steps; stopped by "
@@ -205,11 +207,7 @@ def format_result(name: str, result: dict) -> str:
         f"{result['final_node_cd_mm']:.2f} mm); "
         f"grasp error {result['final_grasp_error_mm']:.2f} mm",
     ]
-    if len(result["stage_final_true_cd_mm"]) > 1:
-        lines.append("  stage by stage, to each stage's goal: " + ", ".join(
-            f"{a:.2f} -> {b:.2f} mm"
-            for a, b in zip(result["stage_initial_true_cd_mm"], result["stage_final_true_cd_mm"])
-        ))
+    lines += stage_lines(result)
     lines.append(
         f"  camera cloud's Chamfer distance {result['initial_cd_mm']:.2f} -> "
         f"{result['final_cd_mm']:.2f} mm "

@@ -48,6 +48,16 @@ def run(args) -> int:
     return 0
 
 
+def stage_lines(s: dict) -> list:
+    """Return the stage-by-stage CD line of a staged run's summary (run or demo), or none."""
+    if len(s["stage_final_true_cd_mm"]) < 2:
+        return []
+    return ["  stage by stage, to each stage's goal: " + ", ".join(
+        f"{a:.2f} -> {b:.2f} mm"
+        for a, b in zip(s["stage_initial_true_cd_mm"], s["stage_final_true_cd_mm"])
+    )]
+
+
 def format_summary(s: dict) -> str:
     """Return a run's summary (RunResult.summary()) as the lines `modal-servo run` prints."""
     lines = [
@@ -58,11 +68,7 @@ def format_summary(s: dict) -> str:
         f"camera cloud's {s['initial_cd_mm']:.2f} -> {s['final_cd_mm']:.2f} mm (per frame "
         f"{s['final_frame_cd_mm']:.2f} mm)",
     ]
-    if len(s["stage_final_true_cd_mm"]) > 1:
-        lines.append("  stage by stage, to each stage's goal: " + ", ".join(
-            f"{a:.2f} -> {b:.2f} mm"
-            for a, b in zip(s["stage_initial_true_cd_mm"], s["stage_final_true_cd_mm"])
-        ))
+    lines += stage_lines(s)
     lines.append(
         f"  grasp error {s['final_grasp_error_mm']:.2f} mm and "
         f"{s['final_turn_error_deg']:.1f} deg, mesh rms {s['final_mesh_rms_mm']:.2f} mm, "

@@ -42,7 +42,7 @@ def test_a_region_the_cloud_leaves_empty_has_no_data(goal):
     regions = RegionMeans(goal, 8)
     half = goal[goal[:, 0] < 0]  # the camera sees only the -x half
     means = regions.means(half)
-    empty = np.bincount(regions.tree.query(half)[1], minlength=8) == 0
+    empty = np.bincount(regions.nearest_centre(half)[1], minlength=8) == 0
     assert empty.any()
     assert np.isnan(means[empty]).all() and np.isfinite(means[~empty]).all()
 

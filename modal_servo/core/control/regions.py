@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.cluster.vq import kmeans2
-from scipy.spatial import cKDTree
 
 
 def rms_radius(points: np.ndarray) -> float:
@@ -38,17 +37,25 @@ class RegionMeans:
         pts = np.asarray(goal_points, float)
         count = int(min(count, len(pts)))
         centres, _ = kmeans2(pts, count, minit="++", seed=np.random.default_rng(seed))
-        self.tree = cKDTree(centres)
+        self.centres = centres  # (K, 3) m
         self.count = count
         self.length = rms_radius(pts)  # m
-        distance, label = self.tree.query(pts)
+        distance, label = self.nearest_centre(pts)
         radius = np.zeros(count)
         np.maximum.at(radius, label, distance)
         self.reach = 2.0 * radius + 0.25 * self.length  # (K,) m, beyond it a point is a stray
         self.goal_means = self._means(pts, fallback=centres)  # (K, 3)
 
+    def nearest_centre(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(distance (l,) m, label (l,)) of each point's nearest region centre, by brute force."""
+        # |p - c|^2 = |p|^2 - 2 p.c + |c|^2 over the K centres: K is small, no tree needed
+        squared = (pts * pts).sum(axis=1)[:, None] - 2.0 * pts @ self.centres.T
+        squared += (self.centres * self.centres).sum(axis=1)[None]  # (l, K)
+        label = squared.argmin(axis=1)
+        return np.sqrt(np.maximum(squared[np.arange(len(pts)), label], 0.0)), label
+
     def _means(self, pts: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-        distance, label = self.tree.query(pts)
+        distance, label = self.nearest_centre(pts)
         near = distance <= self.reach[label]
         pts, label = pts[near], label[near]
         counts = np.bincount(label, minlength=self.count)

@@ -6,30 +6,42 @@ import argparse
 import importlib
 import sys
 
-COMMANDS = (  # command -> its module in modal_servo.tools (add_arguments, run, HELP)
-    ("demo", "demo"),
-    ("run", "run"),
-    ("study", "study"),
-    ("sweep", "sweep"),
-    ("conditioning", "conditioning"),
-    ("interface", "interface_doc"),
-    ("graph", "graph"),
-    ("bench", "bench"),
-    ("soak", "soak"),
-    ("replay", "replay"),
-    ("report", "report"),
+COMMANDS = (  # command, its module in modal_servo.tools (add_arguments, run), its help
+    ("demo", "demo", "closed-loop demo over DDS: sim_cell + servo_node + bag_recorder"),
+    ("run", "run", "closed loop in the core (no DDS) on a simulated scenario"),
+    ("study", "study", "the paper's simulation studies (Section 6) as a table"),
+    ("sweep", "sweep", "the shipped defaults on randomized simulated cells (object, camera, "
+     "point stream, latency, robot lag): success rate, runaways, tail CD"),
+    ("conditioning", "conditioning", "simulation: how well the features see the goal and how "
+     "fast the paper's law converges along each grasp motion"),
+    ("interface", "interface_doc",
+     "servo_node's topics, services and parameters as Markdown (docs/interface.md)"),
+    ("graph", "graph", "build (or load) a modal graph and print its summary"),
+    ("bench", "bench", "per-stage latency benchmark"),
+    ("soak", "soak", "the demo stack for many minutes, the scenario looping (benchmark)"),
+    ("replay", "replay", "run the servo core offline over a bag"),
+    ("report", "report", "the paper's figures for a recorded run"),
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Return the parser: every command's arguments from its tool module, then --params, --set."""
+def build_parser(argv: list | None = None) -> argparse.ArgumentParser:
+    """
+    Return the parser: every command with its help, then --params and --set where it runs a servo.
+
+    Only the command argv names (its first word) has its module imported and its arguments
+    added, so that `modal-servo --help` and each command start without loading the others
+    (demo, bench and report each take 0.7-1 s to import); argv None: every command's.
+    """
     from .tools.support.console import add_servo_arguments
 
+    chosen = None if argv is None else argv[:1]
     parser = argparse.ArgumentParser(prog="modal-servo", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    for command, module in COMMANDS:
+    for command, module, help_text in COMMANDS:
+        sp = sub.add_parser(command, help=help_text)
+        if chosen is not None and chosen != [command]:
+            continue
         tool = importlib.import_module(f".tools.{module}", __package__)
-        sp = sub.add_parser(command, help=tool.HELP)
         tool.add_arguments(sp)
         if getattr(tool, "SERVO_PARAMETERS", True):
             add_servo_arguments(sp)
@@ -38,7 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(argv).parse_args(argv)
     try:
         return int(args.run(args) or 0)
     except KeyboardInterrupt:

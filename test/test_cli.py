@@ -47,3 +47,34 @@ def test_servo_commands_read_a_params_file_then_set(command, tmp_path):
         [*command, "--params", str(params), "--set", "controller.k_s=0.2"]
     )
     assert servo_overrides(args) == {"controller.k_s": 0.2, "controller.rotation": True}
+
+
+def test_a_command_line_imports_only_its_own_tool():
+    """`modal-servo --help` loads no tool module; `modal-servo run ...` only tools.run."""
+    import subprocess
+    import sys
+
+    probe = (
+        "import sys; from modal_servo.cli import build_parser; p = build_parser({argv}); "
+        "{parse}; print(sorted(m for m in sys.modules if m.startswith('modal_servo.tools.') "
+        "and m.count('.') == 2))"
+    )
+    none = subprocess.run([sys.executable, "-c", probe.format(argv="['--help']", parse="pass")],
+                          capture_output=True, text=True, check=True)
+    assert none.stdout.strip() == "['modal_servo.tools.support']"
+    run = subprocess.run(
+        [sys.executable, "-c", probe.format(
+            argv="['run', '--scenario', 'sheet_roll']",
+            parse="a = p.parse_args(['run', '--scenario', 'sheet_roll']); assert a.run",
+        )],
+        capture_output=True, text=True, check=True,
+    )
+    assert run.stdout.strip() == "['modal_servo.tools.run', 'modal_servo.tools.support']"
+
+
+@pytest.mark.parametrize("command", SERVO_COMMANDS, ids=lambda c: c[0])
+def test_the_chosen_command_alone_parses_as_with_every_command(command):
+    argv = [*command, "--set", "controller.k_s=0.2"]
+    alone = vars(build_parser(argv).parse_args(argv))
+    every = vars(build_parser().parse_args(argv))
+    assert alone == every

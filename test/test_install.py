@@ -83,7 +83,7 @@ def test_the_installed_command_line_has_every_command(install, tmp_path):
     done = subprocess.run(installed(install, "modal-servo", "--help"), cwd=tmp_path,
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert all(command in done.stdout for command, _ in COMMANDS)
+    assert all(command in done.stdout for command, _, _ in COMMANDS)
 
 
 def test_the_installed_demo_processes_run(install, tmp_path, ros):

@@ -345,9 +345,6 @@ def print_table(results: dict):
     )
 
 
-HELP = "per-stage latency benchmark"
-
-
 def add_arguments(parser):
     parser.add_argument("--json")
     parser.add_argument("--quick", action="store_true")

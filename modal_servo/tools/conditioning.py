@@ -5,11 +5,6 @@ from __future__ import annotations
 from .run import DEFAULT_SCENARIO
 from .support.console import Progress, servo_overrides, write_json
 
-HELP = (
-    "simulation: how well the features see the goal and how fast the paper's law converges "
-    "along each grasp motion"
-)
-
 
 def add_arguments(parser):
     parser.add_argument("--scenario", default=DEFAULT_SCENARIO)

@@ -216,9 +216,6 @@ def format_result(name: str, result: dict) -> str:
     return "\n".join(lines)
 
 
-HELP = "closed-loop demo over DDS: sim_cell + servo_node + bag_recorder"
-
-
 def add_arguments(parser):
     from .run import DEFAULT_SCENARIO
 

@@ -6,8 +6,6 @@ import time
 
 from .support.console import servo_overrides, write_json
 
-HELP = "build (or load) a modal graph and print its summary"
-
 
 def add_arguments(parser):
     parser.add_argument("--json")

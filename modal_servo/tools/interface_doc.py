@@ -105,7 +105,6 @@ def interface_markdown() -> str:
     return "\n".join(lines) + "\n"
 
 
-HELP = "servo_node's topics, services and parameters as Markdown (docs/interface.md)"
 SERVO_PARAMETERS = False  # the reference of the shipped defaults
 
 

@@ -64,9 +64,6 @@ def run_replay(*, bag: str, tick: str = "auto", compare: bool = False,
     return 0
 
 
-HELP = "run the servo core offline over a bag"
-
-
 def add_arguments(parser):
     parser.add_argument("bag")
     parser.add_argument("--json")

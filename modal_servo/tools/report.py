@@ -89,7 +89,6 @@ def run_report(*, bag: str, png_path: str) -> int:
     return 0
 
 
-HELP = "the paper's figures for a recorded run"
 SERVO_PARAMETERS = False  # reads a bag's messages; no servo runs
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from .support.console import Progress, servo_overrides, write_json
 
-HELP = "closed loop in the core (no DDS) on a simulated scenario"
 DEFAULT_SCENARIO = "sheet_pull_right"  # the scenario every scenario command starts with
 CONTROLLERS = ("modal", "modal_plain", "cartesian", "online_basis")
 

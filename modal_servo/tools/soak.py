@@ -117,9 +117,6 @@ def run_soak(*, scenario_name: str, minutes: float, bag: str | None = None,
     return 0
 
 
-HELP = "the demo stack for many minutes, the scenario looping (benchmark)"
-
-
 def add_arguments(parser):
     from .run import DEFAULT_SCENARIO
 

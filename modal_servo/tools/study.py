@@ -290,9 +290,6 @@ def _print_table(studies: dict, ids: list, results: list, seeds: int) -> tuple[l
     return rows, figure
 
 
-HELP = "the paper's simulation studies (Section 6) as a table"
-
-
 def add_arguments(parser):
     parser.add_argument("--json")
     parser.add_argument("--png", default="study.png")

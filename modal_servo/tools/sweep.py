@@ -421,12 +421,6 @@ def plot_sweep(records: list, summary: dict, path):
     plt.close(fig)
 
 
-HELP = (
-    "the shipped defaults on randomized simulated cells (object, camera, point stream, latency, "
-    "robot lag): success rate, runaways, tail CD"
-)
-
-
 def add_arguments(parser):
     parser.add_argument(
         "--runs", type=int, default=None, help="number of cells (default 60; --quick: 6)"

@@ -157,3 +157,17 @@ def test_task_runner_waits_for_the_operator_and_ends_the_task_at_a_failed_stage(
         client.destroy()
         node.destroy_subscription(sub)
         arm.destroy()
+
+
+def test_task_and_scenario_files_fail_naming_the_file(tmp_path):
+    """An unknown name lists the known ones; a file that is not YAML says which file."""
+    from modal_servo.sim.cells.scenario import load_scenario
+
+    with pytest.raises(ConfigError, match="unknown scenario 'nope'.*sheet_roll"):
+        load_scenario("nope")
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("stages: [a, b\n")
+    with pytest.raises(ConfigError, match=f"task {broken}: not valid YAML"):
+        load_task(str(broken))
+    with pytest.raises(ConfigError, match=f"scenario {broken}: not valid YAML"):
+        load_scenario(str(broken))

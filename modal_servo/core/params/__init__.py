@@ -6,7 +6,15 @@ validate(), which checks a set of values against them. files: config_dir(), load
 dump_yaml() for ROS params files.
 """
 
-from .files import LEGACY_NODE_NAME, NODE_NAME, config_dir, dump_yaml, load_yaml, servo_yaml
+from .files import (
+    LEGACY_NODE_NAME,
+    NODE_NAME,
+    config_dir,
+    dump_yaml,
+    load_yaml,
+    named_yaml,
+    servo_yaml,
+)
 from .schema import (
     ARM_NAME,
     DEFAULTS,
@@ -31,6 +39,7 @@ __all__ = [
     "dump_yaml",
     "flatten",
     "load_yaml",
+    "named_yaml",
     "servo_yaml",
     "validate",
 ]

@@ -45,6 +45,28 @@ def config_dir() -> Path:
     )
 
 
+def named_yaml(name_or_path: str, folder: Path, kind: str) -> tuple[Path, object]:
+    """
+    Return (path, content) of a YAML file named by path, or by bare name in `folder` (name.yaml).
+
+    kind names what the file holds in the errors (ConfigError): an unknown name lists the files
+    in `folder`, a file that is not YAML says where it fails.
+    """
+    import yaml
+
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = folder / f"{name_or_path}.yaml"
+    if not path.is_file():
+        names = sorted(p.stem for p in folder.glob("*.yaml"))
+        raise ConfigError(f"unknown {kind} {name_or_path!r}: no file {path}; "
+                          f"in {folder}: {', '.join(names) or 'none'}")
+    try:
+        return path, yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{kind} {path}: not valid YAML: {exc}") from exc
+
+
 def dump_yaml(values: dict, node_name: str = NODE_NAME) -> str:
     """Write flat values as a ROS params file (nested maps)."""
     import yaml

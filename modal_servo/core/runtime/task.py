@@ -27,7 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..params import ConfigError, config_dir, validate
+from ..params import ConfigError, config_dir, named_yaml, validate
 
 GOAL_KINDS = ("topic", "file", "capture")
 STAGE_KEYS = {"name", "description", "goal", "regrasp", "parameters", "tolerance", "timeout"}
@@ -68,19 +68,8 @@ def task_names() -> list[str]:
 
 def load_task(name_or_path: str) -> Task:
     """Read and check a task file; a bare name is config/tasks/<name>.yaml. Raises ConfigError."""
-    import yaml
-
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = task_dir() / f"{name_or_path}.yaml"
-    if not path.is_file():
-        raise ConfigError(f"unknown task {name_or_path!r}: no file {path}; "
-                          f"in {task_dir()}: {', '.join(task_names()) or 'none'}")
-    try:
-        doc = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"task {path}: not valid YAML: {exc}") from exc
-    return task_from_dict(doc, default_name=path.stem, path=str(path))
+    path, doc = named_yaml(name_or_path, task_dir(), "task")
+    return task_from_dict(doc or {}, default_name=path.stem, path=str(path))
 
 
 def task_from_dict(doc, default_name: str = "task", path: str = "") -> Task:

@@ -176,14 +176,7 @@ def scenario_names() -> list[str]:
 
 
 def load_scenario(name_or_path: str) -> Scenario:
-    import yaml
+    """Read a scenario file; a bare name is config/scenarios/<name>.yaml. Raises ConfigError."""
+    from ...core.params import named_yaml
 
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = scenario_dir() / f"{name_or_path}.yaml"
-    if not path.exists():
-        raise ValueError(
-            f"unknown scenario {name_or_path!r}; available: {', '.join(scenario_names())}"
-        )
-    with open(path) as fh:
-        return Scenario.from_dict(yaml.safe_load(fh))
+    return Scenario.from_dict(named_yaml(name_or_path, scenario_dir(), "scenario")[1])

@@ -9,14 +9,12 @@ from ..control.gate import GateParams
 from ..control.local_jacobian import LocalJacobianParams
 from ..model.features import PropagationParams
 from ..model.graph import GraphSpec
-from ..params import DEFAULTS, ConfigError, flatten, validate
+from ..params import ConfigError, flatten, validate
 
 
 @dataclass
 class ServoConfig:
     graph: GraphSpec = field(default_factory=GraphSpec)
-    stiffness_scale: str = DEFAULTS["graph.stiffness_scale"]
-    pose_mode: str = DEFAULTS["graph.pose_mode"]
     propagation: PropagationParams = field(default_factory=PropagationParams)
     gains: ControllerGains = field(default_factory=ControllerGains)
     values: dict = field(default_factory=lambda: validate({}))
@@ -29,6 +27,16 @@ class ServoConfig:
     @property
     def rate_hz(self) -> float:
         return self.values["controller.rate_hz"]
+
+    @property
+    def stiffness_scale(self) -> str:
+        """graph.stiffness_scale: 'normalized' (lambda_7 = 1) or 'paper' (raw)."""
+        return self.values["graph.stiffness_scale"]
+
+    @property
+    def pose_mode(self) -> str:
+        """graph.pose_mode: the graph pose at t0, 'moments' or 'end_effector'."""
+        return self.values["graph.pose_mode"]
 
     @classmethod
     def from_values(cls, values: dict | None = None) -> "ServoConfig":
@@ -49,8 +57,6 @@ class ServoConfig:
             calibration = LoopCalibration(**group(LoopCalibration, v, "controller"))
         return cls(
             graph,
-            v["graph.stiffness_scale"],
-            v["graph.pose_mode"],
             propagation,
             gains,
             v,

@@ -12,6 +12,7 @@ COMMANDS = (  # command, its module in modal_servo.tools (add_arguments, run), i
     ("study", "study", "the paper's simulation studies (Section 6) as a table"),
     ("sweep", "sweep", "the shipped defaults on randomized simulated cells (object, camera, "
      "point stream, latency, robot lag): success rate, runaways, tail CD"),
+    ("compare", "compare", "sweep results side by side as a Markdown table (an ablation)"),
     ("conditioning", "conditioning", "simulation: how well the features see the goal and how "
      "fast the paper's law converges along each grasp motion"),
     ("interface", "interface_doc",

@@ -29,9 +29,9 @@ SERVO_COMMANDS = [  # every command that runs a servo: it takes --params and --s
 ]
 
 
-def test_every_command_but_the_reference_and_the_figures_takes_servo_parameters():
+def test_every_command_but_the_reference_figures_and_tables_takes_servo_parameters():
     assert sorted(c[0] for c in SERVO_COMMANDS) == sorted(
-        set(commands()) - {"interface", "report"}
+        set(commands()) - {"interface", "report", "compare"}
     )
 
 

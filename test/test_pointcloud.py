@@ -88,6 +88,16 @@ def test_organized_cloud_with_row_padding_and_nan_holes(points):
     np.testing.assert_allclose(grid[3, 5], points[23], atol=1e-6)
 
 
+@pytest.mark.parametrize("layout", ["xyz32", "count3"])
+def test_non_finite_points_leave_a_plain_cloud_in_order(points, layout):
+    """x, y, z adjoining or not: a NaN or inf in any coordinate drops that point alone."""
+    pts = points.copy()
+    pts[3, 0], pts[8, 1], pts[15, 2], pts[20, 1] = np.nan, np.inf, -np.inf, np.nan
+    flat, problem = decode_xyz(cloud_msg(pts, layout))
+    assert problem == "" and flat.dtype == np.float64
+    np.testing.assert_allclose(flat, points[np.isfinite(pts).all(1)], atol=1e-6)
+
+
 @pytest.mark.parametrize(
     "mutate, match",
     [

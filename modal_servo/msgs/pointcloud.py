@@ -112,20 +112,22 @@ def _layout(msg) -> tuple:
 
 
 def _decode_plain(layout: _Layout):
-    """Little-endian float32 xyz, no row padding: one strided gather of the 3 columns."""
+    """Little-endian float32 xyz, no row padding: finite test on a view, one gather of points."""
     n, step = layout.height * layout.width, layout.point_step // 4
     table = np.frombuffer(layout.buf, dtype="<f4", count=n * step).reshape(n, step)
     c = [o // 4 for o in layout.offsets]
-    xyz = (
-        table[:, c[0]:][:, :3] if c == [c[0], c[0] + 1, c[0] + 2] else table[:, c]
-    )  # view when x, y, z adjoin
     with np.errstate(invalid="ignore", over="ignore"):
-        total = xyz[:, 0] + xyz[:, 1]
-        total += xyz[:, 2]
+        total = table[:, c[0]] + table[:, c[1]]
+        total += table[:, c[2]]
     finite = np.isfinite(total)  # NaN and inf propagate into the sum
     if not finite.any():
         return np.empty((0, 3)), "cloud has no finite points"
-    return np.compress(finite, xyz, axis=0).astype(np.float64), ""
+    kept = table
+    if not finite.all():  # the finite points gathered whole (point_step bytes each, a memcpy)
+        points = np.frombuffer(layout.buf, dtype=f"V{layout.point_step}", count=n)[finite]
+        kept = points.view("<f4").reshape(-1, step)
+    xyz = kept[:, c[0]:c[0] + 3] if c == [c[0], c[0] + 1, c[0] + 2] else kept[:, c]  # view
+    return xyz.astype(np.float64), ""
 
 
 def _decode_general(layout: _Layout, organized: bool):

@@ -71,9 +71,24 @@ def test_features_with_gaps_take_the_median_of_the_samples_they_have():
     stream[5:, 4] = np.nan  # a feature seen too seldom
     for s in stream:
         noise.update(s)
-    d2 = np.asarray(noise.d2)
+    d2 = np.abs(stream[2:] - 2 * stream[1:-1] + stream[:-2])  # 38 samples, all in the window
     counted = np.isfinite(d2).sum(axis=0)
     assert counted[0] >= 8 and counted[4] < 8
     expected = 1.4826 * np.nanmedian(d2[:, :4], axis=0) / np.sqrt(6.0)
     np.testing.assert_allclose(noise._median()[:4], expected)
     assert np.isnan(noise._median()[4:]).all()
+
+
+def test_the_window_keeps_the_latest_samples_only():
+    """After loud clouds, a window of quiet ones: sigma is the median of the quiet ones alone."""
+    rng = np.random.default_rng(5)
+    noise = FeatureNoise(window=60, min_samples=8)
+    loud, quiet = rng.normal(0.0, 1.0, (80, 2)), rng.normal(0.0, 1e-3, (62, 2))
+    for s in loud:
+        noise.update(s)
+    before = noise.sigma.copy()
+    for s in quiet:
+        noise.update(s)
+    d2 = np.abs(quiet[2:] - 2 * quiet[1:-1] + quiet[:-2])  # the last 60 second differences
+    np.testing.assert_allclose(noise.sigma, 1.4826 * np.median(d2, axis=0) / np.sqrt(6.0))
+    assert (before > 100 * noise.sigma).all()

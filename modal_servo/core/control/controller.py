@@ -695,14 +695,14 @@ class AdaptiveRobustController:
         ratio = np.where(
             known, self.z / np.where(known, sigma, 1.0) / np.sqrt(q / (2.0 - q)), np.nan
         ) ** 2  # sigma_z: stationary noise of the filter z
-        self.noise_ratio = float(np.nanmean(ratio))
+        self.noise_ratio = _nanmean(ratio)
         error = np.where(known, (s - self.s_star) / np.where(known, sigma, 1.0), np.nan)
-        self.error_ratio = float(np.nanmean(error**2))  # the same of this cloud's error alone
+        self.error_ratio = _nanmean(error**2)  # the same of this cloud's error alone
         a = min(1.0, self.dt / self.calibration.average_time)
         self.average_ratio = _average(self.average_ratio, self.noise_ratio, a)
         m = len(self.A)
         if known[m:].any():
-            self.region_ratio = _average(self.region_ratio, float(np.nanmean(ratio[m:])), a)
+            self.region_ratio = _average(self.region_ratio, _nanmean(ratio[m:]), a)
             self._average_grasp_ratio(ratio, a)
             limit = self.calibration.converge_noise
             if self.region_ratio <= limit:
@@ -725,6 +725,12 @@ def _grasp_shares(weights: np.ndarray, triplets: np.ndarray) -> np.ndarray:
     total = w.sum(axis=1)
     shares = (w @ np.where(seen, per, 0.0)) / np.maximum(total, 1e-300)
     return np.where(total > 0, shares, np.nan)
+
+
+def _nanmean(x: np.ndarray) -> float:
+    """Return np.nanmean(x) of a float vector, the same sum without its wrapper's copies."""
+    missing = np.isnan(x)
+    return float(np.where(missing, 0.0, x).sum() / (x.size - missing.sum()))
 
 
 def _average(average: float, value: float, a: float) -> float:

@@ -38,7 +38,8 @@ class FeatureNoise:
 
     def reset(self):
         self.recent = deque(maxlen=2)  # the last two feature vectors
-        self.d2 = deque(maxlen=self.window)  # |second differences|, (m,) each
+        self.samples = None  # (window, m) |second differences|, a ring filled row by row
+        self.count = 0  # second differences seen
         self.sigma = None
 
     def update(self, s: np.ndarray):
@@ -52,15 +53,19 @@ class FeatureNoise:
         if self.recent and np.array_equal(s, self.recent[-1], equal_nan=True):
             return self.sigma
         if len(self.recent) == 2:
-            self.d2.append(np.abs(s - 2 * self.recent[1] + self.recent[0]))
-            if len(self.d2) >= self.min_samples:
+            if self.samples is None or self.samples.shape[1] != len(s):
+                self.samples, self.count = np.full((self.window, len(s)), np.nan), 0
+            d2 = np.abs(s - 2 * self.recent[1] + self.recent[0])
+            self.samples[self.count % self.window] = d2
+            self.count += 1
+            if self.count >= self.min_samples:
                 self.sigma = self._floored(self._median())
         self.recent.append(s)
         return self.sigma
 
     def _median(self) -> np.ndarray:
         """(m,) MAD sigma of each feature's samples; NaN where it has fewer than min_samples."""
-        d2 = np.sort(np.asarray(self.d2), axis=0)  # NaN (no data) sorts last
+        d2 = np.sort(self.samples[: min(self.count, self.window)], axis=0)  # NaN sorts last
         counted = np.isfinite(d2).sum(axis=0)
         some = counted >= self.min_samples
         low = np.take_along_axis(d2, np.maximum(counted - 1, 0)[None] // 2, axis=0)[0]
@@ -70,7 +75,8 @@ class FeatureNoise:
     def _floored(self, sigma: np.ndarray) -> np.ndarray:
         for block in self.blocks:
             part = sigma[block]
-            if np.isfinite(part).any():
-                floor = RELATIVE_FLOOR * np.nanmedian(part)
+            finite = part[np.isfinite(part)]
+            if len(finite):
+                floor = RELATIVE_FLOOR * np.median(finite)
                 sigma[block] = np.maximum(part, max(floor, 1e-15))  # NaN stays NaN
         return sigma

@@ -10,6 +10,7 @@ from ..control.local_jacobian import LocalJacobianParams
 from ..model.features import PropagationParams
 from ..model.graph import GraphSpec
 from ..params import ConfigError, flatten, validate
+from .safety import SafetyParams
 
 
 @dataclass
@@ -23,6 +24,7 @@ class ServoConfig:
     calibration: LoopCalibration | None = field(
         default_factory=LoopCalibration
     )  # None unless law calibrated
+    safety: SafetyParams = field(default_factory=SafetyParams)
 
     @property
     def rate_hz(self) -> float:
@@ -63,6 +65,9 @@ class ServoConfig:
             GateParams(**group(GateParams, v, "gate")),
             LocalJacobianParams(**group(LocalJacobianParams, v, "local_jacobian")),
             calibration,
+            SafetyParams(**group(SafetyParams, v, "safety",
+                                 workspace_min=tuple(v["safety.workspace_min"]),
+                                 workspace_max=tuple(v["safety.workspace_max"]))),
         )
 
 

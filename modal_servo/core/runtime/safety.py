@@ -7,17 +7,33 @@ start; each limit broken holds the arm still and names the parameter that set it
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..model.frames import turn_angles
+from ..params import DEFAULTS
 from .status import HoldReason, Holding
+
+
+@dataclass(frozen=True)
+class SafetyParams:
+    """The safety.* limits on a servo's command (m, rad, m/s, rad/s; the box in the base frame)."""
+
+    max_linear_speed: float = DEFAULTS["safety.max_linear_speed"]
+    max_angular_speed: float = DEFAULTS["safety.max_angular_speed"]
+    max_travel: float = DEFAULTS["safety.max_travel"]
+    max_turn: float = DEFAULTS["safety.max_turn"]
+    min_separation: float = DEFAULTS["safety.min_separation"]
+    workspace_min: tuple = tuple(DEFAULTS["safety.workspace_min"])
+    workspace_max: tuple = tuple(DEFAULTS["safety.workspace_max"])
 
 
 class SafetyLimits:
     """safety.max_travel, safety.max_turn and the workspace box (safety.workspace_min/max)."""
 
-    def __init__(self, values: dict):
-        self.values = values  # the servo's parameter values (a new dict when they change)
+    def __init__(self, params: SafetyParams):
+        self.params = params  # replaced whole when the parameters change
         self.reset()
 
     def reset(self):
@@ -34,10 +50,9 @@ class SafetyLimits:
         safety.workspace_min/max, cut to where the servo started +- safety.max_travel on every
         axis (once started, with max_travel > 0): the tighter bound on each side holds.
         """
-        v = self.values
-        lo = np.asarray(v["safety.workspace_min"], float)
-        hi = np.asarray(v["safety.workspace_max"], float)
-        reach = v["safety.max_travel"]
+        p = self.params
+        lo, hi = np.asarray(p.workspace_min, float), np.asarray(p.workspace_max, float)
+        reach = p.max_travel
         if self.travel_origin is None or reach <= 0:
             return lo, hi, "safety.workspace_min/max"
         start_lo = self.travel_origin.min(axis=0) - reach
@@ -56,23 +71,22 @@ class SafetyLimits:
 
         Returns the hold of the first limit broken (travel, then workspace, then turn), or None.
         """
-        v = self.values
+        p = self.params
         if self.travel_origin is None:
             self.travel_origin, self.turn_origin = points.copy(), rotations.copy()
         lo, hi, bound = self.workspace()
         self.travels = np.linalg.norm(points - self.travel_origin, axis=1)
         self.turns = turn_angles(self.turn_origin, rotations)
         travel, self.turn = float(self.travels.max()), float(self.turns.max())
-        limit = v["safety.max_travel"]
+        limit = p.max_travel
         if 0 < limit < travel:
             return Holding(HoldReason.TRAVEL, f"a manipulation point is {travel:.3f} m from "
                            f"where the servo started (safety.max_travel = {limit} m)")
         if ((points < lo) | (points > hi)).any():
             return Holding(HoldReason.WORKSPACE, f"the box of {bound}")
-        if 0 < v["safety.max_turn"] < self.turn:
+        if 0 < p.max_turn < self.turn:
             return Holding(HoldReason.TURN, f"an end effector has turned {self.turn:.3f} rad from "
-                           f"where the servo started (safety.max_turn = {v['safety.max_turn']} "
-                           "rad)")
+                           f"where the servo started (safety.max_turn = {p.max_turn} rad)")
         return None
 
 

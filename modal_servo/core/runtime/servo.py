@@ -59,7 +59,7 @@ class ShapeServo:
         self.base_to_graph: np.ndarray | None = None
         self.graph_to_base: np.ndarray | None = None
         self.latch = ConvergenceLatch()  # holding as converged, or as stalled
-        self.limits = SafetyLimits(config.values)
+        self.limits = SafetyLimits(config.safety)
         self.gate = MeasurementGate(config.gate, config.rate_hz)
         self._last_v = None  # (3k,) or (6k,) graph-frame command actually sent last tick
         self.stride = (
@@ -205,7 +205,7 @@ class ShapeServo:
             }
         try:
             return law(H, ex.A, s_star, config.gains, v["controller.rate_hz"],
-                       v["safety.max_linear_speed"], v["safety.max_angular_speed"], rule,
+                       config.safety.max_linear_speed, config.safety.max_angular_speed, rule,
                        rotation=rotation, **extra)
         except ValueError as exc:
             raise FeatureError(str(exc)) from exc
@@ -226,12 +226,12 @@ class ShapeServo:
     def apply_runtime_config(self, config: ServoConfig):
         """Apply new gains, limits and gate settings while running (graph and features stay)."""
         self.config = config
-        self.limits.values = config.values
+        self.limits.params = config.safety
         self.gate.p = config.gate
         if self.controller is not None:
             self.controller.gains = config.gains
-            self.controller.max_linear_speed = config.values["safety.max_linear_speed"]
-            self.controller.max_angular_speed = config.values["safety.max_angular_speed"]
+            self.controller.max_linear_speed = config.safety.max_linear_speed
+            self.controller.max_angular_speed = config.safety.max_angular_speed
 
     def stop(self):
         self.controller = None
@@ -360,18 +360,18 @@ class ShapeServo:
         base frame); kept apart (safety.min_separation), moved to the end-effector origins and
         clamped to the speed caps times this tick's speed scale.
         """
-        v = self.config.values
+        limits = self.config.safety
         k = len(r)
         R = self.graph_to_base[:3, :3]
         lin = per_point[:, :3] @ R.T
         ang = per_point[:, 3:] @ R.T if per_point.shape[1] == 6 else np.zeros((k, 3))
-        lin = keep_apart(r, lin, v["safety.min_separation"])
+        lin = keep_apart(r, lin, limits.min_separation)
         # the command is the velocity of the manipulation point: move it to the end-effector origin
         lever = r - ee_poses[:, :3, 3]
         twists = np.concatenate([lin - np.cross(ang, lever), ang], axis=1)
         scale = self.controller.speed_scale
-        return clamp_twists(twists, v["safety.max_linear_speed"] * scale,
-                            v["safety.max_angular_speed"] * scale)
+        return clamp_twists(twists, limits.max_linear_speed * scale,
+                            limits.max_angular_speed * scale)
 
 
 def feature_vector(

@@ -10,7 +10,7 @@ measurement gate (gate), and the position features that drive the calibrated law
 from .controller import AdaptiveRobustController, ControllerGains, LoopCalibration, Phase
 from .gate import GateParams, MeasurementGate
 from .local_jacobian import LocalJacobianController, LocalJacobianParams
-from .position_features import PositionFeatures
+from .position_features import PositionFeatureParams, PositionFeatures
 
 __all__ = [
     "AdaptiveRobustController",
@@ -21,5 +21,6 @@ __all__ = [
     "LoopCalibration",
     "MeasurementGate",
     "Phase",
+    "PositionFeatureParams",
     "PositionFeatures",
 ]

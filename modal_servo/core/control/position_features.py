@@ -17,11 +17,36 @@ with the cloud, and their noise grows as 1 / sqrt(budget).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .regions import RegionMeans
 from .surface_residuals import SurfaceResiduals
 from ..params import DEFAULTS
+
+
+@dataclass(frozen=True)
+class PositionFeatureParams:
+    """The controller.* parameters of the position features (lengths in goal RMS radii)."""
+
+    regions: int = DEFAULTS["controller.regions"]
+    residual_share: float = DEFAULTS["controller.residual_share"]
+    rotation: bool = DEFAULTS["controller.rotation"]
+    turn_share: float = DEFAULTS["controller.turn_share"]
+    position_points: int = DEFAULTS["controller.position_points"]
+    residual_length: float = DEFAULTS["controller.residual_length"]
+    single_residual_length: float = DEFAULTS["controller.single_residual_length"]
+
+    def features(self, goal_points: np.ndarray, grasp_points: np.ndarray) -> "PositionFeatures":
+        """Return the position features of a goal cloud (l, 3) and the grasps (k, 3)."""
+        grasp = np.asarray(grasp_points, float).reshape(-1, 3)
+        return PositionFeatures(
+            goal_points, grasp, self.regions, self.residual_share,
+            turns=self.rotation and self.turn_share > 0, budget=self.position_points,
+            residual_length=(self.single_residual_length if len(grasp) == 1
+                             else self.residual_length),
+        )
 
 
 class PositionFeatures:

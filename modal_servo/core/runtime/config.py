@@ -7,6 +7,7 @@ from dataclasses import dataclass, field, fields
 from ..control.controller import ControllerGains, LoopCalibration
 from ..control.gate import GateParams
 from ..control.local_jacobian import LocalJacobianParams
+from ..control.position_features import PositionFeatureParams
 from ..model.features import PropagationParams
 from ..model.graph import GraphSpec
 from ..params import ConfigError, flatten, validate
@@ -25,6 +26,7 @@ class ServoConfig:
         default_factory=LoopCalibration
     )  # None unless law calibrated
     safety: SafetyParams = field(default_factory=SafetyParams)
+    positions: PositionFeatureParams = field(default_factory=PositionFeatureParams)
 
     @property
     def rate_hz(self) -> float:
@@ -68,6 +70,7 @@ class ServoConfig:
             SafetyParams(**group(SafetyParams, v, "safety",
                                  workspace_min=tuple(v["safety.workspace_min"]),
                                  workspace_max=tuple(v["safety.workspace_max"]))),
+            PositionFeatureParams(**group(PositionFeatureParams, v, "controller")),
         )
 
 

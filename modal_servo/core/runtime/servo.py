@@ -133,7 +133,7 @@ class ShapeServo:
         goal = self.goal_points
         if goal is None:
             raise FeatureError("no goal: capture or load a goal cloud before starting")
-        config, v = self.config, self.config.values
+        config = self.config
         ee_poses = np.asarray(ee_poses, float).reshape(-1, 4, 4)
         pts, stride = self._start_points(points, points_to_base)
         graph = self._start_graph(pts)
@@ -151,7 +151,7 @@ class ShapeServo:
         # position features need the calibrated law (config.calibration is set for it alone)
         positions = (
             self.make_positions(goal_g, grasp_g)
-            if v["controller.regions"] and config.calibration is not None
+            if config.positions.regions and config.calibration is not None
             else None
         )
         s_star = feature_vector(ex.features(goal_g), goal_g, positions)
@@ -240,18 +240,7 @@ class ShapeServo:
 
     def make_positions(self, goal_graph_frame: np.ndarray, grasp: np.ndarray) -> PositionFeatures:
         """Position features of a goal cloud (l, 3) and the grasps (k, 3), graph frame."""
-        v = self.config.values
-        return PositionFeatures(
-            goal_graph_frame,
-            grasp,
-            v["controller.regions"],
-            v["controller.residual_share"],
-            turns=v["controller.rotation"] and v["controller.turn_share"] > 0,
-            budget=v["controller.position_points"],
-            residual_length=v["controller.single_residual_length"
-                              if len(np.reshape(grasp, (-1, 3))) == 1
-                              else "controller.residual_length"],
-        )
+        return self.config.positions.features(goal_graph_frame, grasp)
 
     def features(self, points_base: np.ndarray) -> np.ndarray:
         """(m,) features of a base-frame cloud, thinned by the stride fixed at start."""

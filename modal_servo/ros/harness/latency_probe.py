@@ -50,45 +50,49 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float | N
     if raw:
         points = 307200
     os.environ.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")  # read at rclpy.init
-    import rclpy
-    from geometry_msgs.msg import PoseStamped, Twist
-    from rclpy.qos import qos_profile_sensor_data
-    from std_msgs.msg import String
-
     from .processes import Processes, use_localhost_dds
 
-    rng = np.random.default_rng(1)
     work = Path(tempfile.mkdtemp(prefix="modal_servo_latency_"))
+    goal, clouds = _probe_clouds(points, raw, np.random.default_rng(1))
+    procs = Processes(use_localhost_dds(keep_existing=True), work)
+    _start_nodes(procs, work, goal, rate_hz, raw)
+    probe = None
+    try:
+        probe = _Probe(clouds, raw)
+        probe.wait_for_servo(procs)
+        probe.stream(seconds, rate_hz)
+    finally:
+        procs.stop()
+        if probe is not None:
+            probe.close()
+    return probe.result(points, rate_hz)
+
+
+def _probe_clouds(points: int, raw: bool, rng) -> tuple[np.ndarray, list]:
+    """Return the goal (base frame) and the clouds to publish (camera frame, PointCloud2)."""
     base_to_camera = np.linalg.inv(pose_from_xyzquat(CAMERA_TO_BASE))
     if raw:  # the sheet the segmenter finds, lifted 1 cm, is the goal
         scenes = [raw_scene(points, rng) for _ in range(4)]
         goal = scenes[0][segment(scenes[0], RAW_SEGMENT).indices] + [0.0, 0.0, 0.01]
-        clouds = [encode_xyz(transform_points(base_to_camera, p), "camera", shape=(480, 640))
-                  for p in scenes]
-    else:
-        goal = synthetic_sheet(points, rng, deform=0.01)
-        clouds = [encode_xyz(transform_points(base_to_camera, synthetic_sheet(points, rng)),
+        return goal, [encode_xyz(transform_points(base_to_camera, p), "camera", shape=(480, 640))
+                      for p in scenes]
+    goal = synthetic_sheet(points, rng, deform=0.01)
+    return goal, [encode_xyz(transform_points(base_to_camera, synthetic_sheet(points, rng)),
                              "camera") for _ in range(8)]
+
+
+def _start_nodes(procs, work: Path, goal: np.ndarray, rate_hz: float, raw: bool):
+    """Start servo_node on the goal (ticking on each cloud) and, with raw, segmenter_node."""
     np.save(work / "goal.npy", goal)
     params = work / "servo.yaml"
-    params.write_text(
-        dump_yaml(
-            {
-                "controller.tick_on_cloud": True,
-                "autostart": True,
-                "gate.enabled": False,
-                "frames.camera_to_base": CAMERA_TO_BASE,
-                "controller.rate_hz": rate_hz,
-                "goal_cloud_path": str(work / "goal.npy"),
-            }
-        )
-    )
-    env = use_localhost_dds(keep_existing=True)
-    procs = Processes(env, work)
+    params.write_text(dump_yaml({
+        "controller.tick_on_cloud": True, "autostart": True, "gate.enabled": False,
+        "frames.camera_to_base": CAMERA_TO_BASE, "controller.rate_hz": rate_hz,
+        "goal_cloud_path": str(work / "goal.npy"),
+    }))
     procs.start(
         "servo_node", "modal_servo.ros.servo_node", "--ros-args", "--params-file", str(params)
     )
-    segmenter_ms = []
     if raw:
         seg_params = work / "segmenter.yaml"
         seg_params.write_text(dump_yaml({
@@ -97,89 +101,117 @@ def measure_latency(points: int = 300, seconds: float = 30.0, rate_hz: float | N
             "cluster.tolerance": RAW_SEGMENT.cluster_tolerance}, node_name="segmenter"))
         procs.start("segmenter", "modal_servo.ros.segmenter_node", "--ros-args",
                     "--params-file", str(seg_params))
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("modal_servo_latency_probe", context=context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    cloud_pub = node.create_publisher(
-        type(clouds[0]), "raw_points" if raw else "points", qos_profile_sensor_data
-    )
-    pose_pub = node.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
-    sent, latencies = [], []  # publish times (monotonic s); latencies (s)
-    answered = set()
 
-    published = {}  # raw: header stamp (ns) of each timed cloud -> its publish time (monotonic s)
 
-    def on_twist(_msg):
+class _Probe:
+    """The probe's DDS node: publishes poses and clouds, times each cloud to its answer."""
+
+    def __init__(self, clouds: list, raw: bool):
+        import rclpy
+        from geometry_msgs.msg import PoseStamped, Twist
+        from rclpy.qos import qos_profile_sensor_data
+        from std_msgs.msg import String
+
+        self.rclpy, self.clouds, self.raw = rclpy, clouds, raw
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("modal_servo_latency_probe", context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.cloud_pub = self.node.create_publisher(
+            type(clouds[0]), "raw_points" if raw else "points", qos_profile_sensor_data
+        )
+        self.pose_pub = self.node.create_publisher(PoseStamped, "ee_pose", qos_profile_sensor_data)
+        self.sent, self.latencies = [], []  # publish times (monotonic s); latencies (s)
+        self.answered = set()
+        self.published = {}  # raw: header stamp (ns) of each timed cloud -> its publish time
+        self.segmenter_ms = []  # (received, monotonic s; the segmenter's ms for that frame)
+        self.timed_from = float("inf")  # monotonic s, the end of the warm-up
+        if raw:  # the servo's timer also sends (zero) twists: match the clouds by their stamps
+            self.node.create_subscription(String, f"/{NODE_NAME}/status", self._on_status, 50)
+            self.node.create_subscription(String, "/segmenter/status", lambda m: (
+                self.segmenter_ms.append((time.monotonic(), json.loads(m.data)["ms"]))), 50)
+        else:
+            self.node.create_subscription(Twist, "twist_cmd", self._on_twist, 10)
+        self.pose = PoseStamped()
+        self.pose.header.frame_id = "base_link"
+        self.pose.pose.position.x, self.pose.pose.orientation.w = 0.06, 1.0
+
+    def _on_twist(self, _msg):
         now = time.monotonic()
-        if sent and len(sent) - 1 not in answered:
-            answered.add(len(sent) - 1)
-            latencies.append(now - sent[-1])
+        if self.sent and len(self.sent) - 1 not in self.answered:
+            self.answered.add(len(self.sent) - 1)
+            self.latencies.append(now - self.sent[-1])
 
-    def on_status(msg):  # raw: the tick that stepped on a cloud names its stamp in its inputs
+    def _on_status(self, msg):  # raw: the tick that stepped on a cloud names its stamp
         inputs = json.loads(msg.data).get("inputs")
-        if inputs and inputs[0] in published:
-            latencies.append(time.monotonic() - published.pop(inputs[0]))
+        if inputs and inputs[0] in self.published:
+            self.latencies.append(time.monotonic() - self.published.pop(inputs[0]))
 
-    if raw:  # the servo's timer also sends (zero) twists: match the clouds by their stamps
-        node.create_subscription(String, f"/{NODE_NAME}/status", on_status, 50)
-        node.create_subscription(String, "/segmenter/status", lambda m: segmenter_ms.append(
-            json.loads(m.data)["ms"]), 50)
-    else:
-        node.create_subscription(Twist, "twist_cmd", on_twist, 10)
-    pose = PoseStamped()
-    pose.header.frame_id = "base_link"
-    pose.pose.position.x, pose.pose.orientation.w = 0.06, 1.0
-    try:
-        deadline = time.monotonic() + 60
-        while cloud_pub.get_subscription_count() == 0 or node.count_subscribers("ee_pose") == 0 \
-                or (raw and node.count_publishers("points") == 0):
-            executor.spin_once(timeout_sec=0.1)
+    def wait_for_servo(self, procs, timeout: float = 60.0):
+        """Spin until servo_node (and, raw, the segmenter's output) is subscribed."""
+        deadline = time.monotonic() + timeout
+        while (self.cloud_pub.get_subscription_count() == 0
+               or self.node.count_subscribers("ee_pose") == 0
+               or (self.raw and self.node.count_publishers("points") == 0)):
+            self.executor.spin_once(timeout_sec=0.1)
             procs.check()
             if time.monotonic() > deadline:
-                raise RuntimeError("servo_node did not subscribe within 60 s")
+                raise RuntimeError(f"servo_node did not subscribe within {timeout:.0f} s")
+
+    def stream(self, seconds: float, rate_hz: float):
+        """Poses at 100 Hz and clouds at rate_hz; after 2 s of warm-up, `seconds` timed."""
         t_next_pose = t_next_cloud = time.monotonic() + 1.0
         warmup_until = t_next_cloud + 2.0  # the servo starts and the DDS paths warm up
+        self.timed_from = warmup_until
         end = t_next_cloud + seconds + 2.0
         while time.monotonic() < end:
             now = time.monotonic()
             if now >= t_next_pose:
-                pose.header.stamp = node.get_clock().now().to_msg()
-                pose_pub.publish(pose)
+                self.pose.header.stamp = self.node.get_clock().now().to_msg()
+                self.pose_pub.publish(self.pose)
                 t_next_pose += 0.01
             if now >= t_next_cloud:
-                msg = clouds[len(sent) % len(clouds)]
-                msg.header.stamp = node.get_clock().now().to_msg()
-                if now < warmup_until:
-                    sent.append(float("nan"))  # not timed
-                    answered.add(len(sent) - 1)
-                else:
-                    sent.append(time.monotonic())
-                    if raw:
-                        published[stamp_ns(msg.header)] = sent[-1]
-                cloud_pub.publish(msg)
+                self._publish_cloud(timed=now >= warmup_until)
                 t_next_cloud += 1.0 / rate_hz
-            executor.spin_once(
+            self.executor.spin_once(
                 timeout_sec=max(0.0, min(t_next_pose, t_next_cloud) - time.monotonic())
             )
-        executor.spin_once(timeout_sec=0.2)
-    finally:
-        procs.stop()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    timed = sum(1 for t in sent if t == t)
-    result = (
-        latency_stats(latencies)
-        if latencies
-        else {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}
-    )
-    result.update(samples=len(latencies), unanswered=timed - len(latencies), points=points,
-                  rate_hz=rate_hz, raw=raw)
-    if raw:  # the frames after the warm-up (~3 s of the rate)
-        result["segmenter"] = latency_stats(np.array(segmenter_ms[int(3 * rate_hz):]) * 1e-3)
-    return result
+        self.executor.spin_once(timeout_sec=0.2)
+
+    def _publish_cloud(self, timed: bool):
+        msg = self.clouds[len(self.sent) % len(self.clouds)]
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        if not timed:
+            self.sent.append(float("nan"))
+            self.answered.add(len(self.sent) - 1)
+        else:
+            self.sent.append(time.monotonic())
+            if self.raw:
+                self.published[stamp_ns(msg.header)] = self.sent[-1]
+        self.cloud_pub.publish(msg)
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+    def result(self, points: int, rate_hz: float) -> dict:
+        """Latency statistics (ms), clouds answered and not, and the segmenter's time."""
+        timed = sum(1 for t in self.sent if t == t)
+        result = _stats(self.latencies)
+        result.update(samples=len(self.latencies), unanswered=timed - len(self.latencies),
+                      points=points, rate_hz=rate_hz, raw=self.raw)
+        if self.raw:  # the frames the segmenter finished after the warm-up
+            timed_ms = [ms for at, ms in self.segmenter_ms if at >= self.timed_from]
+            result["segmenter"] = dict(_stats(np.array(timed_ms) * 1e-3), frames=len(timed_ms))
+        return result
+
+
+def _stats(seconds) -> dict:
+    """Return the p50 / p99 / max (ms) of some latencies (s); NaN where there are none."""
+    nan = float("nan")
+    return latency_stats(seconds) if len(seconds) else {"p50": nan, "p99": nan, "max": nan}
 
 
 def measure_in_subprocess(points: int, seconds: float, fastdds_profile: str | None = None,

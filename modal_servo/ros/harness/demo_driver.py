@@ -69,60 +69,88 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
     node.create_subscription(PointCloud2, "goal_points",
                              lambda m: goals.append(m.header.stamp), LATCHED)
     deadline = time.monotonic() + timeout
-    plan = scenario.stage_plan()
-
-    def call(name):
-        return call_trigger(node, name, procs)
-
-    def spin_until(done, seconds: float, what: str):
-        t_end = time.monotonic() + seconds
-        while not done():
-            rclpy.spin_once(node, timeout_sec=0.1)
-            procs.check()
-            if time.monotonic() > t_end:
-                raise RuntimeError(what)
-
-    stopped, converged = "wall-clock limit (--timeout)", False
     try:
         if task is not None:
             stopped = run_task(node, procs, task, metrics, stage_metrics, deadline, Progress)
             converged = stopped.startswith("task succeeded")
         else:
-            for index, (stage, _) in enumerate(plan):
-                res = call("/sim_cell/make_goal" if index == 0 else "/sim_cell/next_stage")
-                print(f"  sim_cell: {res.message}")
-                if not res.success:
-                    raise RuntimeError(f"sim_cell: {res.message}")
-                spin_until(lambda: len(goals) > index and newest[0].goal, 30.0,
-                           "servo_node did not receive the goal within 30 s")
-                t_end = time.monotonic() + 30.0
-                while True:
-                    res = call(f"/{NODE_NAME}/start")
-                    if res.success:
-                        break
-                    if time.monotonic() > t_end:
-                        raise RuntimeError(f"servo_node refused to start: {res.message}")
-                    time.sleep(0.2)
-                print("  servo_node: servoing" + (f" (stage {index + 1} of {len(plan)})"
-                                                  if len(plan) > 1 else ""))
-                metrics.clear()
-                stopped = watch(node, procs, stage, metrics, newest, deadline, Progress,
-                                stop_when_converged)
-                converged = newest[0].converged  # before ~/stop makes the servo idle
-                call(f"/{NODE_NAME}/stop")
-                if not metrics:
-                    raise RuntimeError("no metrics received from sim_cell")
-                stage_metrics.append(list(metrics))
-                if stopped.startswith("wall-clock"):
-                    break
+            stopped, converged = _run_stages(
+                node, procs, scenario, goals, newest, metrics, stage_metrics, deadline, Progress,
+                stop_when_converged,
+            )
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
     if not stage_metrics or not stage_metrics[0]:
         raise RuntimeError("no metrics received from sim_cell")
+    return (_demo_result(scenario, stage_metrics, newest[0], converged, stopped),
+            stage_history(stage_metrics))
+
+
+def _run_stages(node, procs, scenario, goals: list, newest: list, metrics: list,
+                stage_metrics: list, deadline: float, Progress,
+                stop_when_converged: bool) -> tuple[str, bool]:
+    """
+    Servo every stage of the scenario in turn; return (what stopped the last one, converged).
+
+    Each stage: sim_cell makes its goal (~/make_goal, later ~/next_stage), servo_node receives it
+    and starts, the stage is watched, then ~/stop; its metrics go to stage_metrics.
+    """
+    stopped, converged = "wall-clock limit (--timeout)", False
+    plan = scenario.stage_plan()
+    for index, (stage, _) in enumerate(plan):
+        res = call_trigger(node, "/sim_cell/make_goal" if index == 0 else "/sim_cell/next_stage",
+                           procs)
+        print(f"  sim_cell: {res.message}")
+        if not res.success:
+            raise RuntimeError(f"sim_cell: {res.message}")
+        _spin_until(node, procs, lambda: len(goals) > index and newest[0].goal, 30.0,
+                    "servo_node did not receive the goal within 30 s")
+        _start_servo(node, procs)
+        print("  servo_node: servoing" + (f" (stage {index + 1} of {len(plan)})"
+                                          if len(plan) > 1 else ""))
+        metrics.clear()
+        stopped = watch(node, procs, stage, metrics, newest, deadline, Progress,
+                        stop_when_converged)
+        converged = newest[0].converged  # before ~/stop makes the servo idle
+        call_trigger(node, f"/{NODE_NAME}/stop", procs)
+        if not metrics:
+            raise RuntimeError("no metrics received from sim_cell")
+        stage_metrics.append(list(metrics))
+        if stopped.startswith("wall-clock"):
+            break
+    return stopped, converged
+
+
+def _spin_until(node, procs, done, seconds: float, what: str):
+    """Spin node until done() holds; RuntimeError(what) after `seconds`, or if a process died."""
+    import rclpy
+
+    t_end = time.monotonic() + seconds
+    while not done():
+        rclpy.spin_once(node, timeout_sec=0.1)
+        procs.check()
+        if time.monotonic() > t_end:
+            raise RuntimeError(what)
+
+
+def _start_servo(node, procs, seconds: float = 30.0):
+    """Call servo_node's ~/start until it accepts (it refuses while its inputs are not fresh)."""
+    t_end = time.monotonic() + seconds
+    while True:
+        res = call_trigger(node, f"/{NODE_NAME}/start", procs)
+        if res.success:
+            return
+        if time.monotonic() > t_end:
+            raise RuntimeError(f"servo_node refused to start: {res.message}")
+        time.sleep(0.2)
+
+
+def _demo_result(scenario, stage_metrics: list, status, converged: bool, stopped: str) -> dict:
+    """The demo's result from every stage's metrics and the last status (distances in mm)."""
     first, last = stage_metrics[0], stage_metrics[-1]
     tail = [x["cd_mm"] for x in last[-15:]]
-    result = {  # the noise-free surface Chamfer distance first: the shape error that counts
+    return {  # the noise-free surface Chamfer distance first: the shape error that counts
         "final_true_cd_mm": float(last[-1]["true_cd_mm"]),
         "initial_true_cd_mm": float(first[0]["true_cd_mm"]),
         "stage_final_true_cd_mm": [float(m[-1]["true_cd_mm"]) for m in stage_metrics],
@@ -134,12 +162,11 @@ def drive(scenario, procs, timeout: float, Progress, stop_when_converged: bool =
         "final_frame_cd_mm": float(np.mean(tail)),
         "initial_cd_mm": float(first[0]["cd_mm"]),
         "final_grasp_error_mm": float(last[-1]["e_d_mm"]),
-        "final_feature_error": float(newest[0].law.get("e_s_norm", float("nan"))),
+        "final_feature_error": float(status.law.get("e_s_norm", float("nan"))),
         "sim_time_s": float(sum(m[-1]["t"] - m[0]["t"] for m in stage_metrics)),
         "steps": sum(len(m) for m in stage_metrics),
         "stopped_by": stopped,
     }
-    return result, stage_history(stage_metrics)
 
 
 def run_task(node, procs, task: str, metrics: list, stage_metrics: list, deadline: float,

@@ -67,26 +67,36 @@ def run_soak(*, scenario_name: str, minutes: float, bag: str | None = None,
         result = soak(scenario, procs, minutes, Progress, warmup_s=warmup_s)
     finally:
         procs.stop()
+    result.update(_recording_figures(result.pop("gaps"), bag, result, warmup_s))
+    _print_soak(result)
+    _write_json(json_path, result)
+    return 0
+
+
+def _recording_figures(gaps: np.ndarray, bag: Path, result: dict, warmup_s: float) -> dict:
+    """Missed ticks, the bag's status counts and the RSS growth and trend of a soak's result."""
     period = 1.0 / 15.0
-    gaps = result.pop("gaps")
-    result["missed_ticks_over_2_periods"] = int((gaps > 2 * period).sum())
     ticks, problem = recorded_ticks(bag)
     steps = np.diff(ticks) if len(ticks) > 1 else np.zeros(0, int)
-    result.update(
-        recorded_statuses=len(ticks),
-        recorded_tick_span=int(ticks[-1] - ticks[0] + 1) if ticks else 0,
-        dropped_recorded_statuses=int((steps - 1).clip(0).sum()),
-        bag_problem=problem,
-        bag=str(bag),
-    )
-    growth = {
-        n: (result["rss_kb"]["end"][n] / result["rss_kb"]["start"][n] - 1.0) * 100
-        for n in result["rss_kb"].get("start", {})
-        if result["rss_kb"]["start"][n]
+    start = result["rss_kb"].get("start", {})
+    return {
+        "missed_ticks_over_2_periods": int((gaps > 2 * period).sum()),
+        "recorded_statuses": len(ticks),
+        "recorded_tick_span": int(ticks[-1] - ticks[0] + 1) if ticks else 0,
+        "dropped_recorded_statuses": int((steps - 1).clip(0).sum()),
+        "bag_problem": problem,
+        "bag": str(bag),
+        "rss_growth_percent": {
+            n: (result["rss_kb"]["end"][n] / start[n] - 1.0) * 100 for n in start if start[n]
+        },
+        "rss_trend_percent": rss_trend(result["rss_series"], warmup_s),
     }
-    result["rss_growth_percent"] = growth
-    trend = rss_trend(result["rss_series"], warmup_s)
-    result["rss_trend_percent"] = trend
+
+
+def _print_soak(result: dict):
+    """Print a soak's twists, gaps, RSS and recorder figures."""
+    growth, trend, problem = (result["rss_growth_percent"], result["rss_trend_percent"],
+                              result["bag_problem"])
     print(
         f"{result['cycles']} cycles ({result['converged_cycles']} converged), "
         f"{result['twists_received']} twists; "
@@ -113,8 +123,6 @@ def run_soak(*, scenario_name: str, minutes: float, bag: str | None = None,
         "messages "
         f"({result['dropped_recorded_statuses']} dropped){'; ' + problem if problem else ''}"
     )
-    _write_json(json_path, result)
-    return 0
 
 
 def add_arguments(parser):

@@ -326,19 +326,9 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
             if not series:  # the nodes are up: add their start workers (servo_node's) to the watch
                 for name, proc, _ in procs.procs:
                     pids.update({f"{name} worker": child for child in spawned_children(proc.pid)})
-            t_cycle, since = time.monotonic(), None
-            while time.monotonic() < min(end, t_cycle + scenario.duration):
-                rclpy.spin_once(node, timeout_sec=0.05)
-                procs.check()
-                if status[0].converged:
-                    since = since or time.monotonic()
-                    if time.monotonic() - since > 1.0:
-                        converged += 1
-                        break
-                else:
-                    since = None
-                if "start" not in rss and time.monotonic() - t0 > warmup_s:
-                    rss["start"] = {n: rss_kb(p) for n, p in pids.items()}
+            converged += _soak_cycle(node, procs, status, min(end, time.monotonic()
+                                                              + scenario.duration),
+                                     lambda: _rss_after_warmup(rss, pids, t0, warmup_s))
             cycles += 1
             series.append([round(time.monotonic() - t0, 1)] + [rss_kb(p) for p in pids.values()])
             bar(
@@ -365,3 +355,27 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
         "servo_node_late_twists": status[0].late_twists,
         "servo_node_max_twist_gap_ms": status[0].max_twist_gap_ms,
     }
+
+
+def _soak_cycle(node, procs, status: list, until: float, each_spin) -> bool:
+    """Spin one soak cycle until `until` (monotonic s) or 1 s after convergence; converged?"""
+    import rclpy
+
+    since = None
+    while time.monotonic() < until:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        procs.check()
+        each_spin()
+        if status[0].converged:
+            since = since or time.monotonic()
+            if time.monotonic() - since > 1.0:
+                return True
+        else:
+            since = None
+    return False
+
+
+def _rss_after_warmup(rss: dict, pids: dict, t0: float, warmup_s: float):
+    """Record every process's RSS once, the first time warmup_s has passed since t0."""
+    if "start" not in rss and time.monotonic() - t0 > warmup_s:
+        rss["start"] = {n: rss_kb(p) for n, p in pids.items()}

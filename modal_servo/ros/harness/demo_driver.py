@@ -183,12 +183,8 @@ def run_task(node, procs, task: str, metrics: list, stage_metrics: list, deadlin
     from ...msgs.typed import RunTask
 
     client = ActionClient(node, RunTask, "/task_runner/run_task")
-    t_end = time.monotonic() + 60.0
-    while not client.server_is_ready():
-        rclpy.spin_once(node, timeout_sec=0.1)
-        procs.check()
-        if time.monotonic() > t_end:
-            raise RuntimeError("task_runner's ~/run_task did not appear within 60 s")
+    _spin_until(node, procs, client.server_is_ready, 60.0,
+                "task_runner's ~/run_task did not appear within 60 s")
     bar, at = [None], [(0, "")]  # the progress bar of the stage servoing; (stage, step) now
     spans = []  # [first, end) of each stage's servoing in metrics
 
@@ -210,9 +206,7 @@ def run_task(node, procs, task: str, metrics: list, stage_metrics: list, deadlin
                    f"seen CD={1e3 * f.error:5.2f}mm true CD={m[-1]['true_cd_mm']:5.2f}mm")
 
     sent = client.send_goal_async(RunTask.Goal(task=task), feedback_callback=on_feedback)
-    while not sent.done():
-        rclpy.spin_once(node, timeout_sec=0.1)
-        procs.check()
+    _spin_until(node, procs, sent.done, 60.0, "task_runner did not answer the task in 60 s")
     if not sent.result().accepted:
         raise RuntimeError("task_runner refused the task (a task is running)")
     done = sent.result().get_result_async()

@@ -336,19 +336,7 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    gaps = np.diff(twist_times) if len(twist_times) > 1 else np.zeros(0)
-    return {
-        "minutes": minutes,
-        "cycles": cycles,
-        "converged_cycles": converged,
-        "twists_received": len(twist_times),
-        "max_gap_s": float(gaps.max()) if len(gaps) else float("nan"),
-        "gaps": gaps,
-        "rss_kb": rss,
-        "rss_series": {"columns": ["s"] + list(pids), "rows": series},
-        "servo_node_late_twists": status[0].late_twists,
-        "servo_node_max_twist_gap_ms": status[0].max_twist_gap_ms,
-    }
+    return _soak_result(minutes, cycles, converged, twist_times, rss, pids, series, status[0])
 
 
 def _soak_cycle(node, procs, status: list, until: float, each_spin) -> bool:
@@ -373,3 +361,21 @@ def _rss_after_warmup(rss: dict, pids: dict, t0: float, warmup_s: float):
     """Record every process's RSS once, the first time warmup_s has passed since t0."""
     if "start" not in rss and time.monotonic() - t0 > warmup_s:
         rss["start"] = {n: rss_kb(p) for n, p in pids.items()}
+
+
+def _soak_result(minutes: float, cycles: int, converged: int, twist_times: list, rss: dict,
+                 pids: dict, series: list, status) -> dict:
+    """A soak's figures: cycles, twists and their gaps (s), RSS (kB), servo_node's own counts."""
+    gaps = np.diff(twist_times) if len(twist_times) > 1 else np.zeros(0)
+    return {
+        "minutes": minutes,
+        "cycles": cycles,
+        "converged_cycles": converged,
+        "twists_received": len(twist_times),
+        "max_gap_s": float(gaps.max()) if len(gaps) else float("nan"),
+        "gaps": gaps,
+        "rss_kb": rss,
+        "rss_series": {"columns": ["s"] + list(pids), "rows": series},
+        "servo_node_late_twists": status.late_twists,
+        "servo_node_max_twist_gap_ms": status.max_twist_gap_ms,
+    }

@@ -147,7 +147,7 @@ def _start_servo(node, procs, seconds: float = 30.0):
 
 
 def _demo_result(scenario, stage_metrics: list, status, converged: bool, stopped: str) -> dict:
-    """The demo's result from every stage's metrics and the last status (distances in mm)."""
+    """Return the demo's result from every stage's metrics and the last status (mm)."""
     first, last = stage_metrics[0], stage_metrics[-1]
     tail = [x["cd_mm"] for x in last[-15:]]
     return {  # the noise-free surface Chamfer distance first: the shape error that counts
@@ -340,7 +340,7 @@ def soak(scenario, procs, minutes: float, Progress, warmup_s: float = 60.0) -> d
 
 
 def _soak_cycle(node, procs, status: list, until: float, each_spin) -> bool:
-    """Spin one soak cycle until `until` (monotonic s) or 1 s after convergence; converged?"""
+    """Return whether a soak cycle converged: spin until `until` (monotonic s) or 1 s after."""
     import rclpy
 
     since = None
@@ -365,7 +365,7 @@ def _rss_after_warmup(rss: dict, pids: dict, t0: float, warmup_s: float):
 
 def _soak_result(minutes: float, cycles: int, converged: int, twist_times: list, rss: dict,
                  pids: dict, series: list, status) -> dict:
-    """A soak's figures: cycles, twists and their gaps (s), RSS (kB), servo_node's own counts."""
+    """Return a soak's figures: cycles, twists, their gaps (s), RSS (kB), servo_node's counts."""
     gaps = np.diff(twist_times) if len(twist_times) > 1 else np.zeros(0)
     return {
         "minutes": minutes,

@@ -199,19 +199,14 @@ class _Probe:
     def result(self, points: int, rate_hz: float) -> dict:
         """Latency statistics (ms), clouds answered and not, and the segmenter's time."""
         timed = sum(1 for t in self.sent if t == t)
-        result = _stats(self.latencies)
+        result = latency_stats(self.latencies)
         result.update(samples=len(self.latencies), unanswered=timed - len(self.latencies),
                       points=points, rate_hz=rate_hz, raw=self.raw)
         if self.raw:  # the frames the segmenter finished after the warm-up
             timed_ms = [ms for at, ms in self.segmenter_ms if at >= self.timed_from]
-            result["segmenter"] = dict(_stats(np.array(timed_ms) * 1e-3), frames=len(timed_ms))
+            result["segmenter"] = dict(latency_stats(np.array(timed_ms) * 1e-3),
+                                       frames=len(timed_ms))
         return result
-
-
-def _stats(seconds) -> dict:
-    """Return the p50 / p99 / max (ms) of some latencies (s); NaN where there are none."""
-    nan = float("nan")
-    return latency_stats(seconds) if len(seconds) else {"p50": nan, "p99": nan, "max": nan}
 
 
 def measure_in_subprocess(points: int, seconds: float, fastdds_profile: str | None = None,

@@ -38,8 +38,10 @@ def run_probe(module: str, argv: list, fastdds_profile: str | None = None) -> di
 
 
 def latency_stats(samples_s) -> dict:
-    """Return p50, p99 and max (ms) of durations in seconds."""
-    a = 1e3 * np.asarray(samples_s)
+    """Return p50, p99 and max (ms) of durations in seconds; NaN for no durations."""
+    a = 1e3 * np.asarray(samples_s, float)
+    if a.size == 0:
+        return {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}
     return {
         "p50": float(np.percentile(a, 50)),
         "p99": float(np.percentile(a, 99)),

@@ -101,6 +101,25 @@ def test_a_tilt_about_a_grasp_shows_as_its_surface_turn_and_a_turn_in_plane_does
     assert np.abs(in_plane[1]).max() < 0.25 * angle
 
 
+def test_the_surface_turn_is_read_where_the_grasp_is_now_not_where_it_started(goal):
+    """
+    A grasp that moved to a tilted patch reads the tilt; centred where it started, barely.
+
+    The sheet within 3 cm of a point 5 cm from the grasp is tilted 5 degrees, the rest is the
+    goal's: the fit about that point reads a part of the tilt (the flat rest weighs too), about
+    the start a tenth of that (measured: 2.2 and 0.3 degrees).
+    """
+    now = np.array([-0.02, 0.0, 0.0025])
+    near = np.linalg.norm(goal[:, :2] - now[:2], axis=1) < 0.03
+    seen = goal.copy()
+    seen[near] = tilted(goal[near], [np.radians(5.0), 0.0, 0.0], now)
+    features = PositionFeatures(goal, GRASPS[:1], regions=8, share=0.5, turns=True)
+    moved = features.values(seen, now[None])[-3:]  # rad
+    started = features.values(seen)[-3:]
+    assert 0.3 * np.radians(5.0) < moved[0] < 1.05 * np.radians(5.0), moved
+    assert abs(started[0]) < 0.2 * moved[0], (started, moved)
+
+
 def test_the_surface_turns_follow_the_region_means_and_residuals_with_rotation(goal):
     features = PositionFeatures(goal, GRASPS, regions=8, share=0.5, turns=True)
     assert features.residual_points == 2 and features.turn_points == 2

@@ -65,7 +65,7 @@ class PositionFeatures:
         self.budget = int(budget)  # points read of a cloud or the goal, at most (0: all)
         goal_points = thinned(np.asarray(goal_points, float), self.budget)
         grasp = np.asarray(grasp_points, float).reshape(-1, 3)
-        self.grasp = grasp  # (k, 3) the centres of the surface turns
+        self.grasp = grasp  # (k, 3) the grasps at start: the turns' centres unless given
         self.regions = RegionMeans(goal_points, regions)
         self.residuals = (SurfaceResiduals(goal_points, grasp, residual_length)
                           if share > 0 or turns else None)
@@ -84,8 +84,12 @@ class PositionFeatures:
         """How many of the last position features are surface residuals (one per grasp)."""
         return 0 if self.share <= 0 else self.residuals.count
 
-    def values(self, points: np.ndarray) -> np.ndarray:
-        """(3 (K + k + k'),) region means, residuals, then turns of a finite cloud (l, 3)."""
+    def values(self, points: np.ndarray, grasp_points: np.ndarray | None = None) -> np.ndarray:
+        """
+        (3 (K + k + k'),) region means, residuals, then turns of a finite cloud (l, 3).
+
+        grasp_points: (k, 3) the grasps now, the centres of the surface turns (None: at start).
+        """
         points = thinned(points, self.budget)
         parts = [self.regions.means(points).ravel()]
         if self.residuals is None:
@@ -94,7 +98,8 @@ class PositionFeatures:
         if self.residual_points:
             parts.append(self.residuals.residuals(points, pairs).ravel())
         if self.turn_points:
-            parts.append(self.residuals.turns(points, self.grasp, pairs).ravel())
+            centres = self.grasp if grasp_points is None else grasp_points
+            parts.append(self.residuals.turns(points, centres, pairs).ravel())
         return np.concatenate(parts)
 
 

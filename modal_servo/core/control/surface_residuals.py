@@ -47,11 +47,17 @@ class SurfaceResiduals:
         local = self.goal[near] - self.goal[near].mean(axis=1, keepdims=True)
         _, axes = np.linalg.eigh(np.einsum("gni,gnj->gij", local, local))
         self.normals = axes[:, :, 0]  # (G, 3) the smallest principal axis, sign arbitrary
+        self.weights = self.near_weights(grasp, length)  # (G, k)
+
+    def near_weights(self, grasp_points: np.ndarray, length: float) -> np.ndarray:
+        """
+        (G, k) weights of the goal points near each grasp (k, 3): exp(-d / (length x RMS radius)).
+
+        d is a goal point's distance to the grasp less that of the goal point nearest to it.
+        """
+        grasp = np.asarray(grasp_points, float).reshape(-1, 3)
         d = np.linalg.norm(self.goal[:, None, :] - grasp[None], axis=2)
-        near = d - d.min(axis=0)
-        self.weights = np.exp(-near / max(length * self.length, 1e-9))  # (G, k)
-        # the turns weigh the surface closer to the grasp: what turns with the gripper
-        self.turn_weights = np.exp(-near / max(TURN_LENGTH * self.length, 1e-9))  # (G, k)
+        return np.exp(-(d - d.min(axis=0)) / max(length * self.length, 1e-9))
 
     def _along_normal(self, offsets: np.ndarray, goal_index: np.ndarray) -> np.ndarray:
         n = self.normals[goal_index]
@@ -98,23 +104,26 @@ class SurfaceResiduals:
 
         The rotation part of a weighted point-to-plane fit (one linearised ICP step) about the
         point's current position (grasp_points (k, 3), graph frame): the offsets d = (p - g) . n
-        of both pairings against t . n + w . ((g - grasp) x n), weights as the residuals'. A
-        turn about a flat surface's own normal, or a rod's axis, moves no surface along its
-        normal: such directions (eigenvalues under TURN_OBSERVABLE x the largest, levers in
-        units of the goal's RMS radius) are left out, never divided by. NaN where nothing is
-        seen. pairs: `self.pairs(points)` where already made.
+        of both pairings against t . n + w . ((g - grasp) x n). The weights fall off over
+        TURN_LENGTH from the goal surface nearest the grasp where it is now, which is where it
+        ends (centred where it started, the fit reads the goal's surface up to the move away from
+        the gripper). A turn about a flat surface's own normal, or a rod's axis, moves no surface
+        along its normal: such directions (eigenvalues under TURN_OBSERVABLE x the largest,
+        levers in units of the goal's RMS radius) are left out, never divided by. NaN where
+        nothing is seen. pairs: `self.pairs(points)` where already made.
         """
+        grasp = np.asarray(grasp_points, float).reshape(-1, 3)
         index, offset = self.pairs(points) if pairs is None else pairs
         if len(index) == 0:
-            return np.full((len(np.atleast_2d(grasp_points)), 3), np.nan)
+            return np.full((len(grasp), 3), np.nan)
         n = self.normals[index]  # (P, 3)
         d = np.einsum("pi,pi->p", offset, n)  # (P,)
-        lever = self.goal[index][:, None, :] - np.asarray(grasp_points, float)[None]  # (P, k, 3)
+        lever = self.goal[index][:, None, :] - grasp[None]  # (P, k, 3)
         rows = np.concatenate(
             [np.broadcast_to(n[:, None], lever.shape), np.cross(lever, n[:, None]) / self.length],
             axis=2,
         )  # (P, k, 6)
-        w = self.turn_weights[index]  # (P, k)
+        w = self.near_weights(grasp, TURN_LENGTH)[index]  # (P, k)
         normal = np.einsum("pk,pki,pkj->kij", w, rows, rows)  # (k, 6, 6)
         right = np.einsum("pk,pki,p->ki", w, rows, d)  # (k, 6)
         return solve_seen(normal, right, TURN_OBSERVABLE)[:, 3:] / self.length

@@ -297,7 +297,7 @@ class ShapeServo:
         scale = float(speed_scale)
         ctl.speed_scale = min(max(scale, 0.0), 1.0) if np.isfinite(scale) else 0.0
         state = ctl.step(
-            feature_vector(result, finite, self.positions),  # theta learns from applied motion
+            feature_vector(result, finite, self.positions, grasp_g),  # theta: applied motion
             adapt=adapt and limit is None and not (self.latch.latched and stop_when_done),
             grasp=grasp_g,
             orientations=turn_g,
@@ -364,19 +364,19 @@ class ShapeServo:
 
 
 def feature_vector(
-    result, points_graph: np.ndarray, positions: PositionFeatures | None
+    result, points_graph: np.ndarray, positions: PositionFeatures | None, grasp=None
 ) -> np.ndarray:
     """
     Return the vector the law servos.
 
-    The m modal features of `result`, then, with position features, the region means and surface
-    residuals of the same cloud (l, 3, graph frame) flattened; s* is this of the goal cloud.
+    The m modal features of `result`, then, with position features, the region means, surface
+    residuals and turns of the same cloud (l, 3, graph frame) flattened, the turns about the
+    grasps (3k,) or (k, 3) graph frame (None: where they started); s* is this of the goal cloud.
     """
-    return (
-        result.s
-        if positions is None
-        else np.concatenate([result.s, positions.values(points_graph)])
-    )
+    if positions is None:
+        return result.s
+    grasp = None if grasp is None else np.asarray(grasp, float).reshape(-1, 3)
+    return np.concatenate([result.s, positions.values(points_graph, grasp)])
 
 
 def cloud_tick_due(stamp: int, last: int | None, rate_hz: float) -> bool:

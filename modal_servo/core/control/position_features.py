@@ -88,7 +88,7 @@ class PositionFeatures:
         """
         (3 (K + k + k'),) region means, residuals, then turns of a finite cloud (l, 3).
 
-        grasp_points: (k, 3) the grasps now, the centres of the surface turns (None: at start).
+        grasp_points: (k, 3) or (3k,) the grasps now, the surface turns' centres (None: at start).
         """
         points = thinned(points, self.budget)
         parts = [self.regions.means(points).ravel()]

@@ -103,14 +103,14 @@ class SurfaceResiduals:
         (k, 3) rad: each manipulation point's turn of the seen surface from the goal's.
 
         The rotation part of a weighted point-to-plane fit (one linearised ICP step) about the
-        point's current position (grasp_points (k, 3), graph frame): the offsets d = (p - g) . n
-        of both pairings against t . n + w . ((g - grasp) x n). The weights fall off over
-        TURN_LENGTH from the goal surface nearest the grasp where it is now, which is where it
-        ends (centred where it started, the fit reads the goal's surface up to the move away from
-        the gripper). A turn about a flat surface's own normal, or a rod's axis, moves no surface
-        along its normal: such directions (eigenvalues under TURN_OBSERVABLE x the largest,
-        levers in units of the goal's RMS radius) are left out, never divided by. NaN where
-        nothing is seen. pairs: `self.pairs(points)` where already made.
+        point's current position (grasp_points (k, 3) or (3k,), graph frame): the offsets
+        d = (p - g) . n of both pairings against t . n + w . ((g - grasp) x n), weighted over
+        TURN_LENGTH from the goal surface nearest that position, where the grasp ends (about its
+        start the fit would read the goal's surface as far from the gripper as the move). A turn
+        about a flat surface's own normal, or a rod's axis, moves no surface along its normal:
+        such directions (eigenvalues under TURN_OBSERVABLE x the largest, levers in units of the
+        goal's RMS radius) are left out, never divided by. NaN where nothing is seen. pairs:
+        `self.pairs(points)` where already made.
         """
         grasp = np.asarray(grasp_points, float).reshape(-1, 3)
         index, offset = self.pairs(points) if pairs is None else pairs

@@ -375,7 +375,6 @@ def feature_vector(
     """
     if positions is None:
         return result.s
-    grasp = None if grasp is None else np.asarray(grasp, float).reshape(-1, 3)
     return np.concatenate([result.s, positions.values(points_graph, grasp)])
 
 

@@ -68,15 +68,17 @@ class FeatureNoise:
         d2 = np.sort(self.samples[: min(self.count, self.window)], axis=0)  # NaN sorts last
         counted = np.isfinite(d2).sum(axis=0)
         some = counted >= self.min_samples
-        low = np.take_along_axis(d2, np.maximum(counted - 1, 0)[None] // 2, axis=0)[0]
-        high = np.take_along_axis(d2, (counted // 2)[None], axis=0)[0]  # median of the finite
+        columns = np.arange(d2.shape[1])
+        low = d2[np.maximum(counted - 1, 0) // 2, columns]
+        high = d2[counted // 2, columns]  # median of the finite: the mean of low and high
         return np.where(some, MAD_TO_SIGMA * 0.5 * (low + high) / np.sqrt(6.0), np.nan)
 
     def _floored(self, sigma: np.ndarray) -> np.ndarray:
         for block in self.blocks:
             part = sigma[block]
-            finite = part[np.isfinite(part)]
+            finite = np.sort(part[np.isfinite(part)])
             if len(finite):
-                floor = RELATIVE_FLOOR * np.median(finite)
+                middle = 0.5 * (finite[(len(finite) - 1) // 2] + finite[len(finite) // 2])
+                floor = RELATIVE_FLOOR * middle  # the median
                 sigma[block] = np.maximum(part, max(floor, 1e-15))  # NaN stays NaN
         return sigma

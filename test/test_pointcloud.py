@@ -88,6 +88,16 @@ def test_organized_cloud_with_row_padding_and_nan_holes(points):
     np.testing.assert_allclose(grid[3, 5], points[23], atol=1e-6)
 
 
+@pytest.mark.parametrize("layout", ["xyz32", "count3", "rgb_first"])
+def test_organized_cloud_without_row_padding_keeps_its_holes(points, layout):
+    """A depth camera's plain float32 layout: (h, w, 3) in pixel order, NaN where no depth."""
+    pts = points.copy()
+    pts[[0, 9, 23]] = np.nan
+    grid, problem = decode_xyz(cloud_msg(pts, layout, organized=(4, 6)), organized=True)
+    assert problem == "" and grid.shape == (4, 6, 3) and grid.dtype == np.float64
+    np.testing.assert_allclose(grid.reshape(-1, 3), pts, atol=1e-6)  # NaN where pts is
+
+
 @pytest.mark.parametrize("layout", ["xyz32", "count3"])
 def test_non_finite_points_leave_a_plain_cloud_in_order(points, layout):
     """x, y, z adjoining or not: a NaN or inf in any coordinate drops that point alone."""
@@ -96,6 +106,22 @@ def test_non_finite_points_leave_a_plain_cloud_in_order(points, layout):
     flat, problem = decode_xyz(cloud_msg(pts, layout))
     assert problem == "" and flat.dtype == np.float64
     np.testing.assert_allclose(flat, points[np.isfinite(pts).all(1)], atol=1e-6)
+
+
+@pytest.mark.parametrize("layout", ["xyz32", "count3", "xyz64_rgb"])
+def test_float32_points_are_the_clouds_own_values(points, layout):
+    """dtype=float32 (servo_node): the float64 decode's values; a view of the data if finite."""
+    msg = cloud_msg(points, layout)
+    single, _ = decode_xyz(msg, dtype=np.float32)
+    double, _ = decode_xyz(msg)
+    assert single.dtype == np.float32 and single.shape == double.shape
+    np.testing.assert_array_equal(single.astype(np.float64), double.astype(np.float32))
+    view = np.shares_memory(single, np.frombuffer(msg.data, np.uint8))
+    assert view == (layout == "xyz32")  # float32 x, y, z adjoining: no copy
+    pts = points.copy()
+    pts[5] = np.nan
+    holed, _ = decode_xyz(cloud_msg(pts, layout), dtype=np.float32)
+    assert len(holed) == len(points) - 1 and holed.dtype == np.float32
 
 
 @pytest.mark.parametrize(

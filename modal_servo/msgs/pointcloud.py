@@ -19,19 +19,22 @@ _FLOATS = {FLOAT32: "f4", FLOAT64: "f8"}
 MAX_POINTS = 20_000_000  # refuse clouds declaring more points than this
 
 
-def decode_xyz(msg, organized: bool = False):
+def decode_xyz(msg, organized: bool = False, dtype=np.float64):
     """
     -> (points, problem).
 
-    points: (l, 3) float64 with non-finite points dropped, or (h, w, 3) with NaNs kept when
-    organized=True; problem: '' or a message naming the bad field.
+    points: (l, 3) with non-finite points dropped, or (h, w, 3) with NaNs kept when
+    organized=True; problem: '' or a message naming the bad field. dtype: the points' (float64,
+    or float32: a float32 cloud's own values with no conversion, a view of the message's data
+    where x, y, z adjoin and every point is finite).
     """
     layout, problem = _layout(msg)
     if problem:
-        return np.empty((0, 3)), problem
-    if not organized and layout.plain_float32():
-        return _decode_plain(layout)
-    return _decode_general(layout, organized)
+        return np.empty((0, 3), dtype), problem
+    if layout.plain_float32():
+        return _decode_organized(layout, dtype) if organized else _decode_plain(layout, dtype)
+    points, problem = _decode_general(layout, organized)
+    return points.astype(dtype, copy=False), problem
 
 
 @dataclass(frozen=True)
@@ -111,23 +114,39 @@ def _layout(msg) -> tuple:
     return layout, ""
 
 
-def _decode_plain(layout: _Layout):
-    """Little-endian float32 xyz, no row padding: finite test on a view, one gather of points."""
+def _float32_table(layout: _Layout) -> tuple[np.ndarray, list]:
+    """(n, point_step / 4) float32 view of a plain cloud's data, and the x, y, z columns."""
     n, step = layout.height * layout.width, layout.point_step // 4
     table = np.frombuffer(layout.buf, dtype="<f4", count=n * step).reshape(n, step)
-    c = [o // 4 for o in layout.offsets]
+    return table, [o // 4 for o in layout.offsets]
+
+
+def _xyz_columns(table: np.ndarray, c: list) -> np.ndarray:
+    """(n, 3) x, y, z of a float32 table: a view where they adjoin, else a gather."""
+    return table[:, c[0]:c[0] + 3] if c == [c[0], c[0] + 1, c[0] + 2] else table[:, c]
+
+
+def _decode_plain(layout: _Layout, dtype):
+    """Little-endian float32 xyz, no row padding: finite test on a view, one gather of points."""
+    table, c = _float32_table(layout)
+    n, step = table.shape
     with np.errstate(invalid="ignore", over="ignore"):
         total = table[:, c[0]] + table[:, c[1]]
         total += table[:, c[2]]
     finite = np.isfinite(total)  # NaN and inf propagate into the sum
     if not finite.any():
-        return np.empty((0, 3)), "cloud has no finite points"
+        return np.empty((0, 3), dtype), "cloud has no finite points"
     kept = table
     if not finite.all():  # the finite points gathered whole (point_step bytes each, a memcpy)
         points = np.frombuffer(layout.buf, dtype=f"V{layout.point_step}", count=n)[finite]
         kept = points.view("<f4").reshape(-1, step)
-    xyz = kept[:, c[0]:c[0] + 3] if c == [c[0], c[0] + 1, c[0] + 2] else kept[:, c]  # view
-    return xyz.astype(np.float64), ""
+    return _xyz_columns(kept, c).astype(dtype, copy=False), ""
+
+
+def _decode_organized(layout: _Layout, dtype):
+    """Little-endian float32 xyz, no row padding: (h, w, 3), NaNs kept, one conversion."""
+    xyz = _xyz_columns(*_float32_table(layout))
+    return xyz.astype(dtype, copy=False).reshape(layout.height, layout.width, 3), ""
 
 
 def _decode_general(layout: _Layout, organized: bool):

@@ -118,9 +118,10 @@ class SegmenterNode(Node):
             to_base, problem = self._to_base(msg)
             problem = problem or ("" if finite.any() else "cloud has no finite points")
             if not problem:
-                result = segment(transform_points(to_base, points[finite]), self.params,
+                points = points[finite]
+                result = segment(transform_points(to_base, points), self.params,
                                  None if rgb is None else rgb[finite])
-                kept = points[finite][result.indices]
+                kept = points[result.indices]
                 problem, counts = result.problem, result.counts
         self.points_pub.publish(encode_xyz(kept, msg.header.frame_id, msg.header.stamp))
         status = {"points_in": int(msg.height * msg.width), "points_out": len(kept),

@@ -133,7 +133,7 @@ class ServoNode(Node):
             self.get_logger().warning(text)
 
     def _on_points(self, msg: PointCloud2):
-        points, problem = decode_xyz(msg)
+        points, problem = decode_xyz(msg, dtype=np.float32)  # converted after the servo's stride
         problem = problem or self.session.on_cloud(
             points, msg.header.frame_id, stamp_ns(msg.header), time.monotonic())
         if problem:

@@ -138,14 +138,16 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
             ex._weights(coords, ex.params.r_s_running, ex.support_set)
 
     def whole_step(msg):  # as servo_node: decode, servo step (thin, to graph frame...), twist
-        points, _ = decode_xyz(msg)
+        points, _ = decode_xyz(msg, dtype=np.float32)
         out = servo.step(points, pose, points_to_base=camera_to_base)
         twist_message(out.twists[0], True, "base_link")
 
     row = {
         "points_used": int(len(thinned[0])),
         "memcpy": latency_stats(_time(lambda _: bytearray(raw), repeats)),
-        "decode": latency_stats(_time(decode_xyz, repeats, msgs)),
+        "decode": latency_stats(
+            _time(lambda m: decode_xyz(m, dtype=np.float32), repeats, msgs)
+        ),
         "downsample": latency_stats(
             _time(lambda p: np.ascontiguousarray(p[:: servo.stride]), repeats, decoded)
         ),

@@ -104,8 +104,10 @@ def dominant_plane(points: np.ndarray, p: SegmentParams, rng) -> tuple[np.ndarra
     normal, offset = normals[best], offsets[best]
     near = np.abs(points @ normal - offset) < p.plane_threshold
     if near.sum() >= 3:  # least-squares refinement on the inliers
-        centre = points[near].mean(axis=0)
-        normal = np.linalg.svd(points[near] - centre, full_matrices=False)[2][-1]
+        inliers = points[near]
+        centre = inliers.mean(axis=0)
+        local = inliers - centre
+        normal = np.linalg.eigh(local.T @ local)[1][:, 0]  # the smallest principal axis
         normal *= np.sign(normal[2] + 1e-12)
         offset = float(centre @ normal)
     return normal, offset

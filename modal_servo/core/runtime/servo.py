@@ -326,7 +326,7 @@ class ShapeServo:
         to_graph = (
             self.base_to_graph if points_to_base is None else self.base_to_graph @ points_to_base
         )
-        pts_g = transform_points(to_graph, np.asarray(points, float)[:: self.stride])
+        pts_g = transform_points(to_graph, np.asarray(points)[:: self.stride].astype(float))
         finite = pts_g[np.isfinite(pts_g).all(axis=1)]
         if len(finite) < v["features.min_points"]:
             raise FeatureError(

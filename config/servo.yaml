@@ -43,7 +43,7 @@ modal_servo:
       residual_share: 0.5
       residual_length: 1.0
       single_residual_length: 0.3
-      position_points: 0
+      position_points: 500
       residual_guard: true
       region_time_constant: 0.15
       rotation_time_constant: 0.5

@@ -138,16 +138,40 @@ def test_a_shorter_residual_length_follows_the_surface_nearer_the_grasp(goal):
     assert narrow < 0 < wide, (narrow, wide)
 
 
-def test_a_point_budget_reads_a_thinned_cloud_and_keeps_the_features(goal):
-    """controller.position_points: the errors from every n-th point's means, within noise."""
-    from modal_servo.core.control.position_features import thinned
-
+def test_a_point_budget_pairs_cube_means_and_keeps_the_features(goal):
+    """controller.position_points: past the budget, cube means of a cloud give the same errors."""
     other = sheet(np.random.default_rng(2), n=2000) + [0.0, 0.0, 0.003]
-    every = PositionFeatures(goal, GRASPS, regions=8, share=0.5)
-    budget = PositionFeatures(goal, GRASPS, regions=8, share=0.5, budget=400)
-    assert len(thinned(other, 400)) <= 400 and len(thinned(other, 0)) == len(other)
-    assert len(budget.residuals.goal) <= 400 < len(every.residuals.goal)
+    every = PositionFeatures(goal, GRASPS, regions=8, share=0.5, turns=True, budget=0)
+    budget = PositionFeatures(goal, GRASPS, regions=8, share=0.5, turns=True, budget=400)
+    assert 360 <= len(budget.residuals.goal) <= 440 and budget.residuals.goal_counts.sum() == 2000
+    small = other[:300]
+    assert budget.paired(small)[0] is small  # under the budget: every point
     errors = [(f.values(other) - f.values(goal)).reshape(-1, 3) for f in (budget, every)]
-    for e in errors:  # the lift in every region's and every residual's z
-        assert np.abs(e[:, 2] - 0.003).max() < 1e-3, e
-    np.testing.assert_allclose(errors[0][-2:], errors[1][-2:], atol=5e-4)  # the residuals
+    for e in errors:  # the lift in every region's and every residual's z, no turn (rad)
+        assert np.abs(e[:-2, 2] - 0.003).max() < 1e-3 and np.abs(e[-2:]).max() < 0.02, e
+    np.testing.assert_allclose(errors[0][:-4], errors[1][:-4], atol=1e-15)  # region means: all
+    # a cube's mean pairs with less noise than its points, which pair to goal points aside
+    assert np.abs(errors[0][-4:-2] - [0, 0, 0.003]).max() < 3e-4
+    np.testing.assert_array_equal(budget.residuals.normals, every.residuals.normals[
+        every.residuals.tree.query(budget.residuals.goal)[1]])  # the goal's normals: every point
+
+
+def test_cube_means_average_the_noise_where_a_stride_would_drop_it(goal):
+    """The residuals' noise with a budget of a fifth of the points stays near every point's."""
+    every = PositionFeatures(goal, GRASPS, regions=8, share=0.5, budget=0)
+    budget = PositionFeatures(goal, GRASPS, regions=8, share=0.5, budget=400)
+    clouds = [sheet(np.random.default_rng(10 + i), n=2000) for i in range(30)]
+    spread = [np.std([f.values(c)[-6:] for c in clouds], axis=0).mean() for f in (every, budget)]
+    assert spread[1] < 1.5 * spread[0], spread  # 1.2 x here; a stride of 5 gives 2.4 x
+
+
+@pytest.mark.parametrize("spread", [0.05, 50.0])  # a table of the cubes, and a sort
+def test_cube_means_weigh_the_points_each_cube_holds(spread):
+    """Counts add up to the cloud and the count-weighted means to its centroid."""
+    from modal_servo.core.control.position_features import cube_means
+
+    points = np.random.default_rng(4).normal(0.0, spread, (500, 3))
+    means, counts = cube_means(points, 0.02)
+    assert counts.sum() == 500 and len(means) == len(counts)
+    np.testing.assert_allclose((means * counts[:, None]).sum(axis=0) / 500, points.mean(axis=0))
+    assert (np.floor(means / 0.02) == np.floor(points[:1] / 0.02)).all(axis=1).any()

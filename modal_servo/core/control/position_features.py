@@ -10,9 +10,12 @@ residual), so that every row still sums to 1 and the loop's gain along a surface
 both kinds see whole, stays that of the region means alone. Each point turns against its own
 surface turn (controller.turn_share).
 
-All of them are means, so with a `budget` (controller.position_points > 0) they read a cloud
-(and the goal) thinned to at most that many points by an index stride: their cost stops growing
-with the cloud, and their noise grows as 1 / sqrt(budget).
+The residuals and turns pair every point with the goal, both ways, about 1 us a pair. With a
+`budget` (controller.position_points > 0) a cloud of more points than that is paired as the means
+of cubes sized at start so that the goal fills about `budget` of them, each weighing the points
+it holds (the goal the same, its normals still estimated on every goal point): the pairing's
+cost stops growing with the cloud and, as the means average rather than drop points, its noise
+does not grow. The region means read every point.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ import numpy as np
 from .regions import RegionMeans
 from .surface_residuals import SurfaceResiduals
 from ..params import DEFAULTS
+
+CUBE_ITERATIONS = 6  # of the cube edge's fixed-point search at start (about 1 % off its count)
 
 
 @dataclass(frozen=True)
@@ -62,13 +67,18 @@ class PositionFeatures:
         budget: int = DEFAULTS["controller.position_points"],
         residual_length: float = DEFAULTS["controller.residual_length"],
     ):
-        self.budget = int(budget)  # points read of a cloud or the goal, at most (0: all)
-        goal_points = thinned(np.asarray(goal_points, float), self.budget)
+        self.budget = int(budget)  # above this many points a cloud is paired as cube means
+        goal_points = np.asarray(goal_points, float)
         grasp = np.asarray(grasp_points, float).reshape(-1, 3)
         self.grasp = grasp  # (k, 3) the grasps at start: the turns' centres unless given
         self.regions = RegionMeans(goal_points, regions)
-        self.residuals = (SurfaceResiduals(goal_points, grasp, residual_length)
-                          if share > 0 or turns else None)
+        self.cube = cube_size(goal_points, self.budget)  # m, 0: every point paired
+        goal, goal_counts = self.paired(goal_points)  # the normals still from every point
+        normal_points = None if goal_counts is None else goal_points
+        self.residuals = (
+            SurfaceResiduals(goal, grasp, residual_length, goal_counts, normal_points)
+            if share > 0 or turns else None
+        )
         self.share = share
         self.turn_points = len(grasp) if turns else 0  # how many surface turns follow
         region_weights = self.regions.weights(grasp)
@@ -90,11 +100,11 @@ class PositionFeatures:
 
         grasp_points: (k, 3) or (3k,) the grasps now, the surface turns' centres (None: at start).
         """
-        points = thinned(points, self.budget)
+        points = np.asarray(points, float)
         parts = [self.regions.means(points).ravel()]
         if self.residuals is None:
             return parts[0]
-        pairs = self.residuals.pairs(points)  # one pairing for the residuals and the turns
+        pairs = self.residuals.pairs(*self.paired(points))  # one for the residuals and turns
         if self.residual_points:
             parts.append(self.residuals.residuals(points, pairs).ravel())
         if self.turn_points:
@@ -102,12 +112,54 @@ class PositionFeatures:
             parts.append(self.residuals.turns(points, centres, pairs).ravel())
         return np.concatenate(parts)
 
+    def paired(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """
+        Return what of a cloud (l, 3) the residuals pair: (points, None) or (V, 3) means, counts.
+
+        The cube means past the budget, every point within it.
+        """
+        if self.cube <= 0 or len(points) <= self.budget:
+            return points, None
+        return cube_means(points, self.cube)
+
 
 def index_stride(count: int, budget: int) -> int:
     """Return the smallest index stride leaving at most `budget` of `count` points (0: all)."""
     return max(1, -(-count // budget)) if budget > 0 else 1
 
 
-def thinned(points: np.ndarray, budget: int) -> np.ndarray:
-    """(<= budget, 3): every n-th point of a cloud (l, 3), n the smallest stride that fits."""
-    return points[:: index_stride(len(points), budget)]
+def cube_size(goal_points: np.ndarray, budget: int) -> float:
+    """
+    Edge (m) of the cubes a goal cloud (G, 3) fills about `budget` of; 0 with no budget.
+
+    Found on the goal itself, a surface's count of cubes going as 1 / edge^2; a goal of fewer
+    points than that gives the edge at which half of its points would share a cube, scaled.
+    """
+    if budget <= 0 or len(goal_points) < 2:
+        return 0.0
+    target = min(budget, len(goal_points) // 2)
+    extent = np.ptp(goal_points, axis=0).max()
+    size = max(extent / np.sqrt(target), 1e-9)
+    for _ in range(CUBE_ITERATIONS):
+        size *= np.sqrt(len(cube_means(goal_points, size)[1]) / target)
+    return float(size * np.sqrt(target / budget))
+
+
+def cube_means(points: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
+    """(V, 3) means and (V,) counts of the points (l, 3) in each occupied cube of edge size (m)."""
+    cells = np.floor(points / size).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    key = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+    if span.prod() <= 16 * len(points) + 4096:  # a dense table of the cubes: no sort
+        counts = np.bincount(key, minlength=int(span.prod()))
+        occupied = np.flatnonzero(counts)
+        table = np.zeros(len(counts), np.int64)
+        table[occupied] = np.arange(len(occupied))
+        label, counts = table[key], counts[occupied]
+    else:
+        _, label, counts = np.unique(key, return_inverse=True, return_counts=True)
+    sums = np.stack(
+        [np.bincount(label, weights=points[:, a], minlength=len(counts)) for a in range(3)], axis=1
+    )
+    return sums / counts[:, None], counts

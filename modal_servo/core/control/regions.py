@@ -25,9 +25,10 @@ import numpy as np
 from scipy.cluster.vq import kmeans2
 
 
-def rms_radius(points: np.ndarray) -> float:
-    """RMS distance (m) of a cloud's points (l, 3) from their centroid."""
-    return float(np.sqrt(((points - points.mean(axis=0)) ** 2).sum(axis=1).mean()))
+def rms_radius(points: np.ndarray, weights: np.ndarray | None = None) -> float:
+    """RMS distance (m) of a cloud's points (l, 3) from their centroid, weighted by (l,) or 1."""
+    centre = np.average(points, axis=0, weights=weights)
+    return float(np.sqrt(np.average(((points - centre) ** 2).sum(axis=1), weights=weights)))
 
 
 class RegionMeans:

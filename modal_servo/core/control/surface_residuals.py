@@ -35,18 +35,28 @@ TURN_OBSERVABLE = 0.02  # point-to-plane directions under this share of the larg
 class SurfaceResiduals:
     """k manipulation points' residuals of a cloud (l, 3) -> (k, 3), graph frame, m."""
 
-    def __init__(self, goal_points: np.ndarray, grasp_points: np.ndarray, length: float = 1.0):
-        """length: share of the goal's RMS radius over which the residuals' weights fall off."""
+    def __init__(self, goal_points: np.ndarray, grasp_points: np.ndarray, length: float = 1.0,
+                 goal_counts: np.ndarray | None = None, normal_points: np.ndarray | None = None):
+        """
+        length: share of the goal's RMS radius over which the residuals' weights fall off.
+
+        goal_counts: (G,) how many points each goal point stands for (cube means; None: 1 each).
+        normal_points: (G', 3) the goal cloud the normals are estimated on, each goal point
+        taking that of its nearest (None: the goal points themselves).
+        """
         self.goal = np.asarray(goal_points, float)
+        self.goal_counts = (np.ones(len(self.goal)) if goal_counts is None
+                            else np.asarray(goal_counts, float))
         self.tree = cKDTree(self.goal)
         grasp = np.asarray(grasp_points, float).reshape(-1, 3)
         self.count = len(grasp)
-        self.length = rms_radius(self.goal)  # m
-        count = min(NORMAL_NEIGHBOURS, len(self.goal))
-        _, near = self.tree.query(self.goal, k=list(range(1, count + 1)))  # (G, count)
-        local = self.goal[near] - self.goal[near].mean(axis=1, keepdims=True)
-        _, axes = np.linalg.eigh(np.einsum("gni,gnj->gij", local, local))
-        self.normals = axes[:, :, 0]  # (G, 3) the smallest principal axis, sign arbitrary
+        self.length = rms_radius(self.goal, goal_counts)  # m
+        if normal_points is None:
+            self.normals = surface_normals(self.goal, self.tree)  # (G, 3)
+        else:
+            source = np.asarray(normal_points, float)
+            tree = cKDTree(source)
+            self.normals = surface_normals(source, tree)[tree.query(self.goal)[1]]
         self.weights = self.near_weights(grasp, length)  # (G, k)
 
     def near_weights(self, grasp_points: np.ndarray, length: float) -> np.ndarray:
@@ -63,16 +73,17 @@ class SurfaceResiduals:
         n = self.normals[goal_index]
         return np.einsum("li,li->l", offsets, n)[:, None] * n
 
-    def pairs(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def pairs(self, points: np.ndarray, counts: np.ndarray | None = None) -> tuple:
         """
         Both pairings of a finite cloud (l, 3) with the goal, strays left out.
 
-        Returns (goal index (P,), offset p - g (P, 3) m) of every cloud -> goal and goal -> cloud
-        pair.
+        counts: (l,) how many points each cloud point stands for (cube means; None: 1 each).
+        Returns (goal index (P,), offset p - g (P, 3) m, weight (P,)) of every cloud -> goal and
+        goal -> cloud pair, a pair weighing as many points as its first member stands for.
         """
         pts = np.asarray(points, float)
         if len(pts) == 0:
-            return np.zeros(0, int), np.zeros((0, 3))
+            return np.zeros(0, int), np.zeros((0, 3)), np.zeros(0)
         # a pair further apart than self.length is a stray: the queries stop looking there
         dist, g = self.tree.query(pts, distance_upper_bound=self.length)  # cloud -> goal
         near = dist <= self.length
@@ -83,7 +94,9 @@ class SurfaceResiduals:
         back = np.flatnonzero(dist_back <= self.length)
         index = np.concatenate([g[near], back])
         offset = np.concatenate([pts[near] - self.goal[g[near]], pts[p[back]] - self.goal[back]])
-        return index, offset
+        cloud_counts = np.ones(len(pts)) if counts is None else np.asarray(counts, float)
+        weight = np.concatenate([cloud_counts[near], self.goal_counts[back]])
+        return index, offset, weight
 
     def residuals(self, points: np.ndarray, pairs=None) -> np.ndarray:
         """
@@ -91,10 +104,10 @@ class SurfaceResiduals:
 
         pairs: `self.pairs(points)` where already made.
         """
-        index, offset = self.pairs(points) if pairs is None else pairs
+        index, offset, weight = self.pairs(points) if pairs is None else pairs
         if len(index) == 0:
             return np.full((self.count, 3), np.nan)
-        w = self.weights[index]  # (P, k)
+        w = self.weights[index] * weight[:, None]  # (P, k)
         total = w.T @ self._along_normal(offset, index)
         return total / np.maximum(w.sum(axis=0), 1e-300)[:, None]
 
@@ -113,7 +126,7 @@ class SurfaceResiduals:
         `self.pairs(points)` where already made.
         """
         grasp = np.asarray(grasp_points, float).reshape(-1, 3)
-        index, offset = self.pairs(points) if pairs is None else pairs
+        index, offset, weight = self.pairs(points) if pairs is None else pairs
         if len(index) == 0:
             return np.full((len(grasp), 3), np.nan)
         n = self.normals[index]  # (P, 3)
@@ -123,10 +136,20 @@ class SurfaceResiduals:
             [np.broadcast_to(n[:, None], lever.shape), np.cross(lever, n[:, None]) / self.length],
             axis=2,
         )  # (P, k, 6)
-        w = self.near_weights(grasp, TURN_LENGTH)[index]  # (P, k)
-        normal = np.einsum("pk,pki,pkj->kij", w, rows, rows)  # (k, 6, 6)
-        right = np.einsum("pk,pki,p->ki", w, rows, d)  # (k, 6)
+        w = self.near_weights(grasp, TURN_LENGTH)[index] * weight[:, None]  # (P, k)
+        weighted = (rows * w[:, :, None]).transpose(1, 2, 0)  # (k, 6, P)
+        normal = weighted @ rows.transpose(1, 0, 2)  # (k, 6, 6)
+        right = weighted @ d  # (k, 6)
         return solve_seen(normal, right, TURN_OBSERVABLE)[:, 3:] / self.length
+
+
+def surface_normals(points: np.ndarray, tree: cKDTree) -> np.ndarray:
+    """(G, 3) unit normals of a cloud (G, 3) by PCA of each point's NORMAL_NEIGHBOURS, any sign."""
+    count = min(NORMAL_NEIGHBOURS, len(points))
+    _, near = tree.query(points, k=list(range(1, count + 1)))  # (G, count)
+    local = points[near] - points[near].mean(axis=1, keepdims=True)
+    _, axes = np.linalg.eigh(np.einsum("gni,gnj->gij", local, local))
+    return axes[:, :, 0]  # the smallest principal axis
 
 
 def solve_seen(matrices: np.ndarray, right: np.ndarray, cut: float) -> np.ndarray:

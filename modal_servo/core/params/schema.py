@@ -126,10 +126,11 @@ PARAMETERS = [
     Param("controller.single_residual_length", 0.3, "calibrated law with residuals and one "
           "manipulation point: controller.residual_length for that point (nearer: a push toward "
           "a vise bows the far surface the other way)", 0.05, 10.0, runtime=False),
-    Param("controller.position_points", 0, "calibrated law with controller.regions: the "
-          "region means and surface residuals read at most this many of a cloud's points (and "
-          "of the goal's), taken by a fixed index stride; 0: every point (faster when set, "
-          "but the loop stops a little short on dense clouds)", 0, 1000000, runtime=False),
+    Param("controller.position_points", 500, "calibrated law with surface residuals: a "
+          "cloud of more points than this is paired with the goal as the means of cubes sized "
+          "at start so that the goal fills about this many, each weighing the points it holds "
+          "(the region means read every point); 0: every point is paired", 0, 1000000,
+          runtime=False),
     Param("controller.residual_guard", True, "calibrated law with residuals: the region "
           "means may slow a manipulation point's surface-residual pull but not reverse it (the "
           "part of the region term against it is cut); false: the two terms simply add",

@@ -55,14 +55,16 @@ def test_servo_status_message_carries_each_arms_command_travel_and_turn():
     assert np.isnan(idle.noise_ratio) and [c.linear.x for c in idle.command] == [0.0]
 
 
-def serve(node, executor, goal, tmp_path, seconds=40.0, travel=TRAVEL, cancel_after=0):
+def serve(node, executor, goal, tmp_path, seconds=40.0, travel=TRAVEL, cancel_after=0,
+          inputs_after=0.0):
     """
     Send one ServoToShape goal to a servo_node whose arm follows its twists, the cloud fixed.
 
     The cloud never changes, so a run toward another shape can only end by a rule: the travel
     limit (safety.max_travel = travel) or the request's tolerance, or by a cancel after
-    `cancel_after` feedback messages. Returns (result, feedback list, ServoStatus list, the arm's
-    travel in m, the goal's final status code).
+    `cancel_after` feedback messages. With inputs_after > 0 the arm and the camera publish
+    nothing until that many seconds after the goal is sent. Returns (result, feedback list,
+    ServoStatus list, the arm's travel in m, the goal's final status code).
     """
     assert TYPED, "modal_servo_interfaces is not built"
     params = write_params(tmp_path, **{"safety.max_travel": travel,
@@ -77,10 +79,12 @@ def serve(node, executor, goal, tmp_path, seconds=40.0, travel=TRAVEL, cancel_af
         end = time.monotonic() + 30
         while not client.server_is_ready() or len(statuses) < 3:  # node up, inputs seen
             assert time.monotonic() < end and proc.poll() is None, "servo_node did not come up"
-            arm.publish()
+            if not inputs_after:
+                arm.publish()
             spin_until(executor, lambda: False, 1 / RATE)
         sent = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(
             f.feedback))
+        spin_until(executor, lambda: False, inputs_after)
         assert spin_until(executor, sent.done, 10), "the goal was not answered"
         handle = sent.result()
         assert handle.accepted
@@ -169,3 +173,15 @@ def test_a_servo_to_shape_past_its_timeout_aborts_and_holds_the_arm_still(ros, t
     assert result.outcome == "aborted" and result.detail.startswith("timeout"), result
     assert result.elapsed >= 0.5 and 0 < travelled < 0.05
     assert statuses[-1].mode == "idle" and all(c.linear.x == 0.0 for c in statuses[-1].command)
+
+
+def test_a_servo_to_shape_sent_before_any_input_waits_for_them(ros, tmp_path):
+    """A task started as the camera and the arm come up: the run starts once they publish."""
+    node, executor = ros
+    goal = ServoToShape.Goal()
+    goal.target = encode_xyz(sheet_points(shift=0.03), "base_link")
+    goal.tolerance = 0.5 * chamfer_distance(sheet_points(), sheet_points(shift=0.03))
+    result, feedback, statuses, travelled, _ = serve(node, executor, goal, tmp_path,
+                                                     inputs_after=1.0)
+    assert result.outcome == "aborted" and "travel limit" in result.detail, result  # it ran
+    assert len(feedback) >= 3 and TRAVEL <= travelled

@@ -10,17 +10,22 @@ be used). One run at a time; `~/start` and `~/stop` still work beside it.
 
 from __future__ import annotations
 
+import time
+
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.task import Future
 
-from ..core.runtime.status import HoldReason, Mode
+from ..core.runtime.status import Holding, HoldReason, Mode
 from ..msgs.typed import ServoToShape, float_or_nan
 
 # holds that end a run: the servo will not move again by itself
 ABORTING = {
     HoldReason.TRAVEL, HoldReason.TURN, HoldReason.WORKSPACE, HoldReason.FAULT, HoldReason.DRIVER
 }
+# a run asked for before the first cloud or pose waits this long (s, steady clock) for them
+INPUT_WAIT_S = 5.0
+MISSING = {HoldReason.NO_CLOUD, HoldReason.NO_POSE}
 
 
 class ServoToShapeServer:
@@ -41,6 +46,14 @@ class ServoToShapeServer:
         waiting, self._waiting = self._waiting, []
         for future in waiting:
             future.set_result(status)
+
+    async def _inputs_arrived(self):
+        """Wait, tick by tick and at most INPUT_WAIT_S, for a first cloud and every arm's pose."""
+        end = time.monotonic() + INPUT_WAIT_S
+        while time.monotonic() < end:
+            if Holding.parse(self.node.session.fresh(*self.node._times())).reason not in MISSING:
+                return
+            await self._next_status()
 
     async def _next_status(self):
         future = Future(executor=self.node.executor)
@@ -92,6 +105,7 @@ class ServoToShapeServer:
         if problem:
             return end("rejected", problem)
         node.stop_servo()  # from the shape the object has now, toward this goal
+        await self._inputs_arrived()
         problem = await node._start()
         if problem:
             return end("aborted", f"start failed: {problem}")

@@ -2,10 +2,11 @@
 `~/servo_to_shape` (modal_servo_interfaces/ServoToShape): one servo run as a ROS action.
 
 The goal sets the target (a cloud, a goal file, or the goal already set), the servo starts from
-the shape the object has now, feedback follows every tick, and the result says how the run ended:
-converged (the law's rule, or the seen cloud within `tolerance` of the goal), stalled, aborted (a
-safety hold, a failed start, the timeout, a stop or a cancel) or rejected (a target that cannot
-be used). One run at a time; `~/start` and `~/stop` still work beside it.
+the shape the object has now (once a cloud and every arm's pose have come, INPUT_WAIT_S at most),
+feedback follows every tick, and the result says how the run ended: converged (the law's rule,
+or the seen cloud within `tolerance` of the goal), stalled, aborted (a safety hold, a failed
+start, the timeout, a stop or a cancel) or rejected (a target that cannot be used). One run at a
+time; `~/start` and `~/stop` still work beside it.
 """
 
 from __future__ import annotations

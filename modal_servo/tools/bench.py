@@ -130,13 +130,6 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
     s_values = [feature_vector(ex.features(p), p, servo.positions) for p in thinned]  # s
     raw = bytes(msgs[0].data)
 
-    def coords_and_supports(p):  # the weights as features() computes them: factored or (l, n0)
-        coords, _ = ex._coords_and_projection(p, ex.local_frame_origin(p))
-        if ex.factored(ex.params.r_s_running):
-            ex._lattice.factors(coords)
-        else:
-            ex._weights(coords, ex.params.r_s_running, ex.support_set)
-
     def whole_step(msg):  # as servo_node: decode, servo step (thin, to graph frame...), twist
         points, _ = decode_xyz(msg, dtype=np.float32)
         out = servo.step(points, pose, points_to_base=camera_to_base)
@@ -154,7 +147,9 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
         "transform": latency_stats(
             _time(lambda p: transform_points(camera_to_graph, p), repeats, strided)
         ),
-        "coords_supports": latency_stats(_time(coords_and_supports, repeats, thinned)),
+        "coords_supports": latency_stats(
+            _time(lambda p: _coords_and_supports(ex, p), repeats, thinned)
+        ),
         "features": latency_stats(_time(ex.features, repeats, thinned)),
         "position_features": latency_stats(
             _time(servo.positions.values if servo.positions else len, repeats, thinned)
@@ -173,6 +168,15 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
             row["whole_step"]["p50"] / row["cartesian_step"]["p50"]
         )
     return row
+
+
+def _coords_and_supports(ex, points: np.ndarray):
+    """The extractor's weights of a cloud as features() computes them: factored or (l, n0)."""
+    coords, _ = ex._coords_and_projection(points, ex.local_frame_origin(points))
+    if ex.factored(ex.params.r_s_running):
+        ex._lattice.factors(coords)
+    else:
+        ex._weights(coords, ex.params.r_s_running, ex.support_set)
 
 
 def _references(ex, thinned: list, frames: list, config, pose, repeats: int) -> dict:

@@ -56,6 +56,11 @@ def _case(study, label, scenario, controller="modal", points=20, servo=None, dur
 
 def study_cases() -> dict:
     """Map each study id to (title, finding the paper reports, cases)."""
+    return {**_method_studies(), **_parameter_studies()}
+
+
+def _method_studies() -> dict:
+    """6.2: the modal graph against the previous method, Cartesian features, no robust terms."""
     return {
         "1": (
             "6.2.1 modal graph vs the previous method with online basis recomputation (1 point, "
@@ -94,6 +99,12 @@ def study_cases() -> dict:
                 ),
             ],
         ),
+    }
+
+
+def _parameter_studies() -> dict:
+    """6.3: the support size r_s, the sampled points l and the feature dimension m."""
+    return {
         "4": (
             "6.3.1 support size r_s (2 points, l=20, m=30)",
             "larger r_s: smaller oscillation and steady-state error",

@@ -171,7 +171,7 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
 
 
 def _coords_and_supports(ex, points: np.ndarray):
-    """The extractor's weights of a cloud as features() computes them: factored or (l, n0)."""
+    """Compute the extractor's weights of a cloud as features() does: factored or (l, n0)."""
     coords, _ = ex._coords_and_projection(points, ex.local_frame_origin(points))
     if ex.factored(ex.params.r_s_running):
         ex._lattice.factors(coords)

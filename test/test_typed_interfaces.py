@@ -135,9 +135,9 @@ def test_servo_to_shape_ends_converged_within_its_tolerance(ros, tmp_path):
     seen = chamfer_distance(sheet_points(), sheet_points(shift=0.03))
     goal.tolerance = 1.5 * seen  # already within it
     result, feedback, statuses, travelled, _ = serve(node, executor, goal, tmp_path)
-    assert result.outcome == "converged" and "within" in result.detail, result
+    assert result.outcome == "converged" and "already within" in result.detail, result
     assert result.final_error <= goal.tolerance
-    assert statuses[-1].mode == "idle" and travelled < TRAVEL  # stopped there
+    assert statuses[-1].mode == "idle" and travelled == 0.0  # nothing moved
 
 
 def test_servo_to_shape_rejects_a_goal_file_that_is_not_there(ros, tmp_path):

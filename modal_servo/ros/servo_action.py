@@ -4,7 +4,8 @@
 The goal sets the target (a cloud, a goal file, or the goal already set), the servo starts from
 the shape the object has now (once a cloud and every arm's pose have come, INPUT_WAIT_S at most),
 feedback follows every tick, and the result says how the run ended: converged (the law's rule,
-or the seen cloud within `tolerance` of the goal), stalled, aborted (a safety hold, a failed
+or the seen cloud within `tolerance` of the goal; already within it, the servo does not start
+and nothing moves), stalled, aborted (a safety hold, a failed
 start, the timeout, a stop or a cancel) or rejected (a target that cannot be used). One run at a
 time; `~/start` and `~/stop` still work beside it.
 """
@@ -107,6 +108,9 @@ class ServoToShapeServer:
             return end("rejected", problem)
         node.stop_servo()  # from the shape the object has now, toward this goal
         await self._inputs_arrived()
+        if request.tolerance > 0 and session.seen_error() <= request.tolerance:  # NaN: not
+            return end("converged", f"the seen cloud is already within {request.tolerance} m of "
+                       "the goal", succeeded=True)
         problem = await node._start()
         if problem:
             return end("aborted", f"start failed: {problem}")

@@ -5,9 +5,9 @@ The goal sets the target (a cloud, a goal file, or the goal already set), the se
 the shape the object has now (once a cloud and every arm's pose have come, INPUT_WAIT_S at most),
 feedback follows every tick, and the result says how the run ended: converged (the law's rule,
 or the seen cloud within `tolerance` of the goal; already within it, the servo does not start
-and nothing moves), stalled, aborted (a safety hold, a failed
-start, the timeout, a stop or a cancel) or rejected (a target that cannot be used). One run at a
-time; `~/start` and `~/stop` still work beside it.
+and nothing moves), stalled, aborted (a safety hold, a failed start, the timeout, a stop or a
+cancel) or rejected (a target that cannot be used). One run at a time; `~/start` and `~/stop`
+still work beside it.
 """
 
 from __future__ import annotations
@@ -102,13 +102,16 @@ class ServoToShapeServer:
                 handle.abort()
             return result
 
+        def within(error: float) -> bool:  # the request's tolerance met (never by NaN)
+            return request.tolerance > 0 and error <= request.tolerance
+
         t0 = node._clock_s()
         problem = self._set_target(request)
         if problem:
             return end("rejected", problem)
         node.stop_servo()  # from the shape the object has now, toward this goal
         await self._inputs_arrived()
-        if request.tolerance > 0 and session.seen_error() <= request.tolerance:  # NaN: not
+        if within(session.seen_error()):
             return end("converged", f"the seen cloud is already within {request.tolerance} m of "
                        "the goal", succeeded=True)
         problem = await node._start()
@@ -127,7 +130,7 @@ class ServoToShapeServer:
                 return end("aborted", "canceled")
             if status.mode is Mode.CONVERGED:
                 return end("converged", "the law converged", succeeded=True)
-            if request.tolerance > 0 and error <= request.tolerance:
+            if within(error):
                 node.stop_servo()
                 return end("converged", f"the seen cloud is within {request.tolerance} m of "
                            "the goal", succeeded=True)

@@ -102,16 +102,13 @@ class ServoToShapeServer:
                 handle.abort()
             return result
 
-        def within(error: float) -> bool:  # the request's tolerance met (never by NaN)
-            return request.tolerance > 0 and error <= request.tolerance
-
         t0 = node._clock_s()
         problem = self._set_target(request)
         if problem:
             return end("rejected", problem)
         node.stop_servo()  # from the shape the object has now, toward this goal
         await self._inputs_arrived()
-        if within(session.seen_error()):
+        if _within(request.tolerance, session.seen_error()):
             return end("converged", f"the seen cloud is already within {request.tolerance} m of "
                        "the goal", succeeded=True)
         problem = await node._start()
@@ -130,7 +127,7 @@ class ServoToShapeServer:
                 return end("aborted", "canceled")
             if status.mode is Mode.CONVERGED:
                 return end("converged", "the law converged", succeeded=True)
-            if within(error):
+            if _within(request.tolerance, error):
                 node.stop_servo()
                 return end("converged", f"the seen cloud is within {request.tolerance} m of "
                            "the goal", succeeded=True)
@@ -143,3 +140,8 @@ class ServoToShapeServer:
             if 0 < request.timeout <= node._clock_s() - t0:
                 node.stop_servo()
                 return end("aborted", f"timeout: {request.timeout} s")
+
+
+def _within(tolerance: float, error: float) -> bool:
+    """Return whether a seen error (m) meets a request's tolerance (m; 0: none; NaN never does)."""
+    return tolerance > 0 and error <= tolerance

@@ -259,7 +259,8 @@ def test_a_two_stage_task_runs_over_dds_stage_by_stage(tmp_path):
     Between the stages the runner stops the servo, sim_cell changes the hold and makes the second
     goal (~/next_stage), and ServoToShape starts the servo again: a new graph and new grasps.
     Each stage ends within 1 mm of its own goal (the core loop: 0.29 and 0.05 mm; measured here
-    0.29 and 0.37 mm).
+    0.26-0.27 and 0.08-0.41 mm). In lockstep, as CPU load slows the run instead of changing it:
+    free-running under a loaded CI, stage 2 once failed to converge in its 40 s (0.68 mm).
     """
     import json
     import subprocess
@@ -269,8 +270,9 @@ def test_a_two_stage_task_runs_over_dds_stage_by_stage(tmp_path):
 
     out = tmp_path / "demo.json"
     proc = subprocess.run(
-        [sys.executable, "-m", "modal_servo", "demo", "--scenario", "sheet_two_stage", "--json",
-         str(out), "--bag", str(tmp_path / "bag"), "--domain-id", DOMAIN_ID],
+        [sys.executable, "-m", "modal_servo", "demo", "--scenario", "sheet_two_stage",
+         "--lockstep", "--json", str(out), "--bag", str(tmp_path / "bag"),
+         "--domain-id", DOMAIN_ID],
         env=dds_env(), capture_output=True, text=True, timeout=600,
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -287,7 +289,8 @@ def test_two_arms_over_dds_end_where_the_core_loop_ends(tmp_path):
     liver_2point over DDS: servo_node drives arm0 and arm1, sim_cell a gripper each.
 
     The noise-free surface CD ends within 0.5 mm of the core loop's on the same scenario and
-    duration, and the bag holds both arms' topics.
+    duration (in lockstep: 0.20 mm here, the core loop 0.46 mm), and the bag holds both arms'
+    topics.
     """
     import json
     import subprocess
@@ -306,7 +309,7 @@ def test_two_arms_over_dds_end_where_the_core_loop_ends(tmp_path):
     out, bag = tmp_path / "demo.json", tmp_path / "bag"
     proc = subprocess.run(
         [sys.executable, "-m", "modal_servo", "demo", "--scenario", "liver_2point",
-         "--duration", str(seconds), "--json", str(out), "--bag", str(bag),
+         "--duration", str(seconds), "--lockstep", "--json", str(out), "--bag", str(bag),
          "--domain-id", DOMAIN_ID],
         env=dds_env(), capture_output=True, text=True, timeout=600,
     )

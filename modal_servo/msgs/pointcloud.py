@@ -129,9 +129,8 @@ def _xyz_columns(table: np.ndarray, c: list) -> np.ndarray:
 def _decode_plain(layout: _Layout, dtype):
     """Little-endian float32 xyz, no row padding: finite test on a view, one gather of points."""
     table, c = _float32_table(layout)
-    with np.errstate(invalid="ignore", over="ignore"):
-        total = table[:, c[0]] + table[:, c[1]]
-        total += table[:, c[2]]
+    with np.errstate(invalid="ignore", over="ignore"):  # one BLAS pass where x, y, z adjoin
+        total = _xyz_columns(table, c) @ np.ones(3, np.float32)
     finite = np.isfinite(total)  # NaN and inf propagate into the sum
     if not finite.any():
         return np.empty((0, 3), dtype), "cloud has no finite points"

@@ -128,7 +128,6 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
     thinned = [transform_points(camera_to_graph, p) for p in strided]  # graph frame
     ex, ctl = servo.extractor, servo.controller
     s_values = [feature_vector(ex.features(p), p, servo.positions) for p in thinned]  # s
-    raw = bytes(msgs[0].data)
 
     def whole_step(msg):  # as servo_node: decode, servo step (thin, to graph frame...), twist
         points, _ = decode_xyz(msg, dtype=np.float32)
@@ -137,7 +136,8 @@ def bench_size(graph, config: ServoConfig, count: int, repeats: int, rng) -> dic
 
     row = {
         "points_used": int(len(thinned[0])),
-        "memcpy": latency_stats(_time(lambda _: bytearray(raw), repeats)),
+        # the same messages' bytes in the same order as decode: both read them from memory
+        "memcpy": latency_stats(_time(lambda m: bytearray(m.data), repeats, msgs)),
         "decode": latency_stats(
             _time(lambda m: decode_xyz(m, dtype=np.float32), repeats, msgs)
         ),

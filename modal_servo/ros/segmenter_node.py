@@ -25,7 +25,7 @@ from ..core.model.frames import pose_from_xyzquat, transform_points
 from ..core.params import DEFAULTS
 from ..core.perception.segment import SegmentParams, segment
 from ..msgs.messages import stamp_ns
-from ..msgs.pointcloud import decode_rgb, decode_xyz, encode_xyz
+from ..msgs.pointcloud import decode_rgb, decode_xyz, encode_xyz, finite_rows
 from .run import run_node
 from .tf_lookup import tf_lookup
 
@@ -113,14 +113,15 @@ class SegmenterNode(Node):
         counts = {}
         if not problem:
             points = grid.reshape(-1, 3)
-            finite = np.isfinite(points).all(axis=1)
+            finite = finite_rows(points)
             rgb = decode_rgb(msg)
             to_base, problem = self._to_base(msg)
             problem = problem or ("" if finite.any() else "cloud has no finite points")
             if not problem:
-                points = points[finite]
-                result = segment(transform_points(to_base, points), self.params,
-                                 None if rgb is None else rgb[finite])
+                if not finite.all():  # compress: 4x faster than a boolean index at 640x480
+                    points = points.compress(finite, axis=0)
+                    rgb = None if rgb is None else rgb.compress(finite, axis=0)
+                result = segment(transform_points(to_base, points), self.params, rgb)
                 kept = points[result.indices]
                 problem, counts = result.problem, result.counts
         self.points_pub.publish(encode_xyz(kept, msg.header.frame_id, msg.header.stamp))

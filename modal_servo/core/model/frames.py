@@ -43,7 +43,9 @@ def invert(T: np.ndarray) -> np.ndarray:
 
 def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
     """(l, 3) points in frame b -> frame a, with T = T_a_b."""
-    return points @ T[:3, :3].T + T[:3, 3]
+    out = points @ T[:3, :3].T
+    out += T[:3, 3]  # in place: a second (l, 3) array costs 2x the product at 640x480
+    return out
 
 
 def turn_angles(start: np.ndarray, now: np.ndarray) -> np.ndarray:

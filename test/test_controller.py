@@ -401,6 +401,36 @@ def test_a_turn_that_changes_nothing_seen_is_not_pushed_on():
     assert np.linalg.norm(gain, 2) <= 1.0 + 1e-12  # and never amplified
 
 
+def test_no_turn_is_commanded_about_an_axis_the_turn_weights_leave_out():
+    """
+    A turn about the axis the turn weights leave out is never commanded.
+
+    A learnt gain whose skew part turns a tilt reading about x into a turn about z (a sheet's
+    normal there) turns about z; with the turn weights of that sheet (z left out) it does not.
+    """
+    goal = np.random.default_rng(3).uniform(-0.05, 0.05, (8, 3))
+
+    def turn(weights):
+        ctl = AdaptiveRobustController(
+            np.zeros((6, 3)), np.ones(3), np.r_[np.zeros(3), goal.ravel(), np.zeros(6)],
+            ControllerGains(k_s=0.1, k_d=0.1), 15.0, 0.02, 1.0,
+            calibration=LoopCalibration(residual_guard=False),
+            region_weights=np.array([[1.0] * 8 + [0.0]]),
+            residual_points=1, rotation=True, turn_points=1,
+        )
+        ctl.turn_gains = np.array([[[0.2, 0.0, -0.8], [0.0, 1.0, 0.0], [0.8, 0.0, 0.2]]])
+        seen = np.r_[np.zeros(3), goal.ravel(), np.zeros(3), np.radians([6.0, 0.0, 0.0])]
+        for _ in range(3):
+            v = ctl.step(seen, adapt=False, grasp=np.zeros(3), turn_weights=weights).v
+        return v[3:]
+
+    whole = turn(None)
+    assert abs(whole[2]) > 0.5 * np.linalg.norm(whole)
+    weighted = turn(np.diag([1.0, 1.0, 0.0])[None])
+    assert abs(weighted[2]) < 1e-12
+    np.testing.assert_allclose(weighted[:2], whole[:2])
+
+
 def test_the_gripper_never_turns_along_its_turn_error():
     """
     A surface turn that falls as the gripper turns with it (a drift, not the grasp) is not chased.

@@ -101,6 +101,30 @@ def test_a_tilt_about_a_grasp_shows_as_its_surface_turn_and_a_turn_in_plane_does
     assert np.abs(in_plane[1]).max() < 0.25 * angle
 
 
+def test_the_turn_weights_leave_out_a_flat_patchs_normal_and_a_rods_axis(goal):
+    """
+    A turn that moves no goal surface along its normal is not commanded; the others are, whole.
+
+    Flat sheet: the normal (z) is left out, x and y kept. A rod of 5 mm radius along x: its axis.
+    """
+    weights = PositionFeatures(goal, GRASPS, regions=8, share=0.5, turns=True).turn_weights(GRASPS)
+    assert weights.shape == (2, 3, 3)
+    for w in weights:
+        assert np.linalg.norm(w @ [0.0, 0.0, 1.0]) < 0.1
+        np.testing.assert_allclose(w @ [1.0, 0.0, 0.0], [1.0, 0.0, 0.0], atol=0.05)
+        np.testing.assert_allclose(w @ [0.0, 1.0, 0.0], [0.0, 1.0, 0.0], atol=0.05)
+    rng = np.random.default_rng(1)
+    angle, x = rng.uniform(0, 2 * np.pi, 3000), rng.uniform(-0.1, 0.1, 3000)
+    rod = np.c_[x, 0.005 * np.cos(angle), 0.005 * np.sin(angle)]
+    grasp = np.array([[0.02, 0.0, 0.0]])  # on the axis
+    w = SurfaceResiduals(rod, grasp).turn_weights(grasp, 0.3)[0]
+    assert np.linalg.norm(w @ [1.0, 0.0, 0.0]) < 0.1
+    assert np.linalg.norm(w @ [0.0, 0.0, 1.0]) > 0.9  # a bend of the rod is seen
+    # controller.turn_visibility 0: every direction whole, no weights
+    assert PositionFeatures(goal, GRASPS, regions=8, share=0.5, turns=True,
+                            turn_visibility=0.0).turn_weights(GRASPS) is None
+
+
 def test_the_surface_turn_is_read_where_the_grasp_is_now_not_where_it_started(goal):
     """
     A grasp that moved to a tilted patch reads the tilt; centred where it started, barely.

@@ -33,7 +33,9 @@ changes what a user's cell needs:
 - with rotation (6 rows per point) and position features, every point also turns against its
   error's rotation at 1 / rotation_time_constant: turn_share x its surface turn (a point-to-plane
   fit near it, surface_residuals.py) plus the rest x the region means' best-fit rotation
-  (_rotation_pull); the paper's law turns along its modal rotation rows (7.3.7);
+  (_rotation_pull), through the learnt turn gain (_turn_gain) and the turn weights of what the
+  goal surface near it can show (controller.turn_visibility); the paper's law turns along its
+  modal rotation rows (7.3.7);
 - with stall_travel > 0, a law moving without progress stops: once a manipulation point is
   stall_travel from where it was when rho, averaged, last fell by 10 % (and 2 average_times have
   passed since), the state says `stalled`, ShapeServo holds still as when converged, and servoes
@@ -446,6 +448,7 @@ class AdaptiveRobustController:
         adapt: bool = True,
         grasp: np.ndarray | None = None,
         orientations: np.ndarray | None = None,
+        turn_weights: np.ndarray | None = None,
     ) -> ControllerState:
         """
         One control tick with features s (m,); returns the state with the applied command v.
@@ -453,7 +456,8 @@ class AdaptiveRobustController:
         A NaN feature has no data in this cloud (an empty region, a residual with no pairs): it
         reads as no error and counts neither in the noise nor in rho. grasp: (3k,) manipulation
         points in the graph frame, m, and orientations (k, 3, 3) their end effectors' rotations
-        (controller.stall_travel); unused by the paper's law.
+        (controller.stall_travel); unused by the paper's law. turn_weights: (k, 3, 3) what of
+        each point's turn command to apply (PositionFeatures.turn_weights; None: all of it).
         """
         measured = np.asarray(s, dtype=float)
         s = np.where(np.isfinite(measured), measured, self.s_star)
@@ -464,7 +468,7 @@ class AdaptiveRobustController:
         factor_noise = self._at_noise_floor(measured)
         if adapt and self.gains.adaptive and self.estimate is not None:
             self._adapt_estimate(s)
-        v_raw = self._raw_command(e, factor_noise, orientations)
+        v_raw = self._raw_command(e, factor_noise, orientations, turn_weights)
         fault = None
         if not (np.isfinite(v_raw).all() and np.isfinite(self.z).all()):
             fault = "the law's state or command was not finite: the law was reset"
@@ -504,7 +508,8 @@ class AdaptiveRobustController:
             self.theta = np.clip(theta, g.theta_min, g.theta_max)
             self.fastest_rate = self._adapted_rate()
 
-    def _raw_command(self, e: np.ndarray, factor_noise: float, orientations) -> np.ndarray:
+    def _raw_command(self, e: np.ndarray, factor_noise: float, orientations,
+                     turn_weights=None) -> np.ndarray:
         """
         Return the command before saturation, (3k,) or (6k,) graph frame.
 
@@ -544,6 +549,8 @@ class AdaptiveRobustController:
                 if share:
                     turn = turn + share * self.z[positions:].reshape(-1, 3)
                 turn = np.einsum("kji,kj->ki", self._turn_gain(orientations, turn), turn)
+                if turn_weights is not None:  # no turn about an axis the surface cannot show
+                    turn = np.einsum("kij,kj->ki", turn_weights, turn)
                 per[:, 3:] -= factor_noise / self.calibration.rotation_time_constant * turn
         return v_raw
 

@@ -42,6 +42,7 @@ class PositionFeatureParams:
     position_points: int = DEFAULTS["controller.position_points"]
     residual_length: float = DEFAULTS["controller.residual_length"]
     single_residual_length: float = DEFAULTS["controller.single_residual_length"]
+    turn_visibility: float = DEFAULTS["controller.turn_visibility"]
 
     def features(self, goal_points: np.ndarray, grasp_points: np.ndarray) -> "PositionFeatures":
         """Return the position features of a goal cloud (l, 3) and the grasps (k, 3)."""
@@ -51,6 +52,7 @@ class PositionFeatureParams:
             turns=self.rotation and self.turn_share > 0, budget=self.position_points,
             residual_length=(self.single_residual_length if len(grasp) == 1
                              else self.residual_length),
+            turn_visibility=self.turn_visibility,
         )
 
 
@@ -66,6 +68,7 @@ class PositionFeatures:
         turns: bool = False,
         budget: int = DEFAULTS["controller.position_points"],
         residual_length: float = DEFAULTS["controller.residual_length"],
+        turn_visibility: float = DEFAULTS["controller.turn_visibility"],
     ):
         self.budget = int(budget)  # above this many points a cloud is paired as cube means
         goal_points = np.asarray(goal_points, float)
@@ -81,6 +84,7 @@ class PositionFeatures:
         )
         self.share = share
         self.turn_points = len(grasp) if turns else 0  # how many surface turns follow
+        self.turn_visibility = float(turn_visibility)
         region_weights = self.regions.weights(grasp)
         if share <= 0:
             self.weights = region_weights  # (k, K)
@@ -111,6 +115,17 @@ class PositionFeatures:
             centres = self.grasp if grasp_points is None else grasp_points
             parts.append(self.residuals.turns(points, centres, pairs).ravel())
         return np.concatenate(parts)
+
+    def turn_weights(self, grasp_points: np.ndarray) -> np.ndarray | None:
+        """
+        (k, 3, 3) weights of each grasp's turn command by what its goal surface shows, graph frame.
+
+        grasp_points: (k, 3) or (3k,) the grasps now. None without surface turns or with
+        controller.turn_visibility 0 (every direction whole).
+        """
+        if not self.turn_points or self.turn_visibility <= 0:
+            return None
+        return self.residuals.turn_weights(grasp_points, self.turn_visibility)
 
     def paired(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """

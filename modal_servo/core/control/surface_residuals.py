@@ -142,6 +142,25 @@ class SurfaceResiduals:
         right = weighted @ d  # (k, 6)
         return solve_seen(normal, right, TURN_OBSERVABLE)[:, 3:] / self.length
 
+    def turn_weights(self, grasp_points: np.ndarray, visibility: float) -> np.ndarray:
+        """
+        (k, 3, 3) how much of each turn direction to command at the grasps (k, 3), graph frame.
+
+        The turn directions' visibility is the goal side of the turn fit (turns): the eigenvalues
+        of sum w (lever x n)(lever x n)^T over the goal surface near each grasp. A direction seen
+        less than `visibility` x the best-seen one (a flat patch's normal, a rod's axis) is
+        weighted in proportion, the others 1: the learnt turn gain's skew part, or a reading
+        of a strongly bent surface, may not turn a gripper about an axis its surface cannot show.
+        """
+        grasp = np.asarray(grasp_points, float).reshape(-1, 3)
+        w = self.near_weights(grasp, TURN_LENGTH) * self.goal_counts[:, None]  # (G, k)
+        lever = np.cross(self.goal[:, None, :] - grasp[None], self.normals[:, None]) / self.length
+        seen = np.einsum("gk,gki,gkj->kij", w, lever, lever)  # (k, 3, 3)
+        values, vectors = np.linalg.eigh(seen)
+        best = np.maximum(values[:, -1:], 1e-300)
+        share = np.clip(values / (max(visibility, 1e-12) * best), 0.0, 1.0)  # (k, 3)
+        return np.einsum("kij,kj,klj->kil", vectors, share, vectors)
+
 
 def surface_normals(points: np.ndarray, tree: cKDTree) -> np.ndarray:
     """(G, 3) unit normals of a cloud (G, 3) by PCA of each point's NORMAL_NEIGHBOURS, any sign."""

@@ -301,6 +301,7 @@ class ShapeServo:
             adapt=adapt and limit is None and not (self.latch.latched and stop_when_done),
             grasp=grasp_g,
             orientations=turn_g,
+            turn_weights=None if self.positions is None else self.positions.turn_weights(grasp_g),
         )
         if state.fault:
             return self.hold_still(k, Holding(HoldReason.FAULT, state.fault), state)

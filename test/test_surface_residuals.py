@@ -107,7 +107,8 @@ def test_the_turn_weights_leave_out_a_flat_patchs_normal_and_a_rods_axis(goal):
 
     Flat sheet: the normal (z) is left out, x and y kept. A rod of 5 mm radius along x: its axis.
     """
-    weights = PositionFeatures(goal, GRASPS, regions=8, share=0.5, turns=True).turn_weights(GRASPS)
+    weights = PositionFeatures(goal, GRASPS, regions=8, share=0.5, turns=True,
+                               turn_visibility=0.3).turn_weights(GRASPS)
     assert weights.shape == (2, 3, 3)
     for w in weights:
         assert np.linalg.norm(w @ [0.0, 0.0, 1.0]) < 0.1

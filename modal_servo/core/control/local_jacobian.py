@@ -344,7 +344,9 @@ class LocalJacobianController(AdaptiveRobustController):
         adapt: bool = True,
         grasp: np.ndarray | None = None,
         orientations: np.ndarray | None = None,
+        turn_weights: np.ndarray | None = None,
     ) -> ControllerState:
+        """One tick, as AdaptiveRobustController.step; this law has no surface turns to weigh."""
         if grasp is None:
             raise ValueError(
                 "controller.law = local_jacobian needs the manipulation-point positions"

@@ -146,10 +146,10 @@ PARAMETERS = [
           "the surface turns (a point-to-plane fit of the seen surface to the goal's near each "
           "manipulation point; surface_residuals.py), the rest from the region means' best-fit "
           "rotation", 0.0, 1.0, runtime=False),
-    Param("controller.turn_visibility", 0.3, "calibrated law with controller.regions and "
-          "controller.rotation: a turn direction that the goal surface near a manipulation point "
-          "shows less than this share of its best-seen one (a flat patch's normal, a rod's axis) "
-          "is commanded in proportion; 0: every direction whole", 0.0, 1.0, runtime=False),
+    Param("controller.turn_visibility", 0.0, "calibrated law with controller.regions and "
+          "controller.rotation: > 0, a turn direction that the goal surface near a manipulation "
+          "point shows less than this share of its best-seen one (a flat patch's normal, a rod's "
+          "axis) is commanded in proportion; 0: every direction whole", 0.0, 1.0, runtime=False),
     Param("controller.modal_term", "never", "calibrated law with "
           "controller.regions: 'always' servo the modal features too, 'after_regions' only while "
           "the region means are at their noise floor, 'never': region means only",

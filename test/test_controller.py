@@ -368,6 +368,17 @@ def test_the_paper_conversion_moves_the_grasp_with_the_graph_points_turn():
     assert np.linalg.norm(np.cross(plain[3:], u)) > 0
 
 
+def turning_controller(goal: np.ndarray) -> AdaptiveRobustController:
+    """One turning point: the goal's 8 region means (8, 3), then its residual and surface turn."""
+    return AdaptiveRobustController(
+        np.zeros((6, 3)), np.ones(3), np.r_[np.zeros(3), goal.ravel(), np.zeros(6)],
+        ControllerGains(k_s=0.1, k_d=0.1), 15.0, 0.02, 1.0,
+        calibration=LoopCalibration(residual_guard=False),
+        region_weights=np.array([[1.0] * 8 + [0.0]]),
+        residual_points=1, rotation=True, turn_points=1,
+    )
+
+
 def test_a_turn_that_changes_nothing_seen_is_not_pushed_on():
     """
     Stop turning where a surface turn reads 3 degrees whatever the gripper does.
@@ -379,13 +390,7 @@ def test_a_turn_that_changes_nothing_seen_is_not_pushed_on():
     from scipy.spatial.transform import Rotation
 
     goal = np.random.default_rng(3).uniform(-0.05, 0.05, (8, 3))
-    ctl = AdaptiveRobustController(
-        np.zeros((6, 3)), np.ones(3), np.r_[np.zeros(3), goal.ravel(), np.zeros(6)],
-        ControllerGains(k_s=0.1, k_d=0.1), 15.0, 0.02, 1.0,
-        calibration=LoopCalibration(residual_guard=False),
-        region_weights=np.array([[1.0] * 8 + [0.0]]),
-        residual_points=1, rotation=True, turn_points=1,
-    )
+    ctl = turning_controller(goal)
     rng = np.random.default_rng(5)
     turned = Rotation.identity()
     bias = np.radians([3.0, 0.0, 0.0])
@@ -411,13 +416,7 @@ def test_no_turn_is_commanded_about_an_axis_the_turn_weights_leave_out():
     goal = np.random.default_rng(3).uniform(-0.05, 0.05, (8, 3))
 
     def turn(weights):
-        ctl = AdaptiveRobustController(
-            np.zeros((6, 3)), np.ones(3), np.r_[np.zeros(3), goal.ravel(), np.zeros(6)],
-            ControllerGains(k_s=0.1, k_d=0.1), 15.0, 0.02, 1.0,
-            calibration=LoopCalibration(residual_guard=False),
-            region_weights=np.array([[1.0] * 8 + [0.0]]),
-            residual_points=1, rotation=True, turn_points=1,
-        )
+        ctl = turning_controller(goal)
         ctl.turn_gains = np.array([[[0.2, 0.0, -0.8], [0.0, 1.0, 0.0], [0.8, 0.0, 0.2]]])
         seen = np.r_[np.zeros(3), goal.ravel(), np.zeros(3), np.radians([6.0, 0.0, 0.0])]
         for _ in range(3):
@@ -443,13 +442,7 @@ def test_the_gripper_never_turns_along_its_turn_error():
     from scipy.spatial.transform import Rotation
 
     goal = np.random.default_rng(3).uniform(-0.05, 0.05, (8, 3))
-    ctl = AdaptiveRobustController(
-        np.zeros((6, 3)), np.ones(3), np.r_[np.zeros(3), goal.ravel(), np.zeros(6)],
-        ControllerGains(k_s=0.1, k_d=0.1), 15.0, 0.02, 1.0,
-        calibration=LoopCalibration(residual_guard=False),
-        region_weights=np.array([[1.0] * 8 + [0.0]]),
-        residual_points=1, rotation=True, turn_points=1,
-    )
+    ctl = turning_controller(goal)
     rng = np.random.default_rng(5)
     turned = Rotation.identity()
     along = []

@@ -41,6 +41,18 @@ def test_bad_values_name_the_parameter(values, name):
         validate(values)
 
 
+def test_renamed_parameters_and_choices_still_read_with_a_warning():
+    renamed = r"'controller\.regions' is now 'controller\.region_count'"
+    with pytest.warns(FutureWarning, match=renamed):
+        values = validate({"controller.regions": 3})
+    assert values["controller.region_count"] == 3 and "controller.regions" not in values
+    with pytest.warns(FutureWarning, match="'calibrated' is now 'noise_floor'"):
+        config = ServoConfig.from_values({"controller.law": "calibrated"})
+    assert config.calibration is not None  # the noise-floor law, as before the rename
+    with pytest.raises(ConfigError, match="give one of them"):
+        validate({"controller.regions": 3, "controller.region_count": 4})
+
+
 def test_nested_yaml_and_inf(tmp_path):
     path = tmp_path / "p.yaml"
     path.write_text(

@@ -1,7 +1,7 @@
 """
 The control laws on a synthetic linear plant.
 
-The paper's law and controller.law = calibrated.
+The paper's law and controller.law = noise_floor.
 """
 
 import numpy as np
@@ -40,11 +40,11 @@ def law(H, A, s_star, calibrated=True, **kw):
     )
 
 
-def test_calibrated_gain_does_not_depend_on_the_graphs_mass():
+def test_the_noise_floor_laws_gain_does_not_depend_on_the_graphs_mass():
     """
     A graph of other mass scales the modes, hence H and the features, by one factor c.
 
-    The calibrated command is the same, the paper's changes by c^2.
+    The noise-floor law's command is the same, the paper's changes by c^2.
     """
     rng = np.random.default_rng(0)
     H, A, _ = plant(rng)
@@ -71,7 +71,7 @@ def closed_loop(rng, ticks=600, sigma=2e-4, **kw):
     return np.array(speeds), np.array(errors), np.array(converged)
 
 
-def test_calibrated_law_reaches_the_goal_then_holds_still_at_the_noise_floor():
+def test_the_noise_floor_law_reaches_the_goal_then_holds_still_there():
     rng = np.random.default_rng(1)
     speeds, errors, converged = closed_loop(rng)
     assert errors[-150:].max() < 1.5e-3  # m: within the noise's reach of the goal
@@ -86,7 +86,7 @@ def test_calibrated_law_reaches_the_goal_then_holds_still_at_the_noise_floor():
 
 def adapting_loop(scale=0.3, adaptive=True, latency=0, adaptation="estimate", ticks=75):
     """
-    Run the calibrated modal law on a plant `scale` x the model, commands `latency` ticks late.
+    Run the noise-floor modal law on a plant `scale` x the model, commands `latency` ticks late.
 
     Returns (position errors (ticks,) m, the law).
     """
@@ -293,7 +293,7 @@ def rigid_turn_loop(rotation: bool, ticks=450, seed=9):
     """
     Servo the region means of an object rigidly held by one gripper, turned 25 degrees.
 
-    The gripper starts 1 cm and 25 degrees off its goal; the calibrated law, region means only
+    The gripper starts 1 cm and 25 degrees off its goal; the noise-floor law, region means only
     (modal term never).
 
     Returns the final turn (rad) and offset (m) from the goal.

@@ -1,4 +1,4 @@
-"""The online feature-noise estimate behind controller.law = calibrated."""
+"""The online feature-noise estimate behind controller.law = noise_floor."""
 
 import numpy as np
 

@@ -36,7 +36,7 @@ def servo_states(draw):
         "safety.max_linear_speed": draw(st.floats(0, 0.5)),
         "safety.max_angular_speed": draw(st.floats(0, 3)),
         "frames.grasp_offset": draw(st.lists(st.floats(-0.1, 0.1), min_size=3, max_size=3)),
-        "controller.regions": draw(st.sampled_from([0, 1, 8, 24])),
+        "controller.region_count": draw(st.sampled_from([0, 1, 8, 24])),
         "controller.modal_term": draw(st.sampled_from(["always", "after_regions", "never"])),
     }
     return values, draw(st.integers(0, 2**16)), draw(st.floats(0, 0.03)), draw(st.integers(1, 8))

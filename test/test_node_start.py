@@ -230,3 +230,16 @@ def test_a_worker_whose_node_exits_before_it_is_up_ends_too():
     if alive:
         os.kill(pid, signal.SIGKILL)
     assert not alive, "the worker outlived its node"
+
+
+def test_a_renamed_parameter_given_to_the_node_under_its_old_name_still_counts():
+    """-p controller.regions:=3 and controller.law:=calibrated: read as their new names."""
+    with pytest.warns(FutureWarning):
+        node = servo_node({"controller.regions": 3, "controller.law": "calibrated"})
+    try:
+        assert node.values["controller.region_count"] == 3
+        assert node.values["controller.law"] == "noise_floor"
+        assert node.session.config.positions.region_count == 3
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()

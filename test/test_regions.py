@@ -94,6 +94,8 @@ def translated_object_loop(values, ticks=300):
 
 
 def test_region_means_alone_bring_a_moved_object_back_and_hold_still():
-    errors = translated_object_loop({"controller.regions": 8, "controller.modal_term": "never"})
+    errors = translated_object_loop(
+        {"controller.region_count": 8, "controller.modal_term": "never"}
+    )
     assert errors[-30:].max() < 1.5e-3  # m, from 13 mm
     assert np.ptp(errors[-30:]) < 1e-4  # at rest: the noise no longer drives the arm

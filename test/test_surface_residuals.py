@@ -107,7 +107,7 @@ def test_the_turn_weights_leave_out_a_flat_patchs_normal_and_a_rods_axis(goal):
 
     Flat sheet: the normal (z) is left out, x and y kept. A rod of 5 mm radius along x: its axis.
     """
-    weights = PositionFeatures(goal, GRASPS, regions=8, share=0.5, turns=True,
+    weights = PositionFeatures(goal, GRASPS, region_count=8, share=0.5, turns=True,
                                turn_visibility=0.3).turn_weights(GRASPS)
     assert weights.shape == (2, 3, 3)
     for w in weights:
@@ -122,7 +122,7 @@ def test_the_turn_weights_leave_out_a_flat_patchs_normal_and_a_rods_axis(goal):
     assert np.linalg.norm(w @ [1.0, 0.0, 0.0]) < 0.1
     assert np.linalg.norm(w @ [0.0, 0.0, 1.0]) > 0.9  # a bend of the rod is seen
     # controller.turn_visibility 0: every direction whole, no weights
-    assert PositionFeatures(goal, GRASPS, regions=8, share=0.5, turns=True,
+    assert PositionFeatures(goal, GRASPS, region_count=8, share=0.5, turns=True,
                             turn_visibility=0.0).turn_weights(GRASPS) is None
 
 
@@ -138,7 +138,7 @@ def test_the_surface_turn_is_read_where_the_grasp_is_now_not_where_it_started(go
     near = np.linalg.norm(goal[:, :2] - now[:2], axis=1) < 0.03
     seen = goal.copy()
     seen[near] = tilted(goal[near], [np.radians(5.0), 0.0, 0.0], now)
-    features = PositionFeatures(goal, GRASPS[:1], regions=8, share=0.5, turns=True)
+    features = PositionFeatures(goal, GRASPS[:1], region_count=8, share=0.5, turns=True)
     moved = features.values(seen, now[None])[-3:]  # rad
     started = features.values(seen)[-3:]
     assert 0.3 * np.radians(5.0) < moved[0] < 1.05 * np.radians(5.0), moved
@@ -146,7 +146,7 @@ def test_the_surface_turn_is_read_where_the_grasp_is_now_not_where_it_started(go
 
 
 def test_the_surface_turns_follow_the_region_means_and_residuals_with_rotation(goal):
-    features = PositionFeatures(goal, GRASPS, regions=8, share=0.5, turns=True)
+    features = PositionFeatures(goal, GRASPS, region_count=8, share=0.5, turns=True)
     assert features.residual_points == 2 and features.turn_points == 2
     values = features.values(tilted(goal, [0.05, 0.0, 0.0], GRASPS[0]))
     assert values.shape == (3 * (8 + 2 + 2),)
@@ -166,8 +166,8 @@ def test_a_shorter_residual_length_follows_the_surface_nearer_the_grasp(goal):
 def test_a_point_budget_pairs_cube_means_and_keeps_the_features(goal):
     """controller.position_points: past the budget, cube means of a cloud give the same errors."""
     other = sheet(np.random.default_rng(2), n=2000) + [0.0, 0.0, 0.003]
-    every = PositionFeatures(goal, GRASPS, regions=8, share=0.5, turns=True, budget=0)
-    budget = PositionFeatures(goal, GRASPS, regions=8, share=0.5, turns=True, budget=400)
+    every = PositionFeatures(goal, GRASPS, region_count=8, share=0.5, turns=True, budget=0)
+    budget = PositionFeatures(goal, GRASPS, region_count=8, share=0.5, turns=True, budget=400)
     assert 360 <= len(budget.residuals.goal) <= 440 and budget.residuals.goal_counts.sum() == 2000
     small = other[:300]
     assert budget.paired(small)[0] is small  # under the budget: every point
@@ -183,8 +183,8 @@ def test_a_point_budget_pairs_cube_means_and_keeps_the_features(goal):
 
 def test_cube_means_average_the_noise_where_a_stride_would_drop_it(goal):
     """The residuals' noise with a budget of a fifth of the points stays near every point's."""
-    every = PositionFeatures(goal, GRASPS, regions=8, share=0.5, budget=0)
-    budget = PositionFeatures(goal, GRASPS, regions=8, share=0.5, budget=400)
+    every = PositionFeatures(goal, GRASPS, region_count=8, share=0.5, budget=0)
+    budget = PositionFeatures(goal, GRASPS, region_count=8, share=0.5, budget=400)
     clouds = [sheet(np.random.default_rng(10 + i), n=2000) for i in range(30)]
     spread = [np.std([f.values(c)[-6:] for c in clouds], axis=0).mean() for f in (every, budget)]
     assert spread[1] < 1.5 * spread[0], spread  # 1.2 x here; a stride of 5 gives 2.4 x

@@ -33,11 +33,11 @@ modal_servo:
       theta_max: 20.0
       rotation: false
       tick_on_cloud: false
-      law: calibrated
+      law: noise_floor
       time_constant: 0.1
       noise_threshold: 1.0
       converge_noise: 1.5
-      regions: 8
+      region_count: 8
       residual_share: 0.5
       single_residual_length: 1.0
       residual_guard: true

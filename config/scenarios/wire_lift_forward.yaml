@@ -6,4 +6,4 @@ goal: {translation: [[-0.02, 0.0, 0.04]]}
 duration: 25.0
 # Pulled back and lifted, the rod buckles sideways (2.6 cm in the goal): region means drive the
 # grasp along the buckle (30 mm CD after 25 s), the modal law does not (docs/DECISIONS.md).
-servo: {controller.regions: 0}
+servo: {controller.region_count: 0}

@@ -12,6 +12,7 @@ from rcl_interfaces.msg import (
 )
 
 from ..core.params import PARAMETERS, PARAMETER_TABLE, ConfigError, validate
+from ..core.params.schema import RENAMED
 
 
 def _descriptor(p) -> ParameterDescriptor:
@@ -53,6 +54,14 @@ def declare_all(node) -> dict:
         except Exception as exc:  # rclpy raises type and range errors of its own
             raise ConfigError(f"parameter '{p.name}': {exc}") from exc
         values[p.name] = from_ros(param.value, p.default)
+    # a renamed parameter given under its old name (--params-file, -p): never declared, so read
+    # from the node's overrides (rclpy keeps no public view of them)
+    overrides = getattr(node, "_parameter_overrides", {})
+    for old, new in RENAMED.items():
+        if old in overrides:
+            values[old] = from_ros(overrides[old].value, PARAMETER_TABLE[new].default)
+            if new not in overrides:
+                del values[new]
     return validate(values)
 
 

@@ -1,9 +1,9 @@
 """
 The control laws and what they read.
 
-The paper's adaptive robust law and the calibrated law (controller, adaptation), the
+The paper's adaptive robust law and the noise-floor law (controller, adaptation), the
 local-Jacobian refinement (local_jacobian), the feature-noise estimate (feature_noise), the
-measurement gate (gate), and the position features that drive the calibrated law's grasps
+measurement gate (gate), and the position features that drive the noise-floor law's grasps
 (position_features: regions, surface_residuals).
 """
 

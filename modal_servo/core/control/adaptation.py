@@ -1,7 +1,7 @@
 """
 Online estimate of the modal parameters theta, and of the cell's delay, from what the features did.
 
-controller.adaptation = estimate (calibrated law). The paper's update,
+controller.adaptation = estimate (noise-floor law). The paper's update,
 theta <- theta - dt Gamma^-1 Y^T e_s, is a Lyapunov gradient: it lowers theta while an error
 persists, at a rate that scales with the square of the features' units, so that Gamma = 800
 moves theta by about 1e-6 over a run of this package's features. This estimate fits instead,

@@ -8,7 +8,7 @@ Discrete at rate f with one tick dt = 1/f seconds: z      <- (1 - q) z + q e_s
 command adapts only by what the robot really did (no wind-up), and theta is projected onto
 [theta_min, theta_max] so that no mode's command can flip sign.
 
-controller.law = calibrated (the default; `LoopCalibration`, not in the paper) keeps this law and
+controller.law = noise_floor (the default; `LoopCalibration`, not in the paper) keeps this law and
 changes what a user's cell needs:
 - the gains are a closed-loop time constant: k_s and k_d are scaled together so that the model's
   fastest feature rate, (k_s + k_d) sigma_max(H W^T)^2, is 1 / time_constant, whatever the
@@ -110,7 +110,7 @@ class ControllerGains:
 @dataclass(frozen=True)
 class LoopCalibration:
     """
-    controller.law = calibrated.
+    controller.law = noise_floor.
 
     Gains from a time constant, command and convergence at the noise floor.
     """
@@ -149,8 +149,8 @@ class ControllerState:
     v: np.ndarray  # (3k,) or (6k,) applied command (graph frame)
     saturation: float = 1.0  # factor applied to the raw command (1: not saturated)
     converged: bool = False
-    stalled: bool = False  # calibrated law: moved stall_travel since rho last fell 10 %
-    # calibrated law: mean((z / sigma_z)^2), 1 at the noise floor
+    stalled: bool = False  # noise-floor law: moved stall_travel since rho last fell 10 %
+    # noise-floor law: mean((z / sigma_z)^2), 1 at the noise floor
     noise_ratio: float = float("nan")
     phase: Phase = Phase.PAPER  # controller.law = local_jacobian moves through the phases
     fault: str | None = None  # why the law reset itself this tick (a non-finite state)
@@ -230,7 +230,7 @@ class AdaptiveRobustController:
         H = _checked_inversion(H, A, rate_hz, self.rows_per_point)
         if region_weights is not None and calibration is None:
             raise ValueError(
-                "region features need the calibrated law (controller.law = calibrated)"
+                "region features need the noise-floor law (controller.law = noise_floor)"
             )
         self.H = H
         self.A = np.asarray(A, dtype=float)
@@ -261,7 +261,7 @@ class AdaptiveRobustController:
         linear = H.reshape(-1, self.rows_per_point, H.shape[1])[:, :3].reshape(-1, H.shape[1])
         self._linear = linear / self.A
         self.unadapted_rate = np.linalg.norm(self._linear, 2) ** 2
-        self.noise = self.estimate = None  # calibrated law: the feature noise, theta's estimate
+        self.noise = self.estimate = None  # noise-floor law: the feature noise, theta's estimate
         if calibration is not None:
             self.noise = FeatureNoise(calibration.noise_window, blocks=self._blocks())
             if calibration.adaptation == "estimate":
@@ -296,20 +296,20 @@ class AdaptiveRobustController:
         self.e0_norm = None
         self.convergence.reset()
         self.state = None
-        self.noise_ratio = float("nan")  # calibrated: rho = mean((z / sigma_z)^2)
-        self.error_ratio = float("nan")  # calibrated: mean((e_s / sigma)^2) of the last cloud
-        self.average_ratio = float("nan")  # calibrated: rho averaged over average_time
+        self.noise_ratio = float("nan")  # noise-floor law: rho = mean((z / sigma_z)^2)
+        self.error_ratio = float("nan")  # noise-floor law: mean((e_s / sigma)^2) of the last cloud
+        self.average_ratio = float("nan")  # noise-floor law: rho averaged over average_time
         self.region_ratio = float(
             "nan"
-        )  # calibrated with regions: rho of the region means, averaged
-        # calibrated with regions: each point's share of rho (its weighted position features),
+        )  # noise-floor law with regions: rho of the region means, averaged
+        # noise-floor law with regions: each point's share of rho (its weighted position features),
         # averaged; (k,), NaN before it is known
         self.grasp_ratio = np.full(0 if self.region_weights is None else len(self.region_weights),
                                    np.nan)
         self.modal_on = (
             False  # modal_term = after_regions: the modal term is on (the regions have settled)
         )
-        self.plateau = float("nan")  # calibrated: rho averaged, when it last fell 10 %
+        self.plateau = float("nan")  # noise-floor law: rho averaged, when it last fell 10 %
         self.plateau_grasp = None  # (3k,) the manipulation points then, graph frame (m)
         self.plateau_turn = None  # (k, 3, 3) their end effectors' rotations then
         self.turn_gains = None  # (k, 3, 3) learnt turn gain per point (_turn_gain)
@@ -346,10 +346,10 @@ class AdaptiveRobustController:
         """
         Tell whether, after convergence (or a stall), the error has grown enough to servo again.
 
-        Paper: ||z|| beyond resume_factor x the convergence threshold; calibrated: rho averaged
-        over average_time, and this tick's mean((e_s / sigma)^2), beyond resume_factor^2 x
-        converge_noise (x the plateau's rho); either for RESUME_TIME in a row. Call once per
-        tick.
+        Paper: ||z|| beyond resume_factor x the convergence threshold; noise-floor law: rho
+        averaged over average_time, and this tick's mean((e_s / sigma)^2), beyond
+        resume_factor^2 x converge_noise (x the plateau's rho); either for RESUME_TIME in a row.
+        Call once per tick.
         """
         if self.calibration is not None and np.isfinite(self.average_ratio):
             level = self.plateau if stalled else self.calibration.converge_noise
@@ -371,7 +371,7 @@ class AdaptiveRobustController:
 
     def _stalled(self, grasp: np.ndarray | None, orientations: np.ndarray | None) -> bool:
         """
-        Calibrated law: whether a manipulation point has moved stall_travel since rho fell 10 %.
+        Noise-floor law: whether a manipulation point has moved stall_travel since rho fell 10 %.
 
         Not before twice average_time since then, for the average to show what the motion did.
         grasp: (3k,) manipulation points, graph frame (m); None: no stall can be told. A turn of
@@ -686,7 +686,7 @@ class AdaptiveRobustController:
 
         1 (paper), or the positive-part James-Stein factor (1 - c / rho)+ of the filtered error,
         rho = mean((z / sigma_z)^2) over every feature servoed or not with data in this cloud
-        (calibrated: no motion where z is noise; 1 before the noise is known). Also updates
+        (noise-floor law: no motion where z is noise; 1 before the noise is known). Also updates
         rho's average over average_time (convergence) and, with regions, that of the region
         means alone (modal_term = after_regions switches on it).
         """

@@ -1,5 +1,5 @@
 """
-The position features the calibrated law servoes beside the modal ones (not in the paper).
+The position features the noise-floor law servoes beside the modal ones (not in the paper).
 
 K goal-region means (regions.py), then, with controller.residual_share > 0, k surface residuals
 (surface_residuals.py), and with controller.rotation k surface turns (rad, the same module), all
@@ -35,7 +35,7 @@ CUBE_ITERATIONS = 6  # of the cube edge's fixed-point search at start (about 1 %
 class PositionFeatureParams:
     """The controller.* parameters of the position features (lengths in goal RMS radii)."""
 
-    regions: int = DEFAULTS["controller.regions"]
+    region_count: int = DEFAULTS["controller.region_count"]
     residual_share: float = DEFAULTS["controller.residual_share"]
     rotation: bool = DEFAULTS["controller.rotation"]
     turn_share: float = DEFAULTS["controller.turn_share"]
@@ -48,7 +48,7 @@ class PositionFeatureParams:
         """Return the position features of a goal cloud (l, 3) and the grasps (k, 3)."""
         grasp = np.asarray(grasp_points, float).reshape(-1, 3)
         return PositionFeatures(
-            goal_points, grasp, self.regions, self.residual_share,
+            goal_points, grasp, self.region_count, self.residual_share,
             turns=self.rotation and self.turn_share > 0, budget=self.position_points,
             residual_length=(self.single_residual_length if len(grasp) == 1
                              else self.residual_length),
@@ -63,7 +63,7 @@ class PositionFeatures:
         self,
         goal_points: np.ndarray,
         grasp_points: np.ndarray,
-        regions: int,
+        region_count: int,
         share: float,
         turns: bool = False,
         budget: int = DEFAULTS["controller.position_points"],
@@ -74,7 +74,7 @@ class PositionFeatures:
         goal_points = np.asarray(goal_points, float)
         grasp = np.asarray(grasp_points, float).reshape(-1, 3)
         self.grasp = grasp  # (k, 3) the grasps at start: the turns' centres unless given
-        self.regions = RegionMeans(goal_points, regions)
+        self.regions = RegionMeans(goal_points, region_count)
         self.cube = cube_size(goal_points, self.budget)  # m, 0: every point paired
         goal, goal_counts = self.paired(goal_points)  # the normals still from every point
         normal_points = None if goal_counts is None else goal_points

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from dataclasses import dataclass
 
-LAWS = ("calibrated", "paper", "local_jacobian")  # controller.law
+LAWS = ("noise_floor", "paper", "local_jacobian")  # controller.law
 STIFFNESS_SCALES = ("normalized", "paper")  # graph.stiffness_scale
 NORMALIZATIONS = ("points", "none")  # features.normalize
 POSE_MODES = ("end_effector", "moments")  # graph.pose_mode
@@ -96,69 +97,69 @@ PARAMETERS = [
     Param("controller.tick_on_cloud", False, "tick when a cloud arrives (at most "
           "controller.rate_hz; the timer then only holds still on stale input) instead of on the "
           "rate_hz timer", runtime=False),
-    Param("controller.law", "calibrated", "'calibrated': the paper's law with its gains set by "
+    Param("controller.law", "noise_floor", "'noise_floor': the paper's law with its gains set by "
           "controller.time_constant and its command shrunk to zero at the measured noise floor; "
           "'paper': the paper's exact law (k_s, k_d as given); 'local_jacobian': the paper's law "
           "until it stalls, then Gauss-Newton on a Jacobian measured by probing "
           "(local_jacobian.*)", choices=LAWS, runtime=False),
-    Param("controller.time_constant", 0.1, "calibrated law: nominal "
+    Param("controller.time_constant", 0.1, "noise-floor law: nominal "
           "closed-loop time constant (s), of the model's fastest feature motion; k_s and k_d keep "
           "their ratio", 0.05, 600.0, runtime=False),
-    Param("controller.noise_threshold", 1.0, "calibrated law: the command "
+    Param("controller.noise_threshold", 1.0, "noise-floor law: the command "
           "is scaled by (1 - this / rho)+, rho = mean((z / sigma_z)^2) with sigma_z the noise of "
           "z, estimated online (rho is 1 at the noise floor)", 0.0, 100.0, runtime=False),
-    Param("controller.converge_noise", 1.5, "calibrated law: converged "
+    Param("controller.converge_noise", 1.5, "noise-floor law: converged "
           "when rho, averaged over 1 s, stays below this for controller.converge_ticks ticks", 0.1,
           1e6, runtime=False),
-    Param("controller.regions", 8, "calibrated law: > 0 also servos the means of this many "
+    Param("controller.region_count", 8, "noise-floor law: > 0 also servos the means of this many "
           "regions of the goal cloud (k-means), each manipulation point moving against the error "
           "of the regions near it (regions.py); 0: the modal features only, as the paper", 0, 200,
           runtime=False),
-    Param("controller.residual_share", 0.5, "calibrated law with controller.regions: share of "
-          "each manipulation point's position command that comes from its surface residual "
+    Param("controller.residual_share", 0.5, "noise-floor law with controller.region_count: share "
+          "of each manipulation point's position command that comes from its surface residual "
           "(the seen surface's offset from the goal's along the goal's normals, near the point; "
           "surface_residuals.py), the rest from the region means; 0: region means only",
           0.0, 1.0, runtime=False),
-    Param("controller.residual_length", 1.0, "calibrated law with residuals: each manipulation "
+    Param("controller.residual_length", 1.0, "noise-floor law with residuals: each manipulation "
           "point's surface residual weighs the goal's surface by exp(-distance / (this x the "
           "goal's RMS radius)); smaller: the surface nearer the point", 0.05, 10.0,
           runtime=False),
-    Param("controller.single_residual_length", 0.3, "calibrated law with residuals and one "
+    Param("controller.single_residual_length", 0.3, "noise-floor law with residuals and one "
           "manipulation point: controller.residual_length for that point (nearer: a push toward "
           "a vise bows the far surface the other way)", 0.05, 10.0, runtime=False),
-    Param("controller.position_points", 500, "calibrated law with surface residuals: a "
+    Param("controller.position_points", 500, "noise-floor law with surface residuals: a "
           "cloud of more points than this is paired with the goal as the means of cubes sized "
           "at start so that the goal fills about this many, each weighing the points it holds "
           "(the region means read every point); 0: every point is paired", 0, 1000000,
           runtime=False),
-    Param("controller.residual_guard", True, "calibrated law with residuals: the region "
+    Param("controller.residual_guard", True, "noise-floor law with residuals: the region "
           "means may slow a manipulation point's surface-residual pull but not reverse it (the "
           "part of the region term against it is cut); false: the two terms simply add",
           runtime=False),
-    Param("controller.region_time_constant", 0.15, "calibrated law: "
+    Param("controller.region_time_constant", 0.15, "noise-floor law: "
           "time constant (s) of the region-mean term", 0.05, 600.0, runtime=False),
-    Param("controller.rotation_time_constant", 0.5, "calibrated "
-          "law with controller.regions and controller.rotation: time constant (s) of the turn "
+    Param("controller.rotation_time_constant", 0.5, "noise-floor law with "
+          "controller.region_count and controller.rotation: time constant (s) of the turn "
           "against the goal regions' best-fit rotation about each manipulation point", 0.05,
           600.0, runtime=False),
-    Param("controller.turn_share", 1.0, "calibrated law with "
-          "controller.regions and controller.rotation: share of the turn command that comes from "
-          "the surface turns (a point-to-plane fit of the seen surface to the goal's near each "
-          "manipulation point; surface_residuals.py), the rest from the region means' best-fit "
-          "rotation", 0.0, 1.0, runtime=False),
-    Param("controller.turn_visibility", 0.0, "calibrated law with controller.regions and "
+    Param("controller.turn_share", 1.0, "noise-floor law with controller.region_count and "
+          "controller.rotation: share of the turn command that comes from the surface turns (a "
+          "point-to-plane fit of the seen surface to the goal's near each manipulation point; "
+          "surface_residuals.py), the rest from the region means' best-fit rotation", 0.0, 1.0,
+          runtime=False),
+    Param("controller.turn_visibility", 0.0, "noise-floor law with controller.region_count and "
           "controller.rotation: > 0, a turn direction that the goal surface near a manipulation "
           "point shows less than this share of its best-seen one (a flat patch's normal, a rod's "
           "axis) is commanded in proportion; 0: every direction whole", 0.0, 1.0, runtime=False),
-    Param("controller.modal_term", "never", "calibrated law with "
-          "controller.regions: 'always' servo the modal features too, 'after_regions' only while "
-          "the region means are at their noise floor, 'never': region means only",
+    Param("controller.modal_term", "never", "noise-floor law with "
+          "controller.region_count: 'always' servo the modal features too, 'after_regions' only "
+          "while the region means are at their noise floor, 'never': region means only",
           choices=MODAL_TERMS, runtime=False),
-    Param("controller.adaptation", "estimate", "calibrated law: 'estimate' fits "
+    Param("controller.adaptation", "estimate", "noise-floor law: 'estimate' fits "
           "theta to how fast the features really moved under the commands applied, and the "
           "gains follow it; 'paper' uses the paper's update theta -= dt / gamma Y^T e_s (the "
           "paper's law always does)", choices=ADAPTATIONS, runtime=False),
-    Param("controller.stall_travel", 0.01, "calibrated law: hold still, as "
+    Param("controller.stall_travel", 0.01, "noise-floor law: hold still, as "
           "when converged, once a manipulation point has moved this far (m) since rho (averaged "
           "over 1 s) last fell by 10 %, and 2 s have passed since: the law is moving without "
           "progress; servo again when rho grows controller.resume_factor^2 times; 0: never", 0.0,
@@ -357,8 +358,43 @@ def flatten(tree: dict, prefix: str = "") -> dict:
 ARM_NAME = r"[A-Za-z_][A-Za-z0-9_]*"  # a manipulator's name: one ROS name token
 
 
+# old names and values still read, each with a FutureWarning naming what replaced it
+RENAMED = {"controller.regions": "controller.region_count"}
+RENAMED_CHOICES = {"controller.law": {"calibrated": "noise_floor"}}
+
+
+def renamed(values: dict) -> tuple[dict, list]:
+    """
+    Return `values` (flat) with renamed parameters and choices under their names now, and notes.
+
+    ConfigError where a parameter is given under both its old and its new name.
+    """
+    out, notes = {}, []
+    for name, value in values.items():
+        new = RENAMED.get(name)
+        if new is not None:
+            if new in values:
+                raise ConfigError(f"parameter '{name}' is now '{new}': give one of them, not both")
+            notes.append(f"parameter '{name}' is now '{new}'")
+            name = new
+        choice = RENAMED_CHOICES.get(name, {})
+        if isinstance(value, str) and value in choice:
+            notes.append(f"parameter '{name}': {value!r} is now {choice[value]!r}")
+            value = choice[value]
+        out[name] = value
+    return out, notes
+
+
 def validate(values: dict) -> dict:
-    """Defaults overlaid with `values` (flat), every value checked; unknown names refused."""
+    """
+    Defaults overlaid with `values` (flat), every value checked; unknown names refused.
+
+    Renamed parameters and choices (RENAMED, RENAMED_CHOICES) are read under their new names,
+    with a FutureWarning each.
+    """
+    values, notes = renamed(values)
+    for note in notes:
+        warnings.warn(f"{note}: the old name still works, for now", FutureWarning, stacklevel=2)
     unknown = sorted(set(values) - set(PARAMETER_TABLE))
     if unknown:
         raise ConfigError(f"unknown parameter(s): {', '.join(unknown)}")

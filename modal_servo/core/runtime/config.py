@@ -24,7 +24,7 @@ class ServoConfig:
     local_jacobian: LocalJacobianParams = field(default_factory=LocalJacobianParams)
     calibration: LoopCalibration | None = field(
         default_factory=LoopCalibration
-    )  # None unless law calibrated
+    )  # None unless controller.law is noise_floor
     safety: SafetyParams = field(default_factory=SafetyParams)
     positions: PositionFeatureParams = field(default_factory=PositionFeatureParams)
 
@@ -57,7 +57,7 @@ class ServoConfig:
         except ValueError as exc:
             raise ConfigError(str(exc)) from exc
         calibration = None
-        if v["controller.law"] == "calibrated":
+        if v["controller.law"] == "noise_floor":
             calibration = LoopCalibration(**group(LoopCalibration, v, "controller"))
         return cls(
             graph,

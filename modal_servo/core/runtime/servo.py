@@ -45,7 +45,7 @@ class StartPlan:
     extractor: FeatureExtractor
     controller: AdaptiveRobustController
     goal_points: np.ndarray  # (l*, 3) the goal s* was computed from, base frame
-    positions: PositionFeatures | None  # graph frame, when controller.regions > 0
+    positions: PositionFeatures | None  # graph frame, when controller.region_count > 0
     grasp0: np.ndarray  # (k, 3) graph frame, the manipulation points at start
 
 
@@ -65,7 +65,7 @@ class ShapeServo:
         self.stride = (
             1  # index stride thinning clouds to about features.max_points, fixed at start
         )
-        self.positions: PositionFeatures | None = None  # graph frame (controller.regions > 0)
+        self.positions: PositionFeatures | None = None  # graph frame (controller.region_count > 0)
         self.grasp0 = None  # (k, 3) graph frame, the manipulation points at start
 
     def _stride_for(self, count: int) -> int:
@@ -148,10 +148,10 @@ class ShapeServo:
         ex.initialize(pts_g)
         goal_g = transform_points(base_to_graph, goal)
         grasp_g = transform_points(base_to_graph, self.manipulation_points(ee_poses))
-        # position features need the calibrated law (config.calibration is set for it alone)
+        # position features need the noise-floor law (config.calibration is set for it alone)
         positions = (
             self.make_positions(goal_g, grasp_g)
-            if config.positions.regions and config.calibration is not None
+            if config.positions.region_count and config.calibration is not None
             else None
         )
         s_star = feature_vector(ex.features(goal_g), goal_g, positions)

@@ -50,9 +50,9 @@ def node():
     n._on_pose(p)
     n.refresh_pose = lambda: n._on_pose(p)  # a slow machine may take > pose_timeout to get here
     n._on_points(encode_xyz(sheet(rng), "camera"))
-    assert n.session.launch_start(*n._times()) == ""
+    assert n.session.plan_start(*n._times()) == ""
     n.session.start_job.future.result()
-    assert n.session.settle_start() == ""
+    assert n.session.apply_start() == ""
     assert n.session.servo.started
     yield n
     n.destroy_node()

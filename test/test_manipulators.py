@@ -36,10 +36,10 @@ def test_two_arms_each_get_their_twist_and_a_stale_arm_holds_both():
 
     assert s.on_goal(goal, "", T0) == ""
     feed(T0, arms=["left"])
-    assert s.launch_start(T0, T0 * 1e-9).reason is HoldReason.NO_POSE  # the right arm is missing
+    assert s.plan_start(T0, T0 * 1e-9).reason is HoldReason.NO_POSE  # the right arm is missing
     assert "'right'" in s.fresh(T0, T0 * 1e-9)
     feed(T0)
-    assert s.launch_start(T0, T0 * 1e-9) == "" and s.settle_start() == ""
+    assert s.plan_start(T0, T0 * 1e-9) == "" and s.apply_start() == ""
     for k in range(1, 12):
         stamp = T0 + k * PERIOD
         feed(stamp)

@@ -4,7 +4,7 @@ servo_node's ~/start runs the graph fit and build in a worker process.
 The ticks (zero twists) go on meanwhile, the service answers once the servo runs, ~/stop drops a
 start in progress, and a worker that dies fails that start only.
 
-A ServoNode and a test node share a SingleThreadedExecutor; the worker's prepare_start is slowed
+A ServoNode and a test node share a SingleThreadedExecutor; the worker's plan_start is slowed
 down so that a blocked executor would show as a gap in the twists.
 """
 
@@ -32,10 +32,10 @@ RATE = 15.0
 SLOW_START_S = 1.5
 
 
-def slow_prepare(servo, *args):
+def slow_plan(servo, *args):
     """Prepare slowly, in the worker process (pickled by name, so at module level)."""
     time.sleep(SLOW_START_S)
-    return servo.prepare_start(*args)
+    return servo.plan_start(*args)
 
 
 @pytest.fixture
@@ -46,7 +46,7 @@ def cell():
     )
     rng = np.random.default_rng(0)
     servo.session.servo.set_goal(sheet(rng, bump=0.01))
-    servo._start_worker.prepare = slow_prepare
+    servo._start_worker.plan = slow_plan
     test = rclpy.create_node("start_test")
     executor = SingleThreadedExecutor()
     executor.add_node(servo)
@@ -234,12 +234,27 @@ def test_a_worker_whose_node_exits_before_it_is_up_ends_too():
 
 def test_a_renamed_parameter_given_to_the_node_under_its_old_name_still_counts():
     """-p controller.regions:=3 and controller.law:=calibrated: read as their new names."""
-    with pytest.warns(FutureWarning):
-        node = servo_node({"controller.regions": 3, "controller.law": "calibrated"})
-    try:
-        assert node.values["controller.region_count"] == 3
-        assert node.values["controller.law"] == "noise_floor"
-        assert node.session.config.positions.region_count == 3
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    import json
+    import subprocess
+    import sys
+
+    from dds import dds_env
+
+    code = (
+        "import json, rclpy\n"
+        "from modal_servo.ros.servo_node import ServoNode\n"
+        "rclpy.init(args=['--ros-args', '-p', 'controller.regions:=3',\n"
+        "                 '-p', 'controller.law:=calibrated'])\n"
+        "node = ServoNode()\n"
+        "values = {k: node.values[k] for k in ('controller.region_count', 'controller.law')}\n"
+        "values['config'] = node.session.config.positions.region_count\n"
+        "print(json.dumps(values), flush=True)\n"
+        "node.destroy_node()\n"
+        "rclpy.try_shutdown()\n"
+    )  # its own process: a ServoNode never spun, collected after shutdown, may crash the suite
+    out = subprocess.run([sys.executable, "-c", code], env=dds_env(), capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    values = json.loads(out.stdout.strip().splitlines()[-1])
+    assert values == {"controller.region_count": 3, "controller.law": "noise_floor", "config": 3}
+    assert "'controller.regions' is now 'controller.region_count'" in out.stderr

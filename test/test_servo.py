@@ -80,10 +80,10 @@ def test_a_prepared_start_changes_nothing_until_committed_and_follows_a_new_goal
     )
     servo = started(3000, rest, goal)
     servo.stop()
-    plan = servo.prepare_start(rest, np.eye(4)[None], np.array([0.0, 0.0, 0.3]))
+    plan = servo.plan_start(rest, np.eye(4)[None], np.array([0.0, 0.0, 0.3]))
     assert not servo.started  # preparing (on the node's worker thread) leaves the servo alone
     servo.set_goal(other)  # a goal that arrives while the start is being prepared
-    servo.commit_start(plan)
+    servo.apply_start(plan)
     assert servo.started
     m = servo.graph.num_modes  # s_star: modal features, then the new goal's position features
     np.testing.assert_allclose(servo.controller.s_star[:m], servo.features(other), atol=1e-12)
@@ -195,7 +195,7 @@ def test_ticks_on_a_reused_cloud_are_counted_and_slowed_with_its_age():
 
     assert s.on_goal(sheet(rng), "", t0) == ""
     feed(t0)
-    assert s.launch_start(t0, t0 * 1e-9) == "" and s.settle_start() == ""
+    assert s.plan_start(t0, t0 * 1e-9) == "" and s.apply_start() == ""
     for k in range(1, 15):
         feed(t0 + k * period)
         twist = s.tick(t0 + k * period, (t0 + k * period) * 1e-9)[0]
@@ -234,7 +234,7 @@ def test_a_halted_robot_driver_holds_the_servo_until_it_moves_again():
 
     assert s.on_goal(sheet(rng), "", t0) == ""
     tick(0)
-    assert s.launch_start(t0, t0 * 1e-9) == "" and s.settle_start() == ""
+    assert s.plan_start(t0, t0 * 1e-9) == "" and s.apply_start() == ""
     for k in range(1, 14):
         twist = tick(k)
     assert np.abs(twist).max() > 0
@@ -266,7 +266,7 @@ def test_a_clock_that_jumps_back_holds_for_one_cloud_then_servoes_on_the_new_sta
 
     assert s.on_goal(sheet(rng), "", t0) == ""
     tick(t0)
-    assert s.launch_start(t0, 0.0) == "" and s.settle_start() == ""
+    assert s.plan_start(t0, 0.0) == "" and s.apply_start() == ""
     for k in range(1, 14):
         twist = tick(t0 + k * period)
     assert np.abs(twist).max() > 0
@@ -320,9 +320,9 @@ def test_with_require_enable_nothing_starts_or_moves_unless_the_deadman_is_held(
 
     assert s.on_goal(sheet(rng), "", t0) == ""
     stamp = feed(0)
-    assert s.launch_start(stamp, stamp * 1e-9).reason is HoldReason.DISABLED  # refused: not held
+    assert s.plan_start(stamp, stamp * 1e-9).reason is HoldReason.DISABLED  # refused: not held
     s.on_enable(True, stamp * 1e-9)
-    assert s.launch_start(stamp, stamp * 1e-9) == "" and s.settle_start() == ""
+    assert s.plan_start(stamp, stamp * 1e-9) == "" and s.apply_start() == ""
     for k in range(1, 14):
         stamp = feed(k)
         s.on_enable(True, stamp * 1e-9)

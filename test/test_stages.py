@@ -17,18 +17,19 @@ def lifted_sheet() -> SimulatedCell:
 
 def test_a_new_stage_holds_the_old_grasp_where_it_is_and_starts_from_there():
     cell = lifted_sheet()
-    old = cell.hold.groups[0]
+    old = cell.fixture.groups[0]
     held = cell.x[old].copy()
     cell.begin_stage([[0.0, 0.0, 0.5]])
-    assert cell.hold.fixed[old].all() and not cell.hold.fixed[cell.hold.groups[0]].any()
+    assert cell.fixture.fixed[old].all() and not cell.fixture.fixed[cell.fixture.groups[0]].any()
     start = cell.x.copy()
-    np.testing.assert_allclose(cell.grippers[0].position, start[cell.hold.groups[0]].mean(0),
+    np.testing.assert_allclose(cell.grippers[0].position, start[cell.fixture.groups[0]].mean(0),
                                atol=0.01)
     for _ in range(15):  # 1 s at 2 cm/s: the middle rises, the old grasp stays put
         cell.command([[0.0, 0.0, 0.02, 0.0, 0.0, 0.0]])
         cell.step(1 / 15)
     np.testing.assert_allclose(cell.x[old], held, atol=1e-9)
-    assert cell.x[cell.hold.groups[0], 2].mean() - start[cell.hold.groups[0], 2].mean() > 0.015
+    grasped = cell.fixture.groups[0]
+    assert cell.x[grasped, 2].mean() - start[grasped, 2].mean() > 0.015
     cell.reset()  # back to the stage's start, not to rest
     np.testing.assert_allclose(cell.x, start)
     assert np.abs(start - cell.object.nodes).max() > 0.02

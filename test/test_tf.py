@@ -57,8 +57,8 @@ def feed(s: ServoSession, points_base, stamp, pose=True):
 
 
 def start(s: ServoSession, stamp):
-    assert s.launch_start(stamp, stamp * 1e-9) == ""
-    assert s.settle_start() == ""  # inline: done at once
+    assert s.plan_start(stamp, stamp * 1e-9) == ""
+    assert s.apply_start() == ""  # inline: done at once
     assert s.servo.started
 
 

@@ -174,7 +174,7 @@ class _Replayer:
         """Start as the node did, when the start's cloud came (inline, so it is done at once)."""
         self.use(inputs)
         clock = max(inputs)
-        if self.session.launch_start(clock, clock * 1e-9) or self.session.settle_start() != "":
+        if self.session.plan_start(clock, clock * 1e-9) or self.session.apply_start() != "":
             return False
         self.out.start_inputs = list(inputs)
         return True

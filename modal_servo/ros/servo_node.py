@@ -171,10 +171,10 @@ class ServoNode(Node):
         response.success, response.message = self.session.capture_goal(*self._times())
         return response
 
-    def _settle(self, job=None) -> str | None:
+    def _apply_start(self, job=None) -> str | None:
         """Settle the session's start job (None: still running or none) and log how it went."""
         job = job or self.session.start_job
-        outcome = self.session.settle_start(job)
+        outcome = self.session.apply_start(job)
         if job is not None and outcome:
             self._warn_throttled("start", f"start failed: {outcome}")
         elif job is not None and outcome == "":
@@ -183,12 +183,12 @@ class ServoNode(Node):
 
     async def _start(self) -> str:
         """Start and wait without blocking the executor (the ticks send zero twists meanwhile)."""
-        problem = self.session.launch_start(*self._times())
+        problem = self.session.plan_start(*self._times())
         if problem:
             return str(problem)
         job = self.session.start_job
         await wrap_future(job.future, self.executor)
-        return self._settle(job)
+        return self._apply_start(job)
 
     async def _srv_start(self, request, response):
         problem = "" if self.session.servo.started else await self._start()
@@ -227,7 +227,7 @@ class ServoNode(Node):
     def _control(self):
         """One control tick: step the session, publish twist, status and (2 Hz) the graph."""
         self._last_tick = self._clock_s()
-        self._settle()
+        self._apply_start()
         twist, out, inputs = self.session.tick(*self._times(), autostart=self.values["autostart"])
         holding = self.session.holding
         if holding and holding.reason is not HoldReason.CONVERGED:

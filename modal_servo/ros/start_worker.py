@@ -1,7 +1,7 @@
 """
-The process servo_node prepares its starts in.
+The process servo_node plans its starts in.
 
-ShapeServo.prepare_start: graph fit and build, support set, H.
+ShapeServo.plan_start: graph fit and build, support set, H.
 
 A start takes 0.1-1 s of numpy, scipy and scikit-fem work. On a worker thread it would share the
 GIL with the control loop and hold it for up to 0.1 s at a time on a busy machine (late twists,
@@ -23,9 +23,9 @@ from ..core.model.graph import preload_solver
 from ..core.runtime.servo import ShapeServo, StartPlan
 
 
-def prepare_start(servo: ShapeServo, *args) -> StartPlan:
+def plan_start(servo: ShapeServo, *args) -> StartPlan:
     """Prepare a start in the worker process, on a pickled copy of the servo (the plan returns)."""
-    return servo.prepare_start(*args)
+    return servo.plan_start(*args)
 
 
 def _exit_with_parent(parent: int, period: float = 0.5):
@@ -59,14 +59,14 @@ def _ready() -> int:
 
 class StartWorker:
     """
-    One spawned process running `prepare` (default `prepare_start`).
+    One spawned process running `plan` (default `plan_start`).
 
     It runs at `niceness` (added to the node's); replaced if it dies, so a crashed start
     fails that start only.
     """
 
-    def __init__(self, niceness: int = 10, preload: bool = False, prepare=prepare_start):
-        self.prepare = prepare  # a module-level function (it is pickled by name)
+    def __init__(self, niceness: int = 10, preload: bool = False, plan=plan_start):
+        self.plan = plan  # a module-level function (it is pickled by name)
         self._initargs = (os.getpid(), niceness, preload)
         self._pool = self._spawn()
 
@@ -87,15 +87,15 @@ class StartWorker:
         return self._ready.result(timeout)
 
     def submit(self, servo: ShapeServo, *args) -> Future:
-        """Future of the StartPlan for servo.prepare_start(*args)."""
+        """Future of the StartPlan for servo.plan_start(*args)."""
         try:
-            return self._pool.submit(self.prepare, servo, *args)
+            return self._pool.submit(self.plan, servo, *args)
         except (
             BrokenProcessPool
         ):  # the process died (killed, out of memory): a new one for this start
             self._pool.shutdown(wait=False, cancel_futures=True)
             self._pool = self._spawn()
-            return self._pool.submit(self.prepare, servo, *args)
+            return self._pool.submit(self.plan, servo, *args)
 
     def shutdown(self):
         self._pool.shutdown(wait=False, cancel_futures=True)

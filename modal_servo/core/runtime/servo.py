@@ -36,7 +36,7 @@ class ServoOutput:
 
 @dataclass
 class StartPlan:
-    """Everything `ShapeServo.start` computes, made current by `commit_start`."""
+    """Everything `ShapeServo.start` computes, made current by `apply_start`."""
 
     graph: ModalGraph
     stride: int
@@ -113,11 +113,11 @@ class ShapeServo:
 
         points: (l, 3) in the base frame, or in the frame that the 4x4 points_to_base maps to it.
         """
-        self.commit_start(
-            self.prepare_start(points, ee_poses, camera_position_base, points_to_base)
+        self.apply_start(
+            self.plan_start(points, ee_poses, camera_position_base, points_to_base)
         )
 
-    def prepare_start(
+    def plan_start(
         self,
         points: np.ndarray,
         ee_poses: np.ndarray,
@@ -128,7 +128,7 @@ class ShapeServo:
         Do the work of `start` (graph fit and build, support set, H) without changing this servo.
 
         So that it can run elsewhere (servo_node: a worker process on a pickled copy) while ticks
-        go on; `commit_start` makes it current.
+        go on; `apply_start` makes it current.
         """
         goal = self.goal_points
         if goal is None:
@@ -210,8 +210,8 @@ class ShapeServo:
         except ValueError as exc:
             raise FeatureError(str(exc)) from exc
 
-    def commit_start(self, plan: StartPlan):
-        """Make a prepared start current (re-targeted if the goal changed meanwhile)."""
+    def apply_start(self, plan: StartPlan):
+        """Make a planned start current (re-targeted if the goal changed meanwhile)."""
         self.graph, self.stride = plan.graph, plan.stride
         self.graph_to_base, self.base_to_graph = plan.graph_to_base, plan.base_to_graph
         self.extractor, self.controller = plan.extractor, plan.controller

@@ -51,13 +51,13 @@ class Stamped:
 
 @dataclass
 class StartJob:
-    """A start running in the worker (ShapeServo.prepare_start)."""
+    """A start running in the worker (ShapeServo.plan_start)."""
 
     future: Future  # -> StartPlan
     inputs: list  # header stamps (ns) [cloud, pose] it started from
     generation: int  # stops and resets since the session began; a stale job is dropped
     autostart: bool = False  # launched by a tick (autostart), not by a start request
-    outcome: str | None = None  # None while running, '' once committed, else why it failed
+    outcome: str | None = None  # None while running, '' once applied, else why it failed
 
 
 def load_goal_file(path: str) -> np.ndarray:
@@ -79,7 +79,7 @@ def inline_submit(servo: ShapeServo, *args) -> Future:
     """Prepare a start in this process (replay, tests): an already finished Future."""
     future = Future()
     try:
-        future.set_result(servo.prepare_start(*args))
+        future.set_result(servo.plan_start(*args))
     except Exception as exc:  # the node's worker hands errors back the same way
         future.set_exception(exc)
     return future
@@ -359,8 +359,8 @@ class ServoSession:
         return MOVING
 
     # ---- starts -------------------------------------------------------------------------------
-    def launch_start(self, clock_ns: int, now: float, autostart: bool = False) -> Holding:
-        """Begin a start with the freshest inputs; MOVING, or why it cannot."""
+    def plan_start(self, clock_ns: int, now: float, autostart: bool = False) -> Holding:
+        """Have the worker plan a start on the freshest inputs; MOVING, or why it cannot."""
         if self.start_job is not None and self.start_job.generation == self.generation:
             return MOVING  # one is running already (a cancelled one is left to finish, dropped)
         problem = self.fresh(clock_ns, now)
@@ -376,11 +376,11 @@ class ServoSession:
         self.start_job = StartJob(future, inputs, self.generation, autostart)
         return MOVING
 
-    def settle_start(self, job: StartJob | None = None) -> str | None:
+    def apply_start(self, job: StartJob | None = None) -> str | None:
         """
-        Commit `job` (the running one by default) once it has finished, unless stopped since.
+        Apply `job`'s plan (the running one's by default) once it is made, unless stopped since.
 
-        Returns None while it runs (or when there is none), '' once committed, else why it failed.
+        Returns None while it runs (or when there is none), '' once applied, else why it failed.
         """
         job = self.start_job if job is None else job
         if job is None or job.outcome is not None or not job.future.done():
@@ -396,7 +396,7 @@ class ServoSession:
         else:
             job.outcome = "cancelled by ~/stop" if job.generation != self.generation else ""
         if not job.outcome:
-            self.servo.commit_start(plan)
+            self.servo.apply_start(plan)
             self.start_inputs = job.inputs
         return job.outcome
 
@@ -425,9 +425,9 @@ class ServoSession:
             self._look_up_cloud_frames()  # the transform may have come since the cloud
         problem = self.fresh(clock_ns, now)
         if not self.servo.started:
-            self.settle_start()
+            self.apply_start()
             if self.start_job is None and autostart:
-                self.launch_start(
+                self.plan_start(
                     clock_ns, now, autostart=True
                 )  # unless inputs or goal are missing
             if not self.servo.started:

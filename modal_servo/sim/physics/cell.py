@@ -60,8 +60,8 @@ class Gripper:
 
 
 @dataclass
-class Hold:
-    """What holds the object through one stage, and where the stage starts."""
+class Fixture:
+    """What holds the object through one stage (the vise, the grasps), and where it starts."""
 
     fixed: np.ndarray  # (N,) bool, nodes held by the vise
     fixed_at: np.ndarray  # (N, 3) m, where the vise holds them
@@ -106,7 +106,7 @@ class SimulatedCell:
         self.command_timeout = command_timeout
         self.events = list(events or [])
         self.rng = np.random.default_rng(seed + 1)
-        self.hold = Hold(
+        self.fixture = Fixture(
             obj.fixed.copy(), obj.nodes.copy(), list(obj.grasp_groups),
             [obj.nodes[g] - p for g, p in zip(obj.grasp_groups, obj.grasp_points)],
             np.asarray(obj.grasp_points, float).copy(), obj.nodes.copy(),
@@ -117,8 +117,8 @@ class SimulatedCell:
     def reset(self):
         """Return to the start of the stage: its nodes, its grasp points, no turn, time 0."""
         self.time = 0.0
-        self.x = self.hold.x.copy()
-        self.grippers = [Gripper(p.copy(), np.eye(3)) for p in self.hold.points]
+        self.x = self.fixture.x.copy()
+        self.grippers = [Gripper(p.copy(), np.eye(3)) for p in self.fixture.points]
         self._push_origin = {}
         self._last_motion = np.zeros_like(self.x)
         self.stalls = 0  # steps in which the grippers could not move without tearing the object
@@ -147,23 +147,23 @@ class SimulatedCell:
         """
         from .objects import grasp_nodes
 
-        fixed = self.hold.fixed.copy()
+        fixed = self.fixture.fixed.copy()
         if fix_grasped:
-            fixed[np.concatenate(self.hold.groups)] = True
+            fixed[np.concatenate(self.fixture.groups)] = True
         groups, centres = grasp_nodes(self.object.nodes, ~fixed, grasp_at)
         points = self.x[centres].copy()
         rel = [self.x[g] - p for g, p in zip(groups, points)]
-        self.hold = Hold(fixed, self.x.copy(), groups, rel, points, self.x.copy())
+        self.fixture = Fixture(fixed, self.x.copy(), groups, rel, points, self.x.copy())
         self.events = list(events or [])
         self.reset()
 
     def _constraints(self):
-        constrained = self.hold.fixed.copy()
+        constrained = self.fixture.fixed.copy()
         for e in self._active("release"):
-            constrained &= np.linalg.norm(self.hold.fixed_at - np.asarray(e.center),
+            constrained &= np.linalg.norm(self.fixture.fixed_at - np.asarray(e.center),
                                           axis=1) > e.radius
-        prescribed = self.hold.fixed_at.copy()
-        for g, rel, grip in zip(self.hold.groups, self.hold.rel, self.grippers):
+        prescribed = self.fixture.fixed_at.copy()
+        for g, rel, grip in zip(self.fixture.groups, self.fixture.rel, self.grippers):
             constrained[g] = True
             prescribed[g] = grip.position + rel @ grip.rotation.T
         for e in self._active("push"):

@@ -149,3 +149,28 @@ def test_every_folder_of_modules_is_a_package():
     folders = {p.parent for p in PACKAGE.rglob("*.py")}
     assert sorted(str(f.relative_to(PACKAGE)) for f in folders
                   if not (f / "__init__.py").exists()) == []
+
+
+MAX_FUNCTION_LINES = 60
+MAX_MODULES_PER_FOLDER = 12  # modules beside a folder's __init__.py
+
+
+def test_no_function_is_longer_than_a_screen():
+    """Every function and method of the package, its signature and docstring included."""
+    long = []
+    for path in PACKAGE.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > MAX_FUNCTION_LINES:
+                    long.append(f"{path.relative_to(PACKAGE)}:{node.lineno} {node.name} {lines}")
+    assert long == []
+
+
+def test_no_folder_is_crowded():
+    """A folder of more modules than this wants splitting by concept, as core/ was."""
+    folders = {p.parent for p in PACKAGE.rglob("*.py")}
+    crowded = {str(f.relative_to(PACKAGE)): n for f in folders
+               if (n := len([p for p in f.glob("*.py") if p.name != "__init__.py"]))
+               > MAX_MODULES_PER_FOLDER}
+    assert crowded == {}

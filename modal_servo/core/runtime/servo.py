@@ -294,8 +294,7 @@ class ShapeServo:
         stop_when_done = v["controller.stop_on_convergence"]
         grasp_g = transform_points(self.base_to_graph, r).ravel()
         turn_g = np.einsum("ij,kjl->kil", self.base_to_graph[:3, :3], ee_poses[:, :3, :3])
-        scale = float(speed_scale)
-        ctl.speed_scale = min(max(scale, 0.0), 1.0) if np.isfinite(scale) else 0.0
+        ctl.speed_scale = clamped_scale(speed_scale)
         state = ctl.step(
             feature_vector(result, finite, self.positions, grasp_g),  # theta: applied motion
             adapt=adapt and limit is None and not (self.latch.latched and stop_when_done),
@@ -388,3 +387,9 @@ def cloud_tick_due(stamp: int, last: int | None, rate_hz: float) -> bool:
     replay` decides the same).
     """
     return last is None or stamp - last >= 0.75e9 / rate_hz
+
+
+def clamped_scale(speed_scale: float) -> float:
+    """Return a speed scale clamped to [0, 1]; 0 where it is not finite (no motion)."""
+    scale = float(speed_scale)
+    return min(max(scale, 0.0), 1.0) if np.isfinite(scale) else 0.0

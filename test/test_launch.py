@@ -130,13 +130,13 @@ def test_servo_launch_starts_the_servo_node_with_known_parameters(launch_api):
     with pytest.raises(ValueError, match="camera_to_base"):
         run("servo.launch.py", camera_to_base="1 2 3")
     # with a segmenter parameter file, segmenter_node feeds the servo's points from the raw cloud
-    from modal_servo.ros.segmenter_node import SEGMENTER_PARAMETERS
+    from modal_servo.core.params import SEGMENTER_DEFAULTS
 
     nodes = run("servo.launch.py", segmenter_params="/seg.yaml", points="/object",
                 raw_points="/camera/points", camera_to_base="0.5 0 0.6 0 0 0 1")
     seg = [n for n in nodes if n["executable"] == "segmenter_node"]
     assert len(seg) == 1 and seg[0]["executable"] in executables
-    assert set(parameters(seg[0])) - {"use_sim_time"} <= set(SEGMENTER_PARAMETERS)
+    assert set(parameters(seg[0])) - {"use_sim_time"} <= set(SEGMENTER_DEFAULTS)
     assert parameters(seg[0])["frames.camera_to_base"] == [0.5, 0, 0.6, 0, 0, 0, 1]
     assert ("points", "/object") in seg[0]["remappings"]
     assert ("raw_points", "/camera/points") in seg[0]["remappings"]
@@ -243,7 +243,7 @@ def test_sim_cells_camera_transform_is_its_camera_pose():
 
 
 def test_the_realsense_moveit_bringup_wires_camera_segmenter_servo_and_moveit(launch_api):
-    from modal_servo.ros.segmenter_node import SEGMENTER_PARAMETERS
+    from modal_servo.core.params import SEGMENTER_DEFAULTS
 
     executables = {
         e.name
@@ -256,7 +256,7 @@ def test_the_realsense_moveit_bringup_wires_camera_segmenter_servo_and_moveit(la
         nodes = {a.get("executable"): a for a in actions if "executable" in a}
         seg, servo = nodes["segmenter_node"], nodes["servo_node"]
         assert {"segmenter_node", "servo_node"} <= executables
-        assert set(parameters(seg)) - {"use_sim_time"} <= set(SEGMENTER_PARAMETERS)
+        assert set(parameters(seg)) - {"use_sim_time"} <= set(SEGMENTER_DEFAULTS)
         assert set(parameters(servo)) - {"use_sim_time"} <= set(PARAMETER_TABLE)
         camera = ("raw_points", "/camera/camera/depth/color/points")
         assert camera in seg["remappings"]

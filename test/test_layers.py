@@ -4,10 +4,10 @@ Import direction: the layers of modal_servo and what each may use.
 core (numpy/scipy) <- msgs (message <-> numpy) and sim (the simulated cell) <- bag (rosbag2
 files, offline replay) <- ros (rclpy nodes) <- tools (demo, bench, study, soak, sweep) <- cli
 (argparse). Inside core: runtime (ShapeServo, session, status) -> control (the laws, noise, gate)
--> model (graph, features, frames) -> params (the parameter table); perception (the segmenter)
-stands alone. Inside sim: cells (scenarios, the loop) -> physics (FEM, objects, camera). Inside
-ros: harness (probes, the demo driver, process helpers) -> the nodes. Nothing imports the command
-line, and the core imports no ROS module.
+-> model (graph, features, frames) -> params (the parameter table); perception (the segmenter,
+its defaults from params) stands apart from the rest. Inside sim: cells (scenarios, the loop) ->
+physics (FEM, objects, camera). Inside ros: harness (probes, the demo driver, process helpers) ->
+the nodes. Nothing imports the command line, and the core imports no ROS module.
 """
 
 import ast
@@ -24,7 +24,7 @@ MAY_USE = {  # layer -> the package's layers its modules may import
     "core.model": {"core.model", "core.params"},
     "core.control": {"core.control", "core.model", "core.params"},
     "core.runtime": {"core.runtime", "core.control", "core.model", "core.params"},
-    "core.perception": {"core.perception"},
+    "core.perception": {"core.perception", "core.params"},
     "core": CORE,  # core/__init__.py: what the rooms hold
     "msgs": CORE | {"msgs"},
     "sim": CORE | SIM,

@@ -8,13 +8,10 @@ as a literal, anywhere else in the package, is a second copy that can drift.
 import ast
 from pathlib import Path
 
-from modal_servo.core.params import PARAMETERS
+from modal_servo.core.params import PARAMETERS, SEGMENTER_PARAMETERS
 
 PACKAGE = Path(__file__).resolve().parents[1] / "modal_servo"
 SCHEMA = PACKAGE / "core" / "params" / "schema.py"
-OWN_SCHEMAS = {  # parameters of their own, not servo_node's: the segmenter's
-    PACKAGE / "core" / "perception" / "segment.py",
-}
 SIMULATION = PACKAGE / "sim" / "physics"  # the simulated object's own material and geometry
 NOT_A_COPY = {  # (module, name): a value of the same name that is not the parameter
     ("core/runtime/session.py", "autostart"): "whether a start was launched by a tick",
@@ -42,11 +39,11 @@ def literal_defaults(tree):
 
 def test_no_module_but_the_schema_writes_a_parameters_default():
     by_leaf = {}
-    for p in PARAMETERS:
+    for p in PARAMETERS + SEGMENTER_PARAMETERS:
         by_leaf.setdefault(p.name.rsplit(".", 1)[-1], []).append(p)
     copies = []
     for path in sorted(PACKAGE.rglob("*.py")):
-        if path == SCHEMA or path in OWN_SCHEMAS or SIMULATION in path.parents:
+        if path == SCHEMA or SIMULATION in path.parents:
             continue
         module = str(path.relative_to(PACKAGE))
         for name, value, line in literal_defaults(ast.parse(path.read_text())):

@@ -112,12 +112,11 @@ def test_segmenter_over_dds(ros, tmp_path):
 
 
 def test_the_shipped_segmenter_yaml_holds_every_parameter_and_only_those():
-    from modal_servo.core.params import config_dir, load_yaml
-    from modal_servo.ros.segmenter_node import SEGMENTER_PARAMETERS
+    from modal_servo.core.params import SEGMENTER_DEFAULTS, config_dir, load_yaml
 
     values = load_yaml(config_dir() / "segmenter.yaml", node_name="segmenter")
-    assert set(values) == set(SEGMENTER_PARAMETERS)
-    for name, (_, default, _) in SEGMENTER_PARAMETERS.items():
+    assert set(values) == set(SEGMENTER_DEFAULTS)
+    for name, default in SEGMENTER_DEFAULTS.items():
         assert type(values[name]) is type(default), name
 
 
@@ -130,5 +129,8 @@ def test_a_runtime_parameter_change_applies_whole_or_is_refused_naming_it(segmen
     results = segmenter.set_parameters([Parameter("cluster.select", value="nearest")])
     assert results[0].successful and segmenter.params.cluster_select == "nearest"
     assert not segmenter.set_parameters([Parameter("frames.source", value="tf")])[0].successful
+    for name, value in (("plane.max_tilt", 120.0), ("cluster.near_point", [500.0, 0.0, 0.0])):
+        result = segmenter.set_parameters([Parameter(name, value=value)])[0]  # out of range
+        assert not result.successful and name in result.reason, result.reason
     segmenter.set_parameters([Parameter("voxel.size", value=0.0),
                               Parameter("cluster.select", value="largest")])

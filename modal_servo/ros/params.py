@@ -15,7 +15,8 @@ from ..core.params import PARAMETERS, PARAMETER_TABLE, ConfigError, validate
 from ..core.params.schema import RENAMED
 
 
-def _descriptor(p) -> ParameterDescriptor:
+def descriptor(p) -> ParameterDescriptor:
+    """Return the ParameterDescriptor of a Param: its description, choices and range."""
     text = p.description
     if p.choices:
         text += f" (one of: {', '.join(p.choices)})"
@@ -41,19 +42,30 @@ def _descriptor(p) -> ParameterDescriptor:
     return d
 
 
-def declare_all(node) -> dict:
+def declare(node, params) -> dict:
     """
-    Declare every parameter (values from --params-file / -p override the defaults).
+    Declare each Param of `params` on `node` (--params-file / -p override their defaults).
 
-    Returns the validated flat values. Raises ConfigError naming the first bad parameter.
+    Returns the flat values, not yet checked. Raises ConfigError naming a parameter that rclpy
+    refuses (a type or range error).
     """
     values = {}
-    for p in PARAMETERS:
+    for p in params:
         try:
-            param = node.declare_parameter(p.name, p.default, _descriptor(p))
+            param = node.declare_parameter(p.name, p.default, descriptor(p))
         except Exception as exc:  # rclpy raises type and range errors of its own
             raise ConfigError(f"parameter '{p.name}': {exc}") from exc
         values[p.name] = from_ros(param.value, p.default)
+    return values
+
+
+def declare_all(node) -> dict:
+    """
+    Declare every servo_node parameter (values from --params-file / -p override the defaults).
+
+    Returns the validated flat values. Raises ConfigError naming the first bad parameter.
+    """
+    values = declare(node, PARAMETERS)
     # a renamed parameter given under its old name (--params-file, -p): never declared, so read
     # from the node's overrides (rclpy keeps no public view of them)
     overrides = getattr(node, "_parameter_overrides", {})

@@ -15,64 +15,37 @@ import sys
 import time
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data as SENSOR
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
 from ..core.model.frames import pose_from_xyzquat, transform_points
-from ..core.params import DEFAULTS
+from ..core.params import SEGMENTER_DEFAULTS, SEGMENTER_PARAMETERS, validate_segmenter
 from ..core.perception.segment import SegmentParams, segment
 from ..msgs.messages import stamp_ns
 from ..msgs.pointcloud import decode_rgb, decode_xyz, encode_xyz, finite_rows
+from .params import declare
 from .run import run_node
 from .tf_lookup import tf_lookup
 
-SEGMENTER_FIELDS = {  # ROS name: (SegmentParams field, description); frames.*: servo_node's
-    "frames.base_frame": (None, "frame of the crop box and the plane test"),
-    "frames.camera_frame": (None, "expected frame_id of raw_points; empty accepts any"),
-    "frames.camera_to_base": (None, "camera pose in the base frame [x, y, z, qx, qy, qz, qw]"),
-    "frames.source": (None, "'parameter' (frames.camera_to_base) or 'tf'"),
-    "frames.tf_timeout": (None, "frames.source = tf: seconds a lookup waits for the raw cloud's "
-                                "transform"),
-    "crop.min": ("crop_min", "crop box corner, base frame (m)"),
-    "crop.max": ("crop_max", "crop box corner, base frame (m)"),
-    "voxel.size": ("voxel_size", "voxel grid size (m); 0: none"),
-    "plane.enabled": ("plane_enabled", "remove the dominant level plane (table)"),
-    "plane.threshold": ("plane_threshold", "distance to the plane (m)"),
-    "plane.max_tilt": ("plane_max_tilt", "deg from level for the table"),
-    "plane.min_fraction": ("plane_min_fraction",
-                           "smallest share of the points a plane must hold to be removed"),
-    "plane.iterations": ("plane_iterations", "RANSAC hypotheses"),
-    "colour.enabled": ("colour_enabled", "HSV window, when rgb is present"),
-    "colour.hue_min": ("hue_min", "0-1; above hue_max: the window wraps through red"),
-    "colour.hue_max": ("hue_max", "0-1"),
-    "colour.saturation_min": ("saturation_min", "0-1"),
-    "colour.value_min": ("value_min", "0-1"),
-    "cluster.tolerance": ("cluster_tolerance", "neighbour distance (m)"),
-    "cluster.min_points": ("cluster_min_points", "smallest cluster kept"),
-    "cluster.select": ("cluster_select", "'largest' or 'nearest'"),
-    "cluster.near_point": ("near_point", "base frame (m), for 'nearest'"),
-}
-
-
-def _default(name: str, field):
-    """Return a segmenter parameter's default: servo_node's for frames.*, else SegmentParams'."""
-    value = DEFAULTS[name] if field is None else getattr(SegmentParams(), field)
-    return list(value) if isinstance(value, tuple) else value
-
-
-SEGMENTER_PARAMETERS = {  # ROS name: (SegmentParams field or None, default, description)
-    name: (field, _default(name, field), text) for name, (field, text) in SEGMENTER_FIELDS.items()
-}
+FIELDS = {  # ROS name -> SegmentParams field (core/params/schema.py SEGMENTER_PARAMETERS)
+    "crop.min": "crop_min", "crop.max": "crop_max", "voxel.size": "voxel_size",
+    "plane.enabled": "plane_enabled", "plane.threshold": "plane_threshold",
+    "plane.max_tilt": "plane_max_tilt", "plane.min_fraction": "plane_min_fraction",
+    "plane.iterations": "plane_iterations", "colour.enabled": "colour_enabled",
+    "colour.hue_min": "hue_min", "colour.hue_max": "hue_max",
+    "colour.saturation_min": "saturation_min", "colour.value_min": "value_min",
+    "cluster.tolerance": "cluster_tolerance", "cluster.min_points": "cluster_min_points",
+    "cluster.select": "cluster_select", "cluster.near_point": "near_point",
+}  # frames.*: servo_node's parameters, read by the node itself
 
 
 class SegmenterNode(Node):
     def __init__(self, transform_lookup=None, **node_options):
         super().__init__("segmenter", **node_options)
-        self.values = {name: self.declare_parameter(name, default, ParameterDescriptor(
-            description=text)).value for name, (_, default, text) in SEGMENTER_PARAMETERS.items()}
+        # ConfigError naming a bad parameter
+        self.values = validate_segmenter(declare(self, SEGMENTER_PARAMETERS))
         self.params = segment_params(self.values)
         self.camera_to_base = pose_from_xyzquat(self.values["frames.camera_to_base"])
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -89,15 +62,15 @@ class SegmenterNode(Node):
 
         values = dict(self.values)
         for p in params:
-            if p.name not in SEGMENTER_PARAMETERS:
+            if p.name not in SEGMENTER_DEFAULTS:
                 return SetParametersResult(successful=False, reason=f"unknown parameter {p.name}")
             if p.name.startswith("frames."):
                 return SetParametersResult(successful=False,
                                            reason=f"{p.name} is fixed once the node runs")
             values[p.name] = list(p.value) if isinstance(p.value, (list, tuple)) else p.value
         try:
-            new = segment_params(values)
-        except (TypeError, ValueError) as exc:
+            new = segment_params(validate_segmenter(values))
+        except (TypeError, ValueError) as exc:  # ConfigError is a ValueError
             return SetParametersResult(successful=False, reason=str(exc))
         self.values, self.params = values, new
         return SetParametersResult(successful=True)
@@ -144,9 +117,8 @@ class SegmenterNode(Node):
 
 def segment_params(values: dict) -> SegmentParams:
     """Build the SegmentParams of the flat segmenter values; ValueError names a bad one."""
-    return SegmentParams(**{field: tuple(v) if isinstance(v, (list, tuple)) else v
-                            for name, v in values.items()
-                            if (field := SEGMENTER_PARAMETERS[name][0])})
+    return SegmentParams(**{field: tuple(values[name]) if isinstance(values[name], (list, tuple))
+                            else values[name] for name, field in FIELDS.items()})
 
 
 def main(args=None):

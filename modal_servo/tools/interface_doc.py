@@ -1,5 +1,7 @@
 """
-`modal-servo interface`: servo_node's topics, services and parameters as a Markdown reference.
+`modal-servo interface`: the nodes' interface as a Markdown reference.
+
+servo_node's topics, services, actions and parameters, then segmenter_node's parameters.
 
 Generated from the parameter table (core/params/schema.py) and the node's interface below, so
 that the reference (docs/interface.md, kept equal to this output by a test) cannot drift from the
@@ -8,7 +10,7 @@ code.
 
 from __future__ import annotations
 
-from ..core.params import PARAMETERS
+from ..core.params import PARAMETERS, SEGMENTER_PARAMETERS
 
 TOPICS = [  # (direction, name, type, QoS, what)
     ("sub", "points", "sensor_msgs/PointCloud2", "sensor data (best effort), depth 1",
@@ -88,7 +90,26 @@ def interface_markdown() -> str:
         "| name | type | default | range or choices | when | what |",
         "| --- | --- | --- | --- | --- | --- |",
     ]
-    for p in PARAMETERS:
+    lines += parameter_rows(PARAMETERS)
+    lines += [
+        "",
+        "## segmenter_node's parameters",
+        "",
+        "Set in `config/segmenter.yaml` (`segmenter: ros__parameters:`) or with `-p`; the same",
+        "table (core/params/schema.py), the same checks. `frames.*` take servo_node's defaults;",
+        "they are fixed once the node runs.",
+        "",
+        "| name | type | default | range or choices | when | what |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    lines += parameter_rows(SEGMENTER_PARAMETERS)
+    return "\n".join(lines) + "\n"
+
+
+def parameter_rows(params) -> list:
+    """Return the Markdown table rows of Params: name, type, default, range, when, what."""
+    rows = []
+    for p in params:
         kind = type(p.default).__name__
         if isinstance(p.default, list):
             kind = f"list of {type(p.default[0]).__name__}" if p.default else "list"
@@ -101,8 +122,8 @@ def interface_markdown() -> str:
         when = "run" if p.runtime else "start"
         what = p.description.replace("|", "\\|")
         row = [f"`{p.name}`", kind, _value(p.default), allowed, when, what]
-        lines.append("| " + " | ".join(row) + " |")
-    return "\n".join(lines) + "\n"
+        rows.append("| " + " | ".join(row) + " |")
+    return rows
 
 
 SERVO_PARAMETERS = False  # the reference of the shipped defaults

@@ -1,8 +1,9 @@
 """
 The parameters, at the bottom of the package: their table, and the files that hold them.
 
-schema: every parameter's name, default, range and description (PARAMETERS, DEFAULTS), and
-validate(), which checks a set of values against them. files: config_dir(), load_yaml() and
+schema: every parameter's name, default, range and description (PARAMETERS, DEFAULTS; the
+segmenter's SEGMENTER_PARAMETERS, SEGMENTER_DEFAULTS), and validate() / validate_segmenter(),
+which check a set of values against them. files: config_dir(), load_yaml() and
 dump_yaml() for ROS params files.
 """
 
@@ -20,10 +21,13 @@ from .schema import (
     DEFAULTS,
     PARAMETER_TABLE,
     PARAMETERS,
+    SEGMENTER_DEFAULTS,
+    SEGMENTER_PARAMETERS,
     ConfigError,
     Param,
     flatten,
     validate,
+    validate_segmenter,
 )
 
 __all__ = [
@@ -33,6 +37,8 @@ __all__ = [
     "NODE_NAME",
     "PARAMETERS",
     "PARAMETER_TABLE",
+    "SEGMENTER_DEFAULTS",
+    "SEGMENTER_PARAMETERS",
     "ConfigError",
     "Param",
     "config_dir",
@@ -42,4 +48,5 @@ __all__ = [
     "named_yaml",
     "servo_yaml",
     "validate",
+    "validate_segmenter",
 ]

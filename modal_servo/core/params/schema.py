@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import re
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 LAWS = ("noise_floor", "paper", "local_jacobian")  # controller.law
 STIFFNESS_SCALES = ("normalized", "paper")  # graph.stiffness_scale
@@ -290,6 +290,48 @@ PARAMETERS = [
 # fmt: on
 PARAMETER_TABLE = {p.name: p for p in PARAMETERS}
 DEFAULTS = {p.name: p.default for p in PARAMETERS}  # every parameter's default, by name
+CLUSTER_SELECTIONS = ("largest", "nearest")  # cluster.select
+
+
+def _frame(name: str, description: str) -> Param:
+    """servo_node's frames.* parameter as the segmenter reads it: its default, fixed once up."""
+    return replace(PARAMETER_TABLE[name], description=description, runtime=False)
+
+
+# fmt: off  (segmenter_node's parameters: core/perception/segment.py's stages; frames.* are
+# servo_node's, with their defaults)
+SEGMENTER_PARAMETERS = [
+    _frame("frames.base_frame", "frame of the crop box and the plane test"),
+    _frame("frames.camera_frame", "expected frame_id of raw_points; empty accepts any"),
+    _frame("frames.camera_to_base", "camera pose in the base frame [x, y, z, qx, qy, qz, qw]"),
+    _frame("frames.source", "'parameter' (frames.camera_to_base) or 'tf'"),
+    _frame("frames.tf_timeout", "frames.source = tf: seconds a lookup waits for the raw cloud's "
+           "transform"),
+    Param("crop.min", [-1.0, -1.0, -1.0], "crop box corner, base frame (m)", -100.0, 100.0),
+    Param("crop.max", [1.0, 1.0, 1.0], "crop box corner, base frame (m)", -100.0, 100.0),
+    Param("voxel.size", 0.0, "voxel grid size (m); 0: none", 0.0, 1.0),
+    Param("plane.enabled", True, "remove the dominant level plane (table)"),
+    Param("plane.threshold", 0.004, "points this close to the plane are the table (m)", 0.0, 1.0),
+    Param("plane.max_tilt", 20.0, "deg between the plane's normal and the base z axis", 0.0,
+          90.0),
+    Param("plane.min_fraction", 0.1, "smallest share of the points a plane must hold to be "
+          "removed", 0.0, 1.0),
+    Param("plane.iterations", 100, "RANSAC hypotheses", 1, 100000),
+    Param("colour.enabled", False, "HSV window, when rgb is present"),
+    Param("colour.hue_min", 0.0, "0-1; above hue_max: the window wraps through red", 0.0, 1.0),
+    Param("colour.hue_max", 1.0, "0-1", 0.0, 1.0),
+    Param("colour.saturation_min", 0.0, "0-1", 0.0, 1.0),
+    Param("colour.value_min", 0.0, "0-1", 0.0, 1.0),
+    Param("cluster.tolerance", 0.01, "neighbour distance (m) within one cluster", 1e-6, 10.0),
+    Param("cluster.min_points", 30, "smallest cluster kept", 1, 100000000),
+    Param("cluster.select", "largest", "'largest' cluster, or the one 'nearest' "
+          "cluster.near_point", choices=CLUSTER_SELECTIONS),
+    Param("cluster.near_point", [0.0, 0.0, 0.0], "base frame (m), for cluster.select = nearest",
+          -100.0, 100.0),
+]
+# fmt: on
+SEGMENTER_TABLE = {p.name: p for p in SEGMENTER_PARAMETERS}
+SEGMENTER_DEFAULTS = {p.name: p.default for p in SEGMENTER_PARAMETERS}
 
 
 def _check(p: Param, value):
@@ -424,4 +466,15 @@ def validate(values: dict) -> dict:
         raise ConfigError(
             "parameters 'controller.theta_min' <= 1 <= 'controller.theta_max' required"
         )
+    return merged
+
+
+def validate_segmenter(values: dict) -> dict:
+    """Return the segmenter's defaults overlaid with `values` (flat), checked; unknown refused."""
+    unknown = sorted(set(values) - set(SEGMENTER_TABLE))
+    if unknown:
+        raise ConfigError(f"unknown segmenter parameter(s): {', '.join(unknown)}")
+    merged = dict(SEGMENTER_DEFAULTS)
+    for name, value in values.items():
+        merged[name] = _check(SEGMENTER_TABLE[name], value)
     return merged

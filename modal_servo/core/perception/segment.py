@@ -16,6 +16,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from ..params import SEGMENTER_DEFAULTS as DEFAULTS
+
 DENSE_VOXELS = 50_000_000  # voxels up to which the voxel grid is a dense array
 
 
@@ -23,23 +25,23 @@ DENSE_VOXELS = 50_000_000  # voxels up to which the voxel grid is a dense array
 class SegmentParams:
     """The stages' settings (segmenter node parameters, YAML group by group); metres, degrees."""
 
-    crop_min: tuple = (-1.0, -1.0, -1.0)  # crop box in the base frame (m)
-    crop_max: tuple = (1.0, 1.0, 1.0)
-    voxel_size: float = 0.0  # m; 0: no voxel grid
-    plane_enabled: bool = True
-    plane_threshold: float = 0.004  # m: points this close to the plane are the table
-    plane_max_tilt: float = 20.0  # deg between the plane's normal and the base z axis
-    plane_min_fraction: float = 0.1  # a plane with fewer inliers than this share is kept
-    plane_iterations: int = 100
-    colour_enabled: bool = False  # HSV window, when the cloud has RGB
-    hue_min: float = 0.0  # 0-1 (hue_min > hue_max wraps through red)
-    hue_max: float = 1.0
-    saturation_min: float = 0.0
-    value_min: float = 0.0
-    cluster_tolerance: float = 0.01  # m between neighbours of one cluster
-    cluster_min_points: int = 30
-    cluster_select: str = "largest"  # 'largest' or 'nearest' (to near_point)
-    near_point: tuple = (0.0, 0.0, 0.0)  # base frame (m), for cluster_select = nearest
+    crop_min: tuple = tuple(DEFAULTS["crop.min"])  # crop box in the base frame (m)
+    crop_max: tuple = tuple(DEFAULTS["crop.max"])
+    voxel_size: float = DEFAULTS["voxel.size"]  # m; 0: no voxel grid
+    plane_enabled: bool = DEFAULTS["plane.enabled"]
+    plane_threshold: float = DEFAULTS["plane.threshold"]  # m: this close to the plane: table
+    plane_max_tilt: float = DEFAULTS["plane.max_tilt"]  # deg, plane normal from the base z axis
+    plane_min_fraction: float = DEFAULTS["plane.min_fraction"]  # fewer inliers: the plane is kept
+    plane_iterations: int = DEFAULTS["plane.iterations"]
+    colour_enabled: bool = DEFAULTS["colour.enabled"]  # HSV window, when the cloud has RGB
+    hue_min: float = DEFAULTS["colour.hue_min"]  # 0-1 (hue_min > hue_max wraps through red)
+    hue_max: float = DEFAULTS["colour.hue_max"]
+    saturation_min: float = DEFAULTS["colour.saturation_min"]
+    value_min: float = DEFAULTS["colour.value_min"]
+    cluster_tolerance: float = DEFAULTS["cluster.tolerance"]  # m between neighbours of one cluster
+    cluster_min_points: int = DEFAULTS["cluster.min_points"]
+    cluster_select: str = DEFAULTS["cluster.select"]  # 'largest' or 'nearest' (to near_point)
+    near_point: tuple = tuple(DEFAULTS["cluster.near_point"])  # base frame (m), for nearest
     seed: int = 0
 
     def __post_init__(self):

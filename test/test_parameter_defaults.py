@@ -60,3 +60,19 @@ def test_no_module_but_the_schema_writes_a_parameters_default():
 def test_the_check_finds_a_copy():
     tree = ast.parse("class G:\n    k_s: float = 0.1\n\ndef f(max_turn=0.8):\n    pass\n")
     assert {(n, v) for n, v, _ in literal_defaults(tree)} == {("k_s", 0.1), ("max_turn", 0.8)}
+
+
+def test_the_segmenters_settings_take_their_defaults_from_the_table():
+    """SegmentParams' fields name no literal but `seed` (not a parameter), and match the table."""
+    from modal_servo.core.params import SEGMENTER_DEFAULTS
+    from modal_servo.core.perception.segment import SegmentParams
+    from modal_servo.ros.segmenter_node import FIELDS
+
+    tree = ast.parse((PACKAGE / "core" / "perception" / "segment.py").read_text())
+    (params,) = [n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "SegmentParams"]
+    literal = [name for name, _, _ in literal_defaults(params) if name != "seed"]
+    assert literal == []
+    defaults = SegmentParams()
+    for name, field in FIELDS.items():
+        value = getattr(defaults, field)
+        assert (list(value) if isinstance(value, tuple) else value) == SEGMENTER_DEFAULTS[name]

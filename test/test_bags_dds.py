@@ -273,8 +273,9 @@ def test_bag_played_into_servo_node_gives_the_twists_of_offline_replay(ros, tmp_
     player = None
     try:
         assert spin_until(executor, lambda: node.count_publishers(f"/{NODE_NAME}/status") > 0, 60)
-        # half speed: a start from the cache (tens of ms) is done before the next cloud even on a
-        # loaded machine; stamps, and so the ticks, are those of the bag at any rate
+        # quarter speed (267 ms a cloud): a start from the cache (tens of ms) is done before the
+        # next cloud even on a loaded machine (at half speed a loaded CI once started 9 clouds
+        # late); stamps, and so the ticks, are those of the bag at any rate
         player = start_node(
             "modal_servo.ros.bag_player",
             str(bag),
@@ -285,7 +286,7 @@ def test_bag_played_into_servo_node_gives_the_twists_of_offline_replay(ros, tmp_
             "--delay",
             "30",
             "--rate",
-            "0.5",
+            "0.25",
             "--clock",
         )
         assert spin_until(

@@ -63,7 +63,7 @@ def test_the_check_finds_a_copy():
 
 
 def test_the_segmenters_settings_take_their_defaults_from_the_table():
-    """SegmentParams' fields name no literal but `seed` (not a parameter), and match the table."""
+    """Fields of SegmentParams write no literal but `seed` (no parameter) and match the table."""
     from modal_servo.core.params import SEGMENTER_DEFAULTS
     from modal_servo.core.perception.segment import SegmentParams
     from modal_servo.ros.segmenter_node import FIELDS

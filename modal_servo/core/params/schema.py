@@ -437,12 +437,7 @@ def validate(values: dict) -> dict:
     values, notes = renamed(values)
     for note in notes:
         warnings.warn(f"{note}: the old name still works, for now", FutureWarning, stacklevel=2)
-    unknown = sorted(set(values) - set(PARAMETER_TABLE))
-    if unknown:
-        raise ConfigError(f"unknown parameter(s): {', '.join(unknown)}")
-    merged = dict(DEFAULTS)
-    for name, value in values.items():
-        merged[name] = _check(PARAMETER_TABLE[name], value)
+    merged = _overlaid(values, PARAMETER_TABLE, "parameter(s)")
     lo, hi = merged["safety.workspace_min"], merged["safety.workspace_max"]
     if any(a >= b for a, b in zip(lo, hi)):
         raise ConfigError(
@@ -471,10 +466,15 @@ def validate(values: dict) -> dict:
 
 def validate_segmenter(values: dict) -> dict:
     """Return the segmenter's defaults overlaid with `values` (flat), checked; unknown refused."""
-    unknown = sorted(set(values) - set(SEGMENTER_TABLE))
+    return _overlaid(values, SEGMENTER_TABLE, "segmenter parameter(s)")
+
+
+def _overlaid(values: dict, table: dict, kind: str) -> dict:
+    """Return a table's defaults overlaid with `values`, each checked; ConfigError names one."""
+    unknown = sorted(set(values) - set(table))
     if unknown:
-        raise ConfigError(f"unknown segmenter parameter(s): {', '.join(unknown)}")
-    merged = dict(SEGMENTER_DEFAULTS)
+        raise ConfigError(f"unknown {kind}: {', '.join(unknown)}")
+    merged = {name: p.default for name, p in table.items()}
     for name, value in values.items():
-        merged[name] = _check(SEGMENTER_TABLE[name], value)
+        merged[name] = _check(table[name], value)
     return merged

@@ -132,5 +132,12 @@ def test_a_runtime_parameter_change_applies_whole_or_is_refused_naming_it(segmen
     for name, value in (("plane.max_tilt", 120.0), ("cluster.near_point", [500.0, 0.0, 0.0])):
         result = segmenter.set_parameters([Parameter(name, value=value)])[0]  # out of range
         assert not result.successful and name in result.reason, result.reason
+    # over the parameter service (ros2 param set) an array arrives as array.array
+    wire = Parameter.from_parameter_msg(Parameter("crop.min", value=[-0.5, -0.5, -0.5])
+                                        .to_parameter_msg())
+    assert segmenter.set_parameters([wire])[0].successful
+    assert segmenter.params.crop_min == (-0.5, -0.5, -0.5)
+    assert segmenter.values["crop.min"] == [-0.5, -0.5, -0.5]
     segmenter.set_parameters([Parameter("voxel.size", value=0.0),
-                              Parameter("cluster.select", value="largest")])
+                              Parameter("cluster.select", value="largest"),
+                              Parameter("crop.min", value=list(VALUES["crop.min"]))])

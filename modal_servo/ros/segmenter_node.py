@@ -25,7 +25,7 @@ from ..core.params import SEGMENTER_DEFAULTS, SEGMENTER_PARAMETERS, validate_seg
 from ..core.perception.segment import SegmentParams, segment
 from ..msgs.messages import stamp_ns
 from ..msgs.pointcloud import decode_rgb, decode_xyz, encode_xyz, finite_rows
-from .params import declare
+from .params import declare, from_ros
 from .run import run_node
 from .tf_lookup import tf_lookup
 
@@ -67,9 +67,10 @@ class SegmenterNode(Node):
             if p.name.startswith("frames."):
                 return SetParametersResult(successful=False,
                                            reason=f"{p.name} is fixed once the node runs")
-            values[p.name] = list(p.value) if isinstance(p.value, (list, tuple)) else p.value
+            values[p.name] = from_ros(p.value, SEGMENTER_DEFAULTS[p.name])  # array.array: list
         try:
-            new = segment_params(validate_segmenter(values))
+            values = validate_segmenter(values)
+            new = segment_params(values)
         except (TypeError, ValueError) as exc:  # ConfigError is a ValueError
             return SetParametersResult(successful=False, reason=str(exc))
         self.values, self.params = values, new

@@ -48,6 +48,7 @@ modal_servo:
       region_time_constant: 0.15
       rotation_time_constant: 0.5
       turn_share: 1.0
+      strip_ratio: 0.25
       turn_visibility: 0.0
       modal_term: never
       adaptation: estimate

@@ -368,15 +368,42 @@ def test_the_paper_conversion_moves_the_grasp_with_the_graph_points_turn():
     assert np.linalg.norm(np.cross(plain[3:], u)) > 0
 
 
-def turning_controller(goal: np.ndarray) -> AdaptiveRobustController:
+def turning_controller(goal: np.ndarray, turn_strips=None) -> AdaptiveRobustController:
     """One turning point: the goal's 8 region means (8, 3), then its residual and surface turn."""
     return AdaptiveRobustController(
         np.zeros((6, 3)), np.ones(3), np.r_[np.zeros(3), goal.ravel(), np.zeros(6)],
         ControllerGains(k_s=0.1, k_d=0.1), 15.0, 0.02, 1.0,
         calibration=LoopCalibration(residual_guard=False),
         region_weights=np.array([[1.0] * 8 + [0.0]]),
-        residual_points=1, rotation=True, turn_points=1,
+        residual_points=1, rotation=True, turn_points=1, turn_strips=turn_strips,
     )
+
+
+def test_a_point_on_a_strip_turns_by_its_region_means_where_its_surface_turn_does_not_follow():
+    """
+    turn_strips (controller.strip_ratio): where the surface turn has not followed the gripper.
+
+    The regions are turned 3 degrees about z around the grasp and the surface turn reads
+    nothing (a wire's normals). With the learnt turn gain at I (the surface turn followed every
+    turn so far) no point turns; with the gain learnt at 0 about z (turning about z moved
+    nothing the fit reads) the point on a strip turns back about z, by the region means, and a
+    point on a sheet still does not.
+    """
+    from scipy.spatial.transform import Rotation
+
+    goal = np.random.default_rng(3).uniform(-0.05, 0.05, (8, 3))
+    regions = Rotation.from_rotvec([0.0, 0.0, np.radians(3.0)]).apply(goal)
+    seen = np.r_[np.zeros(3), regions.ravel(), np.zeros(6)]
+    turn = {}
+    for strip in (False, True):
+        for learnt in (np.eye(3), np.diag([1.0, 1.0, 0.0])):
+            ctl = turning_controller(goal, turn_strips=[strip])
+            ctl.turn_gains = learnt[None].copy()
+            turn[strip, learnt[2, 2]] = ctl.step(seen, adapt=False).v[3:]
+    for key in ((False, 1.0), (False, 0.0), (True, 1.0)):
+        np.testing.assert_allclose(turn[key], 0.0, atol=1e-12)
+    back = turn[True, 0.0]
+    assert back[2] < 0 and np.linalg.norm(back[:2]) < 0.1 * abs(back[2])  # against the turn
 
 
 def test_a_turn_that_changes_nothing_seen_is_not_pushed_on():

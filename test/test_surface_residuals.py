@@ -126,6 +126,28 @@ def test_the_turn_weights_leave_out_a_flat_patchs_normal_and_a_rods_axis(goal):
                             turn_visibility=0.0).turn_weights(GRASPS) is None
 
 
+def test_a_grasp_on_a_wire_is_on_a_strip_and_one_on_a_sheet_is_not(goal):
+    """
+    controller.strip_ratio: the turn fit's goal patch on a wire is a strip, on a sheet it is not.
+
+    A wire 24 cm long and 8 mm thick seen from above (a strip of points), grasped at its tip:
+    its patch's second principal spread is about a tenth of its first (normals of a strip a few
+    points wide can be noise), so the region means back that grasp's turn; not the sheet's
+    grasps (one by an edge); strip_ratio 0: no grasp.
+    """
+    rng = np.random.default_rng(4)
+    wire = np.c_[rng.uniform(0.0, 0.24, 600), rng.uniform(-0.004, 0.004, 600), np.zeros(600)]
+    tip = np.array([[0.235, 0.0, 0.0]])
+    assert SurfaceResiduals(wire, tip).patch_aspect(tip)[0] < 0.2
+    assert (SurfaceResiduals(goal, GRASPS).patch_aspect(GRASPS) > 0.5).all()
+    on_wire = PositionFeatures(wire, tip, region_count=8, share=0.5, turns=True)
+    on_sheet = PositionFeatures(goal, GRASPS, region_count=8, share=0.5, turns=True)
+    np.testing.assert_array_equal(on_wire.turn_strips, [True])
+    np.testing.assert_array_equal(on_sheet.turn_strips, [False, False])
+    never = PositionFeatures(wire, tip, region_count=8, share=0.5, turns=True, strip_ratio=0.0)
+    np.testing.assert_array_equal(never.turn_strips, [False])
+
+
 def test_the_surface_turn_is_read_where_the_grasp_is_now_not_where_it_started(goal):
     """
     A grasp that moved to a tilted patch reads the tilt; centred where it started, barely.

@@ -34,7 +34,9 @@ changes what a user's cell needs:
   error's rotation at 1 / rotation_time_constant: turn_share x its surface turn (a point-to-plane
   fit near it, surface_residuals.py) plus the rest x the region means' best-fit rotation
   (_rotation_pull), through the learnt turn gain (_turn_gain) and the turn weights of what the
-  goal surface near it can show (controller.turn_visibility); the paper's law turns along its
+  goal surface near it can show (controller.turn_visibility); a point whose goal patch is a strip
+  (turn_strips, controller.strip_ratio) also turns against the region means' rotation by
+  (I - G_sym), where its surface turn has not followed the gripper; the paper's law turns along its
   modal rotation rows (7.3.7);
 - with stall_travel > 0, a law moving without progress stops: once a manipulation point is
   stall_travel from where it was when rho, averaged, last fell by 10 % (and 2 average_times have
@@ -225,6 +227,7 @@ class AdaptiveRobustController:
         residual_points: int = 0,
         grasp_offsets: np.ndarray | None = None,
         turn_points: int = 0,
+        turn_strips: np.ndarray | None = None,
     ):
         self.rows_per_point = 6 if rotation else 3
         H = _checked_inversion(H, A, rate_hz, self.rows_per_point)
@@ -246,6 +249,9 @@ class AdaptiveRobustController:
         # the last residual_points of the K position features are the points' own surface
         # residuals (the rest region means); after the K come turn_points surface turns (rad)
         self.residual_points, self.turn_points = int(residual_points), int(turn_points)
+        # (k,) points whose goal patch is a strip: the region means' turn backs their surface turn
+        self.turn_strips = np.zeros(self.turn_points, bool) if turn_strips is None else (
+            np.asarray(turn_strips, bool))
         self.modal_term = "always" if calibration is None else calibration.modal_term
         # u_gamma(r, t0) (k, 3), m: each manipulation point minus its projection on the graph;
         # with rotation, the graph point's velocity is converted to the manipulation point's
@@ -545,10 +551,16 @@ class AdaptiveRobustController:
             )
             if self.rows_per_point == 6:  # and turns against their best-fit rotation
                 share = self.calibration.turn_share if self.turn_points else 0.0
-                turn = (1.0 - share) * self._rotation_pull(z_positions)
+                region = self._rotation_pull(z_positions)
+                turn = (1.0 - share) * region
                 if share:
                     turn = turn + share * self.z[positions:].reshape(-1, 3)
-                turn = np.einsum("kji,kj->ki", self._turn_gain(orientations, turn), turn)
+                gain = self._turn_gain(orientations, turn)
+                turn = np.einsum("kji,kj->ki", gain, turn)
+                strip = self.turn_strips
+                if strip.any():  # the regions' turn where the surface's does not follow (I - G)
+                    sym = 0.5 * (gain[strip] + np.swapaxes(gain[strip], 1, 2))
+                    turn[strip] += region[strip] - np.einsum("kij,kj->ki", sym, region[strip])
                 if turn_weights is not None:  # no turn about an axis the surface cannot show
                     turn = np.einsum("kij,kj->ki", turn_weights, turn)
                 per[:, 3:] -= factor_noise / self.calibration.rotation_time_constant * turn

@@ -8,7 +8,8 @@ how AdaptiveRobustController turns the position errors into each manipulation po
 (1 - share) x the region weights, then share x the identity (each point against its own
 residual), so that every row still sums to 1 and the loop's gain along a surface's normal, which
 both kinds see whole, stays that of the region means alone. Each point turns against its own
-surface turn (controller.turn_share).
+surface turn (controller.turn_share), backed on a strip (a wire) by the region means' rotation
+(controller.strip_ratio).
 
 The residuals and turns pair every point with the goal, both ways, about 1 us a pair. With a
 `budget` (controller.position_points > 0) a cloud of more points than that is paired as the means
@@ -43,6 +44,7 @@ class PositionFeatureParams:
     residual_length: float = DEFAULTS["controller.residual_length"]
     single_residual_length: float = DEFAULTS["controller.single_residual_length"]
     turn_visibility: float = DEFAULTS["controller.turn_visibility"]
+    strip_ratio: float = DEFAULTS["controller.strip_ratio"]
 
     def features(self, goal_points: np.ndarray, grasp_points: np.ndarray) -> "PositionFeatures":
         """Return the position features of a goal cloud (l, 3) and the grasps (k, 3)."""
@@ -52,7 +54,7 @@ class PositionFeatureParams:
             turns=self.rotation and self.turn_share > 0, budget=self.position_points,
             residual_length=(self.single_residual_length if len(grasp) == 1
                              else self.residual_length),
-            turn_visibility=self.turn_visibility,
+            turn_visibility=self.turn_visibility, strip_ratio=self.strip_ratio,
         )
 
 
@@ -69,6 +71,7 @@ class PositionFeatures:
         budget: int = DEFAULTS["controller.position_points"],
         residual_length: float = DEFAULTS["controller.residual_length"],
         turn_visibility: float = DEFAULTS["controller.turn_visibility"],
+        strip_ratio: float = DEFAULTS["controller.strip_ratio"],
     ):
         self.budget = int(budget)  # above this many points a cloud is paired as cube means
         goal_points = np.asarray(goal_points, float)
@@ -85,6 +88,11 @@ class PositionFeatures:
         self.share = share
         self.turn_points = len(grasp) if turns else 0  # how many surface turns follow
         self.turn_visibility = float(turn_visibility)
+        # (k,) grasps whose turn fit's goal patch is a strip (a wire): see controller.strip_ratio
+        self.turn_strips = (
+            self.residuals.patch_aspect(grasp) < strip_ratio if turns
+            else np.zeros(len(grasp), bool)
+        )
         region_weights = self.regions.weights(grasp)
         if share <= 0:
             self.weights = region_weights  # (k, K)

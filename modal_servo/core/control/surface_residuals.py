@@ -161,6 +161,20 @@ class SurfaceResiduals:
         share = np.clip(values / (max(visibility, 1e-12) * best), 0.0, 1.0)  # (k, 3)
         return np.einsum("kij,kj,klj->kil", vectors, share, vectors)
 
+    def patch_aspect(self, grasp_points: np.ndarray) -> np.ndarray:
+        """
+        (k,) second over first principal spread of the goal patch the turn fit reads at each grasp.
+
+        The patch is the goal surface under the turn weights (TURN_LENGTH) about the grasps (k, 3):
+        about 0.1 on a wire, 0.4-0.5 on a tube, 0.7 or more on sheets, blocks and livers.
+        """
+        grasp = np.asarray(grasp_points, float).reshape(-1, 3)
+        w = self.near_weights(grasp, TURN_LENGTH) * self.goal_counts[:, None]  # (G, k)
+        w = w / w.sum(axis=0)
+        centred = self.goal[:, None, :] - np.einsum("gk,gi->ki", w, self.goal)[None]  # (G, k, 3)
+        spread = np.linalg.eigvalsh(np.einsum("gk,gki,gkj->kij", w, centred, centred))  # ascending
+        return np.sqrt(np.maximum(spread[:, 1], 0.0) / np.maximum(spread[:, 2], 1e-300))
+
 
 def surface_normals(points: np.ndarray, tree: cKDTree) -> np.ndarray:
     """(G, 3) unit normals of a cloud (G, 3) by PCA of each point's NORMAL_NEIGHBOURS, any sign."""

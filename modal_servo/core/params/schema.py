@@ -147,6 +147,12 @@ PARAMETERS = [
           "point-to-plane fit of the seen surface to the goal's near each manipulation point; "
           "surface_residuals.py), the rest from the region means' best-fit rotation", 0.0, 1.0,
           runtime=False),
+    Param("controller.strip_ratio", 0.25, "noise-floor law with surface turns: a manipulation "
+          "point whose goal patch of the turn fit is a strip, its second principal spread under "
+          "this x its first (a cable, a wire), also turns against the region means' best-fit "
+          "rotation, in the directions where its surface turn has not followed the gripper's "
+          "turn (the learnt turn gain's shortfall; a strip's normals can be noise); 0: never",
+          0.0, 1.0, runtime=False),
     Param("controller.turn_visibility", 0.0, "noise-floor law with controller.region_count and "
           "controller.rotation: > 0, a turn direction that the goal surface near a manipulation "
           "point shows less than this share of its best-seen one (a flat patch's normal, a rod's "

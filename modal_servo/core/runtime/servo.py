@@ -202,6 +202,7 @@ class ShapeServo:
                 "residual_points": 0 if positions is None else positions.residual_points,
                 "grasp_offsets": ex.grasp_offsets(grasp_g, pts_g) if rotation else None,
                 "turn_points": 0 if positions is None else positions.turn_points,
+                "turn_strips": None if positions is None else positions.turn_strips,
             }
         try:
             return law(H, ex.A, s_star, config.gains, v["controller.rate_hz"],

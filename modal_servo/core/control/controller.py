@@ -235,8 +235,7 @@ class AdaptiveRobustController:
             raise ValueError(
                 "region features need the noise-floor law (controller.law = noise_floor)"
             )
-        self.H = H
-        self.A = np.asarray(A, dtype=float)
+        self.H, self.A = H, np.asarray(A, dtype=float)
         self.gains = gains
         self.dt = 1.0 / rate_hz
         self.max_linear_speed = float(max_linear_speed)
@@ -250,8 +249,7 @@ class AdaptiveRobustController:
         # residuals (the rest region means); after the K come turn_points surface turns (rad)
         self.residual_points, self.turn_points = int(residual_points), int(turn_points)
         # (k,) points whose goal patch is a strip: the region means' turn backs their surface turn
-        self.turn_strips = np.zeros(self.turn_points, bool) if turn_strips is None else (
-            np.asarray(turn_strips, bool))
+        self.turn_strips = np.asarray([] if turn_strips is None else turn_strips, bool)
         self.modal_term = "always" if calibration is None else calibration.modal_term
         # u_gamma(r, t0) (k, 3), m: each manipulation point minus its projection on the graph;
         # with rotation, the graph point's velocity is converted to the manipulation point's
@@ -259,8 +257,7 @@ class AdaptiveRobustController:
         self.grasp_offsets = np.zeros((points, 3)) if grasp_offsets is None else np.asarray(
             grasp_offsets, float).reshape(-1, 3)
         self.s_star = np.asarray(s_star, dtype=float).copy()
-        if len(self.s_star) != self.feature_count:
-            count = self.feature_count
+        if len(self.s_star) != (count := self.feature_count):
             raise ValueError(f"s_star has {len(self.s_star)} entries, expected {count}")
         # H A^-1 over the translation rows: the model's fastest rate is sigma_max(H W^T)^2, 1/s
         # per unit gain (W = diag(theta) A^-1, theta adapted)

@@ -556,7 +556,7 @@ class AdaptiveRobustController:
                 turn = np.einsum("kji,kj->ki", gain, turn)
                 strip = self.turn_strips
                 if strip.any():  # the regions' turn where the surface's does not follow (I - G)
-                    sym = 0.5 * (gain[strip] + np.swapaxes(gain[strip], 1, 2))
+                    sym = _symmetric_part(gain[strip])
                     turn[strip] += region[strip] - np.einsum("kij,kj->ki", sym, region[strip])
                 if turn_weights is not None:  # no turn about an axis the surface cannot show
                     turn = np.einsum("kij,kj->ki", turn_weights, turn)
@@ -637,7 +637,7 @@ class AdaptiveRobustController:
             # the gripper turns against its turn error or across it, never along it; the skew
             # part (a turn error that swings as the gripper turns) is kept, scaled down where G
             # would otherwise amplify (largest singular value over 1)
-            sym = 0.5 * (gain + np.swapaxes(gain, 1, 2))
+            sym = _symmetric_part(gain)
             skew = 0.5 * (gain - np.swapaxes(gain, 1, 2))
             values, vectors = np.linalg.eigh(sym)
             sym = np.einsum("kij,kj,klj->kil", vectors, np.clip(values, 0.0, 1.0), vectors)
@@ -741,6 +741,11 @@ def _grasp_shares(weights: np.ndarray, triplets: np.ndarray) -> np.ndarray:
     total = w.sum(axis=1)
     shares = (w @ np.where(seen, per, 0.0)) / np.maximum(total, 1e-300)
     return np.where(total > 0, shares, np.nan)
+
+
+def _symmetric_part(matrices: np.ndarray) -> np.ndarray:
+    """(k, n, n) the symmetric parts (M + M^T) / 2 of matrices (k, n, n)."""
+    return 0.5 * (matrices + np.swapaxes(matrices, 1, 2))
 
 
 def _nanmean(x: np.ndarray) -> float:
